@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from conftest import course_config
 
-from kinrig.errors import BundleError, KinrigError
+from kinrig.errors import InputError, KinrigError
 from kinrig.skinning.normals import vertex_normals
 from kinrig.viewer.character import load_character
 from kinrig.viewer.render import FrameRenderer
@@ -161,7 +161,7 @@ def test_script_motions_follow_their_formulas() -> None:
 def test_bad_scripts_name_the_file_and_field(tmp_path: Path, text: str, message: str) -> None:
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    with pytest.raises(BundleError, match="bad.toml") as err:
+    with pytest.raises(InputError, match="bad.toml") as err:
         load_script(path, [15, 19])
     assert message in str(err.value)
     assert MAX_FRAMES == 600

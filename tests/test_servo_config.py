@@ -12,7 +12,7 @@ import pytest
 from conftest import course_config
 
 from kinrig.bundle import load_bundle
-from kinrig.errors import BundleError
+from kinrig.errors import InputError
 from kinrig.mjcf import build_model
 from kinrig.paths import COURSE_DATA, REPO_ROOT
 from kinrig.servo import load_puppet_config, write_zero_offsets
@@ -63,10 +63,10 @@ def _servo(**overrides: object) -> dict:
     return {"id": 1, "dof": "joint_1_x", **overrides}
 
 
-def _error(tmp_path: Path, text: str) -> BundleError:
+def _error(tmp_path: Path, text: str) -> InputError:
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    with pytest.raises(BundleError) as info:
+    with pytest.raises(InputError) as info:
         load_puppet_config(path)
     return info.value
 
@@ -130,7 +130,7 @@ def test_write_zero_offsets_keeps_comments_and_is_atomic(tmp_path: Path) -> None
     assert new.replace("1900", "2048").replace("2200", "2048") == text
     # an offset that would push the limits out of 0…4095 is refused and the file stays as it was
     before = path.read_bytes()
-    with pytest.raises(BundleError, match="zero_offset|min_angle|max_angle"):
+    with pytest.raises(InputError, match="zero_offset|min_angle|max_angle"):
         write_zero_offsets(path, {1: 10})
     assert path.read_bytes() == before
     assert sorted(os.listdir(tmp_path)) == ["puppet.toml"]  # no temporary file left behind
@@ -169,6 +169,6 @@ def test_pose_sequences_load_and_bad_ones_are_located(tmp_path: Path) -> None:
     ]:
         path = tmp_path / "bad.csv"
         path.write_text(text)
-        with pytest.raises(BundleError, match=needle) as info:
+        with pytest.raises(InputError, match=needle) as info:
             load_pose_sequence(path, model, rest)
         assert info.value.line == line

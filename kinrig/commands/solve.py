@@ -11,7 +11,7 @@ import numpy as np
 
 from kinrig.atomic import write_text_atomic
 from kinrig.bundle import load_bundle
-from kinrig.errors import BundleError, KinrigError
+from kinrig.errors import InputError, KinrigError
 from kinrig.ik import IKSolver, VertexHandle
 from kinrig.ik.handles import Handle
 from kinrig.ik.steps import METHODS
@@ -61,7 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def read_targets(path: Path, rig: Rig) -> tuple[list[Handle], np.ndarray]:
-    """(handles, targets (k, 3)) from a targets file; every defect is a BundleError with its line."""
+    """(handles, targets (k, 3)) from a targets file; every defect is a InputError with its line."""
     text = read_text(path, "targets file")
     handles: list[Handle] = []
     targets: list[list[float]] = []
@@ -71,32 +71,32 @@ def read_targets(path: Path, rig: Rig) -> tuple[list[Handle], np.ndarray]:
         if not fields:
             continue
         if len(fields) not in (3, 4):
-            raise BundleError(path, f"expected 'x y z' or 'HANDLE x y z', found {len(fields)} fields", number)
+            raise InputError(path, f"expected 'x y z' or 'HANDLE x y z', found {len(fields)} fields", number)
         if width is not None and len(fields) != width:
-            raise BundleError(path, "mixes 'x y z' and 'HANDLE x y z' lines", number)
+            raise InputError(path, "mixes 'x y z' and 'HANDLE x y z' lines", number)
         width = len(fields)
         try:
             point = [float(v) for v in fields[-3:]]
         except ValueError:
-            raise BundleError(path, f"coordinates {' '.join(fields[-3:])!r} are not numbers", number) from None
+            raise InputError(path, f"coordinates {' '.join(fields[-3:])!r} are not numbers", number) from None
         if not np.isfinite(point).all():
-            raise BundleError(path, "coordinates must be finite", number)
+            raise InputError(path, "coordinates must be finite", number)
         if width == 4:
             handles.append(_handle(path, number, fields[0], rig))
         targets.append(point)
     if not targets:
-        raise BundleError(path, "the targets file has no targets")
+        raise InputError(path, "the targets file has no targets")
     if width == 3:
         if not rig.handles:
-            raise BundleError(path, "'x y z' lines need the bundle's IKJointIDs, and it has none")
+            raise InputError(path, "'x y z' lines need the bundle's IKJointIDs, and it has none")
         if len(targets) != len(rig.handles):
-            raise BundleError(
+            raise InputError(
                 path, f"{len(targets)} targets for the bundle's {len(rig.handles)} IK handles {rig.handles}"
             )
         handles = list(rig.handles)
     keys = [(type(h).__name__, h.vertex if isinstance(h, VertexHandle) else h) for h in handles]
     if len(set(keys)) != len(keys):
-        raise BundleError(path, "a handle is given twice")
+        raise InputError(path, "a handle is given twice")
     return handles, np.array(targets)
 
 
@@ -105,18 +105,18 @@ def _handle(path: Path, line: int, token: str, rig: Rig) -> Handle:
         try:
             vertex = int(token[1:])
         except ValueError:
-            raise BundleError(path, f"{token!r} is not a vertex handle (v<N>)", line) from None
+            raise InputError(path, f"{token!r} is not a vertex handle (v<N>)", line) from None
         if rig.weights is None:
-            raise BundleError(path, f"vertex handle {token} needs skin weights, and the bundle has none", line)
+            raise InputError(path, f"vertex handle {token} needs skin weights, and the bundle has none", line)
         if not 0 <= vertex < rig.vertices.shape[0]:
-            raise BundleError(path, f"vertex {vertex} is out of range 0..{rig.vertices.shape[0] - 1}", line)
+            raise InputError(path, f"vertex {vertex} is out of range 0..{rig.vertices.shape[0] - 1}", line)
         return VertexHandle.from_rig(rig, vertex)
     try:
         joint = int(token)
     except ValueError:
-        raise BundleError(path, f"handle {token!r} is neither a joint id nor v<N>", line) from None
+        raise InputError(path, f"handle {token!r} is neither a joint id nor v<N>", line) from None
     if not 0 <= joint < rig.num_joints:
-        raise BundleError(path, f"joint {joint} is out of range 0..{rig.num_joints - 1}", line)
+        raise InputError(path, f"joint {joint} is out of range 0..{rig.num_joints - 1}", line)
     return joint
 
 

@@ -30,11 +30,10 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from kinrig.arrays import FloatArray
 from kinrig.naming import RigIndex
 from kinrig.pose import rest_frames, skin_transforms
 from kinrig.rig import Rig, SkinWeights
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from kinrig.arrays import FloatArray
+
 HOLD_ROUNDS = 3
 
 

@@ -62,6 +62,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
 
+from kinrig.arrays import FloatArray
 from kinrig.ik.handles import Handle, HandleSet
 from kinrig.ik.limits import HOLD_ROUNDS, JointLimits
 from kinrig.ik.steps import METHODS, DampedLeastSquares, StepRule, make_rule
@@ -69,7 +70,6 @@ from kinrig.ik.substeps import substep_targets
 from kinrig.naming import RigIndex
 from kinrig.pose import reset_to_rest, rest_qpos
 
-FloatArray = NDArray[np.float64]
 #: α = ALPHA_SCALE · L² and tol = TOL_SCALE · L by default, L the model's size (bounding-box diagonal)
 ALPHA_SCALE = 1e-5
 TOL_SCALE = 1e-4

@@ -26,10 +26,10 @@ Each rule is an object holding its workspace, so a call allocates (almost) nothi
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.linalg import lapack
 
-FloatArray = NDArray[np.float64]
+from kinrig.arrays import FloatArray
+
 RCOND = 1e-10
 
 

@@ -18,9 +18,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from kinrig.arrays import FloatArray
 
 
 def longest_move(start: FloatArray, end: FloatArray) -> float:

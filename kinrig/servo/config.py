@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from kinrig.atomic import write_text_atomic
-from kinrig.errors import BundleError, KinrigError
+from kinrig.errors import InputError, KinrigError
 from kinrig.servo.models import ServoModel, model_by_name
 
 if sys.version_info >= (3, 11):
@@ -171,9 +171,9 @@ def _typed(path: Path, line: int | None, where: str, key: str, value: Any, kind:
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
     if kind is not bool and isinstance(value, bool) or not isinstance(value, kind):
-        raise BundleError(path, f"{where}: {key} must be {kind.__name__}, got {value!r}", line)
+        raise InputError(path, f"{where}: {key} must be {kind.__name__}, got {value!r}", line)
     if isinstance(value, float) and not math.isfinite(value):
-        raise BundleError(path, f"{where}: {key} must be finite, got {value!r}", line)
+        raise InputError(path, f"{where}: {key} must be finite, got {value!r}", line)
     return value
 
 
@@ -192,20 +192,20 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         match = re.search(r"line (\d+)", str(err))
-        raise BundleError(path, f"not valid TOML: {err}", int(match.group(1)) if match else None) from None
+        raise InputError(path, f"not valid TOML: {err}", int(match.group(1)) if match else None) from None
     bus_line, servo_lines = _table_lines(text)
     known_top = {"name", "character", "bus", "servo"}
     for key in data:
         if key not in known_top:
-            raise BundleError(path, f"unknown key {key!r} (expected one of {', '.join(sorted(known_top))})")
+            raise InputError(path, f"unknown key {key!r} (expected one of {', '.join(sorted(known_top))})")
 
     raw_bus = data.get("bus", {})
     if not isinstance(raw_bus, dict):
-        raise BundleError(path, "bus must be a table ([bus])", bus_line)
+        raise InputError(path, "bus must be a table ([bus])", bus_line)
     bus_values = {}
     for key, value in raw_bus.items():
         if key not in _BUS_KEYS:
-            raise BundleError(
+            raise InputError(
                 path, f"[bus]: unknown key {key!r} (expected {', '.join(_BUS_KEYS)})", _key_line(text, bus_line, key)
             )
         bus_values[key] = _typed(path, _key_line(text, bus_line, key), "[bus]", key, value, _BUS_KEYS[key])
@@ -213,7 +213,7 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
 
     def bus_check(ok: bool, key: str, message: str) -> None:
         if not ok:
-            raise BundleError(path, f"[bus]: {key} {message}", _key_line(text, bus_line, key))
+            raise InputError(path, f"[bus]: {key} {message}", _key_line(text, bus_line, key))
 
     bus_check(bus.baudrate in BAUD_RATES, "baudrate", f"must be one of {BAUD_RATES}, got {bus.baudrate}")
     bus_check(bus.latency_ms >= 0, "latency_ms", "must be ≥ 0")
@@ -227,7 +227,7 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
 
     raw_servos = data.get("servo", [])
     if not isinstance(raw_servos, list) or not raw_servos:
-        raise BundleError(path, "no servos: add one [[servo]] table per servo")
+        raise InputError(path, "no servos: add one [[servo]] table per servo")
     servos: list[ServoConfig] = []
     for k, raw in enumerate(raw_servos):
         start = servo_lines[k] if k < len(servo_lines) else None
@@ -235,10 +235,10 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
         for key in raw:
             if key not in _SERVO_KEYS:
                 message = f"{where}: unknown key {key!r} (expected {', '.join(_SERVO_KEYS)})"
-                raise BundleError(path, message, _key_line(text, start, key))
+                raise InputError(path, message, _key_line(text, start, key))
         for key in ("id", "model", "dof", "zero_offset"):
             if key not in raw:
-                raise BundleError(path, f"{where}: missing {key}", start)
+                raise InputError(path, f"{where}: missing {key}", start)
         values = {
             key: _typed(path, _key_line(text, start, key), where, key, v, _SERVO_KEYS[key]) for key, v in raw.items()
         }
@@ -246,7 +246,7 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
 
         def check(ok: bool, key: str, message: str, where: str = where, start: int | None = start) -> None:
             if not ok:
-                raise BundleError(path, f"{where}: {key} {message}", _key_line(text, start, key))
+                raise InputError(path, f"{where}: {key} {message}", _key_line(text, start, key))
 
         check(0 <= values["id"] <= 252, "id", f"must be 0…252, got {values['id']}")
         check(values["id"] not in {s.id for s in servos}, "id", f"{values['id']} is used twice")
@@ -255,7 +255,7 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
         try:
             values["model"] = model_by_name(values["model"])
         except KinrigError as err:
-            raise BundleError(path, f"{where}: {err}", _key_line(text, start, "model")) from None
+            raise InputError(path, f"{where}: {err}", _key_line(text, start, "model")) from None
         servo = ServoConfig(**values)
         top = servo.model.max_position
         check(servo.direction in (1, -1), "direction", f"must be 1 or -1, got {servo.direction}")
@@ -274,7 +274,7 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
     name = data.get("name", path.stem)
     character = data.get("character")
     if character is not None and not isinstance(character, str):
-        raise BundleError(path, f"character must be a string, got {character!r}")
+        raise InputError(path, f"character must be a string, got {character!r}")
     return PuppetConfig(
         path=path,
         name=str(name),
@@ -285,12 +285,12 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
 
 
 def load_puppet_config(path: str | Path) -> PuppetConfig:
-    """Read and validate a puppet config; BundleError (file:line: message) on any defect."""
+    """Read and validate a puppet config; InputError (file:line: message) on any defect."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as err:
-        raise BundleError(path, f"cannot read puppet config: {err.strerror}") from None
+        raise InputError(path, f"cannot read puppet config: {err.strerror}") from None
     return parse_puppet_config(text, path)
 
 
@@ -323,7 +323,7 @@ def with_zero_offsets(text: str, path: Path, offsets: Mapping[int, int]) -> str:
 def write_zero_offsets(path: str | Path, offsets: Mapping[int, int]) -> PuppetConfig:
     """Write new zero offsets (id → tick) into the config file atomically; returns the new config.
 
-    Raises BundleError (and leaves the file alone) if a new offset makes a servo's limits leave 0…4095.
+    Raises InputError (and leaves the file alone) if a new offset makes a servo's limits leave 0…4095.
     """
     path = Path(path)
     text = with_zero_offsets(path.read_text(), path, offsets)

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from kinrig.errors import BundleError, KinrigError
+from kinrig.errors import InputError, KinrigError
 from kinrig.servo.worker import dof_addresses
 
 
@@ -40,43 +40,43 @@ class PoseSequence:
 
 
 def load_pose_sequence(path: str | Path, model: mujoco.MjModel, rest: NDArray[np.float64]) -> PoseSequence:
-    """Read a pose CSV against ``model`` (``rest``: qpos of the DOFs not listed); BundleError file:line."""
+    """Read a pose CSV against ``model`` (``rest``: qpos of the DOFs not listed); InputError file:line."""
     path = Path(path)
     try:
         lines = path.read_text().splitlines()
     except OSError as err:
-        raise BundleError(path, f"cannot read pose sequence: {err.strerror}") from None
+        raise InputError(path, f"cannot read pose sequence: {err.strerror}") from None
     rows = [(n, line) for n, line in enumerate(lines, 1) if line.strip() and not line.lstrip().startswith("#")]
     if not rows:
-        raise BundleError(path, "empty pose sequence (expected a header line 't,joint_<i>_<axis>,...')")
+        raise InputError(path, "empty pose sequence (expected a header line 't,joint_<i>_<axis>,...')")
     header_line, header = rows[0]
     names = [c.strip() for c in header.split(",")]
     if not names or names[0] != "t":
-        raise BundleError(path, "the first column must be 't' (seconds)", header_line)
+        raise InputError(path, "the first column must be 't' (seconds)", header_line)
     try:
         addresses = list(dof_addresses(model, names[1:])[0])
     except KinrigError as err:
-        raise BundleError(path, f"header: {err}", header_line) from None
+        raise InputError(path, f"header: {err}", header_line) from None
     times: list[float] = []
     poses: list[NDArray[np.float64]] = []
     for number, line in rows[1:]:
         cells = line.split(",")
         if len(cells) != len(names):
-            raise BundleError(path, f"expected {len(names)} values, got {len(cells)}", number)
+            raise InputError(path, f"expected {len(names)} values, got {len(cells)}", number)
         try:
             values = [float(c) for c in cells]
         except ValueError:
-            raise BundleError(path, f"not a number in {line.strip()!r}", number) from None
+            raise InputError(path, f"not a number in {line.strip()!r}", number) from None
         if not np.all(np.isfinite(values)):
-            raise BundleError(path, "values must be finite", number)
+            raise InputError(path, "values must be finite", number)
         if times and values[0] <= times[-1]:
-            raise BundleError(path, f"t = {values[0]} does not increase", number)
+            raise InputError(path, f"t = {values[0]} does not increase", number)
         qpos = rest.copy()
         qpos[addresses] = np.radians(values[1:])
         times.append(values[0])
         poses.append(qpos)
     if not times:
-        raise BundleError(path, "no poses after the header", header_line)
+        raise InputError(path, "no poses after the header", header_line)
     if len(times) == 1:  # a single pose: hold it for a moment
         times.append(times[0] + 1.0)
         poses.append(poses[0])

@@ -38,10 +38,9 @@ import numpy as np
 import scipy.sparse as sparse
 from numpy.typing import DTypeLike, NDArray
 
+from kinrig.arrays import RealArray
 from kinrig.rig import SkinWeights
 from kinrig.skinning.lbs import LinearBlend
-
-FloatArray = NDArray[np.floating]
 
 # K = 4 q qᵀ as a linear function of (1, m00, m01, …, m22) for a rotation matrix m and its quaternion q.
 _K_TERMS = {
@@ -68,7 +67,7 @@ _K_DIAGONAL = np.array([0, 5, 10, 15])
 _L_PATTERN = np.array([0, 4, 5, 6, 1, 0, 6, 2, 2, 3, 0, 4, 3, 5, 1, 0])
 
 
-def rotation_quaternions(linear: FloatArray) -> FloatArray:
+def rotation_quaternions(linear: RealArray) -> RealArray:
     """Unit quaternions (w, x, y, z), shape (n, 4), of rotation matrices ``linear`` (n, 3, 3).
 
     The batched form of Shepperd's method: K = 4 q qᵀ is linear in the matrix entries; its row with the
@@ -83,7 +82,7 @@ def rotation_quaternions(linear: FloatArray) -> FloatArray:
     return q
 
 
-def dual_quaternions(linear: FloatArray, offset: FloatArray) -> FloatArray:
+def dual_quaternions(linear: RealArray, offset: RealArray) -> RealArray:
     """(n, 8) unit dual quaternions [q_r | q_d] of rigid maps p ↦ A p + b:  q_d = ½ (0, b) ⊗ q_r."""
     n = linear.shape[0]
     q = np.empty((n, 8))
@@ -105,14 +104,14 @@ _NONE = np.zeros(0, dtype=np.int64)
 _MAP_ROWS = np.array([4 * i + (i + k) % 3 if k < 3 else 4 * i + 3 for k in range(4) for i in range(3)])
 
 
-def _right(c: FloatArray) -> FloatArray:
+def _right(c: RealArray) -> RealArray:
     """(n, 4, 4) matrices with q ⊗ c = _right(c) q for quaternions ``c`` (n, 4)."""
     w, x, y, z = c.T
     rows = ([w, -x, -y, -z], [x, w, z, -y], [y, -z, w, x], [z, y, -x, w])
     return np.stack([np.stack(row, axis=-1) for row in rows], axis=1)
 
 
-def _left(c: FloatArray) -> FloatArray:
+def _left(c: RealArray) -> RealArray:
     """(n, 4, 4) matrices with c ⊗ q = _left(c) q for quaternions ``c`` (n, 4)."""
     w, x, y, z = c.T
     rows = ([w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w])
@@ -133,7 +132,7 @@ class JointDualQuaternions:
     """
 
     def __init__(
-        self, rest_quaternions: FloatArray, rest_positions: FloatArray, columns: NDArray[np.integer] | None = None
+        self, rest_quaternions: RealArray, rest_positions: RealArray, columns: NDArray[np.integer] | None = None
     ) -> None:
         n = rest_quaternions.shape[0]
         conjugate = np.asarray(rest_quaternions, dtype=np.float64) * [1.0, -1.0, -1.0, -1.0]
@@ -152,24 +151,24 @@ class JointDualQuaternions:
         self._quaternions = np.empty((n, 4))
         self._result = np.empty((n, columns.size, 1))
 
-    def __call__(self, quaternions: FloatArray, positions: FloatArray) -> FloatArray:
+    def __call__(self, quaternions: RealArray, positions: RealArray) -> RealArray:
         """(n, 8) [q_r | q_d] (or its ``columns``) for the joints' ``quaternions`` (n, 4) and ``positions`` (n, 3)."""
         self._homogeneous[:, 1:] = positions
         return self._product(quaternions)
 
-    def gather(self, xquat: FloatArray, xpos: FloatArray, bodies: NDArray[np.intp]) -> FloatArray:
+    def gather(self, xquat: RealArray, xpos: RealArray, bodies: NDArray[np.intp]) -> RealArray:
         """:meth:`__call__` for the rows ``bodies`` of MuJoCo's ``data.xquat`` and ``data.xpos``."""
         np.take(xquat, bodies, axis=0, out=self._quaternions, mode="clip")
         np.take(xpos, bodies, axis=0, out=self._homogeneous[:, 1:], mode="clip")
         return self._product(self._quaternions)
 
-    def _product(self, quaternions: FloatArray) -> FloatArray:
+    def _product(self, quaternions: RealArray) -> RealArray:
         np.multiply(self._homogeneous[:, :, None], quaternions[:, None, :], out=self._outer)
         np.matmul(self._fixed, self._outer.reshape(-1, 16, 1), out=self._result)
         return self._result.reshape(self._result.shape[:2])
 
 
-def shifted(vectors: FloatArray, homogeneous: bool) -> FloatArray:
+def shifted(vectors: RealArray, homogeneous: bool) -> RealArray:
     """The (3, V) ``vectors`` v as the (K, 3, V) stack [v_i, v_i+1, v_i+2 (, 1)] (indices mod 3) that
     :meth:`DualQuaternionBlend.apply` multiplies with the coefficients; K = 4 with ``homogeneous``."""
     rows = [vectors, np.roll(vectors, -1, axis=0), np.roll(vectors, -2, axis=0)]
@@ -250,7 +249,7 @@ class DualQuaternionBlend:
         #: frames in which some vertices were re-blended with exact signs (σ disagreed with Kavan's for them)
         self.exact_sign_frames = 0
 
-    def joint_signs(self, real: FloatArray) -> tuple[FloatArray, NDArray[np.int64]]:
+    def joint_signs(self, real: RealArray) -> tuple[RealArray, NDArray[np.int64]]:
         """(σ (n,), dominant joints whose vertices σ gets wrong): σ from parent agreement, checked against
         Kavan's sign for every (joint, dominant joint) pair that occurs in the weights."""
         n = self.num_joints
@@ -267,7 +266,7 @@ class DualQuaternionBlend:
             return sigma, _NONE
         return sigma, np.unique(self._pair_dominant[wrong != 0])
 
-    def blend_quaternions(self, joint_rows: FloatArray) -> FloatArray:
+    def blend_quaternions(self, joint_rows: RealArray) -> RealArray:
         """(12, V): each vertex's blended dual quaternion b̂_v (unnormalised, Kavan's signs applied), as rows
         (w x y z x y | d_w d_x d_y d_z d_x d_y), from the joints' dual quaternions in that layout
         (``joint_rows`` (n, 12): columns :data:`BLEND_COLUMNS` of the (n, 8) [q_r | q_d])."""
@@ -284,7 +283,7 @@ class DualQuaternionBlend:
                 out[:, vertices] = (weights @ (joint_rows * signs[:, None]).astype(self.dtype)).T
         return out
 
-    def coefficients(self, joint_rows: FloatArray) -> FloatArray:
+    def coefficients(self, joint_rows: RealArray) -> RealArray:
         """(4, 3, V) per-vertex rigid maps blended from the joints' unit dual quaternions ``joint_rows`` (n, 12)
         (the layout of :meth:`blend_quaternions`), as coefficients C with  (L v)_i = C_0i v_i + C_1i v_i+1 +
         C_2i v_i+2  and  t_i = C_3i  (indices mod 3).
@@ -320,13 +319,13 @@ class DualQuaternionBlend:
         return c
 
     @staticmethod
-    def apply(coefficients: FloatArray, vectors: FloatArray, out: FloatArray) -> FloatArray:
+    def apply(coefficients: RealArray, vectors: RealArray, out: RealArray) -> RealArray:
         """out (3, V) = L v + t for ``vectors`` from :func:`shifted` (homogeneous: (4, 3, V)), or L v for
         directions (3, 3, V): one contraction over the stack."""
         k = vectors.shape[0]
         return np.einsum("kiv,kiv->iv", coefficients[:k], vectors, out=out)
 
-    def maps(self, linear: FloatArray, offset: FloatArray, out: FloatArray) -> FloatArray:
+    def maps(self, linear: RealArray, offset: RealArray, out: RealArray) -> RealArray:
         """out (12, V): the per-vertex rigid maps blended from skinning transforms p ↦ A_j p + b_j."""
         c = self.coefficients(dual_quaternions(linear, offset)[:, _BLEND_COLUMNS])
         out[_MAP_ROWS] = c.reshape(12, -1)

@@ -23,10 +23,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import DTypeLike, NDArray
 
-FloatArray = NDArray[np.floating]
+from kinrig.arrays import RealArray
 
 
-def _rows(array: FloatArray) -> NDArray[np.void]:
+def _rows(array: RealArray) -> NDArray[np.void]:
     """View a C-contiguous (m, 4) array as m opaque items (one row each), for fast row gathers."""
     return array.view(np.dtype((np.void, 4 * array.itemsize))).reshape(array.shape[0])
 
@@ -68,7 +68,7 @@ class VertexNormals:
         self._sums = np.zeros((v, 4), dtype=self.dtype)
         self._length = np.empty(v, dtype=self.dtype)
 
-    def __call__(self, positions: FloatArray, out: FloatArray | None = None) -> FloatArray:
+    def __call__(self, positions: RealArray, out: RealArray | None = None) -> RealArray:
         """Unit vertex normals (V, 3) of the mesh with vertex ``positions`` (V, 3); zero at isolated vertices."""
         v, dtype = self.num_vertices, self.dtype
         if positions.shape != (v, 3):
@@ -104,7 +104,7 @@ class VertexNormals:
         return out
 
 
-def vertex_normals(vertices: FloatArray, faces: NDArray[np.integer]) -> NDArray[np.float64]:
+def vertex_normals(vertices: RealArray, faces: NDArray[np.integer]) -> NDArray[np.float64]:
     """Area-weighted unit vertex normals (V, 3) of one mesh (float64)."""
     vertices = np.asarray(vertices, dtype=np.float64)
     return np.asarray(VertexNormals(faces, vertices.shape[0])(vertices), dtype=np.float64)

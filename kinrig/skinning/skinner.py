@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 from numpy.typing import DTypeLike, NDArray
 
+from kinrig.arrays import RealArray
 from kinrig.errors import KinrigError
 from kinrig.naming import RigIndex
 from kinrig.pose import reset_to_rest, rest_frames, skin_transforms
@@ -36,7 +37,6 @@ NORMALS: tuple[str, ...] = ("mesh", "transform")
 #: float32), and the two agree within a few degrees on posed characters; "mesh" follows the deformed surface
 #: exactly (what MuJoCo does), e.g. where LBS collapses a twisted joint.
 DEFAULT_NORMALS = "transform"
-FloatArray = NDArray[np.floating]
 
 
 def joint_parents(model: mujoco.MjModel, index: RigIndex) -> NDArray[np.int64]:
@@ -56,7 +56,7 @@ class Skinner:
     def __init__(
         self,
         model: mujoco.MjModel,
-        vertices: FloatArray,
+        vertices: RealArray,
         faces: NDArray[np.integer],
         weights: SkinWeights | None,
         *,
@@ -132,7 +132,7 @@ class Skinner:
         """The joints' skinning transforms (A (n, 3, 3), b (n, 3)) for ``data`` after ``mj_kinematics``."""
         return skin_transforms(data, self.index, self.rest_rotations, self.rest_positions)
 
-    def maps(self, data: mujoco.MjData, method: str = "lbs") -> FloatArray:
+    def maps(self, data: mujoco.MjData, method: str = "lbs") -> RealArray:
         """Each vertex's affine map (12, V) (layout of :mod:`kinrig.skinning.affine`); an internal buffer."""
         if method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
@@ -142,7 +142,7 @@ class Skinner:
         self._maps[_MAP_ROWS] = coefficients.reshape(12, -1)
         return self._maps
 
-    def _lbs_rows(self, data: mujoco.MjData) -> FloatArray:
+    def _lbs_rows(self, data: mujoco.MjData) -> RealArray:
         """(12, n) the joints' skinning transforms [A_j | b_j] flattened, one column per joint, in our dtype."""
         frames = self._frames
         np.take(data.xmat.reshape(-1, 3, 3), self._body, axis=0, out=frames[:, :, :3], mode="clip")
@@ -150,11 +150,11 @@ class Skinner:
         np.matmul(frames, self._rest_inverse, out=self._joint_maps)
         return self._joint_rows
 
-    def _joint_quaternions(self, data: mujoco.MjData) -> FloatArray:
+    def _joint_quaternions(self, data: mujoco.MjData) -> RealArray:
         """(n, 12) the joints' skinning transforms as unit dual quaternions, in the blend's layout."""
         return self._joint_dual_quaternions.gather(data.xquat, data.xpos, self._body)
 
-    def buffers(self) -> tuple[FloatArray, FloatArray]:
+    def buffers(self) -> tuple[RealArray, RealArray]:
         """A new (positions, normals) pair for ``deform(out=...)`` in the fastest layout: (V, 3) views of
         (3, V) rows (Fortran order), which the blend fills without a transposing copy."""
         v = self.num_vertices
@@ -164,8 +164,8 @@ class Skinner:
         self,
         data: mujoco.MjData,
         method: str = "lbs",
-        out: tuple[FloatArray, FloatArray] | None = None,
-    ) -> tuple[FloatArray, FloatArray]:
+        out: tuple[RealArray, RealArray] | None = None,
+    ) -> tuple[RealArray, RealArray]:
         """(positions (V, 3), unit normals (V, 3)) of the skinned mesh, world frame, for ``data``.
 
         Without ``out`` the two arrays are new, from :meth:`buffers` (Fortran order). ``out=(positions,

@@ -29,9 +29,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from kinrig.arrays import FloatArray
 from kinrig.naming import SKIN_MESH, RigIndex
-
-FloatArray = NDArray[np.float64]
 
 #: Geom group the skin is moved to: the viewer's option leaves it hidden (so mouse picks go through the
 #: mesh) and the mesh is drawn into the user scene instead (:meth:`SkeletonStyle.add_skin`).

@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from kinrig.errors import BundleError
+from kinrig.errors import InputError
 from kinrig.rig import Rig
 
 if sys.version_info >= (3, 11):
@@ -140,13 +140,13 @@ def demo_script(limbs: list[float], seconds: float = 6.0) -> Script:
 
 
 class _Reader:
-    """Checks one table's fields, raising BundleError naming the file and the field."""
+    """Checks one table's fields, raising InputError naming the file and the field."""
 
     def __init__(self, path: Path, table: dict[str, Any], where: str) -> None:
         self.path, self.table, self.where = path, table, where
 
-    def fail(self, message: str) -> BundleError:
-        return BundleError(self.path, f"{self.where}{message}")
+    def fail(self, message: str) -> InputError:
+        return InputError(self.path, f"{self.where}{message}")
 
     def number(self, key: str, default: float | None = None, positive: bool = False) -> float:
         value = self.table.get(key, default)
@@ -165,11 +165,11 @@ def load_script(path: str | Path, handles: list[int]) -> Script:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as err:
-        raise BundleError(path, f"cannot read the script: {err.strerror}") from None
+        raise InputError(path, f"cannot read the script: {err.strerror}") from None
     try:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise BundleError(path, f"not valid TOML: {err}") from None
+        raise InputError(path, f"not valid TOML: {err}") from None
     return parse_script(table, handles, path)
 
 

@@ -15,12 +15,10 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
 
+from kinrig.arrays import FloatArray
 from kinrig.pose import reset_to_rest
 from kinrig.viewer.character import Character
-
-FloatArray = NDArray[np.float64]
 
 IK_METHODS = ("dls", "pinv", "transpose")
 SKINNING_METHODS = ("lbs", "dqs")
