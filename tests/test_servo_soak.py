@@ -25,7 +25,7 @@ def test_two_thousand_cycles_with_faults(tmp_path: Path) -> None:
     rng = np.random.default_rng(11)
     with EmulatedBus(IDS, Faults(drop=0.10, corrupt=0.05, seed=4)) as bus:
         emulator = bus.emulator
-        mirror = Mirror(config, bus.port, rate_hz=RATE, handle_signals=False)
+        mirror = Mirror(config, bus.port, rate_hz=RATE)
         mirror.connect()  # the test drives the cycles itself (the code the thread runs), paced at RATE
         connected_after_replug = None
         schedule = time.monotonic()

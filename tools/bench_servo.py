@@ -101,7 +101,7 @@ def viewer_rate(model: mujoco.MjModel, seconds: float) -> float:
 def viewer_with_mirror(port: str, config, model: mujoco.MjModel, seconds: float, wait_s: float) -> tuple[float, float]:
     """(viewer frames/s, mirror cycles/s) with a 100 Hz Mirror fed from the viewer loop."""
     stop = threading.Event()
-    with Mirror(config, port, rate_hz=100.0, handle_signals=False, wait_s=wait_s) as mirror:
+    with Mirror(config, port, rate_hz=100.0, wait_s=wait_s) as mirror:
         angles = np.zeros(len(config.servos))
 
         def feed() -> None:

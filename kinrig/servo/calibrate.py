@@ -24,7 +24,7 @@ def calibrate(
     ``zero_offset`` (atomically, comments kept). Returns (id → offset, the updated config)."""
     path = Path(config_path)
     config = load_puppet_config(path)
-    reader = PuppetReader(config, port, handle_signals=False)
+    reader = PuppetReader(config, port)
     try:
         reader.connect()  # checks ids and models, torque off
         confirm()

@@ -31,10 +31,9 @@ class PuppetReader(BusWorker):
         port: str | None = None,
         rate_hz: float = 50.0,
         *,
-        handle_signals: bool = True,
         wait_s: float = 0.002,
     ) -> None:
-        super().__init__(config, port, rate_hz, handle_signals=handle_signals, wait_s=wait_s)
+        super().__init__(config, port, rate_hz, wait_s=wait_s)
         self._lock = threading.Lock()
         self._angles = np.full(len(self.servos), np.nan)
         self._stamp = 0.0
@@ -118,7 +117,7 @@ def read_puppet_pose(
     """One reading of the puppet (torque goes off) as a qpos of ``model`` (rest pose where no servo is)."""
     from kinrig.pose import rest_qpos
 
-    reader = PuppetReader(config, port, handle_signals=False)
+    reader = PuppetReader(config, port)
     reader.bind(model)
     out = rest_qpos(model) if qpos is None else qpos
     try:

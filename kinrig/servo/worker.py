@@ -3,8 +3,9 @@
 One thread per bus (the SDK's ``is_using`` is no lock). The loop runs ``step()`` every 1/rate seconds
 on a monotonic schedule; an overrun restarts the schedule (no burst of catch-up cycles). ``start()``
 returns once the bus is connected (or raises what connecting raised); ``stop()`` ends the loop and runs
-``shutdown()`` in the bus thread. The process exiting (atexit) and SIGTERM (turned into SystemExit in the
-main thread, so ``with`` blocks and ``finally`` clauses run) stop it too.
+``shutdown()`` in the bus thread. The process exiting (atexit) stops it too. Signals are the program's
+business, not this library's: a command that wants SIGTERM to turn torque off makes SIGTERM raise
+SystemExit in its main thread (``kinrig puppet`` does), so ``with`` blocks and ``finally`` clauses run.
 """
 
 from __future__ import annotations
@@ -12,11 +13,10 @@ from __future__ import annotations
 import atexit
 import collections
 import math
-import signal
 import threading
 import time
 from pathlib import Path
-from types import FrameType, TracebackType
+from types import TracebackType
 from typing import Any, TypeVar
 
 import mujoco
@@ -27,19 +27,6 @@ from kinrig.errors import KinrigError
 from kinrig.naming import RigIndex
 from kinrig.servo.config import DOF_PATTERN, PuppetConfig, load_puppet_config
 from kinrig.servo.driver import Driver, PortGone, ServoError
-
-
-def _sigterm(signum: int, frame: FrameType | None) -> None:
-    raise SystemExit(128 + signum)
-
-
-def install_sigterm_handler() -> bool:
-    """Make SIGTERM raise SystemExit in the main thread (if it still has the default action)."""
-    if threading.current_thread() is not threading.main_thread():
-        return False
-    if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
-        signal.signal(signal.SIGTERM, _sigterm)
-    return True
 
 
 def dof_address(model: mujoco.MjModel, dof: str, index: RigIndex | None = None) -> int:
@@ -82,7 +69,6 @@ class BusWorker:
         port: str | None = None,
         rate_hz: float | None = None,
         *,
-        handle_signals: bool = True,
         wait_s: float = 0.002,
     ) -> None:
         self.config = config if isinstance(config, PuppetConfig) else load_puppet_config(config)
@@ -91,7 +77,6 @@ class BusWorker:
             raise KinrigError(f"rate_hz must be > 0, got {rate_hz}")
         self.dt = 1.0 / self.rate_hz
         self.driver = Driver(self.config, port, wait_s=wait_s)
-        self.handle_signals = handle_signals
         self.servos = self.config.servos
         self.ids = self.config.ids
         # the servo mapping tick = offset + slope · θ (θ: joint angle from rest, radians), shared by both directions
@@ -147,8 +132,6 @@ class BusWorker:
     def start(self: W) -> W:
         if self._thread is not None:
             raise KinrigError("already started")
-        if self.handle_signals:
-            install_sigterm_handler()
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name=self.thread_name, daemon=True)
         self._thread.start()

@@ -341,10 +341,10 @@ class InteractiveViewer:
         from kinrig.servo import Mirror, PuppetReader
 
         if options.puppet is not None:
-            mirror = Mirror(options.puppet, options.port, handle_signals=False)
+            mirror = Mirror(options.puppet, options.port)
             return mirror.bind(self.model), None
         assert options.from_puppet is not None
-        reader = PuppetReader(options.from_puppet, options.port, handle_signals=False)
+        reader = PuppetReader(options.from_puppet, options.port)
         return None, reader.bind(self.model)
 
     # --- keys and signals (called on the viewer's thread / signal handler: only queue work) ---
