@@ -1,35 +1,47 @@
-"""``kinrig puppet``: mirror poses onto the servo puppet, calibrate it, scan its bus."""
+"""``kinrig puppet``: mirror poses onto the servo puppet, calibrate it, scan its bus, clear its watchdogs."""
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
+from types import FrameType
 
 from kinrig.errors import KinrigError
+
+ACTIONS = ("calibrate", "scan", "reset")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "puppet",
-        help="drive, calibrate or scan the Dynamixel servo puppet",
+        help="drive, calibrate, scan or reset the Dynamixel servo puppet",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Drive the Dynamixel servo puppet described by a puppet config (hardware/*.toml).\n\n"
-        "  kinrig puppet CONFIG --port PORT --play FILE   play a pose sequence (CSV: t,joint_<i>_<axis>,... in\n"
-        "                                                 seconds and degrees), then turn torque off\n"
+        "  kinrig puppet CONFIG --port PORT --play CLIP   play a clip (CSV: t,joint_<i>_<axis>,... in seconds\n"
+        "                                                 and degrees), then turn torque off; refused, naming\n"
+        "                                                 the servo, if one would turn faster than its max_speed\n"
+        "  kinrig puppet CONFIG --play CLIP --fit         the same, the clip slowed down until every servo can follow\n"
         "  kinrig puppet CONFIG --port PORT               move to the rest pose and hold it until Ctrl-C\n"
         "  kinrig puppet calibrate CONFIG --port PORT     torque off, you pose the puppet at rest, the present\n"
         "                                                 ticks become the config's zero offsets (atomic write)\n"
-        "  kinrig puppet scan --port PORT [--baud B]      list the servo ids and models on the bus\n\n"
+        "  kinrig puppet scan --port PORT [--baud B]      list the servo ids and models on the bus\n"
+        "  kinrig puppet reset CONFIG --port PORT         clear the servos a killed run left stopped by their\n"
+        "                                                 Bus Watchdog (a start refuses until then)\n\n"
         "Goals never leave the configured angle limits and move at most max_speed; torque goes off on exit,\n"
-        "Ctrl-C and SIGTERM unless --hold. 'kinrig servo-sim' serves an emulated bus to try it without servos.",
+        "Ctrl-C and SIGTERM unless --hold. Each servo's Bus Watchdog stops it when this program dies; stall and\n"
+        "heat guards freeze, slow or release servos ([safety] in the config; hardware/README.md).\n"
+        "'kinrig servo-sim' serves an emulated bus to try it without servos.",
     )
-    parser.add_argument("target", metavar="CONFIG|calibrate|scan", help="a puppet config, or an action")
-    parser.add_argument("config", nargs="?", type=Path, help="the puppet config (after calibrate)")
+    parser.add_argument("target", metavar="CONFIG|calibrate|scan|reset", help="a puppet config, or an action")
+    parser.add_argument("config", nargs="?", type=Path, help="the puppet config (after calibrate or reset)")
     parser.add_argument("--port", help="serial port (default: [bus] port of the config)")
-    parser.add_argument("--play", type=Path, metavar="FILE", help="pose sequence CSV to play")
-    parser.add_argument("--loop", type=int, default=1, metavar="N", help="play the sequence N times (default 1)")
+    parser.add_argument("--play", type=Path, metavar="CLIP", help="clip (pose sequence CSV) to play")
+    parser.add_argument("--fit", action="store_true", help="slow the clip down until every servo can follow it")
+    parser.add_argument("--loop", type=int, default=1, metavar="N", help="play the clip N times (default 1)")
     parser.add_argument("--rate", type=float, metavar="HZ", help="mirror rate (default: [bus] rate_hz, 100)")
     parser.add_argument("--hold", action="store_true", help="keep torque on when the program ends")
     parser.add_argument("--bundle", type=Path, help="character skin.config (default: the config's 'character')")
@@ -40,15 +52,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.target in ("calibrate", "reset") and args.config is None:
+        raise KinrigError(
+            f"puppet {args.target}: give the puppet config: kinrig puppet {args.target} CONFIG --port PORT"
+        )
     if args.target == "scan":
         return _scan(args)
     if args.target == "calibrate":
-        if args.config is None:
-            raise KinrigError("puppet calibrate: give the puppet config: kinrig puppet calibrate CONFIG --port PORT")
         return _calibrate(args)
+    if args.target == "reset":
+        return _reset(args)
     if args.config is not None:
-        raise KinrigError(f"puppet: unexpected argument {str(args.config)!r} (actions: calibrate, scan)")
+        raise KinrigError(f"puppet: unexpected argument {str(args.config)!r} (actions: {', '.join(ACTIONS)})")
+    if args.fit and args.play is None:
+        raise KinrigError("puppet: --fit needs --play CLIP")
     return _mirror(args, Path(args.target))
+
+
+def _sigterm(signum: int, frame: FrameType | None) -> None:
+    raise SystemExit(128 + signum)
+
+
+def exit_on_sigterm() -> None:
+    """SIGTERM raises SystemExit in the main thread (if it still has its default action), so ``with`` blocks
+    and ``finally`` clauses run: the mirror turns torque off. The command's choice, not the library's."""
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _sigterm)
 
 
 def _scan(args: argparse.Namespace) -> int:
@@ -61,12 +90,8 @@ def _scan(args: argparse.Namespace) -> int:
     if args.baud not in BAUD_RATES:
         raise KinrigError(f"--baud must be one of {BAUD_RATES}, got {args.baud}")
     config = PuppetConfig(None, "scan", None, BusConfig(port=args.port, baudrate=args.baud, latency_ms=args.latency_ms))
-    driver = Driver(config, args.port)
-    driver.open()
-    try:
+    with Driver(config, args.port) as driver:
         found = driver.scan()
-    finally:
-        driver.close()
     if not found:
         print(f"no servo answered on {args.port} at {args.baud} baud")
         return 1
@@ -86,6 +111,27 @@ def _calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reset(args: argparse.Namespace) -> int:
+    from kinrig.servo import models as m
+    from kinrig.servo.config import load_puppet_config
+    from kinrig.servo.driver import Driver
+
+    config = load_puppet_config(args.config)
+    with Driver(config, args.port) as driver:
+        driver.check()
+        tripped = driver.tripped_watchdogs()
+        driver.set_watchdogs(0, tripped)
+        torque = {i: driver.read(i, m.TORQUE_ENABLE) for i in tripped}
+    if not tripped:
+        print(f"no servo on {driver.port_name} was stopped by its Bus Watchdog: nothing to clear")
+        return 0
+    for servo_id in tripped:
+        state = "on (holding where it stopped)" if torque[servo_id] else "off"
+        print(f"  {config.servo(servo_id).label}: Bus Watchdog cleared (was -1), torque {state}")
+    print(f"cleared {len(tripped)} servo(s) on {driver.port_name}: 'kinrig puppet {args.config}' may run again")
+    return 0
+
+
 def _mirror(args: argparse.Namespace, config_path: Path) -> int:
     from kinrig.bundle import load_bundle
     from kinrig.mjcf import build_model
@@ -93,15 +139,29 @@ def _mirror(args: argparse.Namespace, config_path: Path) -> int:
     from kinrig.pose import rest_qpos
     from kinrig.servo.config import load_puppet_config
     from kinrig.servo.mirror import Mirror
-    from kinrig.servo.play import load_pose_sequence
+    from kinrig.servo.play import fit_to_servos, load_pose_sequence
+    from kinrig.servo.worker import dof_addresses
 
     config = load_puppet_config(config_path)
+    if args.loop < 1:
+        raise KinrigError(f"--loop must be ≥ 1, got {args.loop}")
     bundle = args.bundle or config.character or default_bundle()
     model = build_model(load_bundle(bundle), mesh=False)
     rest = rest_qpos(model)
-    sequence = load_pose_sequence(args.play, model, rest) if args.play else None
-    if args.loop < 1:
-        raise KinrigError(f"--loop must be ≥ 1, got {args.loop}")
+    sequence = None
+    if args.play:
+        # every servo's speed is checked before anything moves (or the port is even opened)
+        index, servo_rest = dof_addresses(model, [s.dof for s in config.servos])
+        sequence, factor, fastest = fit_to_servos(
+            load_pose_sequence(args.play, model, rest), config.servos, index, servo_rest, args.play, args.fit
+        )
+        if factor > 1.0:
+            print(
+                f"fitted {args.play}: {factor:.3g}× slower ({fastest.servo.label} would turn at "
+                f"{fastest.speed:.4g}°/s, max_speed {fastest.servo.max_speed:g}°/s): {sequence.duration:.3g} s",
+                flush=True,
+            )
+    exit_on_sigterm()
     mirror = Mirror(config, args.port, rate_hz=args.rate or config.bus.rate_hz, hold=args.hold)
     mirror.bind(model)
     mirror.driver.on_fault = lambda event: print(f"kinrig: puppet: {event}", file=sys.stderr)

@@ -97,12 +97,27 @@ class BusConfig:
 
 
 @dataclass(frozen=True)
+class SafetyConfig:
+    """The second safety layer (hardware/README.md): the servos' own Bus Watchdog, stall and heat guards."""
+
+    bus_watchdog_ms: int = 100  # armed at connect (20 ms units, rounded up; 0 = off)
+    stall_share: float = 0.8  # present current (load) above this share of the model's stall current …
+    stall_s: float = 0.3  # … for this long: that servo's goal is frozen where it is
+    stall_off_s: float = 1.0  # still above it this much longer: its torque goes off
+    heat_margin_c: float = 10.0  # Present Temperature within this of Temperature Limit: speed derated
+    heat_derate: float = 0.5  # the share of max_speed a hot servo keeps
+    heat_off_margin_c: float = 3.0  # within this of the limit: torque off
+    poll_every: int = 5  # read Present Current every N cycles (temperature and watchdog: every error poll)
+
+
+@dataclass(frozen=True)
 class PuppetConfig:
     path: Path | None
     name: str
     character: Path | None
     bus: BusConfig
     servos: list[ServoConfig] = field(default_factory=list)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
 
     @property
     def ids(self) -> list[int]:
@@ -139,18 +154,46 @@ _BUS_KEYS = {
     "recover_alerts": bool,
     "return_delay_us": int,
 }
+_SAFETY_KEYS = {
+    "bus_watchdog_ms": int,
+    "stall_share": float,
+    "stall_s": float,
+    "stall_off_s": float,
+    "heat_margin_c": float,
+    "heat_derate": float,
+    "heat_off_margin_c": float,
+    "poll_every": int,
+}
 
 
-def _table_lines(text: str) -> tuple[int | None, list[int]]:
-    """1-based line of ``[bus]`` and of each ``[[servo]]`` header."""
-    bus, servos = None, []
+def _table_lines(text: str) -> tuple[dict[str, int], list[int]]:
+    """1-based line of each ``[table]`` header (by name) and of each ``[[servo]]`` header."""
+    tables: dict[str, int] = {}
+    servos = []
     for number, line in enumerate(text.splitlines(), 1):
         stripped = line.strip()
-        if re.fullmatch(r"\[\s*bus\s*\](\s*#.*)?", stripped):
-            bus = number
+        match = re.fullmatch(r"\[\s*([A-Za-z_]+)\s*\](\s*#.*)?", stripped)
+        if match:
+            tables[match.group(1)] = number
         elif re.fullmatch(r"\[\[\s*servo\s*\]\](\s*#.*)?", stripped):
             servos.append(number)
-    return bus, servos
+    return tables, servos
+
+
+def _parse_table(
+    data: dict[str, Any], name: str, keys: dict[str, type], text: str, path: Path, line: int | None
+) -> dict[str, Any]:
+    """The typed values of table ``[name]`` (absent: none); InputError at the line of a bad key."""
+    raw = data.get(name, {})
+    if not isinstance(raw, dict):
+        raise InputError(path, f"{name} must be a table ([{name}])", line)
+    values = {}
+    for key, value in raw.items():
+        where = _key_line(text, line, key)
+        if key not in keys:
+            raise InputError(path, f"[{name}]: unknown key {key!r} (expected {', '.join(keys)})", where)
+        values[key] = _typed(path, where, f"[{name}]", key, value, keys[key])
+    return values
 
 
 def _key_line(text: str, start: int | None, key: str) -> int | None:
@@ -193,23 +236,14 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
     except tomllib.TOMLDecodeError as err:
         match = re.search(r"line (\d+)", str(err))
         raise InputError(path, f"not valid TOML: {err}", int(match.group(1)) if match else None) from None
-    bus_line, servo_lines = _table_lines(text)
-    known_top = {"name", "character", "bus", "servo"}
+    table_lines, servo_lines = _table_lines(text)
+    bus_line, safety_line = table_lines.get("bus"), table_lines.get("safety")
+    known_top = {"name", "character", "bus", "safety", "servo"}
     for key in data:
         if key not in known_top:
             raise InputError(path, f"unknown key {key!r} (expected one of {', '.join(sorted(known_top))})")
 
-    raw_bus = data.get("bus", {})
-    if not isinstance(raw_bus, dict):
-        raise InputError(path, "bus must be a table ([bus])", bus_line)
-    bus_values = {}
-    for key, value in raw_bus.items():
-        if key not in _BUS_KEYS:
-            raise InputError(
-                path, f"[bus]: unknown key {key!r} (expected {', '.join(_BUS_KEYS)})", _key_line(text, bus_line, key)
-            )
-        bus_values[key] = _typed(path, _key_line(text, bus_line, key), "[bus]", key, value, _BUS_KEYS[key])
-    bus = BusConfig(**bus_values)
+    bus = BusConfig(**_parse_table(data, "bus", _BUS_KEYS, text, path, bus_line))
 
     def bus_check(ok: bool, key: str, message: str) -> None:
         if not ok:
@@ -224,6 +258,22 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
     bus_check(bus.retries >= 0, "retries", "must be ≥ 0")
     bus_check(bus.reconnect_interval_s > 0, "reconnect_interval_s", "must be > 0")
     bus_check(bus.return_delay_us is None or 0 <= bus.return_delay_us <= 508, "return_delay_us", "must be 0…508")
+
+    safety = SafetyConfig(**_parse_table(data, "safety", _SAFETY_KEYS, text, path, safety_line))
+
+    def safety_check(ok: bool, key: str, message: str) -> None:
+        if not ok:
+            raise InputError(path, f"[safety]: {key} {message}", _key_line(text, safety_line, key))
+
+    watchdog = safety.bus_watchdog_ms
+    safety_check(0 <= watchdog <= 2540, "bus_watchdog_ms", f"must be 0 (off) … 2540, got {watchdog}")
+    safety_check(0 < safety.stall_share <= 1, "stall_share", f"must be in (0, 1], got {safety.stall_share}")
+    safety_check(safety.stall_s > 0, "stall_s", "must be > 0")
+    safety_check(safety.stall_off_s > 0, "stall_off_s", "must be > 0")
+    safety_check(0 < safety.heat_derate <= 1, "heat_derate", f"must be in (0, 1], got {safety.heat_derate}")
+    safety_check(safety.heat_off_margin_c >= 0, "heat_off_margin_c", "must be ≥ 0")
+    safety_check(safety.heat_margin_c > safety.heat_off_margin_c, "heat_margin_c", "must be above heat_off_margin_c")
+    safety_check(safety.poll_every >= 1, "poll_every", "must be ≥ 1")
 
     raw_servos = data.get("servo", [])
     if not isinstance(raw_servos, list) or not raw_servos:
@@ -281,6 +331,7 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
         character=resolve_character(character, path.parent) if character else None,
         bus=bus,
         servos=servos,
+        safety=safety,
     )
 
 

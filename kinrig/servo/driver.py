@@ -53,6 +53,23 @@ class PortGone(ServoError):
     """The serial port failed (unplugged adapter): close it and reconnect."""
 
 
+class WatchdogTripped(ServoError):
+    """Servos found stopped by their Bus Watchdog (-1): an earlier run ended without shutting down."""
+
+    def __init__(self, message: str, ids: list[int]) -> None:
+        super().__init__(message)
+        self.ids = ids
+
+
+WATCHDOG_UNIT_MS = 20  # Bus Watchdog (98) counts in 20 ms; 0 = off, 1…127 = armed, -1 (0xFF) = tripped
+WATCHDOG_TRIPPED = -1
+
+
+def watchdog_units(ms: int) -> int:
+    """The Bus Watchdog value for a timeout of ``ms`` milliseconds (rounded up; 0 = off)."""
+    return 0 if ms <= 0 else min(127, -(-ms // WATCHDOG_UNIT_MS))
+
+
 class BusPort(sdk.PortHandler):
     """A PortHandler with a per-port latency and a blocking wait for bytes instead of a busy poll.
 
@@ -285,6 +302,14 @@ class Driver:
         self.port = port
         self._writer = None
 
+    def __enter__(self) -> Driver:
+        """``with Driver(config, port) as driver:`` opens the port and always closes it."""
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     def close(self) -> None:
         if self.port is not None:
             try:
@@ -487,6 +512,26 @@ class Driver:
             return rd.COMM_TX_FAIL
         port.setPacketTimeout((11 + size) * len(ids))
         return rd.COMM_SUCCESS
+
+    # -- the servos' own Bus Watchdog ---------------------------------------------------------------------
+    def read_watchdogs(self, ids: Iterable[int] | None = None) -> dict[int, int]:
+        """id → Bus Watchdog (-1 tripped, 0 off, 1…127 armed in 20 ms units) of every servo that answered."""
+        values = self.sync_read(m.BUS_WATCHDOG, self.config.ids if ids is None else ids)
+        return {i: v - 256 if v > 127 else v for i, v in values.items()}
+
+    def tripped_watchdogs(self) -> list[int]:
+        """The configured servos whose Bus Watchdog reads -1 (stopped: no instruction came in time)."""
+        values = self.sync_read_all(m.BUS_WATCHDOG)
+        return [i for i in self.config.ids if values[i] == WATCHDOG_TRIPPED & 0xFF]
+
+    def set_watchdogs(self, ms: int, ids: Iterable[int] | None = None) -> None:
+        """Arm every servo's Bus Watchdog to stop it ``ms`` after the last instruction (0: off). A servo
+        whose watchdog tripped is cleared first (the e-Manual: -1 is left by writing 0)."""
+        units = watchdog_units(ms)
+        for servo_id in self.config.ids if ids is None else ids:
+            self.write(servo_id, m.BUS_WATCHDOG, 0)
+            if units:
+                self.write(servo_id, m.BUS_WATCHDOG, units)
 
     def read_positions(self, ids: Iterable[int] | None = None) -> dict[int, int]:
         return self.sync_read(m.PRESENT_POSITION, self.config.ids if ids is None else ids)

@@ -9,12 +9,23 @@ is read. For servo s with last goal g and desired tick d (see :mod:`kinrig.servo
     g' = g + clamp(d' − g, −step_s, step_s)      step_s = max_speed · dt in ticks
 
 so no command ever leaves [low_s, high_s] or moves more than step_s a cycle, whatever the input (NaN or
-infinite angles hold that servo). With no new pose for ``watchdog_s`` every servo holds its goal. On stop,
-exit or SIGTERM torque goes off unless ``hold=True``.
+infinite angles hold that servo). With no new pose for ``watchdog_s`` every servo holds its goal. On stop
+or exit torque goes off unless ``hold=True``.
+
+The second safety layer (``[safety]``, hardware/README.md) works where this process cannot: on connect,
+before the first goal, each servo's own Bus Watchdog is armed (``bus_watchdog_ms``) and every cycle's
+traffic feeds it, so when the process dies, freezes or loses the adapter the servos stop by themselves.
+A servo found tripped (-1) at the first connect stops the start with :class:`WatchdogTripped` (clear it with
+``kinrig puppet reset`` or ``reset_watchdog=True``); one tripped while this process runs (after an unplug, or
+a stall of the host) is reported, re-armed and taken back from where it stopped. Every ``poll_every``
+cycles Present Current feeds the stall guard, and with each error poll Present Temperature feeds the heat
+guard (:mod:`kinrig.servo.guard`): a stalled servo's goal is frozen where it is (torque off if it
+persists), a hot one is derated (torque off near its limit).
 """
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from pathlib import Path
@@ -25,7 +36,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from kinrig.servo import models as m
 from kinrig.servo.config import PuppetConfig
-from kinrig.servo.driver import PortGone, ServoError
+from kinrig.servo.driver import WATCHDOG_TRIPPED, PortGone, ServoError, WatchdogTripped
+from kinrig.servo.guard import PRESENT_LOAD, TEMPERATURE_LIMIT, Action, Guard
 from kinrig.servo.worker import BusWorker
 
 
@@ -46,24 +58,29 @@ class Mirror(BusWorker):
         rate_hz: float = 100.0,
         hold: bool = False,
         *,
-        handle_signals: bool = True,
+        reset_watchdog: bool = False,
         wait_s: float = 0.002,
     ) -> None:
-        super().__init__(config, port, rate_hz, handle_signals=handle_signals, wait_s=wait_s)
+        super().__init__(config, port, rate_hz, wait_s=wait_s)
         self.hold = hold
+        self.reset_watchdog = reset_watchdog  # clear servos found with a tripped Bus Watchdog at connect
         servos = self.servos
         self.low = np.array([s.tick_limits[0] for s in servos], dtype=np.int64)
         self.high = np.array([s.tick_limits[1] for s in servos], dtype=np.int64)
-        self.step_ticks = np.array([s.step_ticks(self.dt) for s in servos], dtype=np.int64)
+        self.full_step_ticks = np.array([s.step_ticks(self.dt) for s in servos], dtype=np.int64)
+        self.step_ticks = self.full_step_ticks.copy()  # lower while the heat guard derates a servo
         self.goal: NDArray[np.int64] | None = None  # last commanded tick of each servo
         self.active = np.ones(len(servos), dtype=bool)  # False: faulted servo left out of the sync write
+        self.guard = Guard(servos, self.config.safety)
+        self.frozen = np.zeros(len(servos), dtype=bool)  # the stall guard froze its goal
+        self.push = np.zeros(len(servos), dtype=np.int64)  # the way a frozen servo was pushing (±1)
         self._lock = threading.Lock()
         self._latest: NDArray[np.float64] | None = None
         self._latest_time = 0.0
         self._submitted = 0
         self._holding = False
         self.counts = {"writes": 0, "reads": 0, "clamped": 0, "step_limited": 0, "watchdog_holds": 0}
-        self.counts.update({"bad_pose": 0, "recovered": 0})
+        self.counts.update({"bad_pose": 0, "recovered": 0, "watchdog_trips": 0})
         self.tracking_error = 0
         self.max_tracking_error = 0
         self.present: dict[int, int] = {}
@@ -114,20 +131,47 @@ class Mirror(BusWorker):
             driver.open()
         try:
             driver.check()
+            self._check_watchdogs()  # before anything is written
             driver.configure()
             driver.alerts.clear()
             errors = driver.sync_read_all(m.HARDWARE_ERROR_STATUS)
             bad = {i: bits for i, bits in errors.items() if bits}
             for servo_id, bits in bad.items():
                 self._recover(servo_id, bits)
+            limits = driver.sync_read_all(TEMPERATURE_LIMIT)
+            self.guard.temperature_limit = limits
             present = driver.sync_read_all(m.PRESENT_POSITION)
             self._start_from(present)
-            refused = driver.set_torque(True, [s.id for s, on in zip(self.servos, self.active, strict=True) if on])
+            active = [s.id for s, on in zip(self.servos, self.active, strict=True) if on]
+            driver.set_watchdogs(self.config.safety.bus_watchdog_ms)  # before the first goal
+            refused = driver.set_torque(True, active)
             for servo_id in refused:
                 self.active[self.ids.index(servo_id)] = False
         except BaseException:
             driver.close()
             raise
+        self._connected_once = True
+
+    def _check_watchdogs(self) -> None:
+        """Servos stopped by their Bus Watchdog: an error at the first connect (unless ``reset_watchdog``),
+        reported and cleared on a reconnect (this process knows why: the port was gone)."""
+        tripped = self.driver.tripped_watchdogs()
+        if not tripped:
+            return
+        labels = ", ".join(self.config.servo(i).label for i in tripped)
+        if self._connected_once or self.reset_watchdog:
+            for servo_id in tripped:
+                why = "while the port was gone" if self._connected_once else "before this run (reset asked for)"
+                self.driver.fault("watchdog", servo_id, f"Bus Watchdog had tripped {why}: cleared")
+            return
+        where = f" --port {self.driver.port_name}"
+        config = self.config.path or "CONFIG"
+        raise WatchdogTripped(
+            f"{len(tripped)} servo(s) stopped by their Bus Watchdog (-1): {labels}. An earlier run ended "
+            f"without shutting down (killed, frozen or unplugged). Check the puppet, then clear them with "
+            f"'kinrig puppet reset {config}{where}'",
+            tripped,
+        )
 
     def _start_from(self, present: dict[int, int]) -> None:
         """Step limits count from where the servos are (clamped into their limits)."""
@@ -143,8 +187,8 @@ class Mirror(BusWorker):
         k = self.ids.index(servo_id)
         self.driver.fault("hardware_error", servo_id, m.describe_hardware_error(bits))
         self.driver.alerts.pop(servo_id, None)
-        if not self.config.bus.recover_alerts:
-            self.active[k] = False
+        if not self.config.bus.recover_alerts or self.guard.state[servo_id].off:
+            self.active[k] = False  # (the stall or heat guard turned it off: it stays off)
             return
         try:
             self.driver.reboot(servo_id)
@@ -154,7 +198,9 @@ class Mirror(BusWorker):
                     break
                 except ServoError:
                     time.sleep(0.05)
-            self.driver.write(servo_id, m.PROFILE_VELOCITY, self.servos[k].profile_velocity)
+            self.driver.write(servo_id, m.PROFILE_VELOCITY, self._profile_velocity(k))
+            if self.goal is not None:  # a reboot restores the RAM: the Bus Watchdog too
+                self.driver.set_watchdogs(self.config.safety.bus_watchdog_ms, [servo_id])
             tick = self.driver.read(servo_id, m.PRESENT_POSITION)
             if self.goal is not None:
                 self.goal[k] = min(max(tick, int(self.low[k])), int(self.high[k]))
@@ -198,7 +244,14 @@ class Mirror(BusWorker):
         delta = wanted - self.goal
         limited = np.clip(delta, -self.step_ticks, self.step_ticks)
         self.counts["step_limited"] += int(np.count_nonzero(limited != delta))
-        return np.clip(self.goal + limited, self.low, self.high)
+        goals = np.clip(self.goal + limited, self.low, self.high)
+        for k in np.flatnonzero(self.frozen):  # a stalled servo stays put until the pose turns it back
+            if (goals[k] - self.goal[k]) * self.push[k] < 0:
+                self.frozen[k] = False
+                self._report(self.guard.release(self.ids[k]))
+            else:
+                goals[k] = self.goal[k]
+        return goals
 
     def step(self) -> None:
         """One cycle: goals out, present positions and hardware errors in when due, faults handled."""
@@ -218,6 +271,10 @@ class Mirror(BusWorker):
             bus = self.config.bus
             if self.cycles % bus.read_every == 0:
                 self._read_present(goals)
+            if self.cycles % self.config.safety.poll_every == 0:
+                self._poll_load()
+            if self.cycles % bus.error_poll_every == 0:
+                self._poll_heat_and_watchdog()
             if driver.alerts or self.cycles % bus.error_poll_every == 0:
                 errors = driver.read_hardware_errors()
                 flagged = {i: bits for i, bits in errors.items() if bits}
@@ -240,6 +297,71 @@ class Mirror(BusWorker):
         finally:
             self._time_cycle(started)
 
+    # -- the second safety layer ---------------------------------------------------------------------------
+    def _active_ids(self) -> list[int]:
+        return [i for i, on in zip(self.ids, self.active, strict=True) if on]
+
+    def _profile_velocity(self, k: int) -> int:
+        velocity = self.servos[k].profile_velocity
+        if self.guard.derated(self.ids[k]):
+            velocity = max(1, math.floor(velocity * self.config.safety.heat_derate))
+        return velocity
+
+    def _report(self, action: Action) -> None:
+        if action.kind in ("resume", "restore"):
+            self.driver.note(action.message)
+        else:
+            self.driver.fault("heat" if action.kind in ("derate", "heat_off") else "stall", action.id, action.message)
+
+    def _poll_load(self) -> None:
+        raw = self.driver.sync_read(PRESENT_LOAD, self._active_ids())
+        signed = {i: v - 0x10000 if v & 0x8000 else v for i, v in raw.items()}
+        for action in self.guard.current(time.monotonic(), signed):
+            self._act(action)
+
+    def _poll_heat_and_watchdog(self) -> None:
+        active = self._active_ids()
+        for action in self.guard.temperature(self.driver.sync_read(m.PRESENT_TEMPERATURE, active)):
+            self._act(action)
+        watchdogs = self.driver.read_watchdogs(self._active_ids())
+        tripped = [i for i, v in watchdogs.items() if v == WATCHDOG_TRIPPED]
+        if not tripped:
+            return
+        ms = self.config.safety.bus_watchdog_ms
+        for servo_id in tripped:
+            self.counts["watchdog_trips"] += 1
+            self.driver.fault("watchdog", servo_id, f"Bus Watchdog tripped (no instruction for {ms} ms): re-armed")
+        self.driver.set_watchdogs(ms, tripped)
+        present = self.driver.sync_read_all(m.PRESENT_POSITION, tripped)  # the servos stopped where they were
+        assert self.goal is not None
+        for servo_id, tick in present.items():
+            k = self.ids.index(servo_id)
+            self.goal[k] = min(max(tick, int(self.low[k])), int(self.high[k]))
+
+    def _act(self, action: Action) -> None:
+        """Carry out a guard's action on the bus and report it."""
+        k = self.ids.index(action.id)
+        self._report(action)
+        if action.kind == "freeze":
+            assert self.goal is not None
+            tick = self.present.get(action.id, int(self.goal[k]))
+            self.push[k] = int(np.sign(int(self.goal[k]) - tick)) or 1
+            self.goal[k] = min(max(tick, int(self.low[k])), int(self.high[k]))
+            self.frozen[k] = True
+        elif action.kind in ("stall_off", "heat_off"):
+            self.active[k] = False
+            self.frozen[k] = False
+            try:
+                self.driver.write(action.id, m.TORQUE_ENABLE, 0)
+            except PortGone:
+                raise
+            except ServoError as err:
+                self.driver.note(f"torque off failed for servo {action.id}: {err}")
+        elif action.kind in ("derate", "restore"):
+            derate = self.config.safety.heat_derate if action.kind == "derate" else 1.0
+            self.step_ticks[k] = max(1, math.floor(self.full_step_ticks[k] * derate))
+            self.driver.write(action.id, m.PROFILE_VELOCITY, self._profile_velocity(k))
+
     def _read_present(self, goals: NDArray[np.int64]) -> None:
         present = self.driver.read_positions()
         self.counts["reads"] += 1
@@ -251,8 +373,13 @@ class Mirror(BusWorker):
             self.max_tracking_error = max(self.max_tracking_error, self.tracking_error)
 
     def shutdown(self) -> None:
-        """Torque off (unless ``hold``), close the port."""
+        """Bus Watchdog off (a clean end leaves nothing tripped), torque off (unless ``hold``), close the port."""
         driver = self.driver
+        try:
+            if driver.connected and self.config.safety.bus_watchdog_ms:
+                driver.set_watchdogs(0)
+        except (PortGone, ServoError) as err:
+            driver.note(f"Bus Watchdog off failed: {err}")
         try:
             if driver.connected and not self.hold:
                 failed = driver.set_torque(False)

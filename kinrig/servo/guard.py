@@ -1,0 +1,148 @@
+"""Stall and heat guards: per-servo state from present current and temperature readings (no bus here).
+
+Stall. A servo's load share is |present current| / stall current (models reporting Present Load, in 0.1 %
+of the maximum torque, give |load| / 1000 directly). Above ``stall_share`` for ``stall_s`` seconds the
+servo is *stalled*: the mirror freezes its goal where the servo is (so it stops pushing) and reports it.
+Still above the share ``stall_off_s`` after the freeze: its torque goes off. A frozen servo follows the pose
+again as soon as the pose asks it to turn back, away from what it pushed against (:meth:`Guard.release`).
+
+Heat. With Temperature Limit L (the servo's own, address 31, where it shuts itself down) and Present
+Temperature T: T ≥ L − ``heat_margin_c`` derates the servo to ``heat_derate`` of its max_speed (step limit
+and Profile Velocity); T ≥ L − ``heat_off_margin_c`` turns its torque off. A derated servo gets its speed
+back once T < L − heat_margin_c − 2 °C (2 °C of hysteresis, so it does not flap).
+
+:meth:`Guard.current` and :meth:`Guard.temperature` take readings and a time and return the
+:class:`Action` list the mirror carries out, each with the one-line message it reports.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from kinrig.servo import models as m
+from kinrig.servo.config import SafetyConfig, ServoConfig
+
+HEAT_HYSTERESIS_C = 2.0
+TEMPERATURE_LIMIT = m.Field(31, 1)  # °C, EEPROM: the servo shuts itself down above it (hardware alert)
+PRESENT_LOAD = m.Field(126, 2)  # Present Current (XM, XC330, XL330) or Present Load (XL430, XC430), signed
+
+#: model → (Present Current unit in mA, stall current in mA at the rated voltage); a unit of None means the
+#: model reports Present Load (0.1 % of its maximum torque) at address 126 instead of a current
+#: (ROBOTIS e-Manual, each model's specifications and control table)
+STALL: dict[str, tuple[float | None, float]] = {
+    "XL430-W250": (None, 1400.0),
+    "XC430-W150": (None, 1400.0),
+    "XC430-W240": (None, 1400.0),
+    "XM430-W350": (2.69, 2300.0),
+    "XM430-W210": (2.69, 2300.0),
+    "XC330-M181": (1.0, 1800.0),
+    "XC330-M288": (1.0, 1800.0),
+    "XL330-M077": (1.0, 1470.0),
+    "XL330-M288": (1.0, 1470.0),
+}
+
+
+def load_share(model: str, raw: int) -> float:
+    """The share of its stall current (or maximum load) a servo of ``model`` draws at register value ``raw``
+    (address 126, signed 16 bit)."""
+    unit, stall = STALL[model]
+    if unit is None:
+        return abs(raw) / 1000.0
+    return abs(raw) * unit / stall
+
+
+@dataclass(frozen=True)
+class Action:
+    kind: str  # "freeze", "resume", "stall_off" (stall guard); "derate", "restore", "heat_off" (heat guard)
+    id: int
+    message: str
+
+
+@dataclass
+class _State:
+    over_since: float | None = None  # load above the share since
+    frozen_at: float | None = None  # goal frozen since
+    off: bool = False
+    derated: bool = False
+
+
+class Guard:
+    """The stall and heat state of each servo of a puppet."""
+
+    def __init__(self, servos: list[ServoConfig], safety: SafetyConfig) -> None:
+        self.servos = {s.id: s for s in servos}
+        self.safety = safety
+        self.state = {s.id: _State() for s in servos}
+        self.temperature_limit: dict[int, int] = {}  # id → Temperature Limit (°C), read at connect
+
+    def frozen(self, servo_id: int) -> bool:
+        return self.state[servo_id].frozen_at is not None
+
+    def derated(self, servo_id: int) -> bool:
+        return self.state[servo_id].derated
+
+    def current(self, now: float, raw: dict[int, int]) -> list[Action]:
+        """Present Current/Load readings (address 126, signed) at monotonic time ``now``."""
+        safety = self.safety
+        actions = []
+        for servo_id, value in raw.items():
+            state, servo = self.state[servo_id], self.servos[servo_id]
+            if state.off:
+                continue
+            share = load_share(servo.model.name, value)
+            if share <= safety.stall_share:
+                state.over_since = None
+                continue
+            if state.over_since is None:
+                state.over_since = now
+            if state.frozen_at is None:
+                if now - state.over_since >= safety.stall_s:
+                    state.frozen_at = now
+                    message = (
+                        f"{servo.label} stalled: {share:.0%} of its stall current for "
+                        f"{now - state.over_since:.2f} s (limit {safety.stall_share:.0%} for {safety.stall_s:g} s): "
+                        "goal frozen where it is"
+                    )
+                    actions.append(Action("freeze", servo_id, message))
+            elif now - max(state.frozen_at, state.over_since) >= safety.stall_off_s:
+                state.off = True
+                message = (
+                    f"{servo.label} still stalled ({share:.0%} of its stall current) {safety.stall_off_s:g} s "
+                    "after its goal was frozen: torque off"
+                )
+                actions.append(Action("stall_off", servo_id, message))
+        return actions
+
+    def release(self, servo_id: int) -> Action:
+        """The pose turned a frozen servo back: it follows again."""
+        state = self.state[servo_id]
+        state.frozen_at = state.over_since = None
+        return Action("resume", servo_id, f"{self.servos[servo_id].label}: the pose turns back: follows again")
+
+    def temperature(self, raw: dict[int, int]) -> list[Action]:
+        """Present Temperature readings (°C) against each servo's Temperature Limit."""
+        safety = self.safety
+        actions = []
+        for servo_id, celsius in raw.items():
+            state, servo = self.state[servo_id], self.servos[servo_id]
+            limit = self.temperature_limit.get(servo_id)
+            if state.off or not limit:
+                continue
+            if celsius >= limit - safety.heat_off_margin_c:
+                state.off = True
+                message = (
+                    f"{servo.label} at {celsius} °C, within {safety.heat_off_margin_c:g} °C of its "
+                    f"{limit} °C limit: torque off (let it cool, then restart)"
+                )
+                actions.append(Action("heat_off", servo_id, message))
+            elif celsius >= limit - safety.heat_margin_c and not state.derated:
+                state.derated = True
+                message = (
+                    f"{servo.label} at {celsius} °C, within {safety.heat_margin_c:g} °C of its {limit} °C "
+                    f"limit: speed derated to {safety.heat_derate:.0%}"
+                )
+                actions.append(Action("derate", servo_id, message))
+            elif state.derated and celsius < limit - safety.heat_margin_c - HEAT_HYSTERESIS_C:
+                state.derated = False
+                actions.append(Action("restore", servo_id, f"{servo.label} cooled to {celsius} °C: full speed"))
+        return actions
