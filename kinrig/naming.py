@@ -114,3 +114,27 @@ class RigIndex:
     def set_euler(self, qpos: NDArray[np.float64], euler: NDArray[np.float64]) -> None:
         """Write (n, 3) Euler angles (radians) into a qpos vector, in place."""
         qpos[self.qpos] = euler
+
+
+#: A DOF named by the contract: rig joint i's hinge about an axis.
+DOF_NAME = re.compile(r"joint_(\d+)_([xyz])")
+
+
+def dof_name(joint: int, axis: str) -> str:
+    """``joint_<i>_<axis>``: the contract's name of rig joint i's hinge about ``axis``, whatever the body's name."""
+    return f"joint_{joint}_{axis}"
+
+
+def dof_hinge(model: mujoco.MjModel, dof: str, index: RigIndex | None = None) -> int:
+    """Joint id of the hinge a DOF name means: the hinge's own name, or ``joint_<i>_<axis>`` = rig joint i's
+    hinge about that axis (so files also fit characters whose joints have names). ValueError if absent."""
+    joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, dof)
+    if joint >= 0:
+        if model.jnt_type[joint] != mujoco.mjtJoint.mjJNT_HINGE:
+            raise ValueError(f"joint {dof!r} is not a hinge")
+        return int(joint)
+    match = DOF_NAME.fullmatch(dof)
+    if match and index is not None and int(match.group(1)) < index.num_joints:
+        address = index.qpos[int(match.group(1)), "xyz".index(match.group(2))]
+        return int(np.flatnonzero(model.jnt_qposadr == address)[0])
+    raise ValueError(f"the model has no DOF {dof!r}")

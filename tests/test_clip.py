@@ -1,0 +1,187 @@
+"""Clips: the CSV format read, written, resampled and checked against a real model (kinrig.clip)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from kinrig.bundle import load_bundle
+from kinrig.clip import ClipRecorder, clip_from_poses, read_clip, rig_dofs, root_body
+from kinrig.errors import InputError, KinrigError
+from kinrig.mjcf import build_model
+from kinrig.naming import RigIndex
+from kinrig.paths import REPO_ROOT, default_bundle
+from kinrig.pose import rest_qpos
+
+HARDWARE = REPO_ROOT / "hardware"
+
+
+@pytest.fixture(scope="module")
+def model() -> mujoco.MjModel:
+    return build_model(load_bundle(default_bundle()), mesh=False)
+
+
+def random_poses(model: mujoco.MjModel, count: int, seed: int = 0) -> np.ndarray:
+    """Poses within the joint ranges (free hinges: ±30° about rest)."""
+    rng = np.random.default_rng(seed)
+    rest = rest_qpos(model)
+    low, high = rest - math.radians(30), rest + math.radians(30)
+    for j in range(model.njnt):
+        if model.jnt_limited[j]:
+            a = model.jnt_qposadr[j]
+            low[a], high[a] = max(low[a], model.jnt_range[j, 0]), min(high[a], model.jnt_range[j, 1])
+    return rng.uniform(low, high, (count, model.nq))
+
+
+def test_a_written_clip_reads_back_with_its_header_and_root(model: mujoco.MjModel, tmp_path: Path) -> None:
+    poses = random_poses(model, 20)
+    times = np.arange(20) / 15.0
+    root = np.random.default_rng(1).normal(size=(20, 3))
+    clip = clip_from_poses(
+        model, times, poses, root=root, character="data/critter/skin.config", fps=15, metadata=["retarget: ok", ""]
+    )
+    path = tmp_path / "c.csv"
+    clip.write(path)
+    assert not [p for p in tmp_path.iterdir() if p != path]  # no temporary file left beside it
+    back = read_clip(path, model)
+    assert back.character == "data/critter/skin.config" and back.fps == 15.0
+    assert back.metadata == ("retarget: ok", "")
+    assert back.dofs == clip.dofs and len(back.dofs) == model.nq
+    np.testing.assert_allclose(back.times, times, atol=1e-6)
+    np.testing.assert_allclose(back.qpos, poses, atol=math.radians(1e-6))
+    assert back.root is not None
+    np.testing.assert_allclose(back.root, root, rtol=1e-8, atol=1e-9)
+    header = [line for line in path.read_text().splitlines() if not line.startswith("#")][0]
+    assert header.startswith("t,root_tx,root_ty,root_tz,joint_0_x,joint_0_y,joint_0_z,")
+
+
+def test_the_puppet_pose_csv_is_a_clip(model: mujoco.MjModel) -> None:
+    clip = read_clip(HARDWARE / "critter_wave.csv", model)
+    index = RigIndex.from_model(model)
+    address = index.qpos[17, 2]  # joint_17_z
+    assert clip.dofs[0] == "joint_17_z" and clip.addresses[0] == address
+    assert clip.fps is None and clip.root is None and clip.metadata  # its comment lines are kept
+    untouched = np.setdiff1d(np.arange(model.nq), clip.addresses)
+    np.testing.assert_array_equal(clip.qpos[:, untouched], np.tile(rest_qpos(model)[untouched], (clip.num_frames, 1)))
+    middle = 0.5 * (clip.times[0] + clip.times[1])
+    assert math.isclose(clip.at(middle)[address], clip.qpos[:2, address].mean())
+    assert np.array_equal(clip.at(clip.times[-1] + 5.0), clip.qpos[-1])  # clamped
+
+
+def test_a_hinge_may_be_named_by_its_own_name(model: mujoco.MjModel, tmp_path: Path) -> None:
+    path = tmp_path / "named.csv"
+    path.write_text("t,upper_arm_L_y\n0,10\n1,20\n")
+    clip = read_clip(path, model)
+    index = RigIndex.from_model(model)
+    assert clip.addresses[0] == index.qpos[12, 1]
+    assert math.isclose(math.degrees(clip.qpos[1, index.qpos[12, 1]]), 20.0)
+
+
+@pytest.mark.parametrize(
+    ("text", "needle", "line"),
+    [
+        ("# kinrig clip 1\nt,joint_17_z\n0,1\n0,2\n", "does not increase", 4),
+        ("t,joint_17_z\n0,1\n0.5,1\n0.4,2\n", "does not increase", 4),
+        ("# c\nt,joint_99_z\n0,1\n", "joint_99_z", 2),
+        ("t,joint_17_z,joint_17_z\n0,1,1\n", "appears twice", 1),
+        ("t,root_tx,joint_17_z\n0,1,1\n", "root travel needs", 1),
+        ("t,joint_17_z\n0,abc\n", "'abc' is not a number", 2),
+        ("t,joint_17_z\n0,nan\n", "joint_17_z must be finite", 2),
+        ("t,joint_17_z\n0,1\n1,inf\n", "must be finite", 3),
+        ("t,joint_17_z\n0,1,2\n", "expected 2 values, got 3", 2),
+        ("t,joint_17_z\n0,10\n1,100.5\n", "joint_17_z = 100.5° is outside the joint's limits [-60, 100]", 3),
+        ("t,joint_13_z\n0,-0.5\n", "outside the joint's limits", 2),
+        ("time,joint_17_z\n", "first column must be 't'", 1),
+        ("# fps: fast\nt,joint_17_z\n0,1\n", "fps 'fast' is not a number", 1),
+        ("# fps: 0\nt,joint_17_z\n0,1\n", "fps must be > 0", 1),
+        ("t,joint_17_z\n", "no poses after the header", 1),
+        ("# only a comment\n\n", "empty clip", None),
+    ],
+)
+def test_bad_clips_are_located(model: mujoco.MjModel, tmp_path: Path, text: str, needle: str, line: int) -> None:
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(InputError, match=needle.replace("[", r"\[").replace("]", r"\]")) as info:
+        read_clip(path, model)
+    assert info.value.line == line
+    assert str(info.value).startswith(f"{path}:{line}: " if line else f"{path}: ")
+
+
+def test_missing_clip_is_one_input_error(model: mujoco.MjModel, tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="clip not found"):
+        read_clip(tmp_path / "none.csv", model)
+    with pytest.raises(InputError, match="directory"):
+        read_clip(tmp_path, model)
+
+
+def test_angles_at_a_limit_survive_the_rounding_of_writing(model: mujoco.MjModel, tmp_path: Path) -> None:
+    index = RigIndex.from_model(model)
+    pose = rest_qpos(model)
+    address = index.qpos[17, 2]
+    joint = int(np.flatnonzero(model.jnt_qposadr == address)[0])
+    pose[address] = model.jnt_range[joint, 1] + 1e-12  # IK's clip leaves values like this
+    clip = clip_from_poses(model, [0.0, 1.0], np.stack([pose, pose]))
+    clip.write(tmp_path / "edge.csv")
+    assert read_clip(tmp_path / "edge.csv", model).num_frames == 2
+
+
+def test_resampling_keeps_the_motion(model: mujoco.MjModel) -> None:
+    poses = random_poses(model, 5, seed=3)
+    clip = clip_from_poses(model, [0.0, 0.3, 1.0, 1.1, 2.05], poses, root=np.arange(15.0).reshape(5, 3))
+    fixed = clip.resample(15)
+    assert fixed.fps == 15.0 and fixed.num_frames == 31  # 0 .. 2.0 s; 2.05 falls between frames
+    np.testing.assert_allclose(np.diff(fixed.times), 1 / 15)
+    for k in (0, 7, 16, 30):
+        np.testing.assert_allclose(fixed.qpos[k], clip.at(fixed.times[k]))
+        root = clip.root_at(fixed.times[k])
+        assert fixed.root is not None and root is not None
+        np.testing.assert_allclose(fixed.root[k], root)
+    np.testing.assert_allclose(fixed.qpos[0], poses[0])
+    with pytest.raises(KinrigError, match="fps"):
+        clip.resample(0)
+
+
+def test_the_recorder_keeps_poses_in_time_order(model: mujoco.MjModel) -> None:
+    recorder = ClipRecorder(model, capacity=4)
+    poses = random_poses(model, 10, seed=4)
+    for k, pose in enumerate(poses):
+        assert recorder.append(100.0 + 0.1 * k, pose)
+    assert not recorder.append(100.0, poses[0])  # not after the last time: skipped
+    assert len(recorder) == 10
+    clip = recorder.clip()
+    np.testing.assert_allclose(clip.times, 0.1 * np.arange(10), atol=1e-12)
+    np.testing.assert_array_equal(clip.qpos, poses)
+    assert clip.root is None
+    assert recorder.clip(fps=20).num_frames == 19
+    recorder.clear()
+    with pytest.raises(KinrigError, match="nothing recorded"):
+        recorder.clip()
+
+
+def test_apply_writes_the_pose_and_moves_the_root(model: mujoco.MjModel) -> None:
+    model = build_model(load_bundle(default_bundle()), mesh=False)  # apply changes body_pos: our own copy
+    poses = random_poses(model, 2, seed=5)
+    root = np.array([[0.0, 0.0, 0.5], [0.3, -0.2, 0.6]])
+    clip = clip_from_poses(model, [0.0, 1.0], poses, root=root)
+    data = mujoco.MjData(model)
+    up = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    clip.apply(data, 1, model, up=up)
+    mujoco.mj_kinematics(model, data)
+    np.testing.assert_array_equal(data.qpos, poses[1])
+    np.testing.assert_allclose(data.xpos[root_body(model)], up @ root[1])
+
+
+def test_clips_from_poses_are_checked(model: mujoco.MjModel) -> None:
+    pose = rest_qpos(model)
+    with pytest.raises(KinrigError, match="increase"):
+        clip_from_poses(model, [0.0, 0.0], np.stack([pose, pose]))
+    with pytest.raises(KinrigError, match="finite"):
+        clip_from_poses(model, [0.0], np.full((1, model.nq), np.nan))
+    with pytest.raises(KinrigError, match="read back"):
+        clip_from_poses(model, [0.0], pose[None], metadata=["fps: 3"])
+    names, addresses = rig_dofs(model)
+    assert len(names) == model.nq and sorted(addresses.tolist()) == list(range(model.nq))
