@@ -16,12 +16,17 @@ from kinrig.errors import InputError
 from kinrig.mjcf import build_model
 from kinrig.paths import COURSE_DATA, REPO_ROOT
 from kinrig.servo import load_puppet_config, write_zero_offsets
-from kinrig.servo.config import parse_puppet_config
+from kinrig.servo.config import PuppetConfig, parse_puppet_config
 from kinrig.servo.testing import config_text
 from kinrig.servo.worker import dof_addresses
 
 HARDWARE = REPO_ROOT / "hardware"
 SHIPPED = sorted(HARDWARE.glob("*.toml"))
+
+
+def _character(config: PuppetConfig) -> Path:
+    assert config.character is not None, f"{config.path}: no character"
+    return config.character
 
 
 def test_the_two_configs_ship() -> None:
@@ -34,7 +39,7 @@ def test_shipped_config_binds_to_its_character(path: Path) -> None:
     if config.character is not None and config.character.is_relative_to(COURSE_DATA):
         course_config(config.character.parent.name)  # skips without the course's bundles
     assert config.character is not None and config.character.exists(), f"{path}: character missing"
-    model = build_model(load_bundle(config.character), mesh=False)
+    model = build_model(load_bundle(_character(config)), mesh=False)
     addresses, rest = dof_addresses(model, [s.dof for s in config.servos])
     assert len(set(addresses.tolist())) == len(config.servos)  # one servo per DOF
     for servo, address in zip(config.servos, addresses, strict=True):
@@ -48,7 +53,7 @@ def test_armadillo_config_is_an_arm_of_six_or_more_servos() -> None:
     course_config("armadillo")
     config = load_puppet_config(HARDWARE / "armadillo_arm.toml")
     assert len(config.servos) >= 6
-    rig = load_bundle(config.character)
+    rig = load_bundle(_character(config))
     joints = {int(s.dof.split("_")[1]) for s in config.servos}
     # an arm: a chain that branches off the spine above the hips and ends in an IK handle
     positions = rig.rest_joint_positions()
@@ -138,7 +143,7 @@ def test_write_zero_offsets_keeps_comments_and_is_atomic(tmp_path: Path) -> None
 
 def test_dof_names_resolve_by_index_or_hinge_name() -> None:
     config = load_puppet_config(HARDWARE / "critter.toml")
-    model = build_model(load_bundle(config.character), mesh=False)
+    model = build_model(load_bundle(_character(config)), mesh=False)
     addresses, _ = dof_addresses(model, ["joint_12_y", "upper_arm_L_y"])
     assert addresses[0] == addresses[1]
     name = mujoco.mj_id2name(
@@ -149,26 +154,13 @@ def test_dof_names_resolve_by_index_or_hinge_name() -> None:
         dof_addresses(model, ["joint_99_x"])
 
 
-def test_pose_sequences_load_and_bad_ones_are_located(tmp_path: Path) -> None:
-    from kinrig.pose import rest_qpos
-    from kinrig.servo.play import load_pose_sequence
+def test_the_shipped_clip_is_within_the_critter_servos_speeds() -> None:
+    from kinrig.clip import read_clip
+    from kinrig.servo.play import fastest_servo
 
     config = load_puppet_config(HARDWARE / "critter.toml")
-    model = build_model(load_bundle(config.character), mesh=False)
-    rest = rest_qpos(model)
-    sequence = load_pose_sequence(HARDWARE / "critter_wave.csv", model, rest)
-    assert sequence.duration > 1.0 and sequence.qpos.shape[1] == model.nq
-    address = dof_addresses(model, ["joint_17_z"])[0][0]
-    middle = 0.5 * (sequence.times[0] + sequence.times[1])
-    assert math.isclose(sequence.at(middle)[address], sequence.qpos[:2, address].mean())  # linear in between
-    for text, needle, line in [
-        ("t,joint_17_z\n0,1\n0,2\n", "does not increase", 3),
-        ("t,joint_99_z\n0,1\n", "joint_99_z", 1),
-        ("# comment\nt,joint_17_z\n0,abc\n", "not a number", 3),
-        ("time,joint_17_z\n", "first column must be 't'", 1),
-    ]:
-        path = tmp_path / "bad.csv"
-        path.write_text(text)
-        with pytest.raises(InputError, match=needle) as info:
-            load_pose_sequence(path, model, rest)
-        assert info.value.line == line
+    model = build_model(load_bundle(_character(config)), mesh=False)
+    clip = read_clip(HARDWARE / "critter_wave.csv", model)
+    index, rest = dof_addresses(model, [s.dof for s in config.servos])
+    fastest = fastest_servo(clip, config.servos, index, rest)
+    assert clip.duration > 1.0 and fastest is not None and 0.2 < fastest.ratio <= 1.0, fastest

@@ -6,6 +6,7 @@ import math
 import os
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
@@ -14,23 +15,24 @@ import pytest
 
 from kinrig.bundle import load_bundle
 from kinrig.cli import main
+from kinrig.clip import read_clip
 from kinrig.errors import InputError
 from kinrig.mjcf import build_model
 from kinrig.paths import REPO_ROOT
 from kinrig.pose import rest_qpos
 from kinrig.servo import EmulatedBus, load_puppet_config
-from kinrig.servo.play import fastest_servo, fit_to_servos, load_pose_sequence
+from kinrig.servo.play import fastest_servo, fit_to_servos
 from kinrig.servo.worker import dof_addresses
 
 CRITTER = REPO_ROOT / "hardware" / "critter.toml"
 # servo 6 (joint_17_y, rest -30°, max_speed 240°/s) turns 60° in 0.2 s = 300°/s, 25 % too fast; servo 3
-# (joint_12_y, rest 30°) turns 40° in 0.2 s = 200°/s, which it can
+# (joint_12_y, rest 30°) turns 40° in 0.2 s = 200°/s, which it can; both turn back more slowly
 CLIP = """# critter: a too quick shoulder raise
 t,joint_17_y,joint_12_y
 0.0,-30,30
 0.2,30,70
 0.5,30,70
-0.7,-30,30
+0.8,-30,30
 1.0,-30,30
 """
 # servo 6 waves 60° up and down in 0.1 s ramps (600°/s: 2.5× too fast); not holding at the turns, a servo
@@ -58,24 +60,24 @@ def test_fastest_servo_and_the_stretch(tmp_path: Path, critter: tuple[mujoco.MjM
     model, rest = critter
     config = load_puppet_config(CRITTER)
     index, servo_rest = dof_addresses(model, [s.dof for s in config.servos])
-    sequence = load_pose_sequence(_clip(tmp_path), model, rest)
+    sequence = read_clip(_clip(tmp_path), model)
     fastest = fastest_servo(sequence, config.servos, index, servo_rest)
-    assert fastest.servo.id == 6 and fastest.row in (0, 2)  # both 0.2 s ramps of servo 6
+    assert fastest is not None and fastest.servo.id == 6 and fastest.start == 0.0  # the first 0.2 s ramp
     assert math.isclose(fastest.speed, 300.0) and math.isclose(fastest.ratio, 1.25)
     with pytest.raises(InputError) as info:
         fit_to_servos(sequence, config.servos, index, servo_rest, "quick.csv", fit=False)
     message = str(info.value)
-    assert "\n" not in message and message.startswith(f"quick.csv:{sequence.line(fastest.row + 1)}: ")
-    assert "servo 6 (joint_17_y) would turn at 300°/s" in message and "25 % over its max_speed 240°/s" in message
+    assert "\n" not in message and message.startswith("quick.csv: servo 6 (joint_17_y) would turn at 300°/s")
+    assert "between t = 0 and 0.2 s, 25 % over its max_speed 240°/s (--fit plays it 1.25× slower)" in message
     fitted, factor, _ = fit_to_servos(sequence, config.servos, index, servo_rest, "quick.csv", fit=True)
     assert factor >= 1.25 and math.isclose(factor, 1.25)
     assert math.isclose(fitted.duration, 1.25 * sequence.duration)
-    assert fastest_servo(fitted, config.servos, index, servo_rest).ratio <= 1.0  # now every servo can follow
-    # a clip beyond a servo's angle limits is judged on what the servo will be sent: the clamped angles
-    beyond = load_pose_sequence(_clip(tmp_path, "t,joint_17_y\n0,-30\n1,170\n"), model, rest)
-    slow = fastest_servo(beyond, config.servos, index, servo_rest)  # 200° asked, 70° (the limit) sent
-    assert slow.servo.id == 6 and math.isclose(slow.speed, 70.0)
-    assert fit_to_servos(beyond, config.servos, index, servo_rest, "x.csv", fit=False)[1] == 1.0
+    refit = fastest_servo(fitted, config.servos, index, servo_rest)
+    assert refit is not None and refit.ratio <= 1.0  # now every servo can follow
+    # a servo whose range is narrower than the joint's is judged on what it will be sent: clamped angles
+    narrow = [replace(s, max_angle=20.0) if s.id == 6 else s for s in config.servos]
+    slow = fastest_servo(sequence, narrow, index, servo_rest)  # 60° asked, 20° (its limit) sent in 0.2 s
+    assert slow is not None and slow.servo.id == 3 and math.isclose(slow.speed, 200.0)
 
 
 def test_too_fast_clip_is_refused_before_anything_moves(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -122,7 +124,7 @@ def test_fit_plays_within_every_servo_speed(tmp_path: Path, critter: tuple[mujoc
     # and the servos followed the clip: its turning points were reached (unfitted, servo 6 would turn back
     # ~290 ticks short of them; a late cycle of this loaded machine may cut one by a step or two)
     index, servo_rest = dof_addresses(model, [s.dof for s in config.servos])
-    sequence = load_pose_sequence(clip, model, rest)
+    sequence = read_clip(clip, model)
     for k, servo in enumerate(config.servos):
         angles = np.clip(sequence.qpos[:, index[k]] - servo_rest[k], *np.radians([servo.min_angle, servo.max_angle]))
         wanted = [servo.tick(float(a)) for a in angles]

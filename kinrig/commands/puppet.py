@@ -134,12 +134,13 @@ def _reset(args: argparse.Namespace) -> int:
 
 def _mirror(args: argparse.Namespace, config_path: Path) -> int:
     from kinrig.bundle import load_bundle
+    from kinrig.clip import read_clip
     from kinrig.mjcf import build_model
     from kinrig.paths import default_bundle
     from kinrig.pose import rest_qpos
     from kinrig.servo.config import load_puppet_config
     from kinrig.servo.mirror import Mirror
-    from kinrig.servo.play import fit_to_servos, load_pose_sequence
+    from kinrig.servo.play import fit_to_servos
     from kinrig.servo.worker import dof_addresses
 
     config = load_puppet_config(config_path)
@@ -153,9 +154,9 @@ def _mirror(args: argparse.Namespace, config_path: Path) -> int:
         # every servo's speed is checked before anything moves (or the port is even opened)
         index, servo_rest = dof_addresses(model, [s.dof for s in config.servos])
         sequence, factor, fastest = fit_to_servos(
-            load_pose_sequence(args.play, model, rest), config.servos, index, servo_rest, args.play, args.fit
+            read_clip(args.play, model), config.servos, index, servo_rest, args.play, args.fit
         )
-        if factor > 1.0:
+        if fastest is not None and factor > 1.0:
             print(
                 f"fitted {args.play}: {factor:.3g}× slower ({fastest.servo.label} would turn at "
                 f"{fastest.speed:.4g}°/s, max_speed {fastest.servo.max_speed:g}°/s): {sequence.duration:.3g} s",
