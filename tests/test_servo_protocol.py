@@ -86,3 +86,87 @@ def test_wire_sizes_of_a_12_servo_cycle() -> None:
 def test_signed_values() -> None:
     assert p.signed32(p.u32(-131073)) == -131073
     assert p.u32(-131073) == b"\xff\xff\xfd\xff"
+
+
+@given(st.binary(max_size=40))
+def test_packet_crc_is_the_crc_of_the_packet(head: bytes) -> None:
+    packet = p.HEADER + head
+    assert p.packet_crc(packet) == p.crc16(packet)
+    assert p.packet_crc(packet) == p.packet_crc(bytearray(packet))  # the remembered head gives the same
+
+
+class ScriptedPort:
+    """A port whose bytes arrive in scripted chunks; ``None`` in the script is a moment with nothing to read
+    at which the packet timeout passes (bytes after it are late replies)."""
+
+    def __init__(self, script: list[bytes | None]) -> None:
+        self.script = [c for c in script if c != b""]
+        self.is_using = False
+
+    def readPort(self, length: int) -> bytes:  # noqa: N802 (SDK name)
+        if not self.script or self.script[0] is None:
+            return b""
+        chunk = self.script[0]
+        data, rest = chunk[:length], chunk[length:]
+        if rest:
+            self.script[0] = rest
+        else:
+            self.script.pop(0)
+        return data
+
+    def isPacketTimeout(self) -> bool:  # noqa: N802 (SDK name)
+        if not self.script:
+            return True
+        if self.script[0] is None:
+            self.script.pop(0)
+            return True
+        return False
+
+
+@st.composite
+def replies(draw: st.DrawFn) -> list[bytes | None]:
+    """Status replies (some with stuffed data), garbage, garbled bytes, cut into chunks with timeouts between."""
+    stream = bytearray()
+    for _ in range(draw(st.integers(0, 5))):
+        kind = draw(st.sampled_from(["reply", "reply", "reply", "garbage", "instruction"]))
+        if kind == "reply":
+            stream += p.status(draw(st.integers(0, 252)), draw(st.sampled_from([0, 0x80, 7])), draw(wire_bytes))
+        elif kind == "instruction":
+            stream += p.frame(draw(st.integers(0, 254)), p.READ, draw(wire_bytes))
+        else:
+            stream += draw(wire_bytes)
+    for _ in range(draw(st.integers(0, 2))):  # garbled: a byte flipped in flight
+        if stream:
+            at = draw(st.integers(0, len(stream) - 1))
+            stream[at] ^= draw(st.integers(1, 255))
+    cuts = sorted(draw(st.lists(st.integers(0, len(stream)), max_size=6)))
+    pieces = [bytes(stream[a:b]) for a, b in zip([0, *cuts], [*cuts, len(stream)], strict=True)]
+    script: list[bytes | None] = []
+    for piece in pieces:
+        script.append(piece)
+        if draw(st.booleans()):
+            script.append(None)  # the reply timeout passes here: what follows is late
+    return script
+
+
+@given(st.data())
+def test_reply_reader_answers_like_the_sdk_rx_packet(data: st.DataObject) -> None:
+    """Split, merged, garbled and late replies: the driver's bulk reader returns, call after call, the
+    results and packets the SDK's own rxPacket returns on the same bytes."""
+    from dynamixel_sdk import COMM_RX_TIMEOUT, COMM_SUCCESS
+
+    from kinrig.servo.driver import ReplyReader
+
+    script = data.draw(replies())
+    handler = Protocol2PacketHandler()
+    sdk_port, our_port = ScriptedPort(list(script)), ScriptedPort(list(script))
+    reader = ReplyReader(handler, data.draw(st.integers(0, 200)))
+    for _ in range(40):
+        theirs, their_result = handler.rxPacket(sdk_port, False)
+        ours, our_result = reader.next(our_port)  # type: ignore[arg-type]
+        assert our_result == their_result
+        if their_result == COMM_SUCCESS:
+            assert list(ours) == list(theirs)
+        if their_result == COMM_RX_TIMEOUT and not sdk_port.script:
+            assert not our_port.script
+            break

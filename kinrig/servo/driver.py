@@ -30,7 +30,6 @@ from typing import Any, TypeVar
 import dynamixel_sdk as sdk
 import serial
 from dynamixel_sdk import robotis_def as rd
-from dynamixel_sdk.protocol2_packet_handler import RXPACKET_MAX_LEN
 
 from kinrig.errors import KinrigError
 from kinrig.servo import models as m
@@ -38,9 +37,13 @@ from kinrig.servo import protocol as p
 from kinrig.servo.config import PuppetConfig
 
 T = TypeVar("T")
-PKT_ID, PKT_LENGTH_L, PKT_INSTRUCTION, PKT_ERROR, PKT_DATA = 4, 5, 7, 8, 9
-_STUFF_MARK = b"\xff\xff\xfd"
-HEADER = _STUFF_MARK + b"\x00"  # FF FF FD then the reserved byte 0: no FD, so not stuffing
+PKT_ID, PKT_LENGTH_L, PKT_INSTRUCTION, PKT_ERROR, PKT_DATA = (
+    p.PKT_ID,
+    p.PKT_LENGTH,
+    p.PKT_INSTRUCTION,
+    p.PKT_ERROR,
+    p.PKT_DATA,
+)
 
 SDK_LATENCY_MS = 16.0
 
@@ -100,7 +103,7 @@ class StuffedPacketHandler(sdk.Protocol2PacketHandler):
 
     def addStuffing(self, packet: list[int]) -> list[int]:  # noqa: N802 (SDK name)
         length = packet[PKT_LENGTH_L] | packet[PKT_LENGTH_L + 1] << 8
-        if _STUFF_MARK not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length - 2]):
+        if p.MARK not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length - 2]):
             return packet
         stuffed = super().addStuffing(packet)
         if stuffed is not packet:  # the SDK built a longer list and txPacket threw it away
@@ -109,7 +112,7 @@ class StuffedPacketHandler(sdk.Protocol2PacketHandler):
 
     def removeStuffing(self, packet: list[int]) -> list[int]:  # noqa: N802 (SDK name)
         length = packet[PKT_LENGTH_L] | packet[PKT_LENGTH_L + 1] << 8
-        if _STUFF_MARK + b"\xfd" not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length]):
+        if p.MARK + b"\xfd" not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length]):
             return packet
         return super().removeStuffing(packet)
 
@@ -117,12 +120,9 @@ class StuffedPacketHandler(sdk.Protocol2PacketHandler):
 class ReplyReader:
     """The status replies of one SYNC_READ, read in bulk: ``next(port)`` returns what the SDK's
     ``rxPacket(port, False)`` would (packet, result), one reply at a time, but waits for and reads all the
-    bytes still expected in one ``readPort`` and finds headers with ``bytes.find``.
-
-    Accepted like the SDK's ``rxPacket``: header ``FF FF FD`` not followed by ``FD``, reserved byte 0,
-    id ≤ 0xFC, length ≤ RXPACKET_MAX_LEN, instruction 0x55 (else the search resumes one byte on), CRC
-    checked (COMM_RX_CORRUPT), stuffing removed. At the packet timeout: COMM_RX_TIMEOUT with no bytes
-    pending, else COMM_RX_CORRUPT with the partial packet (as the SDK), then timeouts.
+    bytes still expected in one ``readPort``; packets are found by :func:`kinrig.servo.protocol.find_packet`
+    (the SDK's acceptance rules). CRC checked (COMM_RX_CORRUPT), stuffing removed. At the packet timeout:
+    COMM_RX_TIMEOUT with no bytes pending, else COMM_RX_CORRUPT with the partial packet (as the SDK).
     """
 
     def __init__(self, ph: sdk.Protocol2PacketHandler, expected: int) -> None:
@@ -133,12 +133,7 @@ class ReplyReader:
     def next(self, port: BusPort) -> tuple[list[int] | bytes, int]:
         buffer = self.buffer
         while True:
-            # the usual case first: a well-formed status packet, whole, at the start of the buffer
-            if len(buffer) >= 11 and buffer.startswith(HEADER) and buffer[7] == 0x55 and buffer[PKT_ID] <= p.MAX_ID:
-                length = buffer[PKT_LENGTH_L] | buffer[PKT_LENGTH_L + 1] << 8
-                if length <= RXPACKET_MAX_LEN and len(buffer) >= 7 + length:
-                    break
-            need = self._parse()
+            need = p.find_packet(buffer, status=True)
             if need == 0:
                 break
             data = port.readPort(max(need, self.expected - len(buffer)))
@@ -156,29 +151,9 @@ class ReplyReader:
         port.is_using = False
         if p.packet_crc(raw[:-2]) != raw[-2] | raw[-1] << 8:
             return raw, rd.COMM_RX_CORRUPT
-        if _STUFF_MARK + b"\xfd" in raw[PKT_LENGTH_L:]:
+        if p.MARK + b"\xfd" in raw[PKT_LENGTH_L:]:
             return self.ph.removeStuffing(list(raw)), rd.COMM_SUCCESS
         return raw, rd.COMM_SUCCESS
-
-    def _parse(self) -> int:
-        """Drop bytes before the first acceptable header; 0 when a whole packet starts the buffer, else how
-        many more bytes are needed at least."""
-        buffer = self.buffer
-        while True:
-            start = buffer.find(_STUFF_MARK)
-            while start >= 0 and start + 3 < len(buffer) and buffer[start + 3] == 0xFD:
-                start = buffer.find(_STUFF_MARK, start + 1)  # FF FF FD FD is stuffing, not a header
-            if start < 0:
-                del buffer[: max(0, len(buffer) - 3)]  # keep what may be the start of a header
-                return 11 - len(buffer)
-            del buffer[:start]
-            if len(buffer) < 11:  # the SDK's minimum status packet
-                return 11 - len(buffer)
-            length = buffer[PKT_LENGTH_L] | buffer[PKT_LENGTH_L + 1] << 8
-            if buffer[3] != 0 or buffer[PKT_ID] > p.MAX_ID or length > RXPACKET_MAX_LEN or buffer[7] != 0x55:
-                del buffer[0]
-                continue
-            return max(0, 7 + length - len(buffer))
 
 
 @dataclass(frozen=True)
@@ -194,14 +169,11 @@ class FaultEvent:
 
 
 def _decode(data: list[int] | bytes, size: int) -> int:
-    value = int.from_bytes(bytes(data[:size]), "little")
-    if size == 4 and value & 0x80000000:
-        value -= 1 << 32
-    return value
+    return p.decode_value(data, size, signed=size == 4)
 
 
 def _encode(value: int, size: int) -> list[int]:
-    return list(int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
+    return list(p.encode(value, size))
 
 
 class Driver:

@@ -1,4 +1,8 @@
-"""Dynamixel Protocol 2.0 packets: framing, CRC-16 and byte stuffing (the emulator's half of the wire).
+"""Dynamixel Protocol 2.0 packets: the one home of the wire format (driver and emulator both use it).
+
+Constants (instructions, error numbers), CRC-16, byte stuffing, little-endian encoders, packet builders,
+and one packet finder (:func:`find_packet`) with the acceptance rules of the SDK's ``rxPacket``, used by
+the emulator's :class:`PacketParser` (instruction packets) and the driver's bulk status reader.
 
 A packet is ``FF FF FD 00 | ID | LEN_L LEN_H | INST | body… | CRC_L CRC_H`` where LEN counts the
 instruction byte, the (stuffed) body and the two CRC bytes. A status packet's instruction is 0x55 and its
@@ -17,14 +21,28 @@ HEADER = b"\xff\xff\xfd\x00"
 BROADCAST_ID = 0xFE
 MAX_ID = 0xFC
 
+MAX_LENGTH = 1024  # the SDK's RXPACKET_MAX_LEN: a longer LEN field is not a packet
+
 PING = 0x01
 READ = 0x02
 WRITE = 0x03
+REG_WRITE = 0x04
+ACTION = 0x05
 FACTORY_RESET = 0x06
 REBOOT = 0x08
+CLEAR = 0x10
+CONTROL_TABLE_BACKUP = 0x20
 STATUS = 0x55
 SYNC_READ = 0x82
 SYNC_WRITE = 0x83
+FAST_SYNC_READ = 0x8A
+BULK_READ = 0x92
+BULK_WRITE = 0x93
+FAST_BULK_READ = 0x9A
+
+# packet field offsets (the body starts at INSTRUCTION; a status body's first byte is the error)
+PKT_ID, PKT_LENGTH, PKT_INSTRUCTION, PKT_ERROR, PKT_DATA = 4, 5, 7, 8, 9
+MIN_STATUS = 11  # header, id, length, 0x55, error, CRC
 
 # status error byte: bit 7 is the hardware alert, the low 7 bits an error number
 ERR_ALERT = 0x80
@@ -73,7 +91,7 @@ def packet_crc(packet: bytes | bytearray) -> int:
     return crc16(packet[8:], state)
 
 
-_MARK = b"\xff\xff\xfd"
+MARK = b"\xff\xff\xfd"  # a header without its reserved byte; FF FF FD FD inside a body is stuffing
 
 
 def stuff(body: bytes) -> bytes:
@@ -81,12 +99,12 @@ def stuff(body: bytes) -> bytes:
 
     Occurrences of ``FF FF FD`` cannot overlap and an inserted ``FD`` cannot start a new one, so one
     replace does it."""
-    return bytes(body).replace(_MARK, b"\xff\xff\xfd\xfd")
+    return bytes(body).replace(MARK, b"\xff\xff\xfd\xfd")
 
 
 def unstuff(body: bytes) -> bytes:
     """Drop the ``FD`` that follows every ``FF FF FD`` (the inverse of :func:`stuff`)."""
-    return bytes(body).replace(b"\xff\xff\xfd\xfd", _MARK)
+    return bytes(body).replace(b"\xff\xff\xfd\xfd", MARK)
 
 
 def frame(servo_id: int, instruction: int, params: bytes = b"") -> bytes:
@@ -101,7 +119,7 @@ def frame(servo_id: int, instruction: int, params: bytes = b"") -> bytes:
 def status(servo_id: int, error: int, params: bytes = b"") -> bytes:
     """A status packet (instruction 0x55) carrying ``error`` and ``params``."""
     body = bytes((error,)) + params
-    if _MARK in body:
+    if MARK in body:
         return frame(servo_id, STATUS, body)
     length = len(body) + 3
     packet = HEADER + bytes((servo_id, length & 0xFF, length >> 8, STATUS)) + body
@@ -121,6 +139,33 @@ class Packet:
     stuffing_ok: bool = True  # False: an FF FF FD in the body was sent without its stuffed FD
 
 
+def find_packet(buffer: bytearray, *, status: bool) -> int:
+    """Drop the bytes of ``buffer`` before the first acceptable packet start; 0 when a whole packet starts
+    the buffer, else how many more bytes are needed at least.
+
+    Accepted as the SDK's ``rxPacket`` does: ``FF FF FD`` then reserved 0 (so ``FF FF FD FD``, stuffing, is
+    never a header), LEN ≤ :data:`MAX_LENGTH`; a status packet (``status=True``) also needs id ≤ 0xFC,
+    instruction 0x55 and at least :data:`MIN_STATUS` bytes, an instruction packet LEN ≥ 3. Anything else
+    drops one byte and the search goes on.
+    """
+    minimum = MIN_STATUS if status else 10
+    while True:
+        start = buffer.find(HEADER)
+        if start < 0:
+            del buffer[: max(0, len(buffer) - 3)]  # keep what may be the start of a header
+            return minimum - len(buffer)
+        del buffer[:start]
+        if len(buffer) < (minimum if status else 8):
+            return (minimum if status else 8) - len(buffer)
+        length = buffer[5] | buffer[6] << 8
+        if length > MAX_LENGTH or (
+            (buffer[4] > MAX_ID or buffer[7] != STATUS) if status else (length < 3 or buffer[4] > BROADCAST_ID)
+        ):
+            del buffer[0]
+            continue
+        return max(0, 7 + length - len(buffer))
+
+
 class PacketParser:
     """Incremental decoder of a byte stream into packets (bytes before a header are skipped).
 
@@ -132,34 +177,40 @@ class PacketParser:
         self.buffer = bytearray()
 
     def feed(self, data: bytes) -> list[Packet]:
-        self.buffer.extend(data)
+        buffer = self.buffer
+        buffer.extend(data)
         packets: list[Packet] = []
-        while True:
-            start = self.buffer.find(HEADER)
-            if start < 0:
-                # keep a possible partial header at the end
-                del self.buffer[: max(0, len(self.buffer) - 3)]
-                return packets
-            del self.buffer[:start]
-            if len(self.buffer) < 7:
-                return packets
-            length = self.buffer[5] | (self.buffer[6] << 8)
-            if length < 3:
-                del self.buffer[:4]  # not a packet: resynchronise after this header
-                continue
-            total = 7 + length
-            if len(self.buffer) < total:
-                return packets
-            raw = bytes(self.buffer[:total])
-            del self.buffer[:total]
-            crc_ok = packet_crc(raw[:-2]) == (raw[-2] | (raw[-1] << 8))
-            body = unstuff(raw[7:-2])
-            stuffing_ok = stuff(body) == raw[7:-2]
-            instruction, params = body[0], body[1:]
-            if instruction == STATUS and params:
-                packets.append(Packet(raw[4], instruction, params[1:], params[0], crc_ok, stuffing_ok))
-            else:
-                packets.append(Packet(raw[4], instruction, params, 0, crc_ok, stuffing_ok))
+        while buffer and find_packet(buffer, status=False) == 0:
+            total = 7 + (buffer[5] | buffer[6] << 8)
+            raw = bytes(buffer[:total])
+            del buffer[:total]
+            packets.append(decode(raw))
+        return packets
+
+
+def decode(raw: bytes) -> Packet:
+    """The :class:`Packet` of one whole packet ``raw`` (CRC and stuffing checked, not required)."""
+    crc_ok = packet_crc(raw[:-2]) == (raw[-2] | (raw[-1] << 8))
+    stuffed = raw[7:-2]
+    if MARK in stuffed:
+        body = unstuff(stuffed)
+        stuffing_ok = stuff(body) == stuffed
+    else:
+        body, stuffing_ok = stuffed, True
+    instruction, params = body[0], body[1:]
+    if instruction == STATUS and params:
+        return Packet(raw[4], instruction, params[1:], params[0], crc_ok, stuffing_ok)
+    return Packet(raw[4], instruction, params, 0, crc_ok, stuffing_ok)
+
+
+def encode(value: int, size: int) -> bytes:
+    """Little-endian ``size`` bytes of ``value`` (negative values in two's complement)."""
+    return int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little")
+
+
+def decode_value(data: bytes | bytearray | list[int], size: int, signed: bool = False) -> int:
+    """The little-endian integer of the first ``size`` bytes of ``data``."""
+    return int.from_bytes(bytes(data[:size]), "little", signed=signed)
 
 
 def u16(value: int) -> bytes:
@@ -181,7 +232,7 @@ def sync_write_packet(address: int, size: int, values: dict[int, int]) -> bytes:
     params = bytearray(u16(address) + u16(size))
     for servo_id, value in values.items():
         params.append(servo_id)
-        params.extend(int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
+        params.extend(encode(value, size))
     return frame(BROADCAST_ID, SYNC_WRITE, bytes(params))
 
 
