@@ -10,6 +10,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from waiting import until
 
 from kinrig.cli import main
 from kinrig.pose import rest_qpos
@@ -78,12 +79,9 @@ def test_puppet_as_input_poses_the_model(tmp_path: Path, model: mujoco.MjModel) 
         with PuppetReader(config, bus.port, rate_hz=100.0) as reader:
             reader.bind(model)
             bus.emulator.set_position(1, round(config.servo(1).tick(-0.6)))  # the user moves a joint
-            for _ in range(100):
-                live = rest.copy()
-                if reader.apply(live) and abs(reader.angles()[0][0] + 0.6) < 1e-2:
-                    break
-                time.sleep(0.01)
-            assert reader.stats()["reads"] > 1
+            until(lambda: abs(reader.angles()[0][0] + 0.6) < 1e-2, "the reader to see the joint move")
+            live = rest.copy()
+            assert reader.apply(live) and reader.stats()["reads"] > 1
     tick_angle = 2 * math.pi / 4096
     for servo in config.servos:
         address = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, servo.dof)]

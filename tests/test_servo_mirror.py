@@ -8,17 +8,18 @@ import signal
 import subprocess
 import sys
 import threading
-import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 from conftest import course_config
+from waiting import until
 
 from kinrig.errors import KinrigError
 from kinrig.pose import rest_qpos
-from kinrig.servo import EmulatedBus, Mirror
+from kinrig.servo import EmulatedBus, Mirror, PuppetConfig
 from kinrig.servo.testing import write_config
 
 IDS = list(range(1, 13))
@@ -78,7 +79,7 @@ def test_pose_sequence_reaches_commanded_angles(tmp_path: Path, model: mujoco.Mj
     assert not any(bus.emulator.torque(i) for i in IDS)  # torque off after a normal exit
 
 
-def _check_goals(log: list, config, step: np.ndarray) -> None:
+def _check_goals(log: Iterable[tuple[float, int, int, str]], config: PuppetConfig, step: np.ndarray) -> None:
     """Every goal the bus received lies within its servo's limits and moves at most one step a cycle."""
     limits = {s.id: s.tick_limits for s in config.servos}
     steps = dict(zip(config.ids, step, strict=True))
@@ -107,9 +108,11 @@ def test_limits_and_step_limit_hold_for_wild_input(tmp_path: Path, model: mujoco
 
         feeder = threading.Thread(target=feed)
         feeder.start()
-        time.sleep(1.5)
-        stop.set()
-        feeder.join()
+        try:
+            until(lambda: mirror.cycles >= 150 and len(bus.emulator.goal_log) >= 12 * 150, "150 mirror cycles")
+        finally:
+            stop.set()
+            feeder.join()
         stats = mirror.stats()
         step = mirror.step_ticks
     log = bus.emulator.goal_log
@@ -135,9 +138,10 @@ def test_latest_pose_wins_and_watchdog_holds(tmp_path: Path, model: mujoco.MjMod
         target = rest.copy()
         target[addresses] += 0.6  # 34°: with 40°/s this takes longer than the watchdog allows
         mirror.submit(target)
-        time.sleep(0.6)
+        until(lambda: mirror.stats()["holding"], "the mirror to hold (no new pose for watchdog_s)")
         held = dict(mirror.stats()["goal"])
-        time.sleep(0.3)
+        cycles = mirror.cycles
+        until(lambda: mirror.cycles >= cycles + 20, "20 more cycles")
         stats = mirror.stats()
         assert stats["holding"] and stats["watchdog_holds"] > 0
         assert stats["goal"] == held  # nothing moves while holding
@@ -160,7 +164,7 @@ def test_hold_keeps_torque_on_and_bind_names_a_missing_dof(tmp_path: Path, model
         with Mirror(config, bus.port, hold=True) as mirror:
             mirror.bind(model)
             mirror.submit(rest_qpos(model))
-            time.sleep(0.1)
+            until(lambda: len(bus.emulator.goal_log) >= 12 * 5, "goals on the bus")
         assert all(bus.emulator.torque(i) for i in IDS)
 
 
@@ -176,6 +180,11 @@ def _play_file(path: Path, servos: list[dict], seconds: float, steps: int = 20) 
 
 def _puppet_command(config: Path, port: str, play: Path) -> list[str]:
     return [sys.executable, "-m", "kinrig", "puppet", str(config), "--port", port, "--play", str(play)]
+
+
+def _mirroring(bus: EmulatedBus, goals: int) -> Callable[[], bool]:
+    """True once every servo's torque is on and the bus received ``goals`` goals."""
+    return lambda: all(bus.emulator.torque(i) for i in IDS) and len(bus.emulator.goal_log) >= goals
 
 
 def test_play_then_torque_off_and_signals_turn_torque_off(tmp_path: Path) -> None:
@@ -206,14 +215,7 @@ def test_play_then_torque_off_and_signals_turn_torque_off(tmp_path: Path) -> Non
                 env=env,
             )
             try:
-                deadline = time.monotonic() + 30
-                count = len(bus.emulator.goal_log)
-                while time.monotonic() < deadline:  # wait for torque on and goals flowing
-                    if all(bus.emulator.torque(i) for i in IDS) and len(bus.emulator.goal_log) > count + 12 * 20:
-                        break
-                    time.sleep(0.05)
-                else:
-                    pytest.fail("the puppet never started mirroring")
+                until(_mirroring(bus, len(bus.emulator.goal_log) + 12 * 20), "the puppet to mirror", timeout=30)
                 child.send_signal(number)
                 _, errors = child.communicate(timeout=20)
             finally:

@@ -26,31 +26,33 @@ def test_two_thousand_cycles_with_faults(tmp_path: Path) -> None:
     with EmulatedBus(IDS, Faults(drop=0.10, corrupt=0.05, seed=4)) as bus:
         emulator = bus.emulator
         mirror = Mirror(config, bus.port, rate_hz=RATE)
-        mirror.connect()  # the test drives the cycles itself (the code the thread runs), paced at RATE
-        connected_after_replug = None
-        schedule = time.monotonic()
-        for cycle in range(CYCLES):
-            mirror.submit_angles(rng.uniform(-3.0, 3.0, len(IDS)))  # wild: ±170°, far beyond ±45°
-            if cycle == ALERT_AT:
-                emulator.raise_alert(5, m.HW_OVERLOAD)
-            elif cycle == UNPLUG_AT:
-                emulator.unplug()
-            elif cycle == REPLUG_AT:
-                time.sleep(0.1)
-                emulator.replug()
-            mirror.step()
-            if cycle > REPLUG_AT and connected_after_replug is None and mirror.driver.connected:
-                connected_after_replug = cycle
-            schedule = max(schedule + 1.0 / RATE, time.monotonic() - 1.0 / RATE)
-            time.sleep(max(0.0, schedule - time.monotonic()))
-        completed = mirror.stats()
-        for _ in range(20):  # calm: the driver is healthy again
-            mirror.step()
-        assert mirror.stats()["reads"] == completed["reads"] + 20
-        # what was injected and what was reported, at the same moment
-        stats = mirror.stats()
-        injected = {kind: dict(ids) for kind, ids in emulator.injected.items()}
-        mirror.shutdown()
+        try:
+            mirror.connect()  # the test drives the cycles itself (the code the thread runs), paced at RATE
+            connected_after_replug = None
+            schedule = time.monotonic()
+            for cycle in range(CYCLES):
+                mirror.submit_angles(rng.uniform(-3.0, 3.0, len(IDS)))  # wild: ±170°, far beyond ±45°
+                if cycle == ALERT_AT:
+                    emulator.raise_alert(5, m.HW_OVERLOAD)
+                elif cycle == UNPLUG_AT:
+                    emulator.unplug()
+                elif cycle == REPLUG_AT:
+                    time.sleep(0.1)
+                    emulator.replug()
+                mirror.step()
+                if cycle > REPLUG_AT and connected_after_replug is None and mirror.driver.connected:
+                    connected_after_replug = cycle
+                schedule = max(schedule + 1.0 / RATE, time.monotonic() - 1.0 / RATE)
+                time.sleep(max(0.0, schedule - time.monotonic()))
+            completed = mirror.stats()
+            for _ in range(20):  # calm: the driver is healthy again
+                mirror.step()
+            assert mirror.stats()["reads"] == completed["reads"] + 20
+            # what was injected and what was reported, at the same moment
+            stats = mirror.stats()
+            injected = {kind: dict(ids) for kind, ids in emulator.injected.items()}
+        finally:
+            mirror.shutdown()  # torque off and the port closed, whatever failed
         log = list(emulator.goal_log)
         assert not any(emulator.torque(i) for i in IDS)
 
