@@ -99,7 +99,7 @@ class Guard:
                 if now - state.over_since >= safety.stall_s:
                     state.frozen_at = now
                     message = (
-                        f"{servo.label} stalled: {share:.0%} of its stall current for "
+                        f"stalled ({servo.dof}): {share:.0%} of its stall current for "
                         f"{now - state.over_since:.2f} s (limit {safety.stall_share:.0%} for {safety.stall_s:g} s): "
                         "goal frozen where it is"
                     )
@@ -107,7 +107,7 @@ class Guard:
             elif now - max(state.frozen_at, state.over_since) >= safety.stall_off_s:
                 state.off = True
                 message = (
-                    f"{servo.label} still stalled ({share:.0%} of its stall current) {safety.stall_off_s:g} s "
+                    f"still stalled ({servo.dof}): {share:.0%} of its stall current {safety.stall_off_s:g} s "
                     "after its goal was frozen: torque off"
                 )
                 actions.append(Action("stall_off", servo_id, message))
@@ -117,7 +117,7 @@ class Guard:
         """The pose turned a frozen servo back: it follows again."""
         state = self.state[servo_id]
         state.frozen_at = state.over_since = None
-        return Action("resume", servo_id, f"{self.servos[servo_id].label}: the pose turns back: follows again")
+        return Action("resume", servo_id, f"{self.servos[servo_id].label}: the pose turns it back: follows again")
 
     def temperature(self, raw: dict[int, int]) -> list[Action]:
         """Present Temperature readings (°C) against each servo's Temperature Limit."""
@@ -131,14 +131,14 @@ class Guard:
             if celsius >= limit - safety.heat_off_margin_c:
                 state.off = True
                 message = (
-                    f"{servo.label} at {celsius} °C, within {safety.heat_off_margin_c:g} °C of its "
+                    f"too hot ({servo.dof}): {celsius} °C, within {safety.heat_off_margin_c:g} °C of its "
                     f"{limit} °C limit: torque off (let it cool, then restart)"
                 )
                 actions.append(Action("heat_off", servo_id, message))
             elif celsius >= limit - safety.heat_margin_c and not state.derated:
                 state.derated = True
                 message = (
-                    f"{servo.label} at {celsius} °C, within {safety.heat_margin_c:g} °C of its {limit} °C "
+                    f"hot ({servo.dof}): {celsius} °C, within {safety.heat_margin_c:g} °C of its {limit} °C "
                     f"limit: speed derated to {safety.heat_derate:.0%}"
                 )
                 actions.append(Action("derate", servo_id, message))
