@@ -28,7 +28,6 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-DOF_PATTERN = re.compile(r"joint_(\d+)_([xyz])")  # rig joint i, hinge about axis (the MJCF contract)
 HINGE_PATTERN = re.compile(r"[A-Za-z0-9_.\-]+_[xyz]")  # or a hinge's own name (a named joint's <name>_<axis>)
 BAUD_RATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)  # X-series rates the SDK accepts
 COURSE_PREFIX = "course:"

@@ -24,23 +24,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kinrig.errors import KinrigError
-from kinrig.naming import RigIndex
-from kinrig.servo.config import DOF_PATTERN, PuppetConfig, load_puppet_config
+from kinrig.naming import RigIndex, dof_hinge
+from kinrig.servo.config import PuppetConfig, load_puppet_config
 from kinrig.servo.driver import Driver, PortGone, ServoError
 
 
 def dof_address(model: mujoco.MjModel, dof: str, index: RigIndex | None = None) -> int:
-    """qpos address of hinge ``dof``: its own name, or ``joint_<i>_<axis>`` = rig joint i's hinge about
-    axis (so configs also fit characters whose joints have names); KinrigError naming the DOF if absent."""
-    joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, dof)
-    if joint >= 0:
-        if model.jnt_type[joint] != mujoco.mjtJoint.mjJNT_HINGE:
-            raise KinrigError(f"joint {dof!r} is not a hinge")
-        return int(model.jnt_qposadr[joint])
-    match = DOF_PATTERN.fullmatch(dof)
-    if match and index is not None and int(match.group(1)) < index.num_joints:
-        return int(index.qpos[int(match.group(1)), "xyz".index(match.group(2))])
-    raise KinrigError(f"the model has no DOF {dof!r} (named in the puppet config)")
+    """qpos address of hinge ``dof`` (:func:`kinrig.naming.dof_hinge`: its own name, or ``joint_<i>_<axis>``);
+    KinrigError naming the DOF if absent."""
+    try:
+        return int(model.jnt_qposadr[dof_hinge(model, dof, index)])
+    except ValueError as err:
+        raise KinrigError(f"{err} (named in the puppet config)") from None
 
 
 def dof_addresses(model: mujoco.MjModel, dofs: list[str]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
