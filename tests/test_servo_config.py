@@ -164,3 +164,28 @@ def test_the_shipped_clip_is_within_the_critter_servos_speeds() -> None:
     index, rest = dof_addresses(model, [s.dof for s in config.servos])
     fastest = fastest_servo(clip, config.servos, index, rest)
     assert clip.duration > 1.0 and fastest is not None and 0.2 < fastest.ratio <= 1.0, fastest
+
+
+@pytest.mark.parametrize(
+    ("line", "needle"),
+    [
+        ("bus_watchdog_ms = 3000", "[safety]: bus_watchdog_ms must be 0 (off) … 2540, got 3000"),
+        ("stall_share = 1.5", "[safety]: stall_share must be in (0, 1]"),
+        ("heat_margin_c = 2.0", "[safety]: heat_margin_c must be above heat_off_margin_c"),
+        ("stall_time = 1.0", "[safety]: unknown key 'stall_time'"),
+        ("poll_every = 0", "[safety]: poll_every must be ≥ 1"),
+    ],
+)
+def test_bad_safety_table_is_located(tmp_path: Path, line: str, needle: str) -> None:
+    text = config_text([_servo()]) + f"\n[safety]\nheat_off_margin_c = 3.0\n{line}\n"
+    err = _error(tmp_path, text)
+    assert needle in str(err) and err.line == len(text.splitlines())
+
+
+def test_safety_defaults_and_the_shipped_tables() -> None:
+    from kinrig.servo.config import SafetyConfig
+
+    default = parse_puppet_config(config_text([_servo()]), Path("x.toml")).safety
+    assert default == SafetyConfig() and default.bus_watchdog_ms == 100
+    for path in SHIPPED:  # the shipped configs spell the defaults out
+        assert load_puppet_config(path).safety == SafetyConfig(), path.name
