@@ -33,7 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "                                                 Bus Watchdog (a start refuses until then)\n\n"
         "Goals never leave the configured angle limits and move at most max_speed; torque goes off on exit,\n"
         "Ctrl-C and SIGTERM unless --hold. Each servo's Bus Watchdog stops it when this program dies; stall and\n"
-        "heat guards freeze, slow or release servos ([safety] in the config; hardware/README.md).\n"
+        "heat guards freeze, slow down or turn off servos ([safety] in the config; hardware/README.md).\n"
         "'kinrig servo-sim' serves an emulated bus to try it without servos.",
     )
     parser.add_argument("target", metavar="CONFIG|calibrate|scan|reset", help="a puppet config, or an action")
