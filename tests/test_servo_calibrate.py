@@ -10,12 +10,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from servo_testing import config_text
 
 from kinrig.cli import main
 from kinrig.pose import rest_qpos
 from kinrig.servo import EmulatedBus, PuppetReader, load_puppet_config, read_puppet_pose
 from kinrig.servo import models as m
-from kinrig.servo.testing import config_text
 
 IDS = [1, 2, 3, 4, 5, 6]
 

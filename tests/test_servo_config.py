@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import course_config
+from servo_testing import config_text
 
 from kinrig.bundle import load_bundle
 from kinrig.errors import InputError
@@ -17,7 +18,6 @@ from kinrig.mjcf import build_model
 from kinrig.paths import COURSE_DATA, REPO_ROOT
 from kinrig.servo import load_puppet_config, write_zero_offsets
 from kinrig.servo.config import parse_puppet_config
-from kinrig.servo.testing import config_text
 from kinrig.servo.worker import dof_addresses
 
 HARDWARE = REPO_ROOT / "hardware"

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import dynamixel_sdk as sdk
 import pytest
+from servo_testing import config_text, write_config
+from waiting import until
 
 from kinrig.cli import main
 from kinrig.errors import KinrigError
@@ -14,7 +16,6 @@ from kinrig.servo import EmulatedBus, Faults, parse_faults
 from kinrig.servo import models as m
 from kinrig.servo.driver import Driver, ServoError
 from kinrig.servo.emulator import format_faults, parse_ids
-from kinrig.servo.testing import config_text, write_config
 
 
 def _config(tmp_path: Path, ids: list[int], latency_ms: float = 1.0, **bus: object):
@@ -74,7 +75,7 @@ def test_present_moves_towards_goal_at_profile_velocity(tmp_path: Path) -> None:
         assert 0 < moved <= speed * elapsed + 1
         assert moved >= speed * 0.2 - 2
         assert driver.read(1, m.MOVING) == 1
-        time.sleep(0.5)
+        until(lambda: bus.emulator.value(1, m.MOVING) == 0, "the servo to arrive")
         assert driver.read(1, m.PRESENT_POSITION) == 3000 and driver.read(1, m.MOVING) == 0
         driver.close()
 
@@ -214,7 +215,107 @@ def test_fault_and_id_parsing() -> None:
 def test_scheduled_alert_and_unplug() -> None:
     with EmulatedBus([1], Faults(alerts=[(0.05, 1, m.HW_OVERLOAD)], unplug_at=0.1, unplug_for=0.2)) as bus:
         link = Path(bus.port)
-        time.sleep(0.15)
-        assert bus.emulator.servos[1].hardware_error == m.HW_OVERLOAD and not link.exists()
-        time.sleep(0.25)
-        assert link.exists() and bus.emulator.plugged
+        until(lambda: not link.exists(), "the unplug")
+        assert bus.emulator.servos[1].hardware_error == m.HW_OVERLOAD
+        until(lambda: link.exists() and bus.emulator.plugged, "the replug")
+
+
+@pytest.fixture
+def sdk_port():
+    """Open stock-SDK ports on emulated buses; every one is closed at the end, whatever happened."""
+    opened: list[sdk.PortHandler] = []
+
+    def open_port(path: str, baudrate: int = 1_000_000) -> sdk.PortHandler:
+        port = sdk.PortHandler(path)
+        assert port.openPort() and port.setBaudRate(baudrate)
+        opened.append(port)
+        return port
+
+    yield open_port
+    for port in opened:
+        if port.is_open:
+            port.closePort()
+
+
+def test_bus_watchdog_stops_a_servo_that_hears_nothing(sdk_port) -> None:
+    """Bus Watchdog (98) = 5 (100 ms): with no packet for that long the servo stops where it is, keeps torque,
+    reads −1 and refuses goals until 0 is written."""
+    handler = sdk.PacketHandler(2.0)
+    with EmulatedBus([1, 2]) as bus:
+        port = sdk_port(bus.port)
+        for servo_id in (1, 2):
+            assert handler.write4ByteTxRx(port, servo_id, m.PROFILE_VELOCITY.address, 20)[:2] == (sdk.COMM_SUCCESS, 0)
+            assert handler.write1ByteTxRx(port, servo_id, m.TORQUE_ENABLE.address, 1)[:2] == (sdk.COMM_SUCCESS, 0)
+        assert handler.write1ByteTxRx(port, 1, m.BUS_WATCHDOG.address, 5) == (sdk.COMM_SUCCESS, 0)
+        for servo_id in (1, 2):
+            handler.write4ByteTxRx(port, servo_id, m.GOAL_POSITION.address, 4000)  # ~6 s away at 20 units
+        emulator = bus.emulator
+        until(lambda: emulator.value(1, m.BUS_WATCHDOG) == -1, "the watchdog to trip")
+        stopped_at = emulator.value(1, m.PRESENT_POSITION)
+        assert 2048 < stopped_at < 4000 and emulator.value(1, m.GOAL_POSITION) == stopped_at
+        assert emulator.torque(1) and emulator.value(1, m.MOVING) == 0
+        assert emulator.value(2, m.MOVING) == 1  # no watchdog armed: still on its way
+        value, result, _ = handler.read1ByteTxRx(port, 1, m.BUS_WATCHDOG.address)
+        assert (value, result) == (0xFF, sdk.COMM_SUCCESS)
+        assert handler.write4ByteTxRx(port, 1, m.GOAL_POSITION.address, 3000) == (sdk.COMM_SUCCESS, 7)
+        assert handler.write1ByteTxRx(port, 1, m.BUS_WATCHDOG.address, 5) == (sdk.COMM_SUCCESS, 7)  # clear first
+        assert handler.write1ByteTxRx(port, 1, m.BUS_WATCHDOG.address, 0) == (sdk.COMM_SUCCESS, 0)
+        assert handler.write4ByteTxRx(port, 1, m.GOAL_POSITION.address, 3000) == (sdk.COMM_SUCCESS, 0)
+        assert emulator.value(1, m.MOVING) == 1
+
+
+def test_bus_watchdog_is_fed_by_traffic_and_idle_with_torque_off(sdk_port) -> None:
+    handler = sdk.PacketHandler(2.0)
+    with EmulatedBus([1]) as bus:
+        port = sdk_port(bus.port)
+        handler.write1ByteTxRx(port, 1, m.BUS_WATCHDOG.address, 3)  # 60 ms, torque still off
+        time.sleep(0.2)  # torque off: the watchdog does not watch
+        assert bus.emulator.value(1, m.BUS_WATCHDOG) == 3
+        handler.write1ByteTxRx(port, 1, m.TORQUE_ENABLE.address, 1)
+        deadline = time.monotonic() + 0.4
+        while time.monotonic() < deadline:  # a packet every 10 ms keeps it fed
+            assert handler.ping(port, 1)[1] == sdk.COMM_SUCCESS
+            time.sleep(0.01)
+        assert bus.emulator.value(1, m.BUS_WATCHDOG) == 3
+        until(lambda: bus.emulator.value(1, m.BUS_WATCHDOG) == -1, "the watchdog to trip")
+
+
+def test_motion_reads_back_velocity_current_and_heat(sdk_port) -> None:
+    """Present Velocity/Current/PWM follow the profile; a blocked shaft draws stall current, heats up and
+    raises Overload by itself, and Shutdown turns its torque off."""
+    handler = sdk.PacketHandler(2.0)
+    with EmulatedBus([1, 2], "thermal=0.5,overload_s=0.3", model="XM430-W350") as bus:
+        port = sdk_port(bus.port)
+        emulator = bus.emulator
+        for servo_id in (1, 2):
+            handler.write4ByteTxRx(port, servo_id, m.PROFILE_VELOCITY.address, 50)
+            handler.write1ByteTxRx(port, servo_id, m.TORQUE_ENABLE.address, 1)
+        handler.write4ByteTxRx(port, 1, m.GOAL_POSITION.address, 4000)
+        until(lambda: emulator.value(1, m.PRESENT_VELOCITY) == 50, "the profile velocity")
+        assert emulator.value(1, m.PRESENT_CURRENT) > 0 and emulator.value(1, m.PRESENT_PWM) > 0
+        velocity, result, _ = handler.read4ByteTxRx(port, 1, m.PRESENT_VELOCITY.address)
+        assert (velocity, result) == (50, sdk.COMM_SUCCESS)
+        emulator.block(2)
+        handler.write4ByteTxRx(port, 2, m.GOAL_POSITION.address, 1000)
+        stall = 2300 / 2.69  # XM430-W350: 2.3 A in 2.69 mA units
+        until(lambda: abs(abs(emulator.value(2, m.PRESENT_CURRENT)) - stall) < 2, "stall current")
+        assert emulator.value(2, m.PRESENT_POSITION) == 2048
+        until(lambda: emulator.value(2, m.HARDWARE_ERROR_STATUS) & m.HW_OVERLOAD, "the overload error")
+        assert not emulator.torque(2) and emulator.value(2, m.PRESENT_CURRENT) == 0
+        hot = emulator.value(2, m.PRESENT_TEMPERATURE)
+        assert hot > 35  # heated at stall (τ = 0.5 s)
+        until(lambda: emulator.value(2, m.PRESENT_TEMPERATURE) < hot, "cooling with torque off")
+        _, result, error = handler.read1ByteTxRx(port, 2, m.HARDWARE_ERROR_STATUS.address)
+        assert result == sdk.COMM_SUCCESS and error & 0x80
+        assert handler.write1ByteTxRx(port, 2, m.TORQUE_ENABLE.address, 1)[1] & 0x7F == 1  # Result Fail
+        until(lambda: emulator.value(1, m.MOVING) == 0, "the end of the move")
+        assert emulator.value(1, m.PRESENT_VELOCITY) == 0 and emulator.value(1, m.PRESENT_CURRENT) == 0
+
+
+def test_injected_heat_raises_overheating() -> None:
+    with EmulatedBus([1, 2], "temp=2@0.05:90,block=1@0.05") as bus:
+        emulator = bus.emulator
+        until(lambda: emulator.value(2, m.HARDWARE_ERROR_STATUS) == m.HW_OVERHEATING, "the overheating error")
+        assert emulator.value(2, m.PRESENT_TEMPERATURE) >= 72  # XL430-W250 Temperature Limit
+        until(lambda: emulator.servos[1].blocked, "the block")
+        assert emulator.injected["block"][1] == 1

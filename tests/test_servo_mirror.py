@@ -15,11 +15,11 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import course_config
+from servo_testing import write_config
 
 from kinrig.errors import KinrigError
 from kinrig.pose import rest_qpos
 from kinrig.servo import EmulatedBus, Mirror
-from kinrig.servo.testing import write_config
 
 IDS = list(range(1, 13))
 

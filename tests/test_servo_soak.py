@@ -7,10 +7,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from servo_testing import write_config
 
 from kinrig.servo import EmulatedBus, Faults, Mirror
 from kinrig.servo import models as m
-from kinrig.servo.testing import write_config
 
 IDS = list(range(1, 13))
 CYCLES = 2000

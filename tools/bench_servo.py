@@ -26,7 +26,9 @@ from kinrig.servo import EmulatedBus, Mirror
 from kinrig.servo import models as m
 from kinrig.servo import protocol as p
 from kinrig.servo.driver import Driver
-from kinrig.servo.testing import write_config
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test helper writing configs
+from servo_testing import write_config  # noqa: E402
 
 
 def _config(folder: Path, servos: int, latency_ms: float = 1.0):

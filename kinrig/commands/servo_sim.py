@@ -3,10 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
-import sys
-import threading
-import types
 from pathlib import Path
 
 
@@ -14,14 +10,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "servo-sim",
         help="serve an emulated Dynamixel bus on a pty (try the puppet without servos)",
-        description="Serve emulated X-series servos (Protocol 2.0: PING, READ, WRITE, SYNC_READ, SYNC_WRITE, "
-        "REBOOT; CRC-16 and byte stuffing both ways) on a pseudo-terminal. Prints the path to open (the pty, "
-        "or --link) on the first line of stdout and runs until Ctrl-C. Servos refuse EEPROM writes while "
-        "torque is on, ignore goals while torque is off and move towards the goal at the profile velocity. "
+        description="Serve emulated X-series servos on a pseudo-terminal: every Protocol 2.0 instruction an "
+        "X-series answers (ping, read, write, reg write/action, factory reset, reboot, clear, backup, sync and "
+        "bulk read/write, fast sync/bulk read), each model's control table from the e-Manual (ranges, "
+        "EEPROM lock, error codes 0x04-0x07, indirect area), Status Return Level, Return Delay Time, Bus "
+        "Watchdog, trapezoidal profiles, current/load and temperature. Prints the path to open (the pty, or "
+        "--link) on the first line of stdout and runs until Ctrl-C. "
         "--faults injects faults: drop=P (replies lost), corrupt=P (bad CRC), late=P and late_ms=MS (late "
         "replies), alert=ID@SECONDS[:BITS] (hardware alert, e.g. 3@2.5:0x20), unplug=AT+FOR (the port "
-        "vanishes at AT s for FOR s; use --link for a path that survives), seed=N. "
-        "Example: kinrig servo-sim --ids 1-12 --faults drop=0.1,corrupt=0.05",
+        "vanishes at AT s for FOR s; use --link for a path that survives), block=ID@SECONDS[+FOR] (shaft "
+        "blocked: stall current, heat, overload), temp=ID@SECONDS:DEG (temperature jump), thermal=SECONDS "
+        "(thermal time constant, default 120), overload_s=SECONDS (stall time before Overload Error, default "
+        "2), seed=N. Example: kinrig servo-sim --ids 1-12 --faults drop=0.1,corrupt=0.05",
     )
     parser.add_argument("--ids", default="1-12", help="servo ids, e.g. 1-12 or 1,3,5-7 (default 1-12)")
     parser.add_argument(
@@ -33,6 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--faults", default="", help="fault injection, e.g. drop=0.1,corrupt=0.05,alert=3@2")
     parser.add_argument("--link", type=Path, help="also make this symlink to the pty (stable across unplug)")
     parser.add_argument("--position", type=float, help="initial present position of every servo (ticks)")
+    parser.add_argument("--baud", type=int, default=1_000_000, help="the servos' baud rate at start (default 1000000)")
     parser.add_argument(
         "--wire-baud", type=int, metavar="BAUD", help="delay replies by the time the bytes take on a wire at BAUD"
     )
@@ -41,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from kinrig.servo.config import load_puppet_config
-    from kinrig.servo.emulator import Emulator, parse_faults, parse_ids, parse_models
+    from kinrig.servo.emulator import Emulator, parse_faults, parse_ids, parse_models, serve
 
     model = parse_models(args.model)
     positions: dict[int, float] | None = None
@@ -56,26 +57,14 @@ def run(args: argparse.Namespace) -> int:
     faults = parse_faults(args.faults)
     # a long-running bus keeps only the newest goals in its log
     emulator = Emulator(
-        ids, model=model, faults=faults, link=args.link, positions=positions, log_limit=10_000, wire_baud=args.wire_baud
+        ids,
+        model=model,
+        faults=faults,
+        link=args.link,
+        positions=positions,
+        log_limit=10_000,
+        wire_baud=args.wire_baud,
+        baudrate=args.baud,
     )
-    done = threading.Event()
-
-    def finish(signum: int, frame: types.FrameType | None) -> None:
-        done.set()
-
-    signal.signal(signal.SIGTERM, finish)
-    emulator.start()
-    try:
-        print(emulator.port, flush=True)
-        print(
-            f"kinrig servo-sim: {len(ids)} servos (ids {ids[0]}…{ids[-1]}) on {emulator.pty_path}; Ctrl-C to stop",
-            file=sys.stderr,
-            flush=True,
-        )
-        while not done.wait(0.5):
-            pass
-    except KeyboardInterrupt:
-        pass
-    finally:
-        emulator.stop()
-    return 0
+    banner = f"kinrig servo-sim: {len(ids)} servos (ids {ids[0]}…{ids[-1]}); Ctrl-C to stop"
+    return serve(emulator, banner=banner)

@@ -1,8 +1,11 @@
 """The servo models a puppet may use, and the X-series control table addresses kinrig touches.
 
-All supported models are ROBOTIS X-series (Protocol 2.0) and share one control table; a new model is one
-more row of :data:`MODELS`. Positions are ``resolution`` ticks a turn (0 … resolution−1 in position
-mode); Profile Velocity is in units of ``velocity_unit_rpm`` (0 means "as fast as possible").
+All supported models are ROBOTIS X-series (Protocol 2.0); each belongs to a control-table family of
+:mod:`kinrig.servo.control_table` (the addresses below are common to all of them); a new model is one more
+row of :data:`MODELS`. Positions are ``resolution`` ticks a turn (0 … resolution−1 in position mode);
+Profile Velocity is in units of ``velocity_unit_rpm`` (0 means "as fast as possible"). ``stall_current_ma``
+and ``no_load_rpm`` are the e-Manual's specifications at the recommended voltage (the emulator's physics
+and the driver's stall guard use them).
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from kinrig.errors import KinrigError
+from kinrig.servo import control_table as ct
 
 
 @dataclass(frozen=True)
@@ -36,24 +40,36 @@ HOMING_OFFSET = Field(20, 4)
 VELOCITY_LIMIT = Field(44, 4)
 MAX_POSITION_LIMIT = Field(48, 4)
 MIN_POSITION_LIMIT = Field(52, 4)
+SECONDARY_ID = Field(12, 1)
+TEMPERATURE_LIMIT = Field(31, 1)
+CURRENT_LIMIT = Field(38, 2)  # current-sensing models only (XM430, XL330)
 SHUTDOWN = Field(63, 1)
 TORQUE_ENABLE = Field(64, 1)
 LED = Field(65, 1)
 STATUS_RETURN_LEVEL = Field(68, 1)
+REGISTERED_INSTRUCTION = Field(69, 1)
 HARDWARE_ERROR_STATUS = Field(70, 1)
-BUS_WATCHDOG = Field(98, 1)
+BUS_WATCHDOG = Field(98, 1)  # units of 20 ms; 0 off (and clears a trip), reads −1 (0xFF) once tripped
+GOAL_VELOCITY = Field(104, 4)
 PROFILE_ACCELERATION = Field(108, 4)
 PROFILE_VELOCITY = Field(112, 4)
 GOAL_POSITION = Field(116, 4)
 REALTIME_TICK = Field(120, 2)
 MOVING = Field(122, 1)
+MOVING_STATUS = Field(123, 1)
+PRESENT_PWM = Field(124, 2)
+PRESENT_CURRENT = Field(126, 2)  # Present Load (0.1 % units) on models without current sensing
 PRESENT_VELOCITY = Field(128, 4)
 PRESENT_POSITION = Field(132, 4)
 PRESENT_INPUT_VOLTAGE = Field(144, 2)
 PRESENT_TEMPERATURE = Field(146, 1)
-CONTROL_TABLE_SIZE = 147
+BACKUP_READY = Field(147, 1)
+BUS_WATCHDOG_TRIPPED = 0xFF  # Bus Watchdog's byte after a trip (−1)
 
-POSITION_MODE = 3  # Operating Mode value: position control within one turn
+VELOCITY_MODE = 1  # Operating Mode values
+POSITION_MODE = 3  # position control within one turn
+EXTENDED_POSITION_MODE = 4  # multi-turn, ±1,048,575 ticks, no position limits
+CURRENT_POSITION_MODE = 5  # current-based position control (multi-turn, like mode 4)
 
 # Hardware Error Status bits (address 70)
 HW_INPUT_VOLTAGE = 0x01
@@ -79,6 +95,9 @@ def describe_hardware_error(bits: int) -> str:
 class ServoModel:
     name: str
     model_number: int
+    family: str  # control table family (kinrig.servo.control_table.TABLES)
+    stall_current_ma: float
+    no_load_rpm: float
     resolution: int = 4096  # ticks a turn
     velocity_unit_rpm: float = 0.229  # one Profile Velocity unit
 
@@ -86,19 +105,30 @@ class ServoModel:
     def max_position(self) -> int:
         return self.resolution - 1
 
+    @property
+    def table(self) -> ct.ControlTable:
+        """This model's control table (its family's, with its own Model Number)."""
+        return ct.TABLES[self.family].with_model_number(self.model_number)
+
+    @property
+    def senses_current(self) -> bool:
+        """Present Current (126) in mA-like units; False: Present Load (0.1 % of the stall torque)."""
+        return ct.TABLES[self.family].by_address[126].name == "Present Current"
+
 
 MODELS: dict[str, ServoModel] = {
     m.name: m
     for m in (
-        ServoModel("XL430-W250", 1060),
-        ServoModel("XM430-W350", 1020),
-        ServoModel("XM430-W210", 1030),
-        ServoModel("XC430-W150", 1070),
-        ServoModel("XC430-W240", 1080),
-        ServoModel("XC330-M181", 1230),
-        ServoModel("XC330-M288", 1240),
-        ServoModel("XL330-M077", 1190),
-        ServoModel("XL330-M288", 1200),
+        # the four families transcribed from the e-Manual, then siblings on the closest family's table
+        ServoModel("XL430-W250", 1060, "XL430-W250", 1400, 61),
+        ServoModel("XM430-W350", 1020, "XM430-W350", 2300, 46),
+        ServoModel("XC430-W150", 1070, "XC430-W150", 1400, 106),
+        ServoModel("XL330-M288", 1200, "XL330-M288", 1470, 103),
+        ServoModel("XM430-W210", 1030, "XM430-W350", 2300, 77),
+        ServoModel("XC430-W240", 1080, "XC430-W150", 1400, 70),
+        ServoModel("XC330-M181", 1230, "XL330-M288", 1800, 129),
+        ServoModel("XC330-M288", 1240, "XL330-M288", 1800, 81),
+        ServoModel("XL330-M077", 1190, "XL330-M288", 1470, 383),
     )
 }
 BY_NUMBER: dict[int, ServoModel] = {m.model_number: m for m in MODELS.values()}

@@ -1,0 +1,428 @@
+"""One emulated X-series servo: its control table (from :mod:`kinrig.servo.control_table`), motion, heat.
+
+**Table rules** (the e-Manual's): a write must start at an item of the table and cover whole items
+(Data Length Error 0x05 otherwise; bytes in the gaps between items are ignored); read-only items, EEPROM
+items (address < 64) while torque is on, and goal items after a Bus Watchdog trip answer Access Error
+0x07; a value outside its fixed range answers Data Range Error 0x04, outside a range set by another item
+(Goal Position within the position limits, Goal PWM within ±PWM Limit, …) Data Limit Error 0x06; nothing of
+a refused write lands. A read must lie inside the table (Access Error otherwise). Indirect Data N reads and
+writes the byte at Indirect Address N. Goals written with torque off are ignored (the rest of the write
+lands); torque on copies Present into Goal; with a hardware error torque stays off (Result Fail 0x01).
+Present Position = shaft position + Homing Offset (20). In Extended Position (4) and Current-based Position
+(5) modes the goal lies within ±1,048,575 and the position limits are not used.
+
+**Motion.** The shaft follows a trapezoidal profile towards the goal: velocity-based (Drive Mode bit 2
+clear) with maximum speed Profile Velocity (0.229 rev/min units; 0: the Velocity Limit) and acceleration
+Profile Acceleration (214.577 rev/min² units; 0: unlimited); time-based (bit 2 set) Profile Velocity is the
+move's time and Profile Acceleration its acceleration time, in ms (at most half the time; 0 time: a step).
+It is integrated in steps of at most 1 ms, and stops where its speed can brake to the goal.
+Present Velocity, Velocity/Position Trajectory, Moving and Moving Status follow from it.
+
+**Load and heat** (a simple model, documented so tests can rely on it). The load share f ∈ [0, 1] is
+0.1 + 0.2·|v|/v₀ while moving (v₀ the no-load speed) plus |a|/A with A = 20 rev/s², 0 at rest; a blocked
+shaft (fault injection) whose goal is more than 1 tick away draws f = 1. Present Current = f · stall
+current (signed with the motion; Present Load = f · 1000 in 0.1 % on models without current sensing),
+Present PWM = 885 · min(1, |v|/v₀ + f/2). Temperature T follows dT/dt = (80 °C · f² − (T − 30 °C)) / τ
+(τ = 120 s unless set): about 89 s at stall from 30 °C to the XL430's 72 °C limit. At T ≥ Temperature
+Limit (31) the Overheating bit (0x04), after f ≥ 0.99 for ``overload_s`` (2 s) the Overload bit (0x20)
+of Hardware Error Status is set; bits set in Shutdown (63) turn the torque off. A hardware error sets the
+alert bit (0x80) of every status; Reboot clears it.
+
+**Bus Watchdog** (98, units of 20 ms). While it is 1…127 and torque is on, an instruction packet must
+reach the servo within that time of the previous one; if none does the servo stops (goal := present, the
+profile halts), torque stays on, Bus Watchdog reads −1 (0xFF) and goal writes are refused (Access Error)
+until 0 is written to it (0 clears the trip; while tripped any other value is refused likewise).
+"""
+
+from __future__ import annotations
+
+import math
+
+from kinrig.servo import control_table as ct
+from kinrig.servo import models as m
+from kinrig.servo import protocol as p
+
+AMBIENT_C = 30.0
+HEAT_RISE_C = 80.0  # steady temperature rise at stall current
+ACCEL_AT_STALL = 20.0  # rev/s² that take the stall current
+STEP_S = 0.001
+EXTENDED_LIMIT = 1_048_575
+_GOALS = (100, 102, 104, 116)  # Goal PWM, Goal Current, Goal Velocity, Goal Position
+_MULTI_TURN = (m.EXTENDED_POSITION_MODE, m.CURRENT_POSITION_MODE)
+
+
+class EmulatedServo:
+    """One X-series servo: control table, motion towards the goal, load, heat, watchdog and alert state."""
+
+    def __init__(
+        self,
+        servo_id: int,
+        model: m.ServoModel,
+        position: float | None = None,
+        *,
+        now: float = 0.0,
+        baudrate: int = 1_000_000,
+        thermal_s: float = 120.0,
+        overload_s: float = 2.0,
+    ) -> None:
+        self.model = model
+        self.spec = model.table
+        self.table = bytearray(self.spec.size)
+        self.thermal_s = thermal_s
+        self.overload_s = overload_s
+        self.position = float(model.resolution // 2 if position is None else position)  # shaft, ticks
+        self.velocity = 0.0  # ticks/s
+        self.accel = 0.0  # ticks/s² of the last step
+        self.temperature = AMBIENT_C
+        self.load = 0.0  # f of the docstring
+        self.overloaded_s = 0.0  # time spent at stall current
+        self.blocked = False
+        self.stamp = now
+        self.last_packet = now
+        self.registered: tuple[int, bytes] | None = None  # Reg Write waiting for Action
+        self.backup: bytes | None = None
+        self._time_profile: tuple[float, float] | None = None  # (vmax, amax) of a time-based move
+        self._ticks_per_unit = model.velocity_unit_rpm * model.resolution / 60.0  # ticks/s of 0.229 rpm
+        self._no_load = model.no_load_rpm * model.resolution / 60.0
+        self.factory_reset(0xFF)
+        self.put(7, servo_id)
+        baud = {bps: value for value, bps in ct.BAUD_RATES.items()}.get(baudrate)
+        if baud is not None and self.spec.by_address[8].range and baud <= int(self.spec.by_address[8].range[1]):
+            self.put(8, baud)
+        self.power_on(now)
+
+    # -- table access -------------------------------------------------------------------------------------
+    @property
+    def id(self) -> int:
+        return self.table[7]
+
+    def get(self, item: m.Field | int) -> int:
+        address = item if isinstance(item, int) else item.address
+        spec = self.spec.by_address[address]
+        return int.from_bytes(self.table[address : address + spec.size], "little", signed=spec.signed)
+
+    def put(self, address: int, value: int) -> None:
+        size = self.spec.by_address[address].size
+        self.table[address : address + size] = p.encode(int(value), size)
+
+    @property
+    def torque(self) -> bool:
+        return bool(self.table[64])
+
+    @property
+    def hardware_error(self) -> int:
+        return self.table[70]
+
+    @property
+    def error_byte(self) -> int:
+        return p.ERR_ALERT if self.table[70] else 0
+
+    @property
+    def status_return_level(self) -> int:
+        return self.table[68]
+
+    @property
+    def return_delay_s(self) -> float:
+        return self.table[9] * 2e-6
+
+    @property
+    def baudrate(self) -> int:
+        return ct.BAUD_RATES.get(self.table[8], 0)
+
+    @property
+    def watchdog_tripped(self) -> bool:
+        return self.table[98] == m.BUS_WATCHDOG_TRIPPED
+
+    def _reset_items(self, keep: tuple[int, ...] = (), ram_only: bool = False) -> None:
+        for item in self.spec.items:
+            if item.address in keep or (ram_only and item.eeprom) or item.initial is None:
+                continue
+            self.put(item.address, item.initial)
+
+    def factory_reset(self, option: int) -> None:
+        """0xFF: every item; 0x01: all but ID; 0x02: all but ID and Baud Rate (then a reboot)."""
+        keep = {0xFF: (), 0x01: (7,), 0x02: (7, 8)}[option]
+        self._reset_items(keep)
+
+    def power_on(self, now: float) -> None:
+        """What a reboot does: RAM to its initial values, errors cleared, goal := present, torque off."""
+        self.advance(now)
+        self._reset_items(ram_only=True)
+        self.velocity = self.accel = self.load = 0.0
+        self.overloaded_s = 0.0
+        self.registered = None
+        self._time_profile = None
+        if 147 in self.spec.by_address:
+            self.table[147] = int(self.backup is not None)  # Backup Ready
+        self.put(116, round(self.present_position()))
+        self.last_packet = now
+        self.refresh(now)
+
+    # -- motion and physics -------------------------------------------------------------------------------
+    def present_position(self) -> float:
+        return self.position + self.get(20)
+
+    def _target(self) -> float:
+        return float(self.get(116) - self.get(20))
+
+    def _limits(self) -> tuple[float, float]:
+        """(max speed ticks/s, max acceleration ticks/s²) of the profile (inf: unlimited)."""
+        if self._time_profile is not None:
+            return self._time_profile
+        velocity = self.get(112) or self.get(44)
+        accel = self.get(108)
+        vmax = velocity * self._ticks_per_unit if velocity else math.inf
+        amax = accel * 214.577 / 3600.0 * self.model.resolution if accel else math.inf
+        return vmax, amax
+
+    def _start_time_profile(self) -> None:
+        """A time-based move (Drive Mode bit 2): Profile Velocity = its time, Profile Acceleration = its
+        acceleration time (ms), turned into the speed and acceleration that make it."""
+        if not self.table[10] & 0x04:
+            self._time_profile = None
+            return
+        total, ramp = self.get(112) / 1000.0, self.get(108) / 1000.0
+        distance = abs(self._target() - self.position)
+        if total <= 0 or distance == 0:
+            self._time_profile = (math.inf, math.inf)
+            return
+        ramp = min(ramp, total / 2)
+        vmax = distance / (total - ramp)
+        self._time_profile = (vmax, vmax / ramp if ramp > 0 else math.inf)
+
+    def advance(self, now: float) -> None:
+        """Integrate motion, load and heat from the last update to ``now`` (and trip the watchdog)."""
+        dt = now - self.stamp
+        if dt <= 0:
+            return
+        table = self.table
+        watchdog = table[98]
+        if watchdog and watchdog != m.BUS_WATCHDOG_TRIPPED and table[64]:
+            due = self.last_packet + watchdog * 0.02
+            if due < now:
+                self._move(due - self.stamp)
+                self.stamp = due
+                self.trip_watchdog()
+                dt = now - due
+        self._move(dt)
+        self.stamp = now
+
+    def trip_watchdog(self) -> None:
+        self.table[98] = m.BUS_WATCHDOG_TRIPPED
+        self.velocity = self.accel = 0.0
+        self._time_profile = None
+        self.put(116, round(self.present_position()))
+
+    def _move(self, dt: float) -> None:
+        if dt <= 0:
+            return
+        target = self._target()
+        if not self.table[64] or (self.velocity == 0.0 and self.position == target and not self.blocked):
+            self.velocity = self.accel = self.load = 0.0
+            self.overloaded_s = 0.0
+            self._heat(dt, 0.0)
+            return
+        if self.blocked:
+            self.velocity = self.accel = 0.0
+            self.load = 1.0 if abs(target - self.position) > 1.0 else 0.0
+            self._heat(dt, self.load)
+            return
+        vmax, amax = self._limits()
+        if math.isinf(vmax) and math.isinf(amax):
+            self.position, self.velocity, self.accel, self.load = target, 0.0, 0.0, 0.0
+            self._heat(dt, 0.0)
+            return
+        steps = max(1, math.ceil(dt / STEP_S))
+        h = dt / steps
+        position, velocity = self.position, self.velocity
+        load_sum = 0.0
+        for _ in range(steps):
+            gap = target - position
+            if gap == 0.0 and velocity == 0.0:
+                break
+            brake = math.sqrt(2.0 * amax * abs(gap)) if not math.isinf(amax) else math.inf
+            wanted = math.copysign(min(vmax, brake, abs(gap) / h), gap)
+            change = wanted - velocity
+            limit = amax * h
+            if abs(change) > limit:
+                change = math.copysign(limit, change)
+            velocity += change
+            step = velocity * h
+            if (gap > 0 and step >= gap) or (gap < 0 and step <= gap) or abs(gap) < 1e-6:
+                position, velocity = target, 0.0
+            else:
+                position += step
+            self.accel = change / h
+            load_sum += self._load_share(velocity, self.accel)
+        self.position, self.velocity = position, velocity
+        self.load = load_sum / steps if velocity else 0.0
+        self._heat(dt, load_sum / steps)
+
+    def _load_share(self, velocity: float, accel: float) -> float:
+        if velocity == 0.0:
+            return 0.0
+        a_stall = ACCEL_AT_STALL * self.model.resolution
+        return min(1.0, 0.1 + 0.2 * abs(velocity) / self._no_load + abs(accel) / a_stall)
+
+    def _heat(self, dt: float, load: float) -> None:
+        """Exact over ``dt`` for a constant load: T → T∞ + (T − T∞)·e^(−dt/τ), T∞ = 30 °C + 80 °C·f²."""
+        steady = AMBIENT_C + HEAT_RISE_C * load * load
+        self.temperature = steady + (self.temperature - steady) * math.exp(-dt / self.thermal_s)
+        bits = 0
+        if self.temperature >= self.table[31]:
+            bits |= m.HW_OVERHEATING
+        if load >= 0.99:
+            self.overloaded_s += dt
+            if self.overloaded_s >= self.overload_s:
+                bits |= m.HW_OVERLOAD
+        else:
+            self.overloaded_s = 0.0
+        if bits and bits & ~self.table[70]:
+            self.alert(bits)
+
+    def refresh(self, now: float) -> None:
+        """Advance to ``now`` and write the present values into the table."""
+        self.advance(now)
+        table = self.table
+        present = round(self.present_position())
+        sign = 1.0 if self.velocity >= 0 else -1.0
+        self.put(132, present)
+        self.put(140, present)
+        velocity_units = round(self.velocity / self._ticks_per_unit)
+        self.put(128, velocity_units)
+        self.put(136, velocity_units)
+        if self.model.senses_current:
+            unit_ma = 2.69 if self.model.family.startswith("XM") else 1.0
+            self.put(126, round(sign * self.load * self.model.stall_current_ma / unit_ma))
+        else:
+            self.put(126, round(sign * self.load * 1000))
+        pwm = min(1.0, abs(self.velocity) / self._no_load + self.load / 2) if table[64] else 0.0
+        self.put(124, round(sign * pwm * 885))
+        self.put(146, min(255, round(self.temperature)))
+        self.put(120, int(now * 1000) % 32768)
+        moving = self.velocity != 0.0 or (table[64] and self.position != self._target() and not self.blocked)
+        table[122] = int(bool(moving))
+        vmax, amax = self._limits()
+        kind = 0 if math.isinf(vmax) else (2 if math.isinf(amax) else 3)
+        in_position = abs(self.get(116) - present) <= 1
+        table[123] = int(in_position) | (2 if moving else 0) | (kind << 4)
+
+    def alert(self, bits: int) -> None:
+        """A hardware error: bits into Hardware Error Status; torque off for the bits set in Shutdown."""
+        self.table[70] |= bits
+        if bits & self.table[63]:
+            self.table[64] = 0
+            self.velocity = self.accel = self.load = 0.0
+
+    # -- instructions -------------------------------------------------------------------------------------
+    def read(self, address: int, size: int, now: float) -> tuple[int, bytes]:
+        if size < 1 or address + size > len(self.table):
+            return p.ERR_ACCESS, b""
+        self.refresh(now)
+        data = bytearray(self.table[address : address + size])
+        owner = self.spec.owner
+        for k in range(size):
+            item = owner[address + k]
+            if item is not None and item.name.startswith("Indirect Data"):
+                pointer = self.get(self._pointer_of(item))
+                data[k] = self.table[pointer] if pointer < len(self.table) else 0
+        return 0, bytes(data)
+
+    def _pointer_of(self, data_item: ct.Item) -> int:
+        """The address of the Indirect Address item that goes with Indirect Data item ``data_item``."""
+        return self.spec[data_item.name.replace("Data", "Address")].address
+
+    def check(self, address: int, data: bytes) -> int:
+        """The error number a write of ``data`` at ``address`` would get (0: it would land)."""
+        end = address + len(data)
+        owner = self.spec.owner
+        if not data or end > len(self.table) or owner[address] is None:
+            return p.ERR_ACCESS
+        staged = bytearray(self.table)
+        staged[address:end] = data
+        covered: list[ct.Item] = []
+        for a in range(address, end):
+            item = owner[a]
+            if item is None or (covered and covered[-1] is item):
+                continue
+            if item.address < address or item.address + item.size > end:
+                return p.ERR_DATA_LENGTH
+            covered.append(item)
+        for item in covered:
+            if not item.writable or (item.eeprom and self.torque):
+                return p.ERR_ACCESS
+            if self.watchdog_tripped and (item.address in _GOALS or (item.address == 98 and staged[98] != 0)):
+                return p.ERR_ACCESS
+        for item in covered:
+            value = int.from_bytes(staged[item.address : item.address + item.size], "little", signed=item.signed)
+            error = self._range_error(item, value, staged)
+            if error:
+                return error
+        return 0
+
+    def _range_error(self, item: ct.Item, value: int, staged: bytearray) -> int:
+        allowed = item.range
+        if item.address == 116 and staged[11] in _MULTI_TURN:
+            allowed = (-EXTENDED_LIMIT, EXTENDED_LIMIT)
+        if allowed is None:
+            return 0
+        if len(allowed) > 2:
+            return 0 if value in allowed else p.ERR_DATA_RANGE
+        bounds = []
+        for bound in allowed:
+            if isinstance(bound, str):
+                ref = self.spec.by_address[int(bound.lstrip("-@"))]
+                ref_value = int.from_bytes(staged[ref.address : ref.address + ref.size], "little", signed=ref.signed)
+                bounds.append(-ref_value if bound.startswith("-") else ref_value)
+            else:
+                bounds.append(bound)
+        if bounds[0] <= value <= bounds[1]:
+            return 0
+        return p.ERR_DATA_LIMIT if any(isinstance(b, str) for b in allowed) else p.ERR_DATA_RANGE
+
+    def write(self, address: int, data: bytes, now: float) -> tuple[int, str]:
+        """Apply a write; (error number, outcome) with outcome "applied", "ignored" or "rejected"."""
+        self.advance(now)
+        error = self.check(address, data)
+        if error:
+            return error, "rejected"
+        end = address + len(data)
+        owner = self.spec.owner
+        table = self.table
+        torque_was = table[64]
+        touches_goal = address <= 116 < end
+        staged = bytearray(table)
+        staged[address:end] = data
+        if address <= 64 < end and staged[64] and self.hardware_error:
+            return p.ERR_RESULT_FAIL, "rejected"  # torque stays off until a reboot clears the alert
+        for a in range(address, end):
+            item = owner[a]
+            if item is None:
+                staged[a] = table[a]  # gaps between items keep their zeros
+            elif item.name.startswith("Indirect Data"):
+                pointer = self.get(self._pointer_of(item))
+                if pointer < len(table) and owner[pointer] is not None and owner[pointer].writable:  # type: ignore[union-attr]
+                    staged[pointer] = data[a - address]
+        outcome = "applied"
+        if touches_goal and not torque_was and not staged[64]:
+            staged[116:120] = table[116:120]  # goals are ignored while torque is off (the rest lands)
+            outcome = "ignored"
+        table[:] = staged
+        if staged[64] and not torque_was:
+            if not touches_goal:
+                self.put(116, round(self.present_position()))
+            self.last_packet = now
+        if touches_goal and outcome == "applied":
+            self._start_time_profile()
+        return 0, outcome
+
+    def clear_multi_turn(self, now: float) -> int:
+        """Clear (0x10, option 0x01): Present Position back within one turn; only while stopped."""
+        self.refresh(now)
+        if self.table[122]:
+            return p.ERR_RESULT_FAIL
+        turns = math.floor(self.present_position() / self.model.resolution)
+        self.position -= turns * self.model.resolution
+        self.put(116, round(self.present_position()))
+        self.refresh(now)
+        return 0
