@@ -71,7 +71,7 @@ def _integer(path: Path, token: Token, what: str) -> int:
 def read_config(path: str | Path) -> dict[str, tuple[str, int]]:
     """The ``*key`` → (value, line) entries of a skin.config; the value is the next non-comment line."""
     path = Path(path)
-    lines = read_text(path, "skin.config").splitlines()
+    lines = read_text(path, "skin.config", BundleError).splitlines()
     entries: dict[str, tuple[str, int]] = {}
     pending: tuple[str, int] | None = None
     for number, raw in enumerate(lines, start=1):
@@ -102,7 +102,7 @@ def read_config(path: str | Path) -> dict[str, tuple[str, int]]:
 
 def read_hierarchy(path: Path) -> np.ndarray:
     """Parent index per joint; exactly one root (-1), no cycles."""
-    text = read_text(path, "joint hierarchy file")
+    text = read_text(path, "joint hierarchy file", BundleError)
     tokens = list(_tokens(text))
     if not tokens:
         raise BundleError(path, "the joint hierarchy is empty")
@@ -128,7 +128,7 @@ def read_hierarchy(path: Path) -> np.ndarray:
 
 def read_rest_transforms(path: Path, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
     """(translations, Euler angles in degrees, joint orients in degrees, rotate orders) for ``count`` joints."""
-    text = read_text(path, "rest transforms file")
+    text = read_text(path, "rest transforms file", BundleError)
     tokens = list(_tokens(text))
     numeric = 9 * count
     if len(tokens) not in (numeric, numeric + count):
@@ -152,7 +152,7 @@ def read_rest_transforms(path: Path, count: int) -> tuple[np.ndarray, np.ndarray
 
 def read_weights(path: Path, num_vertices: int, num_joints: int) -> SkinWeights:
     """Sparse weights; rows are renormalised (with a warning) when they do not sum to 1."""
-    text = read_text(path, "joint weights file")
+    text = read_text(path, "joint weights file", BundleError)
     tokens = list(_tokens(text))
     if len(tokens) < 2:
         raise BundleError(path, "expected the vertex count and the joint count first", _last_line(text))
@@ -200,7 +200,7 @@ def read_weights(path: Path, num_vertices: int, num_joints: int) -> SkinWeights:
 
 def read_joint_info(path: Path, count: int) -> tuple[list[str] | None, dict[int, dict[str, JointLimit]]]:
     """Names and limits from a joint info file: ``index [name|-] [axis lower upper]...`` (degrees)."""
-    text = read_text(path, "joint info file")
+    text = read_text(path, "joint info file", BundleError)
     names: dict[int, str] = {}
     limits: dict[int, dict[str, JointLimit]] = {}
     for number, raw in enumerate(text.splitlines(), start=1):

@@ -22,7 +22,7 @@ from kinrig.textfile import read_text
 def read_obj(path: str | Path) -> tuple[FloatArray, IntArray]:
     """(vertices (V, 3), triangles (F, 3)) of an OBJ file; polygons are split into triangle fans."""
     path = Path(path)
-    text = read_text(path, "mesh file")
+    text = read_text(path, "mesh file", BundleError)
     vertices: list[tuple[float, float, float]] = []
     polygons: list[tuple[int, list[int]]] = []  # (line, 0-based vertex indices), resolved after reading
     for number, raw in enumerate(text.splitlines(), start=1):

@@ -1,21 +1,39 @@
-"""Reading an input text file, with every way it can fail turned into a BundleError naming it."""
+"""Reading an input text file, the one way every kinrig reader does it.
+
+Text is UTF-8. A byte-order mark (Windows editors write one) is dropped and CRLF or CR line ends become ``\\n``,
+so a file saved on any system reads the same. Every way it can fail is an :class:`~kinrig.errors.InputError`
+(or the subclass the caller names, :class:`~kinrig.errors.BundleError` for a rig bundle) naming the file, and
+for bytes that are not UTF-8 the line they are on.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from kinrig.errors import BundleError
+from kinrig.errors import InputError
 
 
-def read_text(path: Path, what: str) -> str:
-    """The text of ``path`` (undecodable bytes replaced); ``what`` names the file's role in errors."""
+def decode_text(data: bytes, path: Path, what: str, error: type[InputError] = InputError) -> str:
+    """``data`` as text: UTF-8 with an optional BOM, line ends made ``\\n``; ``error`` (file:line) if not UTF-8."""
     try:
-        return path.read_text(encoding="utf-8", errors="replace")
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        byte = data[err.start : err.start + 1].hex()
+        raise error(path, f"{what} is not UTF-8 text (byte 0x{byte})", line) from None
+    return text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+def read_text(path: Path, what: str, error: type[InputError] = InputError) -> str:
+    """The text of ``path`` (see :func:`decode_text`); ``what`` names the file's role in errors."""
+    try:
+        data = path.read_bytes()
     except FileNotFoundError:
-        raise BundleError(path, f"{what} not found") from None
+        raise error(path, f"{what} not found") from None
     except IsADirectoryError:
-        raise BundleError(path, f"{what} is a directory, not a file") from None
+        raise error(path, f"{what} is a directory, not a file") from None
     except OSError as err:
-        raise BundleError(path, f"cannot read {what}: {err.strerror}") from None
+        raise error(path, f"cannot read {what}: {err.strerror}") from None
     except ValueError as err:  # for example a NUL byte in the file name
-        raise BundleError(path, f"cannot open {what}: {err}") from None
+        raise error(path, f"cannot open {what}: {err}") from None
+    return decode_text(data, path, what, error)

@@ -1,4 +1,4 @@
-"""Shared fixtures: the course's bundles (read in place from ../shared) and a small synthetic rig."""
+"""Shared fixtures: the course's bundles (read in place: kinrig.paths.find_course_data) and a small synthetic rig."""
 
 from __future__ import annotations
 
@@ -11,17 +11,23 @@ import pytest
 
 from kinrig.bundle import load_bundle
 from kinrig.mjcf import build_model
-from kinrig.paths import COURSE_DATA
+from kinrig.paths import find_course_data
 from kinrig.rig import Rig, SkinWeights
 from kinrig.rotations import ROTATE_ORDERS
 
 COURSE_BUNDLES = ("armadillo", "hand", "dragon")
 
 
+#: The repository checkout the tests run from (they use its tools/, README and top-level data).
+ROOT = Path(__file__).resolve().parent.parent
+
+
 def course_config(name: str) -> Path:
-    path = COURSE_DATA / name / "skin.config"
-    if not path.exists():
-        pytest.skip(f"course bundle {path} not found (set KINRIG_COURSE_DATA)")
+    """skin.config of course bundle ``name``; skips the test when the course's bundles are not here."""
+    folder = find_course_data()
+    path = folder / name / "skin.config" if folder is not None else None
+    if path is None or not path.exists():
+        pytest.skip(f"course bundle {name} not found (set KINRIG_COURSE_DATA)")
     return path
 
 

@@ -12,19 +12,20 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from conftest import ROOT
 from scipy.spatial import cKDTree
 
 from kinrig.bundle import load_bundle
 from kinrig.mjcf import build_model, mjcf_xml
 from kinrig.naming import RigIndex
-from kinrig.paths import REPO_ROOT, default_bundle
+from kinrig.paths import default_bundle, default_model
 from kinrig.pose import rest_frames
 from kinrig.rig import Rig
 from kinrig.rotations import ROTATE_ORDERS
 
-GENERATOR = REPO_ROOT / "tools" / "make_character.py"
-BUNDLE = REPO_ROOT / "data" / "critter"
-MODEL = REPO_ROOT / "models" / "critter.xml"
+GENERATOR = ROOT / "tools" / "make_character.py"
+BUNDLE = ROOT / "data" / "critter"
+MODEL = ROOT / "models" / "critter.xml"
 FILES = [f"data/critter/{name}" for name in sorted(p.name for p in BUNDLE.iterdir())] + ["models/critter.xml"]
 
 
@@ -47,9 +48,7 @@ def test_committed_files_are_what_the_generator_writes(tmp_path: Path) -> None:
     for name in FILES:
         fresh = (first / name).read_bytes()
         assert fresh == (second / name).read_bytes(), f"{name} differs between two runs"
-        assert fresh == (REPO_ROOT / name).read_bytes(), (
-            f"{name} is stale: run python {GENERATOR.relative_to(REPO_ROOT)}"
-        )
+        assert fresh == (ROOT / name).read_bytes(), f"{name} is stale: run python {GENERATOR.relative_to(ROOT)}"
 
 
 def test_generator_refuses_a_bad_spacing(tmp_path: Path) -> None:
@@ -61,7 +60,9 @@ def test_generator_refuses_a_bad_spacing(tmp_path: Path) -> None:
 
 
 def test_it_is_the_default_bundle() -> None:
-    assert default_bundle() == BUNDLE / "skin.config"
+    """The package's copy (kinrig/_data, symlinks in a checkout) is the repository's top-level bundle and MJCF."""
+    assert default_bundle().resolve() == (BUNDLE / "skin.config").resolve()
+    assert default_model().read_bytes() == MODEL.read_bytes()
 
 
 def test_skeleton_exercises_the_converter(rig: Rig) -> None:

@@ -4,23 +4,23 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
-from conftest import course_config
+from conftest import ROOT, course_config
 
 from kinrig.bundle import load_bundle
 from kinrig.errors import InputError
 from kinrig.mjcf import build_model
-from kinrig.paths import COURSE_DATA, REPO_ROOT
 from kinrig.servo import load_puppet_config, write_zero_offsets
 from kinrig.servo.config import parse_puppet_config
 from kinrig.servo.testing import config_text
 from kinrig.servo.worker import dof_addresses
 
-HARDWARE = REPO_ROOT / "hardware"
+HARDWARE = ROOT / "hardware"
 SHIPPED = sorted(HARDWARE.glob("*.toml"))
 
 
@@ -30,9 +30,10 @@ def test_the_two_configs_ship() -> None:
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
 def test_shipped_config_binds_to_its_character(path: Path) -> None:
+    course = re.search(r'^character\s*=\s*"course:(\w+)"', path.read_text(), re.MULTILINE)
+    if course:
+        course_config(course.group(1))  # skips without the course's bundles
     config = load_puppet_config(path)
-    if config.character is not None and config.character.is_relative_to(COURSE_DATA):
-        course_config(config.character.parent.name)  # skips without the course's bundles
     assert config.character is not None and config.character.exists(), f"{path}: character missing"
     model = build_model(load_bundle(config.character), mesh=False)
     addresses, rest = dof_addresses(model, [s.dof for s in config.servos])

@@ -157,11 +157,11 @@ def test_servo_sim_runs_in_its_own_process(tmp_path: Path) -> None:
 
 
 def test_emulated_bus_for_a_shipped_config_passes_its_checks() -> None:
-    from kinrig.paths import REPO_ROOT
+    from kinrig.paths import puppet_config
     from kinrig.servo import load_puppet_config
     from kinrig.servo.emulator import parse_models
 
-    config = load_puppet_config(REPO_ROOT / "hardware" / "critter.toml")
+    config = load_puppet_config(puppet_config("critter"))
     assert len({s.model.name for s in config.servos}) > 1  # mixed models
     with EmulatedBus.for_config(config) as bus:
         driver = Driver(config, bus.port)

@@ -286,13 +286,13 @@ def test_other_bundles_open_and_exit_cleanly(
 
 
 def test_puppet_mirrors_the_drag_and_drives_the_character(display: str, tmp_path: Path) -> None:
-    from kinrig.paths import REPO_ROOT
+    from kinrig.paths import puppet_config
     from kinrig.servo import load_puppet_config
     from kinrig.servo.emulator import EmulatedBus
 
-    config_path = REPO_ROOT / "hardware" / "armadillo_arm.toml"
-    config = load_puppet_config(config_path)
     course_config("armadillo")  # the puppet's character
+    config_path = puppet_config("armadillo_arm")
+    config = load_puppet_config(config_path)
     with EmulatedBus.for_config(config) as bus:  # the servos, emulated on a pty
         app = App(display, ["--puppet", str(config_path), "--port", bus.port], tmp_path / "mirror")
         start = app.wait_ready()

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from kinrig.atomic import write_text_atomic
-from kinrig.paths import REPO_ROOT, default_bundle
+from kinrig.paths import default_bundle, puppet_config
 
-PUPPET_CONFIG = REPO_ROOT / "hardware" / "critter.toml"
+PUPPET_CONFIG = "critter"  # the bundled puppet config, hardware/critter.toml
 TICKS_PER_TURN = 4096
 
 
@@ -56,12 +56,12 @@ def _interactive() -> int:
     from kinrig.commands import view
     from kinrig.servo import EmulatedBus, load_puppet_config
 
-    config = load_puppet_config(PUPPET_CONFIG)
+    config = load_puppet_config(puppet_config(PUPPET_CONFIG))
     with EmulatedBus.for_config(config, process=True) as bus:
         print(f"kinrig demo: viewer on the bundled character, mirrored to an emulated puppet on {bus.port}")
         parser = argparse.ArgumentParser()
         view.register(parser.add_subparsers())
-        args = parser.parse_args(["view", "--puppet", str(PUPPET_CONFIG), "--port", str(bus.port)])
+        args = parser.parse_args(["view", "--puppet", PUPPET_CONFIG, "--port", str(bus.port)])
         return int(args.run(args))
 
 
@@ -75,7 +75,7 @@ def _headless(output: Path, seconds: float, show_progress: bool) -> int:
     started = time.perf_counter()
     character = load_character(default_bundle(), verbose=show_progress)
     script = demo_script(limb_lengths(character.rig), seconds=seconds)
-    config = load_puppet_config(PUPPET_CONFIG)
+    config = load_puppet_config(puppet_config(PUPPET_CONFIG))
     solve_times: list[float] = []
     last_qpos: list[np.ndarray] = []
     movie = output / "demo.mp4" if shutil.which("ffmpeg") else None

@@ -7,7 +7,9 @@ import sys
 import time
 from pathlib import Path
 
+from kinrig.commands import puppet_config_argument
 from kinrig.errors import KinrigError
+from kinrig.paths import puppet_config
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,11 +24,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "  kinrig puppet calibrate CONFIG --port PORT     torque off, you pose the puppet at rest, the present\n"
         "                                                 ticks become the config's zero offsets (atomic write)\n"
         "  kinrig puppet scan --port PORT [--baud B]      list the servo ids and models on the bus\n\n"
+        "CONFIG is a path or the name of a bundled config (critter: hardware/critter.toml).\n"
         "Goals never leave the configured angle limits and move at most max_speed; torque goes off on exit,\n"
         "Ctrl-C and SIGTERM unless --hold. 'kinrig servo-sim' serves an emulated bus to try it without servos.",
     )
-    parser.add_argument("target", metavar="CONFIG|calibrate|scan", help="a puppet config, or an action")
-    parser.add_argument("config", nargs="?", type=Path, help="the puppet config (after calibrate)")
+    parser.add_argument(
+        "target",
+        metavar="CONFIG|calibrate|scan",
+        help="a puppet config (a path, or a bundled name: critter), or an action",
+    )
+    parser.add_argument("config", nargs="?", type=puppet_config_argument, help="the puppet config (after calibrate)")
     parser.add_argument("--port", help="serial port (default: [bus] port of the config)")
     parser.add_argument("--play", type=Path, metavar="FILE", help="pose sequence CSV to play")
     parser.add_argument("--loop", type=int, default=1, metavar="N", help="play the sequence N times (default 1)")
@@ -48,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         return _calibrate(args)
     if args.config is not None:
         raise KinrigError(f"puppet: unexpected argument {str(args.config)!r} (actions: calibrate, scan)")
-    return _mirror(args, Path(args.target))
+    return _mirror(args, puppet_config(args.target))
 
 
 def _scan(args: argparse.Namespace) -> int:

@@ -9,6 +9,8 @@ import threading
 import types
 from pathlib import Path
 
+from kinrig.commands import puppet_config_argument
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -29,7 +31,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="XL430-W250",
         help="servo model of every id (default XL430-W250), or per id: 1-4=XM430-W350,5=XL430-W250",
     )
-    parser.add_argument("--config", type=Path, help="emulate this puppet config's servos (ids, models, at rest)")
+    parser.add_argument(
+        "--config",
+        type=puppet_config_argument,
+        help="emulate this puppet config's servos (ids, models, at rest); a path or a bundled name (critter)",
+    )
     parser.add_argument("--faults", default="", help="fault injection, e.g. drop=0.1,corrupt=0.05,alert=3@2")
     parser.add_argument("--link", type=Path, help="also make this symlink to the pty (stable across unplug)")
     parser.add_argument("--position", type=float, help="initial present position of every servo (ticks)")

@@ -6,6 +6,7 @@ import argparse
 import textwrap
 from pathlib import Path
 
+from kinrig.commands import puppet_config_argument
 from kinrig.paths import default_bundle
 from kinrig.viewer.interactive import ViewerOptions, keys_help
 from kinrig.viewer.session import IK_METHODS, SKINNING_METHODS
@@ -44,11 +45,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--output-dir", type=Path, default=Path("."), help="folder for screenshots and recordings (default: .)"
     )
     parser.add_argument(
-        "--puppet", type=Path, metavar="CONFIG", help="also mirror every pose onto the servo puppet of CONFIG"
+        "--puppet",
+        type=puppet_config_argument,
+        metavar="CONFIG",
+        help="also mirror every pose onto the servo puppet of CONFIG (a path, or a bundled name: critter)",
     )
     parser.add_argument(
         "--from-puppet",
-        type=Path,
+        type=puppet_config_argument,
         metavar="CONFIG",
         help="pose the character from the servo puppet of CONFIG (torque off, move it by hand) instead of IK",
     )

@@ -22,6 +22,7 @@ from typing import Any
 from kinrig.atomic import write_text_atomic
 from kinrig.errors import InputError, KinrigError
 from kinrig.servo.models import ServoModel, model_by_name
+from kinrig.textfile import read_text
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -178,11 +179,14 @@ def _typed(path: Path, line: int | None, where: str, key: str, value: Any, kind:
 
 
 def resolve_character(value: str, base: Path) -> Path:
-    """``course:NAME`` → the course bundle NAME; any other string is a path relative to ``base``."""
-    from kinrig.paths import COURSE_DATA
+    """``course:NAME`` → the course bundle NAME; any other string is a path relative to ``base``.
+
+    KinrigError (one line) for ``course:NAME`` when the course's bundles are not available.
+    """
+    from kinrig.paths import course_bundle
 
     if value.startswith(COURSE_PREFIX):
-        return COURSE_DATA / value[len(COURSE_PREFIX) :] / "skin.config"
+        return course_bundle(value[len(COURSE_PREFIX) :])
     return (base / value).resolve()
 
 
@@ -275,10 +279,15 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
     character = data.get("character")
     if character is not None and not isinstance(character, str):
         raise InputError(path, f"character must be a string, got {character!r}")
+    try:
+        character_path = resolve_character(character, path.parent) if character else None
+    except KinrigError as err:
+        line = next((n for n, s in enumerate(text.splitlines(), 1) if re.match(r"character\s*=", s.strip())), None)
+        raise InputError(path, f"character {character!r}: {err}", line) from None
     return PuppetConfig(
         path=path,
         name=str(name),
-        character=resolve_character(character, path.parent) if character else None,
+        character=character_path,
         bus=bus,
         servos=servos,
     )
@@ -287,11 +296,7 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
 def load_puppet_config(path: str | Path) -> PuppetConfig:
     """Read and validate a puppet config; InputError (file:line: message) on any defect."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise InputError(path, f"cannot read puppet config: {err.strerror}") from None
-    return parse_puppet_config(text, path)
+    return parse_puppet_config(read_text(path, "puppet config"), path)
 
 
 def with_zero_offsets(text: str, path: Path, offsets: Mapping[int, int]) -> str:
@@ -326,6 +331,6 @@ def write_zero_offsets(path: str | Path, offsets: Mapping[int, int]) -> PuppetCo
     Raises InputError (and leaves the file alone) if a new offset makes a servo's limits leave 0…4095.
     """
     path = Path(path)
-    text = with_zero_offsets(path.read_text(), path, offsets)
+    text = with_zero_offsets(read_text(path, "puppet config"), path, offsets)
     write_text_atomic(path, text)
     return parse_puppet_config(text, path)

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from kinrig.errors import InputError, KinrigError
 from kinrig.servo.worker import dof_addresses
+from kinrig.textfile import read_text
 
 
 @dataclass(frozen=True)
@@ -42,10 +43,7 @@ class PoseSequence:
 def load_pose_sequence(path: str | Path, model: mujoco.MjModel, rest: NDArray[np.float64]) -> PoseSequence:
     """Read a pose CSV against ``model`` (``rest``: qpos of the DOFs not listed); InputError file:line."""
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as err:
-        raise InputError(path, f"cannot read pose sequence: {err.strerror}") from None
+    lines = read_text(path, "pose sequence").splitlines()
     rows = [(n, line) for n, line in enumerate(lines, 1) if line.strip() and not line.lstrip().startswith("#")]
     if not rows:
         raise InputError(path, "empty pose sequence (expected a header line 't,joint_<i>_<axis>,...')")

@@ -53,6 +53,7 @@ from numpy.typing import NDArray
 
 from kinrig.errors import InputError
 from kinrig.rig import Rig
+from kinrig.textfile import read_text
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -162,10 +163,7 @@ class _Reader:
 def load_script(path: str | Path, handles: list[int]) -> Script:
     """Read and check a script for a character whose handle joints are ``handles``."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise InputError(path, f"cannot read the script: {err.strerror}") from None
+    text = read_text(path, "animation script")
     try:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
