@@ -94,6 +94,11 @@ def course_data() -> Path:
     return found
 
 
+def character_bundle(name: str) -> Path:
+    """``skin.config`` of a character by name: the bundled ``critter``, or a course bundle (``armadillo`` …)."""
+    return default_bundle() if name == DEFAULT_CHARACTER else course_bundle(name)
+
+
 def course_bundle(name: str) -> Path:
     """``skin.config`` of the course bundle ``name`` (``armadillo``, ``hand``, ``dragon``)."""
     return course_data() / name / "skin.config"

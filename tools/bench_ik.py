@@ -1,15 +1,18 @@
 #!/usr/bin/env python3
 """IK benchmark: kinrig's dls / pinv / transpose against mink on the same cases, in the same run.
 
-Cases (issue 3): the course armadillo, handles 15 19 4 8; targets = the handle sites after FK of seeded
+Characters (``--characters``, default ``armadillo,critter``): the course armadillo (handles 15 19 4 8) and the
+bundled critter (its 5 handles), each on its own bundle's IK handles. Cases (issue 3): targets = the handle sites
+after FK of seeded
 random poses within ±25° of rest on every DOF; every solve starts at rest; tolerance 1e-4 × the mesh's
 bounding-box diagonal. mink: one position-only ``FrameTask`` per handle site, ``solve_ik`` with daqp,
 dt = 1 (a full Gauss–Newton step per iteration), iterated until the same tolerance.
 
 Timing: each case is solved ``--repeat`` times and its fastest time kept (noise from other processes on a
 shared machine only ever adds time); ms per solve is the median over cases, µs per iteration is the total
-time over the total number of iterations. ``--json`` prints only the issue's summary object. The plot
-(``--plot``, default docs/ik_convergence.png without --json) shows the largest handle error against the
+time over the total number of iterations. ``--json`` prints only the issue's summary object (one per character,
+keyed by name, when there are several). The plot, of the first character (``--plot``, default
+docs/ik_convergence.png without --json), shows the largest handle error against the
 iteration for each method, median and quartiles over the cases.
 """
 
@@ -34,10 +37,10 @@ from kinrig.bundle import load_bundle  # noqa: E402
 from kinrig.ik import METHODS, IKSolver  # noqa: E402
 from kinrig.mjcf import build_model  # noqa: E402
 from kinrig.naming import RigIndex  # noqa: E402
-from kinrig.paths import COURSE_DATA  # noqa: E402
+from kinrig.paths import character_bundle  # noqa: E402
 from kinrig.pose import rest_qpos  # noqa: E402
 
-HANDLES = [15, 19, 4, 8]
+CHARACTERS = "armadillo,critter"
 SPREAD_DEG = 25.0
 MAX_ITERS = 200
 MINK_DAMPING = 1e-4  # mink's Levenberg–Marquardt damping; the fewest iterations among 1e-6 … 1e-2 here
@@ -81,7 +84,7 @@ def time_cases(solve: Callable[[np.ndarray], tuple[int, bool]], cases: list[np.n
 
 
 def kinrig_solver(model: mujoco.MjModel, method: str, tol: float, **options: float) -> tuple[IKSolver, Callable]:
-    solver = IKSolver(model, HANDLES, method=method, tol=tol, max_iters=MAX_ITERS, **options)  # type: ignore[arg-type]
+    solver = IKSolver(model, None, method=method, tol=tol, max_iters=MAX_ITERS, **options)  # type: ignore[arg-type]
     data = mujoco.MjData(model)
     rest = rest_qpos(model)
 
@@ -97,7 +100,7 @@ def mink_solver(model: mujoco.MjModel, sites: np.ndarray, tol: float, max_iters:
     import mink
 
     configuration = mink.Configuration(model)
-    tasks = [mink.FrameTask(f"joint_{h}", "site", position_cost=1.0, orientation_cost=0.0) for h in HANDLES]
+    tasks = [mink.FrameTask(model.site(s).name, "site", position_cost=1.0, orientation_cost=0.0) for s in sites]
     rest = rest_qpos(model)
     tol2 = tol * tol
 
@@ -158,14 +161,25 @@ def main(argv: list[str]) -> int:
         "--plot", type=Path, help="PNG of error against iteration (default without --json: docs/ik_convergence.png)"
     )
     parser.add_argument("--no-plot", action="store_true")
-    parser.add_argument("--bundle", type=Path, default=COURSE_DATA / "armadillo" / "skin.config")
+    parser.add_argument(
+        "--characters", default=CHARACTERS, help=f"bundled critter or course bundles (default {CHARACTERS})"
+    )
     args = parser.parse_args(argv)
+    summaries = {}
+    for number, name in enumerate(args.characters.split(",")):
+        summaries[name] = bench_character(args, name, plot_default=number == 0)
+    if args.json:
+        print(json.dumps(summaries if len(summaries) > 1 else next(iter(summaries.values()))))
+    return 0
 
+
+def bench_character(args: argparse.Namespace, character: str, plot_default: bool) -> dict:
+    """Run the cases on one character; print its table (unless --json) and return its summary object."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        rig = load_bundle(args.bundle)
+        rig = load_bundle(character_bundle(character))
     model = build_model(rig)
-    sites = RigIndex.from_model(model).site[HANDLES]
+    sites = RigIndex.from_model(model).site[rig.handles]
     tol = 1e-4 * float(np.linalg.norm(rig.vertices.max(axis=0) - rig.vertices.min(axis=0)))
     cases = make_cases(model, sites, args.cases, args.seed)
 
@@ -176,7 +190,7 @@ def main(argv: list[str]) -> int:
     if not args.json:  # the general path: what weights, a posture term and joint ranges cost
         limited = build_model(rig.limited_around_rest(LIMIT_SPAN_DEG))
         for name, on, options in (
-            ("dls + weights", model, {"handle_weights": [2.0, 1.0, 1.0, 1.0]}),
+            ("dls + weights", model, {"handle_weights": [2.0] + [1.0] * (len(rig.handles) - 1)}),
             ("dls + posture", model, {"posture_weight": 0.05}),
             (f"dls + ranges ±{LIMIT_SPAN_DEG:g}°", limited, {}),
         ):
@@ -190,17 +204,15 @@ def main(argv: list[str]) -> int:
     assert dls is not None
     speedup = peer["ms_per_solve"] / dls["ms_per_solve"] if peer else None
 
-    if args.json:
-        summary = {
-            "cases": args.cases,
-            "kinrig": {k: dls[k] for k in ("converged", "ms_per_solve", "us_per_iter")},
-            "mink": {k: peer[k] for k in ("converged", "ms_per_solve")} if peer else None,
-            "speedup_vs_mink": speedup,
-        }
-        print(json.dumps(summary))
-    else:
+    summary = {
+        "cases": args.cases,
+        "kinrig": {k: dls[k] for k in ("converged", "ms_per_solve", "us_per_iter")},
+        "mink": {k: peer[k] for k in ("converged", "ms_per_solve")} if peer else None,
+        "speedup_vs_mink": speedup,
+    }
+    if not args.json:
         print(
-            f"IK benchmark: {args.bundle.parent.name}, handles {HANDLES}, {args.cases} cases (±{SPREAD_DEG:g}° "
+            f"IK benchmark: {character}, handles {rig.handles}, {args.cases} cases (±{SPREAD_DEG:g}° "
             f"of rest), tol {tol:.3g}, fastest of {args.repeat} per case"
         )
         print(
@@ -218,7 +230,8 @@ def main(argv: list[str]) -> int:
                 f"{row['ms_per_solve']:>10.3f}{row['us_per_iter']:>9.1f}{ratio:>10}"
             )
 
-    target_path = args.plot or (None if args.json or args.no_plot else ROOT / "docs" / "ik_convergence.png")
+    default_plot = None if args.json or args.no_plot or not plot_default else ROOT / "docs" / "ik_convergence.png"
+    target_path = (args.plot if plot_default else None) or default_plot
     if target_path is not None:
         curves = {}
         for label, method, options in (
@@ -241,7 +254,7 @@ def main(argv: list[str]) -> int:
         plot(curves, tol, target_path)
         if not args.json:
             print(f"wrote {target_path}")
-    return 0
+    return summary
 
 
 def mink_curves(model: mujoco.MjModel, sites: np.ndarray, cases: list[np.ndarray], iters: int) -> np.ndarray:
@@ -249,7 +262,7 @@ def mink_curves(model: mujoco.MjModel, sites: np.ndarray, cases: list[np.ndarray
     import mink
 
     configuration = mink.Configuration(model)
-    tasks = [mink.FrameTask(f"joint_{h}", "site", position_cost=1.0, orientation_cost=0.0) for h in HANDLES]
+    tasks = [mink.FrameTask(model.site(s).name, "site", position_cost=1.0, orientation_cost=0.0) for s in sites]
     rows = []
     for target in cases:
         configuration.update(rest_qpos(model))

@@ -2,10 +2,10 @@
 
     tools/bench.py skin [--json] [--frames N] [--rounds R] [--dtype float32|float64] [--normals mesh|transform]
 
-For the armadillo, the hand and the dragon (the dragon with automatic weights, ``kinrig.weights.bone_heat_weights``
-computed afresh each run — about 2 s, so no cache to go stale): one model carrying MuJoCo's ``<skin>`` of the
-same mesh and weights, 32 seeded random poses (kinematics done beforehand, not timed), and per round the mean
-time per frame of
+For the bundled critter and the course's armadillo, hand and dragon (the dragon with automatic weights,
+``kinrig.weights.bone_heat_weights`` computed afresh each run — about 2 s, so no cache to go stale): one model
+carrying MuJoCo's ``<skin>`` of the same mesh and weights, 32 seeded random poses (kinematics done beforehand,
+not timed), and per round the mean time per frame of
 
 - ``lbs``: ``Skinner.deform(data, "lbs", out=skinner.buffers())`` — positions and unit normals (``--normals``,
   default the skinner's default), into preallocated arrays;
@@ -15,7 +15,7 @@ time per frame of
   vertices and normals only when drawing skins).
 
 The four are interleaved in every round, and each figure is the median over rounds. ``--json`` prints
-``{"armadillo": {"lbs_ms": x, "dqs_ms": x, "mujoco_skin_ms": x}, "hand": {...}, "dragon": {...}}``.
+``{"critter": {"lbs_ms": x, "dqs_ms": x, "mujoco_skin_ms": x}, "armadillo": {...}, "hand": {...}, "dragon": {...}}``.
 Goals (issue 4): LBS ≤ 1.0× MuJoCo's skin time, DQS ≤ 2×, dragon LBS ≤ 1.5 ms per frame.
 """
 
@@ -33,22 +33,22 @@ import mujoco
 import numpy as np
 
 from kinrig.bundle import load_bundle
-from kinrig.paths import COURSE_DATA
+from kinrig.paths import character_bundle
 from kinrig.pose import reset_to_rest
 from kinrig.rig import Rig, SkinWeights
 from kinrig.skinning import DEFAULT_NORMALS, NORMALS, Skinner
 from kinrig.skinning.native import NativeSkin, native_skin_model
 
-CHARACTERS = ("armadillo", "hand", "dragon")
+CHARACTERS = ("critter", "armadillo", "hand", "dragon")
 POSES = 32
 DRAGON_LBS_GOAL_MS = 1.5
 
 
 def character(name: str) -> tuple[Rig, SkinWeights]:
-    """The course bundle and its weights (automatic bone-heat weights when it ships none)."""
+    """The bundle and its weights (automatic bone-heat weights when it ships none)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the dragon's missing weights file
-        rig = load_bundle(COURSE_DATA / name / "skin.config")
+        rig = load_bundle(character_bundle(name))
     if rig.weights is not None:
         return rig, rig.weights
     from kinrig.weights import bone_heat_weights

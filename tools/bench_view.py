@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from kinrig.paths import COURSE_DATA
+from kinrig.paths import character_bundle
 from kinrig.viewer.character import Character, load_character
 from kinrig.viewer.render import FrameRenderer
 from kinrig.viewer.session import Session
@@ -168,7 +168,7 @@ def main(argv: list[str]) -> int:
     results: dict[str, dict[str, float]] = {}
     try:
         for name in args.characters.split(","):
-            character = load_character(COURSE_DATA / name / "skin.config", verbose=False)
+            character = load_character(character_bundle(name), verbose=False)
             figures = pipeline_rate(character, args.seconds)
             figures["offscreen_fps"] = offscreen_rate(character, args.seconds)
             if not args.no_viewer and os.environ.get("DISPLAY"):

@@ -1,4 +1,4 @@
-"""``tools/bench.py weights [--json] [--repeat N]``: bone-heat weights on the course's characters.
+"""``tools/bench.py weights [--json] [--repeat N]``: bone-heat weights on the critter and the course's characters.
 
 Per character: the whole ``bone_heat_weights`` call (median of N runs) and its stages (cotangent Laplacian,
 point-to-bone distances, visibility rays, assembling the system, sparse LU
@@ -15,21 +15,23 @@ import statistics
 import time
 import warnings
 from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 
 from kinrig.bundle import load_bundle
-from kinrig.paths import COURSE_DATA
+from kinrig.paths import character_bundle
 from kinrig.weights import Bones, bone_heat_weights, cotangent_laplacian
 from kinrig.weights.heat import factorise, heat_system, nearest_bones
 
-CHARACTERS = ("armadillo", "hand", "dragon")
+CHARACTERS = ("critter", "armadillo", "hand", "dragon")
+T = TypeVar("T")
 
 
-def timed(fn: Callable[[], object], repeat: int) -> tuple[float, object]:
+def timed(fn: Callable[[], T], repeat: int) -> tuple[float, T]:
     """(median seconds, last result)."""
-    times, result = [], None
-    for _ in range(repeat):
+    times = []
+    for _ in range(max(repeat, 1)):
         start = time.perf_counter()
         result = fn()
         times.append(time.perf_counter() - start)
@@ -39,7 +41,7 @@ def timed(fn: Callable[[], object], repeat: int) -> tuple[float, object]:
 def measure(name: str, repeat: int) -> dict[str, float]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        rig = load_bundle(COURSE_DATA / name / "skin.config")
+        rig = load_bundle(character_bundle(name))
     bones = Bones.of_rig(rig)
     figures: dict[str, float] = {"vertices": rig.vertices.shape[0], "joints": rig.num_joints}
     figures["total_s"], weights = timed(lambda: bone_heat_weights(rig), repeat)
