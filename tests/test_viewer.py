@@ -103,7 +103,7 @@ class App:
             time.sleep(0.2)
         pytest.fail("the viewer never showed a pose")
 
-    def screenshot(self, path: Path, until=None, timeout: float = 20.0) -> np.ndarray:  # noqa: ANN001
+    def screenshot(self, path: Path, until=None, timeout: float = 20.0) -> np.ndarray:
         """The window's pixels (ImageMagick ``import``); with ``until``, retried until they satisfy it
         (under load the viewer can take a while to present its next frame)."""
         from PIL import Image

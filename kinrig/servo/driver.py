@@ -66,11 +66,11 @@ class BusPort(sdk.PortHandler):
         self.latency_ms = latency_ms
         self.wait_s = wait_s
 
-    def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802 (SDK name)
+    def setPacketTimeout(self, packet_length: int) -> None:  # the SDK's name
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
 
-    def readPort(self, length: int) -> bytes:  # noqa: N802 (SDK name)
+    def readPort(self, length: int) -> bytes:  # the SDK's name
         # select() sleeps without the GIL until bytes arrive (or wait_s, or the packet timeout, passes);
         # the SDK's loop then looks at its timeout as before
         wait = 0.0
@@ -94,11 +94,11 @@ class StuffedPacketHandler(sdk.Protocol2PacketHandler):
     byte by byte into a 1 KiB list even when there is nothing to stuff (the common case: they return at
     once when ``FF FF FD`` does not occur, looking from LEN_L on as the SDK does)."""
 
-    def updateCRC(self, crc_accum: int, data_blk_ptr: Any, data_blk_size: int) -> int:  # noqa: N802 (SDK name)
+    def updateCRC(self, crc_accum: int, data_blk_ptr: Any, data_blk_size: int) -> int:  # the SDK's name
         data = bytes(data_blk_ptr[:data_blk_size])
         return p.packet_crc(data) if crc_accum == 0 else p.crc16(data, crc_accum)
 
-    def addStuffing(self, packet: list[int]) -> list[int]:  # noqa: N802 (SDK name)
+    def addStuffing(self, packet: list[int]) -> list[int]:  # the SDK's name
         length = packet[PKT_LENGTH_L] | packet[PKT_LENGTH_L + 1] << 8
         if _STUFF_MARK not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length - 2]):
             return packet
@@ -107,7 +107,7 @@ class StuffedPacketHandler(sdk.Protocol2PacketHandler):
             packet[:] = stuffed
         return packet
 
-    def removeStuffing(self, packet: list[int]) -> list[int]:  # noqa: N802 (SDK name)
+    def removeStuffing(self, packet: list[int]) -> list[int]:  # the SDK's name
         length = packet[PKT_LENGTH_L] | packet[PKT_LENGTH_L + 1] << 8
         if _STUFF_MARK + b"\xfd" not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length]):
             return packet
