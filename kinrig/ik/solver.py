@@ -60,7 +60,6 @@ from typing import Any
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import lapack
 
 from kinrig.arrays import FloatArray
 from kinrig.ik.handles import Handle, HandleSet
@@ -78,7 +77,6 @@ SUBSTEP_REACH = 2.0
 #: the damping boost μ: × BOOST_UP on a rejected step, × BOOST_DOWN (down to 1) on an accepted one; a solve
 #: whose μ passes MAX_BOOST without lowering the error has settled (a stationary point of the error)
 BOOST_UP, BOOST_DOWN, MAX_BOOST = 4.0, 1.0 / 3.0, 4.0**10
-_dposv = lapack.dposv
 
 
 @dataclass(slots=True)
@@ -325,13 +323,13 @@ class IKSolver:
         return goal
 
     def _solve_piece(self, data: mujoco.MjData, goal: FloatArray) -> tuple[int, bool]:
-        """Iterate towards ``goal``; (steps taken, converged). Hot loop: locals only, no allocation, and the
-        plain case (joint handles, ``dls`` dual, equal weights, no posture, no limits) inlined.
+        """Iterate towards ``goal``; (steps taken, converged). Hot loop: locals only, no allocation; the step
+        itself is the rule's (:mod:`kinrig.ik.steps`), with posture and limits around it when they are on.
 
-        A step that does not lower the weighted error is undone and retried at half the length (see the
-        module docstring); a rejected step counts as an iteration."""
+        A step that does not lower the weighted error is undone and retried with the damping boosted ×4
+        (see the module docstring); a rejected step counts as an iteration."""
         model, handle_set, rule = self.model, self.handle_set, self._rule
-        kinematics, com_pos, jac_site, dposv = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite, _dposv
+        kinematics, com_pos, jac_site = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite
         error, flat, jac, step = self._error, self._error_flat, self._jac, self._step
         qpos, site_coords = data.qpos, data.site_xpos.reshape(-1)
         sites = handle_set.site_coordinates if handle_set.only_joints else None
@@ -348,13 +346,8 @@ class IKSolver:
         limits = self.limits
         limited = limits.active
         constrained = self._posture > 0 or limited
-        inline = uniform and not constrained and isinstance(rule, DampedLeastSquares) and rule.dual
-        jac_t = self._jac_t
-        # the inlined dls workspace (unused placeholders for the other rules)
-        gram, diagonal = (rule.gram, rule.diagonal) if isinstance(rule, DampedLeastSquares) else (jac, jac)
-        gram_f = gram.T
         last = self.max_iters
-        subtract, dot, add, multiply, copyto = np.subtract, np.dot, np.add, np.multiply, np.copyto
+        subtract, dot, multiply, copyto = np.subtract, np.dot, np.multiply, np.copyto
         saved = self._saved
         best = math.inf  # the weighted error Σ w‖e‖² at ``saved`` (inf: nothing kept yet)
         damped = isinstance(rule, DampedLeastSquares)
@@ -393,10 +386,8 @@ class IKSolver:
                 retry = False
             elif boost > 1.0:
                 boost = max(1.0, boost * BOOST_DOWN)
-            shorten = 1.0
             if total > reach2:  # a target far out of reach pulls no harder than one at max_error
-                shorten = math.sqrt(reach2 / total)
-                flat *= shorten
+                flat *= math.sqrt(reach2 / total)
                 total = reach2
             com_pos(model, data)
             if jac_blocks is not None:
@@ -404,45 +395,26 @@ class IKSolver:
                     jac_site(model, data, block, None, site)
             else:
                 handle_set.jacobian(data, self._jac_rows, same_pose=True)
-            if inline:  # DampedLeastSquares (dual form) written out: (JJᵀ + λI) y = r, Δθ = Jᵀ y
-                damping = alpha + beta * total
-                if boost > 1.0:
-                    damping = boost * max(damping, floor)
-                dot(jac, jac_t, out=gram)
-                add(diagonal, damping, out=diagonal)
-                # in place, no copies: gram (symmetric, so its transpose is the Fortran-ordered matrix) becomes
-                # its Cholesky factor and ``flat`` (the error, recomputed next iteration) becomes y
-                info = dposv(gram_f, flat, 0, 1, 1)[2]
-                if info:  # not positive definite (α = β_e = 0 on a singular J): the rule's fallback
-                    if sites is not None:  # restore the (shortened) error that dposv overwrote
-                        subtract(goal_flat, site_coords[sites], out=flat)
-                    else:
-                        subtract(goal, self._position, out=error)
-                    flat *= shorten
-                    rule(jac, flat, damping, step)
-                else:
-                    dot(jac_t, flat, out=step)
-                    # ‖Jᵀ(JJᵀ + λI)⁻¹r‖ ≤ ‖r‖ / (2√λ) (each singular value σ maps to σ/(σ² + λ) ≤ 1/(2√λ)):
-                    # when that bound is within max_step the step needs no check (finite r, λ > 0 ⇒ finite)
-                    if total <= 4.0 * damping * cap2:
-                        add(qpos, step, out=qpos)
-                        continue
+            residual = flat
+            if not uniform:
+                jac *= row_scale[:, None]
+                residual = multiply(flat, row_scale, out=weighted)
+                total = float(residual @ residual)
+            damping = alpha + beta * total
+            if boost > 1.0 and damped:
+                damping = boost * max(damping, floor)
+            shrink = 1.0 if damped else 1.0 / boost  # pinv and transpose have no damping: shorter steps instead
+            if constrained:
+                self._constrained_step(qpos, jac, residual, damping, shrink)
             else:
-                residual = flat
-                if not uniform:
-                    jac *= row_scale[:, None]
-                    residual = multiply(flat, row_scale, out=weighted)
-                    total = float(residual @ residual)
-                damping = alpha + beta * total
-                if boost > 1.0 and damped:
-                    damping = boost * max(damping, floor)
-                shrink = 1.0 if damped else 1.0 / boost  # pinv and transpose have no damping: shorter steps instead
-                if constrained:
-                    self._constrained_step(qpos, jac, residual, damping, shrink)
-                else:
-                    rule(jac, residual, damping, step)
-                    if shrink < 1.0:
-                        self._shorten(step, shrink)
+                rule(jac, residual, damping, step)
+                if shrink < 1.0:
+                    self._shorten(step, shrink)
+                elif damped and total <= 4.0 * damping * cap2:
+                    # ‖Jᵀ(JJᵀ + λI)⁻¹r‖ ≤ ‖r‖ / (2√λ) (each singular value σ maps to σ/(σ² + λ) ≤ 1/(2√λ)):
+                    # within max_step, so the step needs no check (finite r, λ > 0 ⇒ finite)
+                    qpos += step
+                    continue
             length2 = float(step @ step)
             if not length2 <= cap2:
                 if not math.isfinite(length2):

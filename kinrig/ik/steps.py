@@ -31,6 +31,7 @@ from scipy.linalg import lapack
 from kinrig.arrays import FloatArray
 
 RCOND = 1e-10
+_dposv = lapack.dposv
 
 
 class StepRule:
@@ -46,6 +47,13 @@ class StepRule:
 
 
 class DampedLeastSquares(StepRule):
+    """The one damped-least-squares step of kinrig (the solver calls it for every dls step).
+
+    The dual form runs in place: JJᵀ + λI is formed in ``gram`` (C order; symmetric, so its transpose is the
+    Fortran-ordered matrix LAPACK wants, no copy), factored by ``dposv`` over itself, and the right-hand side
+    is a copy of the error in ``rhs``. Not positive definite (λ ≤ 0 on a singular J): least squares instead.
+    """
+
     name = "dls"
 
     def __init__(self, rows: int, cols: int) -> None:
@@ -54,23 +62,25 @@ class DampedLeastSquares(StepRule):
         size = rows if self.dual else cols
         self.gram = np.empty((size, size))
         self.diagonal = self.gram.reshape(-1)[:: size + 1]  # a view: adding λ to it adds λI
-        self.rhs = np.empty(cols)
+        self.rhs = np.empty(size)
 
     def __call__(self, jac: FloatArray, error: FloatArray, damping: float, out: FloatArray) -> None:
-        gram, diagonal = self.gram, self.diagonal
+        gram, rhs = self.gram, self.rhs
         if self.dual:
             np.dot(jac, jac.T, out=gram)
-            np.add(diagonal, damping, out=diagonal)
-            _, y, info = lapack.dposv(gram, error)
-            if info:  # not positive definite: λ ≤ 0 on a singular J
-                y = np.linalg.lstsq(gram, error, rcond=None)[0]
-            np.dot(jac.T, y, out=out)
+            np.add(self.diagonal, damping, out=self.diagonal)
+            np.copyto(rhs, error)
+            if _dposv(gram.T, rhs, 0, 1, 1)[2]:  # not positive definite: λ ≤ 0 on a singular J
+                np.dot(jac, jac.T, out=gram)
+                np.add(self.diagonal, damping, out=self.diagonal)
+                rhs[:] = np.linalg.lstsq(gram, error, rcond=None)[0]
+            np.dot(jac.T, rhs, out=out)
         else:
             np.dot(jac.T, jac, out=gram)
-            np.add(diagonal, damping, out=diagonal)
-            np.dot(jac.T, error, out=self.rhs)
-            _, x, info = lapack.dposv(gram, self.rhs)
-            out[:] = x if not info else np.linalg.lstsq(gram, self.rhs, rcond=None)[0]
+            np.add(self.diagonal, damping, out=self.diagonal)
+            np.dot(jac.T, error, out=rhs)
+            _, x, info = lapack.dposv(gram, rhs)
+            out[:] = x if not info else np.linalg.lstsq(gram, rhs, rcond=None)[0]
 
 
 class PseudoInverse(StepRule):
