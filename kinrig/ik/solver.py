@@ -42,6 +42,21 @@ stopped after ``max_iters`` at an arbitrary point of that cycle, so every handle
 that never moved, through the shared palm — jumped between frames. The damping itself was not wrongly
 scaled: α ∝ L² and β_e‖r‖² are both in length², so the solver behaves the same at any model scale.
 
+**Holding still.** A solve *holds* when it gets the same targets as the last solve, from the pose that solve
+left (the viewer's case while nothing is dragged). Then it takes no sub-steps, and a step must lower the
+weighted error norm by at least ``STALL`` · tol (5 % of the tolerance) to be kept; a smaller gain is undone and
+ends the solve. The acceptance test above makes the error monotone, but monotone is not still: with a target
+out of reach the closest poses form a flat valley (the dragon's root can turn a little further, forever
+gaining 1e-5 of its size), and the held solve walked it by up to 1e-2 rad per frame; sub-steps that restarted
+from the handles back out to the unchanged targets dragged the pose through a different valley each frame.
+This stopping rule was chosen over a joint-motion cost (which would bias every pose, also the reachable ones,
+and slow the drags) and over freezing a solve's result (stale as soon as a setting or the pose changes): it
+changes nothing for moving targets, it is deterministic (a held pose that refused a step refuses it again,
+so it stays exactly still), and it never stops a useful step — a Gauss–Newton step near a reachable target
+gains about the whole remaining error, more than tol. Measured with the viewer's settings on the armadillo,
+hand, dragon and critter, targets held up to 3 sizes out of reach: still (≤ 1e-6 rad per solve) after at
+most 16 solves (tests/test_ik_hold.py: after 30).
+
 **Bounded steps.** The error is shortened to r ← r · min(1, E/‖r‖) (E = ``max_error``, default the model
 size L) — the same stationary points, but a target far out of reach pulls no harder than one at distance
 E — ‖Δθ‖₂ is capped at ``max_step`` radians, and a non-finite step is never applied, so qpos stays finite
@@ -77,6 +92,8 @@ SUBSTEP_REACH = 2.0
 #: the damping boost μ: × BOOST_UP on a rejected step, × BOOST_DOWN (down to 1) on an accepted one; a solve
 #: whose μ passes MAX_BOOST without lowering the error has settled (a stationary point of the error)
 BOOST_UP, BOOST_DOWN, MAX_BOOST = 4.0, 1.0 / 3.0, 4.0**10
+#: held targets: a step must lower the weighted error norm by STALL · tol to be kept (see "Holding still")
+STALL = 0.05
 
 
 @dataclass(slots=True)
@@ -212,6 +229,8 @@ class IKSolver:
         self._weighted = np.zeros(rows)
         self._pull = np.zeros(cols)
         self._saved = np.zeros(model.nq)  # the pose with the lowest error so far in a solve
+        #: the targets of the last solve and the pose it left (sub-steps continue from those targets)
+        self._last_goal, self._last_qpos = b"", b""
         self.method = method
         self.handle_weights = handle_weights  # type: ignore[assignment]
         self.posture_weight = posture_weight
@@ -284,13 +303,16 @@ class IKSolver:
         goal = self._targets(data, targets, check_finite=not plain)
         if limits.active:
             limits.clip(data.qpos)
-        if self.max_substep is None:
-            iterations, converged = self._solve_piece(data, goal)
+        # held: the same targets again, from the pose the last solve left (see "Holding still")
+        held = data.qpos.tobytes() == self._last_qpos and goal.tobytes() == self._last_goal
+        stall = STALL * self.tol if held else 0.0
+        if self.max_substep is None or held:
+            iterations, converged = self._solve_piece(data, goal, stall)
             if plain and iterations == 0 and not converged and not np.isfinite(goal).all():
                 # checked lazily: a non-finite target makes the first error non-finite, and no step is taken
                 raise ValueError("targets must be finite (got NaN or inf)")
         else:
-            start = self.positions(data)
+            start = self._substep_start(data)
             iterations, converged = 0, False
             pieces = substep_targets(start, goal, self.max_substep, SUBSTEP_REACH * self.size)
             for number, piece in enumerate(pieces, start=1):
@@ -301,7 +323,15 @@ class IKSolver:
                     used, converged = self._solve_piece(data, goal)
                     iterations += used
                     break
+        self._last_goal, self._last_qpos = goal.tobytes(), data.qpos.tobytes()
         return IKResult(iterations, np.hypot.reduce(self._error, axis=1), converged)
+
+    def _substep_start(self, data: mujoco.MjData) -> FloatArray:
+        """Where sub-steps start: the last solve's targets when ``data`` holds the pose that solve left
+        (a warm-started sequence: the pieces split the targets' own move), else the handles' positions."""
+        if data.qpos.tobytes() == self._last_qpos:
+            return np.frombuffer(self._last_goal).reshape(self.count, 3)
+        return self.positions(data)
 
     def _check_data(self, data: mujoco.MjData) -> None:
         if data.qpos.shape != (self.model.nq,):
@@ -322,7 +352,7 @@ class IKSolver:
             raise ValueError("targets must be finite (got NaN or inf)")
         return goal
 
-    def _solve_piece(self, data: mujoco.MjData, goal: FloatArray) -> tuple[int, bool]:
+    def _solve_piece(self, data: mujoco.MjData, goal: FloatArray, stall: float = 0.0) -> tuple[int, bool]:
         """Iterate towards ``goal``; (steps taken, converged). Hot loop: locals only, no allocation; the step
         itself is the rule's (:mod:`kinrig.ik.steps`), with posture and limits around it when they are on.
 
@@ -379,6 +409,11 @@ class IKSolver:
                 best, retry = math.inf, True
                 continue
             if iteration == last:
+                return iteration, False
+            if stall and not retry and best - merit < stall * (math.sqrt(best) + math.sqrt(merit)):
+                # held targets: a step that lowers the error norm by less than ``stall`` is not worth taking
+                copyto(qpos, saved)  # √best − √merit < stall, written without a division
+                self._evaluate(data, goal)
                 return iteration, False
             best = merit
             copyto(saved, qpos)
