@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "kinrig.commands.weights",
     "kinrig.commands.view",
     "kinrig.commands.render",
+    "kinrig.commands.export",
     "kinrig.commands.puppet",
     "kinrig.commands.servo_sim",
 )

@@ -260,37 +260,7 @@ def read_clip(path: str | Path, model: mujoco.MjModel) -> Clip:
         raise InputError(path, "clip is a directory, not a file") from None
     except OSError as err:
         raise InputError(path, f"cannot read clip: {err.strerror}") from None
-    character: str | None = None
-    fps: float | None = None
-    metadata: list[str] = []
-    header: tuple[int, str] | None = None
-    rows: list[tuple[int, str]] = []
-    for number, line in enumerate(lines, 1):
-        stripped = line.strip()
-        if not stripped:
-            continue
-        if stripped.startswith("#"):
-            if header is not None:
-                continue  # comments between rows are just comments
-            text = stripped[1:].strip()
-            key, _, value = text.partition(":")
-            if text == FORMAT_LINE:
-                continue
-            if key.strip() == "character" and value.strip():
-                character = value.strip()
-            elif key.strip() == "fps" and value.strip():
-                try:
-                    fps = float(value)
-                except ValueError:
-                    raise InputError(path, f"fps {value.strip()!r} is not a number", number) from None
-                if not (math.isfinite(fps) and fps > 0):
-                    raise InputError(path, f"fps must be > 0, got {value.strip()}", number)
-            else:
-                metadata.append(text)
-        elif header is None:
-            header = (number, stripped)
-        else:
-            rows.append((number, stripped))
+    character, fps, metadata, header, rows = _split(path, lines)
     if header is None:
         raise InputError(path, "empty clip (expected a header line 't,joint_<i>_<axis>,...')")
     header_line, header_text = header
@@ -347,6 +317,53 @@ def read_clip(path: str | Path, model: mujoco.MjModel) -> Clip:
     qpos[:, addresses] = np.radians(table[:, dof_cols])
     root = table[:, root_cols].copy() if root_cols else None
     return Clip(table[:, 0].copy(), qpos, tuple(dofs), addresses, root, character, fps, tuple(metadata))
+
+
+def clip_character(path: str | Path) -> str | None:
+    """The ``character`` of a clip file's header (None if it names none or cannot be read)."""
+    try:
+        lines = Path(path).read_text(encoding="utf-8", errors="replace").splitlines()
+    except (OSError, ValueError):
+        return None
+    return _split(Path(path), lines)[0]
+
+
+def _split(
+    path: Path, lines: list[str]
+) -> tuple[str | None, float | None, list[str], tuple[int, str] | None, list[tuple[int, str]]]:
+    """(character, fps, metadata, (line, header), [(line, row)]) of a clip file's lines."""
+    character: str | None = None
+    fps: float | None = None
+    metadata: list[str] = []
+    header: tuple[int, str] | None = None
+    rows: list[tuple[int, str]] = []
+    for number, line in enumerate(lines, 1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            if header is not None:
+                continue  # comments between rows are just comments
+            text = stripped[1:].strip()
+            key, _, value = text.partition(":")
+            if text == FORMAT_LINE:
+                continue
+            if key.strip() == "character" and value.strip():
+                character = value.strip()
+            elif key.strip() == "fps" and value.strip():
+                try:
+                    fps = float(value)
+                except ValueError:
+                    raise InputError(path, f"fps {value.strip()!r} is not a number", number) from None
+                if not (math.isfinite(fps) and fps > 0):
+                    raise InputError(path, f"fps must be > 0, got {value.strip()}", number)
+            else:
+                metadata.append(text)
+        elif header is None:
+            header = (number, stripped)
+        else:
+            rows.append((number, stripped))
+    return character, fps, metadata, header, rows
 
 
 def _interpolate(times: FloatArray, values: FloatArray, at: FloatArray) -> FloatArray:

@@ -1,21 +1,31 @@
 #!/bin/sh
 # Debian packages kinrig needs: offscreen GL for rendering (always); with --test also Xvfb, xdotool and
-# ImageMagick for the viewer tests. Uses sudo when not root. Safe to run again.
+# ImageMagick for the viewer tests, and the Khronos glTF Validator (node; npm ci --prefix tools/gltf) for the
+# export tests. Uses sudo when not root. Safe to run again.
 set -eu
+here="$(dirname "$0")"
 packages="libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 libosmesa6 ffmpeg"
 if [ "${1:-}" = "--test" ]; then
   packages="$packages xvfb xdotool imagemagick x11-utils libglx-mesa0 libxcursor1 libxi6 libxinerama1 libxrandr2 libxxf86vm1"
+  command -v node >/dev/null 2>&1 || packages="$packages nodejs npm"
 fi
+validator() {
+  if [ "${1:-}" = "--test" ] && [ ! -d "$here/gltf/node_modules/gltf-validator" ]; then
+    npm ci --prefix "$here/gltf" --no-audit --no-fund --silent
+  fi
+}
 if ! command -v apt-get >/dev/null 2>&1; then
   echo "setup-system: no apt-get here; install the equivalents of: $packages" >&2
+  validator "${1:-}"
   exit 0
 fi
 missing=""
 for p in $packages; do
   dpkg -s "$p" >/dev/null 2>&1 || missing="$missing $p"
 done
-[ -z "$missing" ] && exit 0
+if [ -z "$missing" ]; then validator "${1:-}"; exit 0; fi
 sudo=""
 [ "$(id -u)" = 0 ] || sudo="sudo"
 $sudo apt-get update -qq
 DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends $missing >/dev/null
+validator "${1:-}"

@@ -1,0 +1,105 @@
+"""``kinrig export``: the character (and a clip or a pose) as glTF 2.0 for other tools."""
+
+from __future__ import annotations
+
+import argparse
+import textwrap
+from pathlib import Path
+
+import numpy as np
+
+from kinrig.arrays import FloatArray
+from kinrig.errors import InputError, KinrigError
+from kinrig.rig import Rig
+from kinrig.textfile import read_text
+
+FORMATS = (".glb", ".gltf")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "export",
+        help="write the character as a skinned glTF 2.0 mesh (.glb/.gltf), with a clip as its animation",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=textwrap.fill(
+            "Write the character as glTF 2.0 (binary .glb, or .gltf with the buffer embedded): the skinned "
+            "mesh (positions, normals, triangles, the 4 largest skinning weights per vertex), one node per rig "
+            "joint with its rest local transform (joint orient x rest Euler), inverse bind matrices, and with "
+            "--clip one animation (each joint's rotation and the root's translation at the clip's frames). "
+            "glTF is y-up: z-up characters are turned (-90 degrees about x) as kinrig's viewer stands them. "
+            "Without --clip the nodes hold the rest pose, or the pose of --pose.",
+            width=100,
+        ),
+        epilog="examples:\n"
+        "  kinrig render --demo --clip /tmp/c.csv -o /tmp/r\n"
+        "  kinrig export --clip /tmp/c.csv -o /tmp/c.glb\n"
+        "  kinrig solve --targets T.txt -o pose.txt && kinrig export --pose pose.txt -o posed.gltf\n",
+    )
+    parser.add_argument(
+        "character",
+        nargs="?",
+        type=Path,
+        help="skin.config (or its folder) or a MODEL.xml (default: the clip's character, else the bundled one)",
+    )
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--clip", type=Path, help="clip to export as the animation (kinrig's clip CSV)")
+    source.add_argument(
+        "--pose", type=Path, help="a 'kinrig solve' output (the Euler block, or a whole jointRestTransforms.txt)"
+    )
+    parser.add_argument("-o", "--output", type=Path, required=True, help="OUT.glb or OUT.gltf")
+    parser.set_defaults(run=run)
+
+
+def read_pose(path: Path, rig: Rig) -> FloatArray:
+    """(n, 3) Euler angles in degrees from a ``kinrig solve`` output: 3n numbers (the rest-Euler block), or a
+    whole jointRestTransforms.txt (its Euler block is taken); InputError ``file:line`` otherwise."""
+    n = rig.num_joints
+    text = read_text(path, "pose file")
+    tokens = [(token, number) for number, line in enumerate(text.splitlines(), 1) for token in line.split()]
+    if len(tokens) == 3 * n:
+        chosen = tokens
+    elif len(tokens) in (9 * n, 10 * n):
+        chosen = tokens[3 * n : 6 * n]
+    else:
+        raise InputError(
+            path, f"expected {3 * n} Euler angles ({n} joints x 3) or a jointRestTransforms file, got {len(tokens)}"
+        )
+    values = np.empty(3 * n)
+    for k, (token, number) in enumerate(chosen):
+        try:
+            values[k] = float(token)
+        except ValueError:
+            raise InputError(path, f"{token!r} is not a number", number) from None
+        if not np.isfinite(values[k]):
+            raise InputError(path, f"{token!r} is not finite", number)
+    return values.reshape(n, 3)
+
+
+def run(args: argparse.Namespace) -> int:
+    from kinrig.clip import clip_character, read_clip
+    from kinrig.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
+    from kinrig.paths import default_bundle
+    from kinrig.viewer.character import load_character, upright_turn
+
+    output: Path = args.output
+    if output.suffix.lower() not in FORMATS:
+        raise KinrigError(f"-o {output}: the file must end in {' or '.join(FORMATS)}")
+    named = clip_character(args.clip) if args.clip is not None and args.character is None else None
+    source = args.character or (Path(named) if named and Path(named).exists() else default_bundle())
+    character = load_character(source)
+    rig = character.rig
+    turn = Z_UP_TO_Y_UP @ upright_turn(rig.vertices)[0]
+    options: dict = {}
+    what = "the rest pose"
+    if args.clip is not None:
+        clip = read_clip(args.clip, character.model)
+        index = character.index
+        options = {"times": clip.times, "euler": clip.qpos[:, index.qpos], "root": clip.root}
+        what = f"{clip.num_frames} frames ({clip.duration:.2f} s) of {args.clip}"
+    elif args.pose is not None:
+        options = {"pose": np.radians(read_pose(args.pose, rig))}
+        what = f"the pose of {args.pose}"
+    document, binary = gltf_document(rig, turn=turn, name=Path(character.source).parent.name or "kinrig", **options)
+    size = write_gltf(output, document, binary)
+    print(f"wrote {output}: {rig.vertices.shape[0]:,} vertices, {rig.num_joints} joints, {what}; {size / 1e6:.2f} MB")
+    return 0
