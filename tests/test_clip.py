@@ -8,13 +8,14 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from conftest import ROOT as REPO_ROOT
 
 from kinrig.bundle import load_bundle
 from kinrig.clip import ClipRecorder, clip_from_poses, read_clip, rig_dofs, root_body
 from kinrig.errors import InputError, KinrigError
 from kinrig.mjcf import build_model
 from kinrig.naming import RigIndex
-from kinrig.paths import REPO_ROOT, default_bundle
+from kinrig.paths import default_bundle
 from kinrig.pose import rest_qpos
 
 HARDWARE = REPO_ROOT / "hardware"

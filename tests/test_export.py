@@ -14,12 +14,13 @@ from typing import Any
 import mujoco
 import numpy as np
 import pytest
+from conftest import ROOT as REPO_ROOT
 
 from kinrig.cli import main
 from kinrig.clip import Clip, clip_from_poses
 from kinrig.gltf import Z_UP_TO_Y_UP, gltf_document, influences, write_gltf
 from kinrig.mjcf import build_model
-from kinrig.paths import REPO_ROOT, default_bundle
+from kinrig.paths import default_bundle
 from kinrig.pose import rest_qpos
 from kinrig.rig import Rig, SkinWeights
 from kinrig.skinning import Skinner

@@ -13,12 +13,12 @@ import warnings
 import mujoco
 import numpy as np
 import pytest
+from conftest import ROOT as REPO_ROOT
 from conftest import load_course
 
 from kinrig.bundle import load_bundle
 from kinrig.ik import IKSolver
 from kinrig.mjcf import build_model
-from kinrig.paths import REPO_ROOT
 from kinrig.pose import reset_to_rest
 from kinrig.rig import Rig
 from kinrig.viewer.session import MAX_SUBSTEP, POSTURE

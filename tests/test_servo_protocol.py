@@ -103,7 +103,7 @@ class ScriptedPort:
         self.script = [c for c in script if c != b""]
         self.is_using = False
 
-    def readPort(self, length: int) -> bytes:  # noqa: N802 (SDK name)
+    def readPort(self, length: int) -> bytes:
         if not self.script or self.script[0] is None:
             return b""
         chunk = self.script[0]
@@ -114,7 +114,7 @@ class ScriptedPort:
             self.script.pop(0)
         return data
 
-    def isPacketTimeout(self) -> bool:  # noqa: N802 (SDK name)
+    def isPacketTimeout(self) -> bool:
         if not self.script:
             return True
         if self.script[0] is None:
