@@ -28,7 +28,7 @@ from kinrig.servo import protocol as p
 from kinrig.servo.driver import Driver
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test helper writing configs
-from servo_testing import write_config  # noqa: E402
+from servo_testing import write_config
 
 
 def _config(folder: Path, servos: int, latency_ms: float = 1.0):
