@@ -10,7 +10,9 @@ import time
 from pathlib import Path
 from types import FrameType
 
+from kinrig.commands import puppet_config_argument
 from kinrig.errors import KinrigError
+from kinrig.paths import puppet_config
 
 ACTIONS = ("calibrate", "scan", "reset")
 
@@ -31,13 +33,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "  kinrig puppet scan --port PORT [--baud B]      list the servo ids and models on the bus\n"
         "  kinrig puppet reset CONFIG --port PORT         clear the servos a killed run left stopped by their\n"
         "                                                 Bus Watchdog (a start refuses until then)\n\n"
+        "CONFIG is a path or the name of a bundled config (critter: hardware/critter.toml).\n"
         "Goals never leave the configured angle limits and move at most max_speed; torque goes off on exit,\n"
         "Ctrl-C and SIGTERM unless --hold. Each servo's Bus Watchdog stops it when this program dies; stall and\n"
         "heat guards freeze, slow down or turn off servos ([safety] in the config; hardware/README.md).\n"
         "'kinrig servo-sim' serves an emulated bus to try it without servos.",
     )
-    parser.add_argument("target", metavar="CONFIG|calibrate|scan|reset", help="a puppet config, or an action")
-    parser.add_argument("config", nargs="?", type=Path, help="the puppet config (after calibrate or reset)")
+    parser.add_argument(
+        "target",
+        metavar="CONFIG|calibrate|scan|reset",
+        help="a puppet config (a path, or a bundled name: critter), or an action",
+    )
+    parser.add_argument(
+        "config", nargs="?", type=puppet_config_argument, help="the puppet config (after calibrate or reset)"
+    )
     parser.add_argument("--port", help="serial port (default: [bus] port of the config)")
     parser.add_argument("--play", type=Path, metavar="CLIP", help="clip (pose sequence CSV) to play")
     parser.add_argument("--fit", action="store_true", help="slow the clip down until every servo can follow it")
@@ -66,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         raise KinrigError(f"puppet: unexpected argument {str(args.config)!r} (actions: {', '.join(ACTIONS)})")
     if args.fit and args.play is None:
         raise KinrigError("puppet: --fit needs --play CLIP")
-    return _mirror(args, Path(args.target))
+    return _mirror(args, puppet_config(args.target))
 
 
 def _sigterm(signum: int, frame: FrameType | None) -> None:
