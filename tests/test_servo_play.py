@@ -12,19 +12,19 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from kinrig.bundle import load_bundle
 from kinrig.cli import main
 from kinrig.clip import read_clip
 from kinrig.errors import InputError
 from kinrig.mjcf import build_model
-from kinrig.paths import REPO_ROOT
 from kinrig.pose import rest_qpos
 from kinrig.servo import EmulatedBus, load_puppet_config
 from kinrig.servo.play import fastest_servo, fit_to_servos
 from kinrig.servo.worker import dof_addresses
 
-CRITTER = REPO_ROOT / "hardware" / "critter.toml"
+CRITTER = ROOT / "hardware" / "critter.toml"
 # servo 6 (joint_17_y, rest -30°, max_speed 240°/s) turns 60° in 0.2 s = 300°/s, 25 % too fast; servo 3
 # (joint_12_y, rest 30°) turns 40° in 0.2 s = 200°/s, which it can; both turn back more slowly
 CLIP = """# critter: a too quick shoulder raise

@@ -65,7 +65,6 @@ class WatchdogTripped(ServoError):
 
 
 WATCHDOG_UNIT_MS = 20  # Bus Watchdog (98) counts in 20 ms; 0 = off, 1…127 = armed, -1 (0xFF) = tripped
-WATCHDOG_TRIPPED = -1
 
 
 def watchdog_units(ms: int) -> int:
@@ -486,15 +485,10 @@ class Driver:
         return rd.COMM_SUCCESS
 
     # -- the servos' own Bus Watchdog ---------------------------------------------------------------------
-    def read_watchdogs(self, ids: Iterable[int] | None = None) -> dict[int, int]:
-        """id → Bus Watchdog (-1 tripped, 0 off, 1…127 armed in 20 ms units) of every servo that answered."""
-        values = self.sync_read(m.BUS_WATCHDOG, self.config.ids if ids is None else ids)
-        return {i: v - 256 if v > 127 else v for i, v in values.items()}
-
-    def tripped_watchdogs(self) -> list[int]:
-        """The configured servos whose Bus Watchdog reads -1 (stopped: no instruction came in time)."""
-        values = self.sync_read_all(m.BUS_WATCHDOG)
-        return [i for i in self.config.ids if values[i] == WATCHDOG_TRIPPED & 0xFF]
+    def tripped_watchdogs(self, ids: Iterable[int] | None = None) -> list[int]:
+        """The servos (of ``ids``, default all) whose Bus Watchdog reads -1: stopped, no instruction came in time."""
+        values = self.sync_read_all(m.BUS_WATCHDOG, self.config.ids if ids is None else ids)
+        return [i for i, value in values.items() if value == m.BUS_WATCHDOG_TRIPPED]
 
     def set_watchdogs(self, ms: int, ids: Iterable[int] | None = None) -> None:
         """Arm every servo's Bus Watchdog to stop it ``ms`` after the last instruction (0: off). A servo

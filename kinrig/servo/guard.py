@@ -1,10 +1,11 @@
 """Stall and heat guards: per-servo state from present current and temperature readings (no bus here).
 
-Stall. A servo's load share is |present current| / stall current (models reporting Present Load, in 0.1 %
-of the maximum torque, give |load| / 1000 directly). Above ``stall_share`` for ``stall_s`` seconds the
-servo is *stalled*: the mirror freezes its goal where the servo is (so it stops pushing) and reports it.
-Still above the share ``stall_off_s`` after the freeze: its torque goes off. A frozen servo follows the pose
-again as soon as the pose asks it to turn back, away from what it pushed against (:meth:`Guard.release`).
+Stall. A servo's load share is |Present Current| / its model's stall current (``stall_current_ma``; models
+that report Present Load, in 0.1 % of the stall torque, give |load| / 1000 directly). Above ``stall_share``
+for ``stall_s`` seconds the servo is *stalled*: the mirror freezes its goal where the servo is (so it stops
+pushing) and reports it. Still above the share ``stall_off_s`` after the freeze: its torque goes off. A frozen
+servo follows the pose again as soon as the pose asks it to turn back, away from what it pushed against
+(:meth:`Guard.release`).
 
 Heat. With Temperature Limit L (the servo's own, address 31, where it shuts itself down) and Present
 Temperature T: T ≥ L − ``heat_margin_c`` derates the servo to ``heat_derate`` of its max_speed (step limit
@@ -23,32 +24,15 @@ from kinrig.servo import models as m
 from kinrig.servo.config import SafetyConfig, ServoConfig
 
 HEAT_HYSTERESIS_C = 2.0
-TEMPERATURE_LIMIT = m.Field(31, 1)  # °C, EEPROM: the servo shuts itself down above it (hardware alert)
-PRESENT_LOAD = m.Field(126, 2)  # Present Current (XM, XC330, XL330) or Present Load (XL430, XC430), signed
-
-#: model → (Present Current unit in mA, stall current in mA at the rated voltage); a unit of None means the
-#: model reports Present Load (0.1 % of its maximum torque) at address 126 instead of a current
-#: (ROBOTIS e-Manual, each model's specifications and control table)
-STALL: dict[str, tuple[float | None, float]] = {
-    "XL430-W250": (None, 1400.0),
-    "XC430-W150": (None, 1400.0),
-    "XC430-W240": (None, 1400.0),
-    "XM430-W350": (2.69, 2300.0),
-    "XM430-W210": (2.69, 2300.0),
-    "XC330-M181": (1.0, 1800.0),
-    "XC330-M288": (1.0, 1800.0),
-    "XL330-M077": (1.0, 1470.0),
-    "XL330-M288": (1.0, 1470.0),
-}
 
 
-def load_share(model: str, raw: int) -> float:
-    """The share of its stall current (or maximum load) a servo of ``model`` draws at register value ``raw``
-    (address 126, signed 16 bit)."""
-    unit, stall = STALL[model]
-    if unit is None:
-        return abs(raw) / 1000.0
-    return abs(raw) * unit / stall
+def load_scale(model: m.ServoModel) -> float:
+    """Share of the stall current per unit of address 126 (its unit from the model's control table):
+    Present Current in ``u`` mA → u / stall_current_ma; Present Load in 0.1 % → 0.001."""
+    number, unit = model.table.by_address[m.PRESENT_CURRENT.address].unit.split()
+    if unit == "%":
+        return float(number) / 100.0
+    return float(number) / model.stall_current_ma
 
 
 @dataclass(frozen=True)
@@ -73,6 +57,7 @@ class Guard:
         self.servos = {s.id: s for s in servos}
         self.safety = safety
         self.state = {s.id: _State() for s in servos}
+        self.scale = {s.id: load_scale(s.model) for s in servos}  # share of stall current per register unit
         self.temperature_limit: dict[int, int] = {}  # id → Temperature Limit (°C), read at connect
 
     def frozen(self, servo_id: int) -> bool:
@@ -89,7 +74,7 @@ class Guard:
             state, servo = self.state[servo_id], self.servos[servo_id]
             if state.off:
                 continue
-            share = load_share(servo.model.name, value)
+            share = abs(value) * self.scale[servo_id]
             if share <= safety.stall_share:
                 state.over_since = None
                 continue

@@ -36,8 +36,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from kinrig.servo import models as m
 from kinrig.servo.config import PuppetConfig
-from kinrig.servo.driver import WATCHDOG_TRIPPED, PortGone, ServoError, WatchdogTripped
-from kinrig.servo.guard import PRESENT_LOAD, TEMPERATURE_LIMIT, Action, Guard
+from kinrig.servo.driver import PortGone, ServoError, WatchdogTripped
+from kinrig.servo.guard import Action, Guard
 from kinrig.servo.worker import BusWorker
 
 
@@ -138,7 +138,7 @@ class Mirror(BusWorker):
             bad = {i: bits for i, bits in errors.items() if bits}
             for servo_id, bits in bad.items():
                 self._recover(servo_id, bits)
-            limits = driver.sync_read_all(TEMPERATURE_LIMIT)
+            limits = driver.sync_read_all(m.TEMPERATURE_LIMIT)
             self.guard.temperature_limit = limits
             present = driver.sync_read_all(m.PRESENT_POSITION)
             self._start_from(present)
@@ -314,7 +314,7 @@ class Mirror(BusWorker):
             self.driver.fault("heat" if action.kind in ("derate", "heat_off") else "stall", action.id, action.message)
 
     def _poll_load(self) -> None:
-        raw = self.driver.sync_read(PRESENT_LOAD, self._active_ids())
+        raw = self.driver.sync_read(m.PRESENT_CURRENT, self._active_ids())
         signed = {i: v - 0x10000 if v & 0x8000 else v for i, v in raw.items()}
         for action in self.guard.current(time.monotonic(), signed):
             self._act(action)
@@ -323,8 +323,7 @@ class Mirror(BusWorker):
         active = self._active_ids()
         for action in self.guard.temperature(self.driver.sync_read(m.PRESENT_TEMPERATURE, active)):
             self._act(action)
-        watchdogs = self.driver.read_watchdogs(self._active_ids())
-        tripped = [i for i, v in watchdogs.items() if v == WATCHDOG_TRIPPED]
+        tripped = self.driver.tripped_watchdogs(self._active_ids())
         if not tripped:
             return
         ms = self.config.safety.bus_watchdog_ms
@@ -392,7 +391,8 @@ class Mirror(BusWorker):
 
     def stats(self) -> dict[str, Any]:
         """Counts so far: cycles, writes, reads, faults (by kind, and by kind and id), tracking error in ticks,
-        clamped/step-limited servo-commands, watchdog hold cycles, poses submitted, overruns, cycle times."""
+        clamped/step-limited servo-commands, watchdog hold cycles, poses submitted, overruns, cycle times;
+        the servos out of the sync write (``inactive``), frozen by the stall guard, derated by the heat guard."""
         stats = self.base_stats()
         stats.update(self.counts)
         stats.update(
@@ -401,6 +401,8 @@ class Mirror(BusWorker):
             tracking_error_ticks=self.tracking_error,
             max_tracking_error_ticks=self.max_tracking_error,
             inactive=[i for i, on in zip(self.ids, self.active, strict=True) if not on],
+            frozen=[i for i, on in zip(self.ids, self.frozen, strict=True) if on],
+            derated=[i for i in self.ids if self.guard.derated(i)],
             holding=self._holding,
             goal={i: int(g) for i, g in zip(self.ids, self.goal, strict=True)} if self.goal is not None else {},
         )
