@@ -10,6 +10,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 from conftest import ROOT
 from servo_testing import config_text
 from waiting import until
@@ -18,6 +19,7 @@ from kinrig.servo import EmulatedBus, Faults, Mirror, PuppetConfig, load_puppet_
 from kinrig.servo import models as m
 from kinrig.servo import protocol as p
 from kinrig.servo.config import SafetyConfig, ServoConfig
+from kinrig.servo.driver import WatchdogTripped
 from kinrig.servo.guard import Guard
 
 CRITTER = ROOT / "hardware" / "critter.toml"
@@ -292,3 +294,20 @@ def test_an_injected_temperature_derates_the_step_limit(tmp_path: Path) -> None:
         emulator.set_temperature(1, 30)
         until(lambda: 1 not in mirror.stats()["derated"], "servo 1 to get its speed back")
         assert int(mirror.step_ticks[0]) == full
+
+
+def test_a_tripped_servo_refuses_the_start_unless_reset_is_asked_for(tmp_path: Path) -> None:
+    servos = [{"id": i, "dof": f"joint_{i}_x", "min_angle": -45.0, "max_angle": 45.0} for i in (1, 2)]
+    config = write_config(tmp_path / "p.toml", servos)
+    with EmulatedBus([1, 2]) as bus:
+        with bus.emulator.lock:
+            bus.emulator.servos[2].trip_watchdog()  # injected: what a killed run leaves behind
+        with pytest.raises(
+            WatchdogTripped, match=r"1 servo\(s\) stopped by their Bus Watchdog \(-1\): servo 2"
+        ) as info:
+            Mirror(config, bus.port).start()
+        assert info.value.ids == [2] and not bus.emulator.goal_log and not bus.emulator.torque(1)
+        with Mirror(config, bus.port, reset_watchdog=True) as mirror:
+            assert mirror.stats()["faults_by_id"]["watchdog"] == {2: 1}
+            assert [_watchdog(bus, i) for i in (1, 2)] == [5, 5]  # cleared and armed
+        assert [_watchdog(bus, i) for i in (1, 2)] == [0, 0]
