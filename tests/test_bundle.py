@@ -17,7 +17,7 @@ from kinrig.errors import BundleError, BundleWarning
 from kinrig.obj import read_obj
 from kinrig.rig import JointLimit
 
-EXPECTED = {  # (vertices, triangles, joints, weight rows, handles) from ../shared/data/README.md
+EXPECTED = {  # (vertices, triangles, joints, weight rows, handles), as the course's data README lists them
     "armadillo": (5002, 10000, 22, 5002, [15, 19, 4, 8]),
     "hand": (2673, 2 * 2660, 23, 2673, [6, 10, 14, 22, 18]),
     "dragon": (38615, 77226, 28, None, [3, 7, 9, 11, 12, 23, 27]),

@@ -23,7 +23,7 @@ Servo puppet (:mod:`kinrig.servo`). ``--puppet``: every solved pose is also hand
 the newest reading (no IK) and skins it, and the targets are drawn where the handles are.
 
 Exit: closing the window, Ctrl-C or SIGTERM end the loop; we stop the worker, close the viewer and wait half
-a second (exiting at once crashed GLX in 2 of 3 runs, see FACTS.md).
+a second (exiting at once crashed GLX in 2 of 3 runs; docs/notes.md).
 """
 
 from __future__ import annotations
