@@ -1,6 +1,8 @@
 """Hypothesis-driven mutations of a valid bundle: each loads, or raises BundleError; nothing else, no hang.
 
-A bundle that loads must also convert: MuJoCo either compiles it or the builder raises KinrigError.
+A bundle that loads is a well-formed rig (one root, no cycles, finite numbers, faces and weights in range,
+weight rows summing to 1), and converts: MuJoCo compiles it into a model with a body, three hinges and a site
+per joint and a target per handle whose rest pose is the rig's, or the builder raises a one-line KinrigError.
 """
 
 from __future__ import annotations
@@ -8,16 +10,22 @@ from __future__ import annotations
 import shutil
 import tempfile
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
+import mujoco
+import numpy as np
 import pytest
 from conftest import synthetic_rig
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from kinrig.bundle import load_bundle, write_bundle
 from kinrig.errors import BundleError, BundleWarning, KinrigError
 from kinrig.mjcf import build_model
+from kinrig.naming import RigIndex
+from kinrig.pose import rest_frames
+from kinrig.rig import Rig
 
 FILES = ("skin.config", "mesh.obj", "jointHierarchy.txt", "jointRestTransforms.txt", "jointWeights.txt")
 GARBAGE = [
@@ -50,7 +58,7 @@ GARBAGE = [
 
 
 @pytest.fixture(scope="module")
-def template() -> Path:
+def template() -> Iterator[Path]:
     folder = Path(tempfile.mkdtemp(prefix="kinrig-fuzz-"))
     write_bundle(synthetic_rig(), folder, mesh_name="mesh.obj")
     yield folder
@@ -101,8 +109,44 @@ def test_mutated_bundle_loads_or_raises_bundle_error(template: Path, data: st.Da
             rig = load_bundle(folder / "skin.config")
     except BundleError as err:
         assert str(err).startswith(str(folder)) and "\n" not in str(err)
+        event("refused")
         return
+    check_rig(rig)
     try:
-        build_model(rig)
-    except KinrigError:
-        pass
+        model = build_model(rig)
+    except KinrigError as err:
+        assert "\n" not in str(err)
+        event("loaded, not compiled")
+        return
+    check_model(model, rig)
+    event("compiled")
+
+
+def check_rig(rig: Rig) -> None:
+    """What every loaded rig guarantees, whatever its files looked like."""
+    n = rig.num_joints
+    assert n >= 1 and rig.parents.shape == (n,)
+    assert (rig.parents == -1).sum() == 1 and ((rig.parents >= -1) & (rig.parents < n)).all()
+    assert sorted(rig.topological_order()) == list(range(n))  # every joint reachable from the root: no cycle
+    for values in (rig.rest_translations, rig.rest_euler_deg, rig.joint_orients_deg):
+        assert values.shape == (n, 3) and np.isfinite(values).all()
+    assert np.isfinite(rig.vertices).all() and rig.vertices.ndim == 2 and rig.vertices.shape[1] == 3
+    assert rig.faces.size == 0 or (rig.faces.min() >= 0 and rig.faces.max() < rig.vertices.shape[0])
+    assert all(0 <= h < n for h in rig.handles)
+    if rig.weights is not None:
+        dense = rig.weights.dense()
+        assert dense.shape == (rig.vertices.shape[0], n) and (dense >= 0).all()
+        assert np.abs(dense.sum(axis=1) - 1).max() <= 1e-9
+
+
+def check_model(model: mujoco.MjModel, rig: Rig) -> None:
+    """The compiled model follows the naming contract and its rest pose is the rig's own."""
+    index = RigIndex.from_model(model)
+    assert index.num_joints == rig.num_joints and index.handles == list(rig.handles)
+    assert model.njnt == 3 * rig.num_joints and model.nmocap == len(rig.handles)
+    _, positions = rest_frames(model, index)
+    assert np.isfinite(positions).all()
+    moderate = max(np.abs(rig.rest_euler_deg).max(), np.abs(rig.joint_orients_deg).max()) <= 1e4
+    if moderate and np.abs(rig.rest_translations).max() <= 1e6:  # where float64 trig of both sides agrees
+        expected = rig.rest_joint_positions()
+        assert np.abs(positions - expected).max() <= 1e-9 * max(1.0, float(np.abs(expected).max()))

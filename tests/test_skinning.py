@@ -66,7 +66,11 @@ def test_dragon_with_automatic_weights(dragon):
     positions, normals = skinner.deform(data, "lbs")
     assert np.abs(positions - native.deform(data)[0]).max() <= 1e-5
     dqs_positions, dqs_normals = skinner.deform(data, "dqs")
-    assert np.isfinite(dqs_positions).all() and np.isfinite(dqs_normals).all()
+    assert np.isfinite(dqs_positions).all()
+    assert np.abs(np.linalg.norm(dqs_normals, axis=1) - 1).max() <= 1e-9  # unit normals
+    # rotated with the blend, they stay near the normals of the deformed triangles (within a few degrees)
+    cosine = np.einsum("ij,ij->i", dqs_normals, vertex_normals(dqs_positions, rig.faces))
+    assert np.median(cosine) > 0.99 and np.percentile(cosine, 5) > 0.9
     # the two blends agree where one joint dominates and differ (but stay near) elsewhere
     assert np.median(np.linalg.norm(dqs_positions - positions, axis=1)) <= 1e-2 * rig.size()
 
@@ -163,7 +167,11 @@ def test_candy_wrapper_lbs_collapses_and_dqs_keeps_the_radius():
         positions, normals = skinner.deform(data, method)
         distance = np.linalg.norm(positions[:, 1:], axis=1)  # from the cylinder's axis
         measured[method] = (distance[middle].mean() / radius, distance.min() / radius, distance.max() / radius)
-        assert np.isfinite(normals).all()
+        assert np.abs(np.linalg.norm(normals, axis=1) - 1).max() <= 1e-9  # unit normals
+        if method == "dqs":  # the twisted tube keeps its shape: side normals point away from the axis
+            side = np.abs(rig.vertices[:, 0] - rig.vertices[:, 0].mean()) < 0.5
+            radial = positions[side, 1:] / distance[side, None]
+            assert np.einsum("ij,ij->i", normals[side, 1:], radial).min() > 0.9
     lbs_middle, _, _ = measured["lbs"]
     dqs_middle, dqs_min, dqs_max = measured["dqs"]
     assert lbs_middle < 0.1, measured  # LBS loses most of the radius at the middle (it averages y and -y)
@@ -179,13 +187,14 @@ def quaternion_product(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     )
 
 
-def kavan_reference(linear, offset, weights: SkinWeights, vertices, ids):
-    """Kavan et al.'s algorithm written out per vertex (a literal oracle, not our vectorised blend)."""
+def kavan_reference(linear, offset, weights: SkinWeights, vertices, ids, rest_normals):
+    """Kavan et al.'s algorithm written out per vertex (a literal oracle, not our vectorised blend):
+    (positions, normals), the normals being the rest normals turned by each vertex's blended rotation."""
     dense = weights.dense()
     dominant = weights.dominant_joint()
     real = [matrix_to_quat(a) for a in linear]
     dual = [0.5 * quaternion_product(np.array([0.0, *b]), q) for b, q in zip(offset, real, strict=True)]
-    result = []
+    result, turned = [], []
     for v in ids:
         blend_r, blend_d = np.zeros(4), np.zeros(4)
         for j in np.flatnonzero(dense[v]):
@@ -197,7 +206,9 @@ def kavan_reference(linear, offset, weights: SkinWeights, vertices, ids):
         rotated = quaternion_product(quaternion_product(r, np.array([0.0, *vertices[v]])), r * [1, -1, -1, -1])
         translation = 2 * quaternion_product(d, r * [1, -1, -1, -1])[1:]
         result.append(rotated[1:] + translation)
-    return np.array(result)
+        normal = quaternion_product(quaternion_product(r, np.array([0.0, *rest_normals[v]])), r * [1, -1, -1, -1])
+        turned.append(normal[1:])
+    return np.array(result), np.array(turned)
 
 
 @pytest.mark.parametrize(("spread", "exact_signs"), [(0.5, False), (np.pi, True)])
@@ -213,9 +224,12 @@ def test_dqs_equals_kavan_written_out(skinned, spread, exact_signs):
         random_pose(model, data, rng, spread)
         positions, normals = skinner.deform(data, "dqs")
         assert skinner._dqs.exact_sign_frames == (frame if exact_signs else 0)
-        expected = kavan_reference(*skinner.transforms(data), rig.weights, rig.vertices, ids)
+        rest_normals = vertex_normals(rig.vertices, rig.faces)
+        expected, expected_normals = kavan_reference(
+            *skinner.transforms(data), rig.weights, rig.vertices, ids, rest_normals
+        )
         assert np.abs(positions[ids] - expected).max() <= 1e-9 * rig.size()
-        assert np.isfinite(normals).all()
+        assert np.abs(normals[ids] - expected_normals).max() <= 1e-9
 
 
 def test_dqs_maps_are_rigid(skinned):
