@@ -55,6 +55,7 @@ def test_existing_output_survives_a_failed_convert(tmp_path: Path) -> None:
 def subcommands() -> list[str]:
     parser = build_parser()
     action = next(a for a in parser._actions if a.dest == "command")
+    assert action.choices is not None
     return sorted(action.choices)
 
 

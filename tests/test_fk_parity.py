@@ -27,7 +27,7 @@ TOLERANCE = 1e-9
 
 def course_fk(rig: Rig, euler_deg: np.ndarray) -> np.ndarray:
     """(n, 4, 4) world transforms by the course's recursion."""
-    world = [None] * rig.num_joints
+    world: list[np.ndarray | None] = [None] * rig.num_joints
 
     def compute(i: int) -> np.ndarray:
         if world[i] is None:
@@ -39,7 +39,9 @@ def course_fk(rig: Rig, euler_deg: np.ndarray) -> np.ndarray:
             local[:3, 3] = rig.rest_translations[i]
             parent = rig.parents[i]
             world[i] = local if parent < 0 else compute(parent) @ local
-        return world[i]
+        done = world[i]
+        assert done is not None
+        return done
 
     return np.array([compute(i) for i in range(rig.num_joints)])
 

@@ -251,7 +251,8 @@ def test_degenerate_rigs_bind_to_the_nearest_bone() -> None:
 
 
 def test_max_influences_keeps_the_largest_weights() -> None:
-    rig = chain_rig(*cylinder(), joints_x=(0.0, 0.5, 1.0, 1.5, 2.0))
+    vertices, faces = cylinder()
+    rig = chain_rig(vertices, faces, joints_x=(0.0, 0.5, 1.0, 1.5, 2.0))
     full = bone_heat_weights(rig, max_influences=rig.num_joints).dense()
     for k in (1, 2):
         capped = bone_heat_weights(rig, max_influences=k).dense()
