@@ -14,12 +14,12 @@ import pytest
 from conftest import course_config
 
 from kinrig.errors import InputError, KinrigError
-from kinrig.skinning.normals import vertex_normals
 from kinrig.viewer.character import load_character
 from kinrig.viewer.render import FrameRenderer
-from kinrig.viewer.scene import TARGET_GROUP, MeshWriter
+from kinrig.viewer.scene import TARGET_GROUP, SkinDisplay, mesh_world_vertices
 from kinrig.viewer.script import MAX_FRAMES, Move, load_script, parse_script
 from kinrig.viewer.session import Session
+from kinrig.viewer.stage import VERTEX_SLOTS
 
 
 @pytest.fixture(scope="module")
@@ -51,31 +51,41 @@ def pose(armadillo, moves: dict[int, np.ndarray]):
     return data, session.step(data, targets)
 
 
-def test_mesh_writer_round_trips_world_vertices_and_normals(armadillo) -> None:
-    writer = MeshWriter.of_skin(armadillo.model)
-    assert np.abs(writer.world_vertices() - armadillo.vertices).max() < 1e-6  # upright turn included
-    moved = armadillo.vertices + np.array([0.1, -0.2, 0.3])
-    normals = vertex_normals(moved, writer.faces)
-    writer.write(moved, normals)
-    assert np.abs(writer.world_vertices() - moved).max() < 1e-6
-    # the normal stored for a face corner is the normal of the vertex at that corner, in the mesh frame
+def test_display_skin_shows_exactly_the_written_vertices(armadillo) -> None:
+    """The display path: vertices written into the skin are what MuJoCo's scene holds, with no upload."""
     model = armadillo.model
-    face = slice(model.mesh_faceadr[0], model.mesh_faceadr[0] + model.mesh_facenum[0])
-    stored = model.mesh_normal[model.mesh_facenormal[face]] @ writer.rotation.T
-    assert np.abs(stored - normals[model.mesh_face[face]]).max() < 1e-6
-    writer.write(armadillo.vertices, vertex_normals(armadillo.vertices, writer.faces))
-    with pytest.raises(ValueError, match="must both be"):
-        writer.write(moved[:10], normals[:10])
+    skin = SkinDisplay(model)
+    index = armadillo.index
+    vertices, faces = mesh_world_vertices(model, index.mesh)
+    assert np.abs(vertices - armadillo.vertices).max() < 1e-6  # the mesh geom, upright turn included
+    assert np.array_equal(skin.faces, faces)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    option, camera, scene = mujoco.MjvOption(), mujoco.MjvCamera(), mujoco.MjvScene(model, 2000)
+    rng = np.random.default_rng(3)
+    for _ in range(2):  # twice: the scene follows every write, not only the first
+        moved = armadillo.vertices + rng.normal(scale=0.05, size=armadillo.vertices.shape)
+        skin.write(moved)
+        mujoco.mjv_updateScene(model, data, option, None, camera, mujoco.mjtCatBit.mjCAT_ALL, scene)
+        start = int(model.skin_vertadr[skin.skin_id])
+        shown = np.asarray(scene.skinvert).reshape(-1, 3)[start : start + skin.num_vertices]
+        assert np.abs(shown - moved).max() < 1e-6
+        assert np.abs(skin.world_vertices() - moved).max() < 1e-6
+    drawn = [g for g in scene.geoms[: scene.ngeom] if g.type == mujoco.mjtGeom.mjGEOM_SKIN]
+    assert len(drawn) == 1  # drawn once: the mesh geom is not
+    skin.write(armadillo.vertices)
+    with pytest.raises(ValueError, match="must be"):
+        skin.write(moved[:10])
 
 
 def test_rest_and_dragged_pose_render_differently_and_right_moves_right(armadillo, renderer) -> None:
     rest_data, rest = pose(armadillo, {})
-    image_rest = renderer.frame(rest_data, [(rest.positions, rest.normals)], [""])
+    image_rest = renderer.frame(rest_data, [rest.positions], [""])
     assert image_rest.shape == (600, 800, 3)
     # handle 0 (joint 15, the hand on the right of the picture) moved 0.2 m to the right: +x in the view
     dragged_data, dragged = pose(armadillo, {0: np.array([0.2, 0.0, 0.0])})
     assert dragged.errors.max() < 1e-3
-    image_dragged = renderer.frame(dragged_data, [(dragged.positions, dragged.normals)], [""])
+    image_dragged = renderer.frame(dragged_data, [dragged.positions], [""])
     assert np.abs(image_dragged.astype(int) - image_rest).sum(axis=2).astype(bool).sum() > 1000
     columns = np.arange(800)
     mask_rest, mask_dragged = skin_mask(image_rest), skin_mask(image_dragged)
@@ -86,7 +96,7 @@ def test_rest_and_dragged_pose_render_differently_and_right_moves_right(armadill
     assert centroid[1] > centroid[0], centroid
     # and to the left: the mesh's pixels go left
     left_data, left = pose(armadillo, {0: np.array([-0.2, 0.0, 0.0])})
-    mask_left = skin_mask(renderer.frame(left_data, [(left.positions, left.normals)], [""]))
+    mask_left = skin_mask(renderer.frame(left_data, [left.positions], [""]))
     assert (mask_left * columns).sum() / mask_left.sum() < centroid[0]
 
 
@@ -182,11 +192,13 @@ def test_model_xml_and_handles_override(tmp_path: Path, armadillo) -> None:
     assert np.abs(data.xpos[from_xml.index.body] - reference.xpos[armadillo.index.body]).max() < 1e-5
     assert np.abs(from_xml.vertices - armadillo.vertices).max() < 1e-5
     assert from_xml.rig.weights is not None  # bone heat, since a MODEL.xml carries none
-    with pytest.raises(KinrigError, match="--handles needs a skin.config"):
+    with pytest.raises(KinrigError, match="--handles with joint ids needs a skin.config"):
         load_character(model_path, handles=[1, 2])
-    custom = load_character(course_config("armadillo"), handles="15,4", verbose=False)
-    assert custom.handles == [15, 4] and custom.model.nmocap == 2
-    for bad, message in [("15,x", "not a comma-separated"), ("99", "out of range"), ("4,4", "repeats")]:
+    custom = load_character(course_config("armadillo"), handles="15,4,v1234", verbose=False)
+    assert custom.handles == [15, 4] and custom.vertex_handles == [1234]
+    assert custom.model.nmocap == 2 + VERTEX_SLOTS  # the joint targets and the spare vertex targets
+    bad_cases = [("15,x", "neither a joint id"), ("99", "out of range"), ("4,4", "repeats"), ("v99999", "out of range")]
+    for bad, message in bad_cases:
         with pytest.raises(KinrigError, match=message):
             load_character(course_config("armadillo"), handles=bad, verbose=False)
 

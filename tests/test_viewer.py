@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from conftest import course_config
 
-from kinrig.viewer.xvfb import start_xvfb
+from xvfb import start_xvfb
 
 TOOLS = ("Xvfb", "xdotool", "import")
 WINDOW_TIMEOUT = 60.0

@@ -1,20 +1,22 @@
 """Loop rates of ``kinrig view`` and ``kinrig render``, with and without the viewer, in the same run.
 
-    tools/bench.py view [--json] [--seconds S] [--characters armadillo,dragon] [--no-viewer]
+    tools/bench.py view [--json] [--seconds S] [--characters critter,armadillo,dragon] [--no-viewer]
 
-For each character a target sweeps a circle (radius 5 % of the size, one turn a second) and we measure:
+For each character (the bundled critter, the course's armadillo and dragon by default) a target sweeps a
+circle (radius 5 % of the size, one turn a second) and we measure:
 
-- ``pipeline_hz``: targets → IK → skinning (``Session.step``) back to back, no viewer (the ceiling);
-- ``offscreen_fps``: ``kinrig render``'s frame loop (IK, skinning, mesh upload, 800x600 EGL render, JPEG
-  encoding to memory);
+- ``pipeline_hz``, ``ik_ms``, ``skin_ms``: targets → IK → skinning (``Session.step``) back to back on one
+  ``MjData``, no viewer (the ceiling; the rest targets are computed once, not per step);
+- ``offscreen_fps``: ``kinrig render``'s frame loop (IK, skinning, skin vertices written, 800x600 EGL render,
+  JPEG encoding to memory);
 - with the passive viewer (under Xvfb if there is no display; skipped with ``--no-viewer`` or without Xvfb):
-  ``display_hz`` (our display loop: sync, targets, picking), ``pose_hz`` (the worker's IK + skinning) and
-  ``mesh_hz`` (meshes shown through ``update_mesh``) of our threaded design, beside the peer
-  ``inline_hz``: the naive single loop sync → IK → skinning → write mesh → ``update_mesh`` → text, which the
-  viewer's frame wait throttles.
+  ``display_hz`` (syncs of our display loop: each hands the viewer a new scene), ``pose_hz`` (the worker's IK
+  + skinning) and ``mesh_hz`` (syncs that carried a new skinned pose: distinct poses that reached the
+  screen), with ``mesh_ratio`` = mesh_hz / display_hz; beside the peer ``inline_hz``: one loop sync → IK →
+  skinning → write the skin, no worker thread.
 
-The target is written into ``mocap_pos`` under the viewer's lock before each ``sync`` (no drag is active, so
-the write stands), i.e. what a drag does, without a mouse.
+The target is written into ``mocap_pos`` under the viewer's lock before each tick (no drag is active, so the
+write stands), i.e. what a drag does, without a mouse.
 """
 
 from __future__ import annotations
@@ -28,20 +30,29 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from kinrig.paths import COURSE_DATA
+from kinrig.arrays import FloatArray
+from kinrig.paths import COURSE_DATA, DEFAULT_CHARACTER, default_bundle
 from kinrig.viewer.character import Character, load_character
 from kinrig.viewer.render import FrameRenderer
 from kinrig.viewer.session import Session
-from kinrig.viewer.xvfb import start_xvfb
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from xvfb import start_xvfb  # noqa: E402  (the tests' helper: one piece of code)
+
+CHARACTERS = f"{DEFAULT_CHARACTER},armadillo,dragon"
 
 
-def circle(session: Session, t: float) -> np.ndarray:
-    targets = session.rest_targets()
-    radius = 0.05 * session.character.size()
+def config_of(name: str) -> Path:
+    return default_bundle() if name == DEFAULT_CHARACTER else COURSE_DATA / name / "skin.config"
+
+
+def circle(rest: FloatArray, radius: float, t: float) -> FloatArray:
+    targets = rest.copy()
     targets[0] += radius * np.array([np.cos(2 * np.pi * t) - 1.0, 0.0, np.sin(2 * np.pi * t)])
     return targets
 
@@ -49,10 +60,11 @@ def circle(session: Session, t: float) -> np.ndarray:
 def pipeline_rate(character: Character, seconds: float) -> dict[str, float]:
     session = Session(character)
     data = session.new_data()
+    rest, radius = session.rest_targets(), 0.05 * character.size()
     steps, start = 0, time.perf_counter()
     ik = skin = 0.0
     while (now := time.perf_counter()) - start < seconds:
-        frame = session.step(data, circle(session, now - start))
+        frame = session.step(data, circle(rest, radius, now - start))
         ik, skin, steps = ik + frame.ik_seconds, skin + frame.skin_seconds, steps + 1
     elapsed = time.perf_counter() - start
     return {"pipeline_hz": steps / elapsed, "ik_ms": 1e3 * ik / steps, "skin_ms": 1e3 * skin / steps}
@@ -63,14 +75,16 @@ def offscreen_rate(character: Character, seconds: float) -> float:
 
     session = Session(character)
     data = session.new_data()
+    rest, radius = session.rest_targets(), 0.05 * character.size()
     renderer = FrameRenderer(character)
     frames, start = 0, time.perf_counter()
     try:
         while time.perf_counter() - start < seconds:
-            targets = circle(session, frames / 15.0)
-            data.mocap_pos[character.index.mocap] = targets
+            targets = circle(rest, radius, frames / 15.0)
+            data.mocap_pos[session.target_mocap] = targets
             frame = session.step(data, targets)
-            pixels = renderer.frame(data, [(frame.positions, frame.normals)], [""])
+            assert frame.positions is not None
+            pixels = renderer.frame(data, [frame.positions], [""])
             Image.fromarray(pixels).save(io.BytesIO(), format="JPEG", quality=92)
             frames += 1
     finally:
@@ -80,16 +94,16 @@ def offscreen_rate(character: Character, seconds: float) -> float:
 
 def viewer_rates(character: Character, seconds: float) -> dict[str, float]:
     """Our threaded viewer, then the inline peer, each for ``seconds`` with the target on its circle."""
-    from kinrig.viewer.interactive import InteractiveViewer, ViewerOptions
+    from kinrig.viewer.app import InteractiveViewer, ViewerOptions
 
-    app = InteractiveViewer(character, ViewerOptions(quit_after=seconds))
-    session = app.session
+    app = InteractiveViewer(character, ViewerOptions(quit_after=seconds, handle_signals=False))
+    rest, radius = app.session.rest_targets(), 0.05 * character.size()
     start = time.perf_counter()
     plain_tick = app.tick
 
     def tick(viewer: Any) -> None:  # the drag, without a mouse
         with viewer.lock():
-            app.data.mocap_pos[app.index.mocap] = circle(session, time.perf_counter() - start)
+            app.data.mocap_pos[app.session.target_mocap] = circle(rest, radius, time.perf_counter() - start)
         plain_tick(viewer)
 
     app.tick = tick  # type: ignore[method-assign]
@@ -97,51 +111,44 @@ def viewer_rates(character: Character, seconds: float) -> dict[str, float]:
 
     def sample() -> None:  # rates over the last second, just before the run ends
         time.sleep(max(seconds - 0.3, 0.5))
-        presenter = app.presenter
-        samples.update(
-            display_hz=app.display_rate.rate,
-            pose_hz=app.worker.rate.rate,
-            mesh_hz=presenter.rate.rate if presenter is not None else 0.0,
-        )
+        samples.update(app.rates())
 
     sampler = threading.Thread(target=sample)
     sampler.start()
     app.run()
     sampler.join()
+    samples["mesh_ratio"] = samples["mesh_hz"] / max(samples["display_hz"], 1e-9)
     samples["inline_hz"] = inline_rate(load_character(character.source, verbose=False), seconds)
     return samples
 
 
 def inline_rate(character: Character, seconds: float) -> float:
-    """The peer: everything in one loop, as if IK and skinning ran on the display path."""
+    """The peer: everything in one loop, IK and skinning on the display path."""
     import mujoco.viewer
 
-    from kinrig.viewer.scene import MeshWriter, SkeletonStyle, copy_camera, default_camera
+    from kinrig.viewer.scene import SkeletonStyle, SkinDisplay, copy_camera, default_camera
 
     session = Session(character)
     data, work = session.new_data(), session.new_data()
-    mesh = MeshWriter.of_skin(character.model)
+    rest, radius = session.rest_targets(), 0.05 * character.size()
+    skin = SkinDisplay(character.model)
     style = SkeletonStyle(character.model, character.index, character.rig.parents)
-    style.set_skin(visible=True, translucent=True)
     viewer = mujoco.viewer.launch_passive(character.model, data, show_left_ui=False, show_right_ui=False)
     with viewer.lock():  # the same scene as ours: camera, skeleton, translucent skin, no shadows
         copy_camera(default_camera(character.model, character.vertices), viewer.cam)
         SkeletonStyle.show_skeleton(viewer.opt, True)
+        style.set_skin(viewer.opt, visible=True, translucent=True)
         viewer.user_scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
     loops, start = 0, time.perf_counter()
     try:
         while viewer.is_running() and (now := time.perf_counter()) - start < seconds:
-            viewer.sync()
-            frame = session.step(work, circle(session, now - start))
+            frame = session.step(work, circle(rest, radius, now - start))
             with viewer.lock():
                 data.qpos[:] = frame.qpos
-                data.mocap_pos[character.index.mocap] = frame.targets
-                mujoco.mj_kinematics(character.model, data)
-                mesh.write(frame.positions, frame.normals)
-                viewer.user_scn.ngeom = 0
-                style.add_skin(data, viewer.user_scn)
-            viewer.update_mesh(mesh.mesh_id)
-            viewer.set_texts([(None, None, f"{loops}", "")])
+                data.mocap_pos[session.target_mocap] = frame.targets
+                assert frame.positions is not None
+                skin.write(frame.positions)
+            viewer.sync()
             loops += 1
     finally:
         viewer.close()
@@ -161,21 +168,21 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="tools/bench.py view", description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--seconds", type=float, default=4.0, help="per measurement (default 4)")
-    parser.add_argument("--characters", default="armadillo,dragon")
+    parser.add_argument("--characters", default=CHARACTERS, help=f"comma-separated (default {CHARACTERS})")
     parser.add_argument("--no-viewer", action="store_true", help="headless figures only")
     args = parser.parse_args(argv)
     server = None if args.no_viewer else with_display()
     results: dict[str, dict[str, float]] = {}
     try:
         for name in args.characters.split(","):
-            character = load_character(COURSE_DATA / name / "skin.config", verbose=False)
+            character = load_character(config_of(name), verbose=False)
             figures = pipeline_rate(character, args.seconds)
             figures["offscreen_fps"] = offscreen_rate(character, args.seconds)
             if not args.no_viewer and os.environ.get("DISPLAY"):
                 figures.update(viewer_rates(load_character(character.source, verbose=False), args.seconds))
             results[name] = figures
             if not args.json:
-                print(f"{name}: " + ", ".join(f"{k} {v:.1f}" for k, v in figures.items()), flush=True)
+                print(f"{name}: " + ", ".join(f"{k} {v:.2f}" for k, v in figures.items()), flush=True)
     finally:
         if server is not None:
             import glfw

@@ -53,16 +53,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _interactive() -> int:
-    from kinrig.commands import view
     from kinrig.servo import EmulatedBus, load_puppet_config
+    from kinrig.viewer.app import ViewerOptions, require_display, view
+    from kinrig.viewer.character import load_character
 
+    require_display()
     config = load_puppet_config(PUPPET_CONFIG)
+    character = load_character(config.character or default_bundle())
     with EmulatedBus.for_config(config, process=True) as bus:
         print(f"kinrig demo: viewer on the bundled character, mirrored to an emulated puppet on {bus.port}")
-        parser = argparse.ArgumentParser()
-        view.register(parser.add_subparsers())
-        args = parser.parse_args(["view", "--puppet", str(PUPPET_CONFIG), "--port", str(bus.port)])
-        return int(args.run(args))
+        return view(character, ViewerOptions(puppet=PUPPET_CONFIG, port=str(bus.port)))
 
 
 def _headless(output: Path, seconds: float, show_progress: bool) -> int:

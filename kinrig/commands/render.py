@@ -6,8 +6,9 @@ import argparse
 import textwrap
 from pathlib import Path
 
+from kinrig.ik import METHODS as IK_METHODS
 from kinrig.paths import default_bundle
-from kinrig.viewer.session import IK_METHODS, SKINNING_METHODS
+from kinrig.skinning import METHODS as SKINNING_METHODS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,7 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     source.add_argument("--script", type=Path, help="animation script (TOML)")
     source.add_argument("--demo", action="store_true", help="the built-in 6 s script: a circle, a reach, a wave")
     parser.add_argument("-o", "--output", type=Path, required=True, help="folder for the JPEG frames")
-    parser.add_argument("--handles", help="IK handle joint ids, e.g. 15,19,4,8 (replaces the bundle's)")
+    parser.add_argument(
+        "--handles", help="IK handles: joint ids and vertices v<N>, e.g. 15,19,v1234 (joint ids replace the bundle's)"
+    )
     parser.add_argument("--skinning", choices=SKINNING_METHODS, default="lbs", help="skinning method (default lbs)")
     parser.add_argument("--ik", choices=IK_METHODS, default="dls", help="IK method (default dls)")
     parser.add_argument("--side-by-side", action="store_true", help="1600x600 frames: LBS left, DQS right")

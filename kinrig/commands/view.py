@@ -6,9 +6,10 @@ import argparse
 import textwrap
 from pathlib import Path
 
+from kinrig.ik import METHODS as IK_METHODS
 from kinrig.paths import default_bundle
-from kinrig.viewer.interactive import ViewerOptions, keys_help
-from kinrig.viewer.session import IK_METHODS, SKINNING_METHODS
+from kinrig.skinning import METHODS as SKINNING_METHODS
+from kinrig.viewer.keys import GESTURES, keys_help
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,12 +23,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "plane) — MuJoCo's own gestures. Every change of a target runs IK (warm start, sub-steps on long "
             "moves) and skinning on a worker thread; the mesh, shaded with its deformed normals, follows. "
             "Double-clicking a bone or a target highlights that joint and its descendants and prints its id "
-            "(to choose --handles). With --puppet every pose is mirrored onto the Dynamixel servo puppet; with "
+            "(to choose --handles). Double-clicking the mesh where no bone or target lies behind it (hide the "
+            "skeleton with F10 to pick anywhere on the surface) puts a vertex handle on the nearest vertex: an "
+            "orange target, selected at once, that IK moves through the vertex's skin weights; Delete removes "
+            "it. With --puppet every pose is mirrored onto the Dynamixel servo puppet; with "
             "--from-puppet the puppet, posed by hand, drives the character. Needs a display; without one use "
             "'kinrig render'.",
             width=100,
         ),
-        epilog="keys (ones MuJoCo's viewer leaves free):\n" + keys_help() + "\n\n"
+        epilog=f"gestures: {GESTURES}\n\nkeys (ones MuJoCo's viewer leaves free):\n" + keys_help() + "\n\n"
         "MuJoCo's own keys still work (F1 help, Tab / Shift+Tab its side panels, Esc free camera, ...).",
     )
     parser.add_argument(
@@ -36,7 +40,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         help="skin.config (or its folder) or a MODEL.xml from 'kinrig convert' (default: the bundled character)",
     )
-    parser.add_argument("--handles", help="IK handle joint ids, e.g. 15,19,4,8 (replaces the bundle's *IKJointIDs)")
+    parser.add_argument(
+        "--handles",
+        help="IK handles: joint ids and mesh vertices v<N>, e.g. 15,19,v1234 (joint ids replace the bundle's "
+        "*IKJointIDs)",
+    )
     parser.add_argument("--ik", choices=IK_METHODS, default="dls", help="IK method to start with (default dls)")
     parser.add_argument("--skinning", choices=SKINNING_METHODS, default="lbs", help="skinning to start with")
     parser.add_argument("--state-file", type=Path, help="where Insert (or SIGUSR1) writes the viewer's state as JSON")
@@ -59,8 +67,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from kinrig.viewer.app import ViewerOptions, require_display, view
     from kinrig.viewer.character import load_character
-    from kinrig.viewer.interactive import InteractiveViewer, require_display
 
     require_display()  # before loading: a missing display is the most common mistake
     character_path = args.character
@@ -81,4 +89,4 @@ def run(args: argparse.Namespace) -> int:
         quit_after=args.quit_after,
         show_ui=args.ui,
     )
-    return InteractiveViewer(character, options).run()
+    return view(character, options)

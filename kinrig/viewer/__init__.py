@@ -1,8 +1,11 @@
 """The live viewer and the offscreen animation renderer (``kinrig view``, ``kinrig render``).
 
-- :mod:`~kinrig.viewer.character` loads a bundle or a MODEL.xml into a model, a rig and skinning weights;
-- :mod:`~kinrig.viewer.scene` writes a deformed mesh into the model and drives the skeleton drawing;
-- :mod:`~kinrig.viewer.session` is the per-frame pipeline targets → IK → pose → skinning;
-- :mod:`~kinrig.viewer.interactive` runs MuJoCo's passive viewer, :mod:`~kinrig.viewer.render` renders
-  offscreen, :mod:`~kinrig.viewer.script` reads the animation scripts the renderer plays.
+Loading: :mod:`~kinrig.viewer.character` (bundle or MODEL.xml → model, rig, weights), with
+:mod:`~kinrig.viewer.handles` (``--handles``), :mod:`~kinrig.viewer.weights_cache` (bone-heat weights cached)
+and :mod:`~kinrig.viewer.stage` (the shown model: upright, backdrop, display skin, vertex-handle targets).
+Per frame: :mod:`~kinrig.viewer.session` (targets → IK → pose → skinning), :mod:`~kinrig.viewer.scene` (skin
+vertices and skeleton style into the model). Interactive: :mod:`~kinrig.viewer.app` (the display loop),
+:mod:`~kinrig.viewer.threads` (pose worker, overlay writer), :mod:`~kinrig.viewer.picking`,
+:mod:`~kinrig.viewer.keys`, :mod:`~kinrig.viewer.rates`. Offscreen: :mod:`~kinrig.viewer.render`, playing
+:mod:`~kinrig.viewer.script`'s animation scripts.
 """

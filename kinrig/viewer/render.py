@@ -16,7 +16,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,12 +25,14 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from kinrig.arrays import RealArray
 from kinrig.errors import KinrigError
 from kinrig.progress import progress
 from kinrig.viewer.character import Character
-from kinrig.viewer.scene import SKIN_GROUP, MeshWriter, SkeletonStyle, default_camera
+from kinrig.viewer.scene import SkeletonStyle, SkinDisplay, default_camera
 from kinrig.viewer.script import MAX_FRAMES, Script
 from kinrig.viewer.session import Frame, Session
+from kinrig.viewer.stage import show_vertex_targets
 
 WIDTH, HEIGHT = 800, 600
 FRAME_NAME = "{:03d}.jpg"
@@ -90,12 +92,7 @@ class Offscreen:
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         self.option = mujoco.MjvOption()
         SkeletonStyle.show_skeleton(self.option, False)
-        self.option.geomgroup[SKIN_GROUP] = 1  # no mouse here: the skin is drawn as a model geom
         self.pixels = np.empty((height, width, 3), dtype=np.uint8)
-
-    def upload_mesh(self, mesh_id: int) -> None:
-        self.gl.make_current()
-        mujoco.mjr_uploadMesh(self.model, self.context, mesh_id)
 
     def draw(self, data: mujoco.MjData, camera: mujoco.MjvCamera, viewport: mujoco.MjrRect, label: str = "") -> None:
         self.gl.make_current()
@@ -170,7 +167,8 @@ def encode_mp4(directory: Path, fps: int, output: Path) -> None:
 
 
 class FrameRenderer:
-    """Shows poses of one character offscreen: the mesh written from a skinning result, then drawn."""
+    """Shows poses of one character offscreen: skinned vertices written into the display skin, then drawn
+    (MuJoCo streams skin vertices with every frame: no mesh upload; :mod:`~kinrig.viewer.stage`)."""
 
     def __init__(
         self,
@@ -183,23 +181,20 @@ class FrameRenderer:
         """``style``: the caller's (the viewer's), whose colours are kept; else a new one."""
         self.character = character
         self.side_by_side = side_by_side
-        self.mesh = MeshWriter.of_skin(character.model)
-        if style is None:
-            style = SkeletonStyle(character.model, character.index, character.rig.parents)
-            style.set_skin(visible=True, translucent=skeleton)
-        self.style = style
+        self.skin = SkinDisplay(character.model)
         width = 2 * WIDTH if side_by_side else WIDTH
         self.offscreen = Offscreen(character.model, width, HEIGHT, backend)
+        if style is None:
+            style = SkeletonStyle(character.model, character.index, character.rig.parents)
+            style.set_skin(self.offscreen.option, visible=True, translucent=skeleton)
+        self.style = style
         SkeletonStyle.show_skeleton(self.offscreen.option, skeleton)
         self.camera = default_camera(character.model, character.vertices, WIDTH / HEIGHT)
 
-    def frame(
-        self, data: mujoco.MjData, meshes: list[tuple[NDArray[np.float64], NDArray[np.float64]]], labels: list[str]
-    ) -> NDArray[np.uint8]:
-        """Render ``meshes`` (one per viewport: positions, normals) in the pose of ``data``."""
-        for k, (positions, normals) in enumerate(meshes):
-            self.mesh.write(positions, normals)
-            self.offscreen.upload_mesh(self.mesh.mesh_id)
+    def frame(self, data: mujoco.MjData, meshes: Sequence[RealArray], labels: Sequence[str]) -> NDArray[np.uint8]:
+        """Render ``meshes`` (one per viewport: (V, 3) vertex positions, world frame) in the pose of ``data``."""
+        for k, positions in enumerate(meshes):
+            self.skin.write(positions)
             self.offscreen.draw(data, self.camera, mujoco.MjrRect(k * WIDTH, 0, WIDTH, HEIGHT), labels[k])
         return self.offscreen.read()
 
@@ -235,22 +230,23 @@ def render_animation(
     data = session.new_data()
     rest = session.rest_targets()
     size = character.size()
+    show_vertex_targets(character.model, [v is not None for v in session.slots])
     renderer = FrameRenderer(character, side_by_side, skeleton, backend)
     start = time.perf_counter()
     worst = 0.0
     try:
         for number in progress(range(frames), frames, f"rendering {directory}", enabled=show_progress):
             targets = script.targets(number, rest, size)
-            data.mocap_pos[character.index.mocap] = targets
+            data.mocap_pos[session.target_mocap] = targets
             result = session.step(data, targets, skinning="lbs" if side_by_side else skinning)
             worst = max(worst, float(result.errors.max(initial=0.0)))
             if on_frame is not None:
                 on_frame(result)
-            assert result.positions is not None and result.normals is not None
-            meshes = [(result.positions, result.normals)]
+            assert result.positions is not None
+            meshes = [result.positions]
             labels = [""]
             if side_by_side:
-                meshes.append(session.skin(data, "dqs"))
+                meshes.append(session.skin(data, "dqs")[0])
                 labels = ["LBS", "DQS"]
             save_image(renderer.frame(data, meshes, labels), directory / FRAME_NAME.format(number))
     finally:

@@ -3,9 +3,12 @@
     targets (k, 3) → IK (warm-started from the last pose, sub-stepped on long moves) → qpos
                    → skinning (LBS or DQS) → deformed mesh: positions and normals (V, 3), world frame.
 
-It runs on an ``MjData`` the caller owns. The renderer runs both halves inline; the viewer runs IK on a
-worker thread at the rate the targets change and skins the newest pose only when the display can show it
-(see :mod:`kinrig.viewer.interactive`).
+It runs on an ``MjData`` the caller owns. The renderer runs it inline; the viewer runs it on a worker thread
+at the rate the targets change (see :mod:`kinrig.viewer.threads`).
+
+Handles: the model's joint handles (one mocap target each), then the vertex handles (mesh vertices moved
+through their skin weights, :class:`kinrig.ik.VertexHandle`), each on a spare target slot of the staged model
+(:mod:`kinrig.viewer.stage`). :attr:`Session.target_mocap` lists the targets' mocap ids in handle order.
 """
 
 from __future__ import annotations
@@ -16,12 +19,15 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from kinrig.arrays import FloatArray
+from kinrig.arrays import FloatArray, IntArray
+from kinrig.ik import METHODS as IK_METHODS
+from kinrig.ik import IKSolver, VertexHandle
 from kinrig.pose import reset_to_rest
+from kinrig.skinning import METHODS as SKINNING_METHODS
+from kinrig.skinning import Skinner
 from kinrig.viewer.character import Character
+from kinrig.viewer.stage import VERTEX_SLOTS, vertex_target_name
 
-IK_METHODS = ("dls", "pinv", "transpose")
-SKINNING_METHODS = ("lbs", "dqs")
 #: Longest target move IK takes in one sub-step, as a fraction of the character's size.
 MAX_SUBSTEP = 0.05
 #: A light pull towards the rest pose in the handles' null space: redundant joints drift back to rest instead of
@@ -50,22 +56,80 @@ class Session:
     """IK solver and skinner of one character, with switchable methods."""
 
     def __init__(self, character: Character, ik_method: str = "dls", skinning: str = "lbs") -> None:
-        from kinrig.ik import IKSolver  # imported late: the CLI stays usable while they are being built
-        from kinrig.skinning import Skinner
-
         check_choice("ik_method", ik_method, IK_METHODS)
         check_choice("skinning", skinning, SKINNING_METHODS)
         self.character = character
         self.model = character.model
         self.index = character.index
-        self.solver = IKSolver(
-            self.model, method=ik_method, max_substep=MAX_SUBSTEP * character.rig.size(), posture_weight=POSTURE
-        )
         rig = character.rig
+        self.joint_handles = [h for h in character.index.handles if h >= 0]
+        self.slot_mocap = np.array(
+            [self.model.body_mocapid[self._body(vertex_target_name(s))] for s in range(VERTEX_SLOTS)], dtype=np.int64
+        )
+        #: mesh vertex of each vertex-handle slot (None: free)
+        self.slots: list[int | None] = [None] * VERTEX_SLOTS
+        for vertex in character.vertex_handles[:VERTEX_SLOTS]:
+            self.slots[self.slots.index(None)] = vertex
+        self.solver = self._solver(ik_method)
         # the upright vertices (character.py), not rig.vertices: the model's world frame is turned
         # float32: half the time of float64 and within 1e-5 of MuJoCo's own skin (tests/test_skinning.py)
         self.skinner = Skinner(self.model, character.vertices, rig.faces, rig.weights, dtype=np.float32)
         self.skinning = skinning
+
+    def _body(self, name: str) -> int:
+        body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if body < 0:
+            raise ValueError(f"the model has no body {name!r}: load it with load_character")
+        return int(body)
+
+    def _solver(self, method: str) -> IKSolver:
+        rig = self.character.rig
+        assert rig.weights is not None
+        vertex_handles = [VertexHandle.from_mesh(v, self.character.vertices, rig.weights) for v in self.vertices]
+        return IKSolver(
+            self.model,
+            handles=[*self.joint_handles, *vertex_handles],
+            method=method,
+            max_substep=MAX_SUBSTEP * rig.size(),
+            posture_weight=POSTURE,
+        )
+
+    @property
+    def vertices(self) -> list[int]:
+        """The vertex handles' mesh vertices, in handle order."""
+        return [v for v in self.slots if v is not None]
+
+    @property
+    def target_mocap(self) -> IntArray:
+        """Mocap ids of the handles' targets, in handle order: joint handles, then used vertex slots."""
+        used = [s for s, v in enumerate(self.slots) if v is not None]
+        return np.concatenate([self.index.mocap, self.slot_mocap[used]]).astype(np.int64)
+
+    def add_vertex(self, vertex: int) -> int:
+        """Make mesh vertex ``vertex`` a handle; its slot (ValueError: all slots taken or already a handle)."""
+        if not 0 <= vertex < len(self.character.vertices):
+            raise ValueError(f"vertex {vertex} is out of range 0..{len(self.character.vertices) - 1}")
+        if vertex in self.slots:
+            raise ValueError(f"vertex {vertex} is already a handle")
+        if None not in self.slots:
+            raise ValueError(f"all {VERTEX_SLOTS} vertex handles are in use (Delete removes one)")
+        slot = self.slots.index(None)
+        self.slots[slot] = vertex
+        self.solver = self._solver(self.ik_method)
+        return slot
+
+    def remove_slot(self, slot: int) -> int | None:
+        """Free vertex slot ``slot``; the vertex it held (None if it was free)."""
+        vertex, self.slots[slot] = self.slots[slot], None
+        if vertex is not None:
+            self.solver = self._solver(self.ik_method)
+        return vertex
+
+    def slot_of_body(self, body: int) -> int | None:
+        """The vertex slot whose target is body ``body``, if any."""
+        mocap = int(self.model.body_mocapid[body]) if 0 <= body < self.model.nbody else -1
+        hits = np.flatnonzero(self.slot_mocap == mocap) if mocap >= 0 else np.zeros(0, dtype=np.int64)
+        return int(hits[0]) if hits.size else None
 
     @property
     def ik_method(self) -> str:
@@ -85,18 +149,22 @@ class Session:
         return self.skinning
 
     def new_data(self) -> mujoco.MjData:
-        """Data in the rest pose, targets at their rest positions, kinematics done."""
+        """Data in the rest pose, targets at their rest positions (a vertex handle's on its rest vertex),
+        kinematics done."""
         data = mujoco.MjData(self.model)
         reset_to_rest(self.model, data)
+        for slot, vertex in enumerate(self.slots):
+            if vertex is not None:
+                data.mocap_pos[self.slot_mocap[slot]] = self.character.vertices[vertex]
         return data
 
     def rest_targets(self) -> FloatArray:
         data = self.new_data()
-        return data.mocap_pos[self.index.mocap].copy()
+        return data.mocap_pos[self.target_mocap].copy()
 
     def step(self, data: mujoco.MjData, targets: FloatArray, skinning: str | None = None, skin: bool = True) -> Frame:
         """Solve IK for ``targets`` from the pose in ``data`` (in place) and, if ``skin``, skin the result."""
-        targets = np.asarray(targets, dtype=np.float64).reshape(len(self.index.mocap), 3)
+        targets = np.asarray(targets, dtype=np.float64).reshape(self.solver.count, 3)
         start = time.perf_counter()
         result = self.solver.solve(data, targets)
         solved = time.perf_counter()
@@ -117,12 +185,11 @@ class Session:
         )
 
     def pose_frame(self, data: mujoco.MjData) -> Frame:
-        """The pose already in ``data.qpos`` (set by someone else: the servo puppet), not skinned, no IK.
+        """The pose already in ``data.qpos`` (set by someone else: the servo puppet), skinned, no IK.
         Its ``targets`` are where the handles are."""
-        mujoco.mj_kinematics(self.model, data)
         start = time.perf_counter()
-        positions, normals = None, None
-        handles = data.site_xpos[self.index.site[np.asarray(self.character.handles)]].copy()
+        handles = self.solver.positions(data)  # runs mj_kinematics
+        positions, normals = self.skin(data)
         return Frame(
             qpos=data.qpos.copy(),
             positions=positions,

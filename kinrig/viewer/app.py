@@ -1,40 +1,36 @@
 """``kinrig view``: MuJoCo's passive viewer with draggable IK targets and a live skinned mesh.
 
 Gestures are MuJoCo's own: double-click a red target (or a bone) to select it, Ctrl+right-drag to move it in
-the screen plane (Ctrl+Shift+right-drag: in the horizontal plane). Our keys are ones the viewer leaves free
-(:data:`KEYS`; every letter, digit, Space, Tab, Backspace, arrows, Page Up, Esc, F1–F7 are the viewer's).
+the screen plane (Ctrl+Shift+right-drag: in the horizontal plane). Double-clicking the mesh where no bone or
+target lies behind it (:mod:`~kinrig.viewer.picking`) puts a vertex handle on the nearest mesh vertex: an
+orange target on the skinned surface, selected at once, which IK moves through the vertex's skin weights;
+Delete removes the selected vertex handle (or the newest). Our keys: :mod:`~kinrig.viewer.keys`.
 
-Threads. ``viewer.update_mesh`` and ``viewer.set_texts`` both wait for the viewer to draw a frame (measured
-here: ~0.03–0.2 s each under llvmpipe on a busy machine), so neither the IK nor the reading of drags may wait
-for them. Three threads:
+Threads (:mod:`~kinrig.viewer.threads`): this display loop only copies the worker's newest pose into the
+viewer (joint angles into ``data.qpos``, vertices into the display skin, under the lock), syncs, and reads
+the targets back; IK and skinning run on the pose worker, the HUD text on the overlay writer.
 
-    display loop (main):  sync → read the mocap targets (under lock) → worker.submit, keys, picking
-    PoseWorker:           wait for new targets → IK (warm start, sub-steps) → publish a Frame (the pose)
-    Presenter:            newest pose → skinning → write qpos and mesh (under lock) → update_mesh (outside
-                          the lock: inside it deadlocks) → overlay text (a few times a second)
-
-IK runs at the rate the targets change, whatever the display does; skinning runs once per mesh the display
-can show (at most one a drawn frame): a mesh skinned in between would never be seen, and on a CPU renderer
-(llvmpipe) the cycles it takes come out of the drawing (measured: ``tools/bench.py view``).
+Rates (sliding one-second windows, :mod:`~kinrig.viewer.rates`): ``display`` counts syncs (each hands the
+viewer a new scene), ``pose`` the worker's solved and skinned poses, ``mesh`` the syncs that carried a new
+skinned pose — distinct poses that reached the screen.
 
 Servo puppet (:mod:`kinrig.servo`). ``--puppet``: every solved pose is also handed to a
 :class:`~kinrig.servo.Mirror` (its own bus thread; latest pose wins). ``--from-puppet``: a
 :class:`~kinrig.servo.PuppetReader` is the input instead of the targets: the worker poses the character from
 the newest reading (no IK) and skins it, and the targets are drawn where the handles are.
 
-Exit: closing the window, Ctrl-C or SIGTERM end the loop; we stop the worker, close the viewer and wait half
-a second (exiting at once crashed GLX in 2 of 3 runs, see FACTS.md).
+Exit: closing the window, Ctrl-C or SIGTERM end the loop; we stop the threads, close the viewer and wait half
+a second (exiting at once after ``close()`` crashed GLX in 2 of 3 runs here).
 """
 
 from __future__ import annotations
 
-import dataclasses
+import contextlib
 import json
 import os
 import queue
 import signal
 import sys
-import threading
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -47,231 +43,19 @@ import numpy as np
 from kinrig.atomic import write_text_atomic
 from kinrig.errors import KinrigError
 from kinrig.viewer.character import Character
-from kinrig.viewer.scene import MeshWriter, SkeletonStyle, copy_camera, default_camera
+from kinrig.viewer.keys import GESTURES, KEYS, key_rows, keys_help
+from kinrig.viewer.picking import behind_skin, camera_position, local_point, nearest_vertex, vertex_reach
+from kinrig.viewer.rates import RateMeter
+from kinrig.viewer.scene import SkeletonStyle, SkinDisplay, copy_camera, default_camera
 from kinrig.viewer.session import Frame, Session
+from kinrig.viewer.stage import show_vertex_targets
+from kinrig.viewer.threads import OverlayWriter, PoseWorker
 
-#: GLFW key code → (key name, action). Keys MuJoCo's viewer does not use.
-KEYS: dict[int, tuple[str, str]] = {
-    297: ("F8", "skinning"),
-    298: ("F9", "ik"),
-    299: ("F10", "skeleton"),
-    300: ("F11", "mesh"),
-    268: ("Home", "reset"),
-    301: ("F12", "screenshot"),
-    269: ("End", "record"),
-    260: ("Insert", "state"),
-}
-KEY_HELP = {
-    "skinning": "switch skinning LBS / DQS",
-    "ik": "switch IK method dls / pinv / transpose",
-    "skeleton": "show / hide the skeleton",
-    "mesh": "mesh: solid / wireframe / hidden",
-    "reset": "reset to the rest pose",
-    "screenshot": "save a screenshot (PNG)",
-    "record": "start / stop recording JPEG frames (15 fps, at most 600)",
-    "state": "write the state file (JSON)",
-}
 MESH_MODES = ("solid", "wireframe", "hidden")
 RECORD_FPS = 15
 RECORD_LIMIT = 600
-#: Without a new pose the display loop still runs this often (to pick up drags and keys).
+#: The display loop's pause between syncs (it runs at most this often: picks up drags, keys, new poses).
 IDLE_PERIOD = 1.0 / 60.0
-#: An unconverged solve is continued (warm-started) this many times before the worker waits for new targets.
-REFINE_ROUNDS = 2
-
-
-def keys_help() -> str:
-    """The key list for ``--help`` and the README."""
-    return "\n".join(f"  {name:<7} {KEY_HELP[action]}" for name, action in KEYS.values())
-
-
-class RateMeter:
-    """Events per second over a sliding window of the last ``span`` seconds."""
-
-    def __init__(self, span: float = 1.0) -> None:
-        self.span = span
-        self.times: list[float] = []
-
-    def tick(self) -> None:
-        now = time.perf_counter()
-        self.times.append(now)
-        while self.times and now - self.times[0] > self.span:
-            self.times.pop(0)
-
-    @property
-    def rate(self) -> float:
-        if len(self.times) < 2:
-            return 0.0
-        return (len(self.times) - 1) / max(self.times[-1] - self.times[0], 1e-9)
-
-
-class PoseWorker(threading.Thread):
-    """Solves and skins on its own thread and data; :meth:`latest` gives the newest :class:`Frame`."""
-
-    #: How often the worker polls a puppet reader for a new pose (``--from-puppet``).
-    PUPPET_PERIOD = 1.0 / 50.0
-
-    def __init__(self, session: Session, mirror: Any = None, reader: Any = None) -> None:
-        super().__init__(name="kinrig-pose", daemon=True)
-        self.session = session
-        self.mirror = mirror  # kinrig.servo.Mirror: gets every solved qpos
-        self.reader = reader  # kinrig.servo.PuppetReader: replaces the targets as input
-        self.data = session.new_data()
-        self.rate = RateMeter()
-        self._cond = threading.Condition()
-        self._targets: np.ndarray | None = None
-        self._rounds_left = 0
-        self._actions: list[str] = []
-        self._stopping = False
-        self._latest: Frame | None = None
-        self._serial = 0
-        self.published = threading.Event()
-        self.error: BaseException | None = None
-
-    def submit(self, targets: np.ndarray) -> None:
-        with self._cond:
-            if self._targets is None or not np.array_equal(targets, self._targets):
-                self._targets = targets.copy()
-                self._rounds_left = REFINE_ROUNDS
-                self._cond.notify()
-
-    def reset(self, targets: np.ndarray) -> None:
-        """Back to the rest pose with ``targets`` (the rest targets) at once: IK warm-started anywhere else
-        could reach them in another pose (the chains are redundant)."""
-        with self._cond:
-            self._targets = targets.copy()
-            self._actions.append("reset")
-            self._rounds_left = max(self._rounds_left, 1)
-            self._cond.notify()
-
-    def request(self, action: str) -> None:
-        """``"ik"``: the next IK method, applied before the next solve."""
-        with self._cond:
-            self._actions.append(action)
-            self._rounds_left = max(self._rounds_left, 1)
-            self._cond.notify()
-
-    def latest(self) -> tuple[int, Frame | None]:
-        with self._cond:
-            return self._serial, self._latest
-
-    def stop(self) -> None:
-        with self._cond:
-            self._stopping = True
-            self._cond.notify()
-        if self.ident is not None:  # started
-            self.join(timeout=5.0)
-
-    def run(self) -> None:
-        try:
-            self._loop()
-        except BaseException as err:  # reported by the display loop, which then exits
-            self.error = err
-
-    def _loop(self) -> None:
-        if self.reader is not None:
-            return self._follow_puppet()
-        while True:
-            with self._cond:
-                while not self._stopping and (self._targets is None or self._rounds_left <= 0):
-                    self._cond.wait()
-                if self._stopping or self._targets is None:
-                    return
-                targets = self._targets.copy()
-                actions, self._actions = self._actions, []
-                self._rounds_left -= 1
-            for action in actions:
-                if action == "ik":
-                    self.session.next_ik_method()
-                elif action == "reset":
-                    self.data = self.session.new_data()
-            frame = self.session.step(self.data, targets, skin=False)
-            if self.mirror is not None:
-                self.mirror.submit(frame.qpos)
-            self.rate.tick()
-            with self._cond:
-                self._latest, self._serial = frame, self._serial + 1
-                if frame.converged and not self._actions:
-                    self._rounds_left = 0
-            self.published.set()
-
-    def _follow_puppet(self) -> None:
-        last: np.ndarray | None = None
-        while True:
-            with self._cond:
-                if self._stopping:
-                    return
-                self._actions.clear()
-            self.reader.apply(self.data.qpos)
-            if last is None or not np.array_equal(self.data.qpos, last):
-                last = self.data.qpos.copy()
-                frame = self.session.pose_frame(self.data)
-                self.rate.tick()
-                with self._cond:
-                    self._latest, self._serial = frame, self._serial + 1
-                self.published.set()
-            with self._cond:
-                self._cond.wait(timeout=self.PUPPET_PERIOD)
-
-
-class Presenter(threading.Thread):
-    """Shows the worker's newest pose in the viewer: the blocking viewer calls live here (module docstring)."""
-
-    TEXT_PERIOD = 0.25
-
-    def __init__(self, app: InteractiveViewer, viewer: Any) -> None:
-        super().__init__(name="kinrig-present", daemon=True)
-        self.app, self.viewer = app, viewer
-        self.rate = RateMeter()
-        self.stopping = threading.Event()
-        self.error: BaseException | None = None
-
-    def run(self) -> None:
-        try:
-            self._loop()
-        except BaseException as err:
-            self.error = err
-
-    def _loop(self) -> None:
-        app, viewer, worker, session = self.app, self.viewer, self.app.worker, self.app.session
-        data = mujoco.MjData(app.model)  # the presenter's own: the worker keeps solving in its data
-        shown, shown_skinning, last_text, text = 0, "", 0.0, None
-        while not self.stopping.is_set() and viewer.is_running():
-            worker.published.wait(timeout=self.TEXT_PERIOD)
-            worker.published.clear()
-            serial, frame = worker.latest()
-            skinning = session.skinning
-            if frame is not None and (serial != shown or skinning != shown_skinning):
-                shown, shown_skinning = serial, skinning
-                data.qpos[:] = frame.qpos
-                mujoco.mj_kinematics(app.model, data)
-                start = time.perf_counter()
-                positions, normals = session.skin(data, skinning)
-                frame = dataclasses.replace(
-                    frame,
-                    positions=positions,
-                    normals=normals,
-                    skinning=skinning,
-                    skin_seconds=time.perf_counter() - start,
-                )
-                prepared = app.mesh.prepare(positions, normals)  # the arithmetic outside the viewer's lock
-                with viewer.lock():
-                    app.show(frame, prepared)
-                viewer.update_mesh(app.mesh.mesh_id)  # outside the lock; waits for a drawn frame
-                self.rate.tick()
-            now = time.monotonic()
-            if now - last_text >= self.TEXT_PERIOD:
-                overlay = app.overlay()
-                if overlay != text:
-                    viewer.set_texts(overlay)
-                    text = overlay
-                last_text = now
-
-    def stop(self) -> None:
-        self.stopping.set()
-        self.app.worker.published.set()
-        if self.ident is not None:
-            self.join(timeout=5.0)
 
 
 @dataclass
@@ -285,6 +69,7 @@ class ViewerOptions:
     skinning: str = "lbs"
     quit_after: float | None = None  # seconds; for scripted runs
     show_ui: bool = False
+    handle_signals: bool = True  # SIGTERM / SIGINT / SIGUSR1 (the command's choice; a library caller's too)
 
 
 def require_display() -> None:
@@ -300,6 +85,11 @@ def require_display() -> None:
             raise KinrigError(f"cannot open the display {os.environ.get('DISPLAY', '')!r}: {hint}")
 
 
+def view(character: Character, options: ViewerOptions | None = None) -> int:
+    """Run the viewer on ``character`` until its window closes; the exit status (0, or 130 on Ctrl-C)."""
+    return InteractiveViewer(character, options or ViewerOptions()).run()
+
+
 class InteractiveViewer:
     """The display loop of ``kinrig view`` (module docstring)."""
 
@@ -310,19 +100,22 @@ class InteractiveViewer:
         self.index = character.index
         self.session = Session(character, ik_method=options.ik_method, skinning=options.skinning)
         self.data = self.session.new_data()
-        self.mesh = MeshWriter.of_skin(self.model)
+        self.skin = SkinDisplay(self.model)
         self.rest_vertices = character.vertices
+        self.reach = vertex_reach(character.vertices, character.rig.faces)
         self.style = SkeletonStyle(self.model, self.index, character.rig.parents)
         self.skeleton = True
         self.mesh_mode = "solid"
-        self.style.set_skin(visible=True, translucent=True)
         self.mirror, self.reader = self._servo(options)
         self.worker = PoseWorker(self.session, self.mirror, self.reader)
         self.keys: queue.SimpleQueue[str] = queue.SimpleQueue()
         self.display_rate = RateMeter()
+        self.mesh_rate = RateMeter()
         self.frame: Frame | None = None
+        self.shown_serial = 0
         self.selected_body = 0
         self.selected_joint: int | None = None
+        self.last_pick: tuple[int, int, tuple[float, ...]] = (0, -1, ())
         self.recording: Path | None = None
         self.recorded = 0
         self.last_record = 0.0
@@ -330,7 +123,7 @@ class InteractiveViewer:
         self.stop_requested = False
         self.interrupted = False
         self.frames_shown = 0
-        self.presenter: Presenter | None = None
+        self.slots_shown: list[int | None] = list(self.session.slots)
 
     def _servo(self, options: ViewerOptions) -> tuple[Any, Any]:
         """The puppet's Mirror (``--puppet``) or PuppetReader (``--from-puppet``), bound, not started."""
@@ -359,18 +152,25 @@ class InteractiveViewer:
             self.stop_requested = True
             self.interrupted = self.interrupted or signum == signal.SIGINT
 
-    # --- the loop ---
-    def run(self) -> int:
-        import mujoco.viewer
-
-        require_display()
-        handlers = {}
+    def _install_signals(self) -> dict[str, Any]:
+        handlers: dict[str, Any] = {}
+        if not self.options.handle_signals:
+            return handlers
         for name in ("SIGTERM", "SIGUSR1", "SIGINT"):
             if name == "SIGINT" and signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
                 continue  # ignored (a background job) or taken by someone else: leave it
             if hasattr(signal, name):
                 # the loop checks stop_requested between frames: no KeyboardInterrupt inside a viewer call
                 handlers[name] = signal.signal(getattr(signal, name), self.on_signal)
+        return handlers
+
+    # --- the loop ---
+    def run(self) -> int:
+        import mujoco.viewer
+
+        require_display()
+        handlers = self._install_signals()
+        self.show_vertex_targets()
         viewer = mujoco.viewer.launch_passive(
             self.model,
             self.data,
@@ -378,13 +178,14 @@ class InteractiveViewer:
             show_left_ui=self.options.show_ui,
             show_right_ui=self.options.show_ui,
         )
-        presenter = self.presenter = Presenter(self, viewer)
+        overlay = OverlayWriter(viewer, self.overlay)
         status = 0
         started = time.monotonic()
         try:
             with viewer.lock():
                 copy_camera(self.camera_for(viewer), viewer.cam)
                 SkeletonStyle.show_skeleton(viewer.opt, True)
+                self.apply_mesh_mode(viewer)
                 # user_scn's flags override the viewer's: no shadows (an extra pass per light, and acne on
                 # the skin under llvmpipe); the S key turns them back on
                 viewer.user_scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
@@ -393,10 +194,10 @@ class InteractiveViewer:
                     bus.start()  # raises (ServoError, a KinrigError) when the puppet does not answer
                     print(f"puppet: {bus.driver.port_name}, {len(bus.servos)} servos", flush=True)
             self.worker.start()
-            presenter.start()
+            overlay.start()
             print(self.banner(), flush=True)
             while viewer.is_running() and not self.stop_requested:
-                for thread in (self.worker, presenter):
+                for thread in (self.worker, overlay):
                     if thread.error is not None:
                         raise thread.error
                 self.tick(viewer)
@@ -406,7 +207,7 @@ class InteractiveViewer:
             self.interrupted = True
         finally:
             self.worker.stop()
-            presenter.stop()
+            overlay.stop()
             for bus in (self.mirror, self.reader):
                 if bus is not None:
                     bus.stop()  # the mirror turns torque off
@@ -429,47 +230,144 @@ class InteractiveViewer:
         return default_camera(self.model, self.rest_vertices, aspect)
 
     def tick(self, viewer: Any) -> None:
-        viewer.sync()  # a drag lands here (mjv_applyPerturbPose on the mocap bodies)
+        serial, frame = self.worker.latest()
+        fresh = frame is not None and serial != self.shown_serial
+        if fresh:
+            assert frame is not None
+            self.shown_serial = serial
+            with viewer.lock():
+                self.show(frame)
+        viewer.sync()  # hands the scene to the viewer; a drag lands here (mjv_applyPerturbPose on the targets)
+        self.display_rate.tick()
+        if fresh:
+            self.mesh_rate.tick()
         with viewer.lock():  # one short hold a tick: the viewer's thread needs the lock to draw
             mujoco.mj_kinematics(self.model, self.data)  # the dragged targets' frames, for drawing
-            targets = self.data.mocap_pos[self.index.mocap].copy()
-            selected = int(viewer.perturb.select)
-            scene = viewer.user_scn
-            scene.ngeom = 0
-            self.style.add_skin(self.data, scene)
-            scene.flags[mujoco.mjtRndFlag.mjRND_WIREFRAME] = int(self.mesh_mode == "wireframe")
+            targets = self.data.mocap_pos[self.session.target_mocap].copy()
+            perturb = viewer.perturb
+            pick = (int(perturb.select), int(perturb.skinselect), tuple(float(x) for x in perturb.localpos))
+            viewer.user_scn.flags[mujoco.mjtRndFlag.mjRND_WIREFRAME] = int(self.mesh_mode == "wireframe")
         self.worker.submit(targets)
         while not self.keys.empty():
             self.act(self.keys.get(), viewer)
-        if selected != self.selected_body:
-            self.select(selected, viewer)
-        self.display_rate.tick()
+        if pick != self.last_pick:
+            self.last_pick = pick
+            self.picked(pick, viewer)
+        if self.session.slots != self.slots_shown:
+            self.show_vertex_targets(viewer)
         time.sleep(IDLE_PERIOD)
         if self.recording is not None and time.monotonic() - self.last_record >= 1.0 / RECORD_FPS:
             self.record_frame(viewer)
 
+    # --- picking ---
+    def picked(self, pick: tuple[int, int, tuple[float, ...]], viewer: Any) -> None:
+        """A new selection by MuJoCo's double-click: through the skin to what is behind it, else a vertex."""
+        body, skin, localpos = pick
+        if skin >= 0:
+            point = np.array(localpos)  # the world body's frame: world coordinates
+            with viewer.lock():
+                behind = None
+                if self.skeleton:  # translucent: what is inside shows, and can be picked
+                    eye = camera_position(viewer.cam)
+                    vertex = nearest_vertex(self.skin.world_vertices(), point)
+                    behind = behind_skin(self.model, self.data, viewer.opt, eye, point, float(self.reach[vertex]))
+                if behind is not None:
+                    body = behind.body
+                    self._select(viewer, body, local_point(self.data, body, behind.point))
+                    self.last_pick = (body, -1, tuple(viewer.perturb.localpos))
+            if behind is None:
+                self.add_vertex_handle(point, viewer)
+                return
+        if body != self.selected_body:
+            self.select(body, viewer)
+
+    def _select(self, viewer: Any, body: int, localpos: Any) -> None:
+        """Select ``body`` as MuJoCo's double-click does (the caller holds the lock)."""
+        perturb = viewer.perturb
+        perturb.select, perturb.skinselect, perturb.active = body, -1, 0
+        perturb.localpos[:] = localpos
+
+    def add_vertex_handle(self, point: Any, viewer: Any) -> None:
+        """A vertex handle at the mesh vertex nearest ``point``: its target on the skinned surface, selected."""
+        vertices = self.skin.world_vertices()
+        vertex = nearest_vertex(vertices, point)
+        session = self.session
+        if vertex in session.slots:
+            body = self._slot_body(session.slots.index(vertex))
+        elif None not in session.slots:
+            print(f"kinrig: all {len(session.slots)} vertex handles are in use (Delete removes one)", flush=True)
+            return
+        else:
+            slot = session.slots.index(None)
+            body = self._slot_body(slot)
+            with viewer.lock():
+                self.data.mocap_pos[session.slot_mocap[slot]] = vertices[vertex]
+            self.worker.request(lambda: self._add(vertex))
+            print(f"vertex handle {vertex} (slot {slot})", flush=True)
+        with viewer.lock():
+            self._select(viewer, body, np.zeros(3))
+            self.last_pick = (body, -1, (0.0, 0.0, 0.0))
+        self.select(body, viewer)
+
+    def _add(self, vertex: int) -> None:  # on the worker
+        if vertex not in self.session.slots and None in self.session.slots:
+            self.session.add_vertex(vertex)
+
+    def _remove(self, slot: int) -> None:  # on the worker
+        self.session.remove_slot(slot)
+
+    def _slot_body(self, slot: int) -> int:
+        return int(np.flatnonzero(self.model.body_mocapid == self.session.slot_mocap[slot])[0])
+
+    def remove_vertex_handle(self, viewer: Any) -> None:
+        """Delete: the selected vertex handle, else the newest."""
+        session = self.session
+        slot = session.slot_of_body(self.selected_body)
+        if slot is None or session.slots[slot] is None:
+            used = [s for s, v in enumerate(session.slots) if v is not None]
+            if not used:
+                return
+            slot = used[-1]
+        vertex = session.slots[slot]
+        chosen = slot
+        self.worker.request(lambda: self._remove(chosen))
+        print(f"removed vertex handle {vertex}", flush=True)
+        if session.slot_of_body(self.selected_body) == slot:
+            with viewer.lock():
+                self._select(viewer, 0, np.zeros(3))
+                self.last_pick = (0, -1, (0.0, 0.0, 0.0))
+            self.select(0, viewer)
+
+    def show_vertex_targets(self, viewer: Any = None) -> None:
+        """Show the used vertex slots' targets, hide the free ones."""
+        self.slots_shown = list(self.session.slots)
+        with viewer.lock() if viewer is not None else contextlib.nullcontext():
+            show_vertex_targets(self.model, [v is not None for v in self.slots_shown])
+
     # --- actions ---
     def act(self, action: str, viewer: Any) -> None:
+        session, worker = self.session, self.worker
         if action == "ik":
-            self.worker.request(action)
+            worker.request(session.next_ik_method)
         elif action == "skinning":
-            self.session.next_skinning()  # read by the presenter, which skins again
-            self.worker.published.set()
+            worker.request(session.next_skinning, self._targets(viewer))
         elif action == "reset":
-            rest = self.session.new_data()
+            rest = session.new_data()
             with viewer.lock():
                 self.data.mocap_pos[:] = rest.mocap_pos
                 viewer.perturb.active = 0
-            self.worker.reset(rest.mocap_pos[self.index.mocap])
+            worker.reset(rest.mocap_pos[session.target_mocap])
         elif action == "skeleton":
             self.skeleton = not self.skeleton
             with viewer.lock():
                 SkeletonStyle.show_skeleton(viewer.opt, self.skeleton)
-                self.apply_mesh_mode()
+                self.apply_mesh_mode(viewer)
         elif action == "mesh":
             self.mesh_mode = MESH_MODES[(MESH_MODES.index(self.mesh_mode) + 1) % len(MESH_MODES)]
             with viewer.lock():
-                self.apply_mesh_mode()
+                self.apply_mesh_mode(viewer)
+        elif action == "vertex":
+            self.remove_vertex_handle(viewer)
         elif action == "screenshot":
             path = self.options.output_dir / time.strftime("kinrig-%Y%m%d-%H%M%S.png")
             if self.snapshot(viewer, path):
@@ -479,23 +377,29 @@ class InteractiveViewer:
         elif action == "state":
             self.write_state(viewer)
 
-    def show(self, frame: Frame, prepared: tuple[np.ndarray, np.ndarray]) -> None:
-        """Put ``frame``'s pose and its mesh (``MeshWriter.prepare``d) into the viewer's data and model
-        (the caller holds the lock)."""
+    def _targets(self, viewer: Any) -> Any:
+        with viewer.lock():
+            return self.data.mocap_pos[self.session.target_mocap].copy()
+
+    def show(self, frame: Frame) -> None:
+        """Put ``frame``'s pose and mesh into the viewer's data and model (the caller holds the lock)."""
         self.frame = frame
         self.data.qpos[:] = frame.qpos
         if self.reader is not None:  # the puppet poses the character: targets sit on the handles
-            self.data.mocap_pos[self.index.mocap] = frame.targets
+            self.data.mocap_pos[self.index.mocap] = frame.targets[: len(self.index.mocap)]
         mujoco.mj_kinematics(self.model, self.data)
-        self.mesh.store(prepared)
+        if frame.positions is not None:
+            self.skin.write(frame.positions)
         self.frames_shown += 1
 
-    def apply_mesh_mode(self) -> None:
-        self.style.set_skin(visible=self.mesh_mode != "hidden", translucent=self.skeleton)
+    def apply_mesh_mode(self, viewer: Any) -> None:
+        """Skin shown or hidden, translucent with the skeleton (the caller holds the lock)."""
+        self.style.set_skin(viewer.opt, visible=self.mesh_mode != "hidden", translucent=self.skeleton)
 
     def select(self, body: int, viewer: Any) -> None:
         self.selected_body = body
         joint = self.style.joint_of_body(body) if body > 0 else None
+        slot = self.session.slot_of_body(body) if body > 0 else None
         self.selected_joint = joint
         chosen = self.style.descendants(joint) if joint is not None else []
         with viewer.lock():
@@ -504,6 +408,8 @@ class InteractiveViewer:
             name = self.character.rig.joint_name(joint)
             what = f"target of handle joint {joint}" if body not in self.index.body else f"joint {joint}"
             print(f"picked {what} ({name}); with its descendants {chosen}", flush=True)
+        elif slot is not None and self.session.slots[slot] is not None:
+            print(f"picked the target of vertex handle {self.session.slots[slot]}", flush=True)
 
     def snapshot(self, viewer: Any, path: Path) -> bool:
         """Render the current view offscreen (same camera, pose, mesh and style) and save it."""
@@ -513,22 +419,17 @@ class InteractiveViewer:
             if self.snapshots is None:
                 self.snapshots = FrameRenderer(self.character, skeleton=self.skeleton, style=self.style)
             renderer = self.snapshots
-            SkeletonStyle.show_skeleton(renderer.offscreen.option, self.skeleton)
+            option = renderer.offscreen.option
+            SkeletonStyle.show_skeleton(option, self.skeleton)
             with viewer.lock():
                 copy_camera(viewer.cam, renderer.camera)
+                option.skingroup[:] = viewer.opt.skingroup
                 data = mujoco.MjData(self.model)
                 data.qpos[:], data.mocap_pos[:] = self.data.qpos, self.data.mocap_pos
                 mujoco.mj_kinematics(self.model, data)
                 renderer.offscreen.scene.flags[mujoco.mjtRndFlag.mjRND_WIREFRAME] = int(self.mesh_mode == "wireframe")
-            frame = self.frame
-            if frame is not None and frame.positions is not None and frame.normals is not None:
-                positions, normals = frame.positions, frame.normals
-            else:
-                from kinrig.skinning.normals import vertex_normals
-
-                positions = self.rest_vertices
-                normals = vertex_normals(positions, self.mesh.faces)
-            save_image(renderer.frame(data, [(positions, normals)], [""]), path)
+                positions = self.skin.world_vertices()
+            save_image(renderer.frame(data, [positions], [""]), path)
             return True
         except KinrigError as err:
             print(f"kinrig: warning: no screenshot: {err}", file=sys.stderr)
@@ -556,50 +457,57 @@ class InteractiveViewer:
 
     # --- text ---
     def banner(self) -> str:
-        handles = ", ".join(str(h) for h in self.character.handles)
-        keys = "  ".join(f"{name} {KEY_HELP[action].split(' (')[0]}" for name, action in KEYS.values())
-        return (
-            f"kinrig view: {self.character.source} — handles {handles}\n"
-            "double-click a red target (or a bone), then Ctrl+right-drag it (Ctrl+Shift: horizontal plane)\n"
-            f"keys: {keys}"
-        )
+        handles = ", ".join([str(h) for h in self.character.handles] + [f"v{v}" for v in self.session.vertices])
+        return f"kinrig view: {self.character.source} — handles {handles}\n{GESTURES}\nkeys:\n{keys_help()}"
+
+    def rates(self) -> dict[str, float]:
+        return {
+            "display_hz": self.display_rate.rate,
+            "pose_hz": self.worker.rate.rate,
+            "mesh_hz": self.mesh_rate.rate,
+        }
 
     def overlay(self) -> list[tuple[Any, Any, str, str]]:
         frame = self.frame
         error = f"{frame.errors.max(initial=0.0):.2e}" if frame is not None else "-"
-        worker_rate = self.worker.rate.rate
         ik_ms = f"{1e3 * frame.ik_seconds:.2f} ms" if frame else "-"
         skin_ms = f"{1e3 * frame.skin_seconds:.2f} ms" if frame else "-"
-        titles = "IK\nskinning\nhandle error\nloop rate\npicked joint"
+        titles = "IK\nskinning\nhandle error\nloop rates (1 s)\npicked joint"
         picked = str(self.selected_joint) if self.selected_joint is not None else "-"
-        mesh_rate = self.presenter.rate.rate if self.presenter is not None else 0.0
+        rates = self.rates()
         values = (
             f"{self.session.ik_method} ({ik_ms})\n{self.session.skinning.upper()} ({skin_ms})\n{error}\n"
-            f"display {self.display_rate.rate:.0f} Hz, IK+skin {worker_rate:.0f} Hz, mesh {mesh_rate:.0f} Hz\n"
-            f"{picked}"
+            f"display {rates['display_hz']:.0f} Hz, IK+skin {rates['pose_hz']:.0f} Hz, "
+            f"mesh {rates['mesh_hz']:.0f} Hz\n{picked}"
         )
         if self.recording is not None:
             titles += "\nrecording"
             values += f"\n{self.recorded} frames"
-        help_text = "double-click a target, Ctrl+right-drag it\n" + "  ".join(
-            f"{name}: {action}" for name, action in KEYS.values()
-        )
-        font = mujoco.mjtFontScale.mjFONTSCALE_150
+        names, texts = zip(*key_rows(), strict=True)
         return [
-            (font, mujoco.mjtGridPos.mjGRID_TOPLEFT, titles, values),
-            (font, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, help_text, ""),
+            (mujoco.mjtFontScale.mjFONTSCALE_150, mujoco.mjtGridPos.mjGRID_TOPLEFT, titles, values),
+            (
+                mujoco.mjtFontScale.mjFONTSCALE_100,
+                mujoco.mjtGridPos.mjGRID_BOTTOMLEFT,
+                "\n".join(names),
+                "\n".join(texts),
+            ),
         ]
 
     def state(self, viewer: Any) -> dict[str, Any]:
         """What the app shows now, for tests and scripts (written by Insert or SIGUSR1)."""
+        session = self.session
         with viewer.lock():
-            vertices = self.mesh.world_vertices()
-            handle_sites = self.index.site[np.asarray(self.character.handles)]
+            vertices = self.skin.world_vertices()
             cam = viewer.cam
             viewport = viewer.viewport
+            vertex_targets = self.data.mocap_pos[session.slot_mocap].tolist()
+            handle_sites = self.index.site[np.asarray(self.character.handles, dtype=np.int64)]
             state = {
                 "source": str(self.character.source),
                 "handles": self.character.handles,
+                "vertex_handles": list(session.slots),
+                "vertex_targets": vertex_targets,
                 "targets": self.data.mocap_pos[self.index.mocap].tolist(),
                 "handle_positions": self.data.site_xpos[handle_sites].tolist(),
                 "joint_positions": self.data.xpos[self.index.body].tolist(),
@@ -618,8 +526,8 @@ class InteractiveViewer:
         displacement = np.linalg.norm(vertices - self.rest_vertices, axis=1)
         state.update(
             {
-                "ik_method": self.session.ik_method,
-                "skinning": self.session.skinning,
+                "ik_method": session.ik_method,
+                "skinning": session.skinning,
                 "errors": frame.errors.tolist() if frame else None,
                 "selected_joint": self.selected_joint,
                 "highlighted": self.style.highlighted,
@@ -629,13 +537,15 @@ class InteractiveViewer:
                     "centroid": vertices.mean(axis=0).tolist(),
                     "max_displacement": float(displacement.max()),
                     "mean_displacement": float(displacement.mean()),
+                    "shown_vertices": {
+                        str(s): vertices[v].tolist() for s, v in enumerate(session.slots) if v is not None
+                    },
                 },
-                "display_hz": self.display_rate.rate,
-                "pose_hz": self.worker.rate.rate,
-                "mesh_hz": self.presenter.rate.rate if self.presenter is not None else 0.0,
+                **self.rates(),
                 "ik_ms": 1e3 * frame.ik_seconds if frame else None,
                 "skin_ms": 1e3 * frame.skin_seconds if frame else None,
                 "frames_shown": self.frames_shown,
+                "poses_shown": self.mesh_rate.count,
                 "recording": str(self.recording) if self.recording else None,
             }
         )

@@ -1,4 +1,5 @@
-"""A virtual X display (Xvfb) for running the viewer without a screen: the tests and the viewer benchmark."""
+"""A virtual X display (Xvfb) for running the viewer without a screen: a test helper, also imported by the
+viewer benchmark (tools/bench_view.py puts this folder on its path)."""
 
 from __future__ import annotations
 

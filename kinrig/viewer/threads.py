@@ -1,0 +1,168 @@
+"""The viewer's two helper threads: the pose worker (IK + skinning) and the overlay writer.
+
+    display loop (main, :mod:`~kinrig.viewer.app`): newest pose → qpos and skin vertices (under the lock)
+                          → sync → read the targets (under the lock) → worker.submit, keys, picking
+    PoseWorker:           wait for new targets → IK (warm start, sub-steps) → skinning → publish a Frame
+    OverlayWriter:        the HUD text a few times a second (``viewer.set_texts`` waits for a drawn frame)
+
+IK runs at the rate the targets change, whatever the display does, on the worker's own ``MjData``; every pose
+it publishes is skinned, so the display loop only copies vertices into ``model.skin_vert`` (no upload, no
+wait: :mod:`~kinrig.viewer.stage`) and each displayed frame shows the newest pose.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from kinrig.arrays import FloatArray
+from kinrig.viewer.rates import RateMeter
+from kinrig.viewer.session import Frame, Session
+
+#: An unconverged solve is continued (warm-started) this many times before the worker waits for new targets.
+REFINE_ROUNDS = 2
+
+
+class PoseWorker(threading.Thread):
+    """Solves and skins on its own thread and data; :meth:`latest` gives the newest :class:`Frame`.
+
+    Changes of the session (IK method, skinning, vertex handles, reset) are requested with :meth:`request` and
+    made here, between solves, so the solver is never rebuilt under a running solve."""
+
+    #: How often the worker polls a puppet reader for a new pose (``--from-puppet``).
+    PUPPET_PERIOD = 1.0 / 50.0
+
+    def __init__(self, session: Session, mirror: Any = None, reader: Any = None) -> None:
+        super().__init__(name="kinrig-pose", daemon=True)
+        self.session = session
+        self.mirror = mirror  # kinrig.servo.Mirror: gets every solved qpos
+        self.reader = reader  # kinrig.servo.PuppetReader: replaces the targets as input
+        self.data = session.new_data()
+        self.rate = RateMeter()
+        self._cond = threading.Condition()
+        self._targets: FloatArray | None = None
+        self._rounds_left = 0
+        self._actions: list[Callable[[], object]] = []
+        self._stopping = False
+        self._latest: Frame | None = None
+        self._serial = 0
+        self.error: BaseException | None = None
+
+    def submit(self, targets: FloatArray) -> None:
+        with self._cond:
+            if self._targets is None or not np.array_equal(targets, self._targets):
+                self._targets = targets.copy()
+                self._rounds_left = REFINE_ROUNDS
+                self._cond.notify()
+
+    def request(self, action: Callable[[], object], targets: FloatArray | None = None) -> None:
+        """Run ``action`` on the worker before its next solve (then solve again, for ``targets`` if given)."""
+        with self._cond:
+            self._actions.append(action)
+            if targets is not None:
+                self._targets = targets.copy()
+            self._rounds_left = max(self._rounds_left, 1)
+            self._cond.notify()
+
+    def reset(self, targets: FloatArray) -> None:
+        """Back to the rest pose with ``targets`` (the rest targets) at once: IK warm-started anywhere else
+        could reach them in another pose (the chains are redundant)."""
+
+        def rest() -> None:
+            self.data = self.session.new_data()
+
+        self.request(rest, targets)
+
+    def latest(self) -> tuple[int, Frame | None]:
+        with self._cond:
+            return self._serial, self._latest
+
+    def stop(self) -> None:
+        with self._cond:
+            self._stopping = True
+            self._cond.notify()
+        if self.ident is not None:  # started
+            self.join(timeout=5.0)
+
+    def run(self) -> None:
+        try:
+            if self.reader is not None:
+                self._follow_puppet()
+            else:
+                self._loop()
+        except BaseException as err:  # reported by the display loop, which then exits
+            self.error = err
+
+    def _publish(self, frame: Frame) -> None:
+        self.rate.tick()
+        with self._cond:
+            self._latest, self._serial = frame, self._serial + 1
+
+    def _loop(self) -> None:
+        while True:
+            with self._cond:
+                while not self._stopping and (self._targets is None or self._rounds_left <= 0):
+                    self._cond.wait()
+                if self._stopping or self._targets is None:
+                    return
+                targets = self._targets.copy()
+                actions, self._actions = self._actions, []
+                self._rounds_left -= 1
+            for action in actions:
+                action()
+            if targets.shape != (self.session.solver.count, 3):
+                continue  # submitted before a vertex handle came or went: the next submission fits
+            frame = self.session.step(self.data, targets)
+            if self.mirror is not None:
+                self.mirror.submit(frame.qpos)
+            self._publish(frame)
+            with self._cond:
+                if frame.converged and not self._actions:
+                    self._rounds_left = 0
+
+    def _follow_puppet(self) -> None:
+        last: FloatArray | None = None
+        while True:
+            with self._cond:
+                if self._stopping:
+                    return
+                actions, self._actions = self._actions, []
+            for action in actions:
+                action()
+            self.reader.apply(self.data.qpos)
+            if actions or last is None or not np.array_equal(self.data.qpos, last):
+                last = self.data.qpos.copy()
+                self._publish(self.session.pose_frame(self.data))
+            with self._cond:
+                self._cond.wait(timeout=self.PUPPET_PERIOD)
+
+
+class OverlayWriter(threading.Thread):
+    """Writes ``overlay()`` (the HUD) into the viewer a few times a second, when it changed."""
+
+    PERIOD = 0.25
+
+    def __init__(self, viewer: Any, overlay: Callable[[], list[tuple[Any, Any, str, str]]]) -> None:
+        super().__init__(name="kinrig-overlay", daemon=True)
+        self.viewer, self.overlay = viewer, overlay
+        self.stopping = threading.Event()
+        self.error: BaseException | None = None
+
+    def run(self) -> None:
+        try:
+            text = None
+            while not self.stopping.wait(self.PERIOD) and self.viewer.is_running():
+                overlay = self.overlay()
+                if overlay != text:
+                    self.viewer.set_texts(overlay)
+                    text = overlay
+        except BaseException as err:
+            self.error = err
+
+    def stop(self) -> None:
+        self.stopping.set()
+        if self.ident is not None:
+            self.join(timeout=5.0)
