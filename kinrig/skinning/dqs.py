@@ -100,8 +100,8 @@ _BLEND_COLUMNS = np.array([0, 1, 2, 3, 1, 2, 4, 5, 6, 7, 5, 6])
 #: the blend layout of a joint dual quaternion (n, 8) [w x y z | d_w d_x d_y d_z]: its columns ``BLEND_COLUMNS``
 BLEND_COLUMNS = _BLEND_COLUMNS
 _NONE = np.zeros(0, dtype=np.int64)
-# row of the (12, V) affine layout for coefficient (k, i): k = 0 → L_ii, 1 → L_i,i+1, 2 → L_i,i+2, 3 → t_i
-_MAP_ROWS = np.array([4 * i + (i + k) % 3 if k < 3 else 4 * i + 3 for k in range(4) for i in range(3)])
+#: row of the (12, V) affine layout for coefficient (k, i): k = 0 → L_ii, 1 → L_i,i+1, 2 → L_i,i+2, 3 → t_i
+MAP_ROWS = np.array([4 * i + (i + k) % 3 if k < 3 else 4 * i + 3 for k in range(4) for i in range(3)])
 
 
 def _right(c: RealArray) -> RealArray:
@@ -328,5 +328,5 @@ class DualQuaternionBlend:
     def maps(self, linear: RealArray, offset: RealArray, out: RealArray) -> RealArray:
         """out (12, V): the per-vertex rigid maps blended from skinning transforms p ↦ A_j p + b_j."""
         c = self.coefficients(dual_quaternions(linear, offset)[:, _BLEND_COLUMNS])
-        out[_MAP_ROWS] = c.reshape(12, -1)
+        out[MAP_ROWS] = c.reshape(12, -1)
         return out

@@ -27,7 +27,7 @@ from kinrig.naming import RigIndex
 from kinrig.pose import reset_to_rest, rest_frames, skin_transforms
 from kinrig.rig import Rig, SkinWeights
 from kinrig.skinning.affine import apply, apply_homogeneous, normalise
-from kinrig.skinning.dqs import _MAP_ROWS, BLEND_COLUMNS, DualQuaternionBlend, JointDualQuaternions, shifted
+from kinrig.skinning.dqs import BLEND_COLUMNS, MAP_ROWS, DualQuaternionBlend, JointDualQuaternions, shifted
 from kinrig.skinning.lbs import LinearBlend
 from kinrig.skinning.normals import VertexNormals, vertex_normals
 
@@ -139,7 +139,7 @@ class Skinner:
         if method == "lbs":
             return self._lbs.blend_rows(self._lbs_rows(data), self._maps)
         coefficients = self._dqs.coefficients(self._joint_quaternions(data))
-        self._maps[_MAP_ROWS] = coefficients.reshape(12, -1)
+        self._maps[MAP_ROWS] = coefficients.reshape(12, -1)
         return self._maps
 
     def _lbs_rows(self, data: mujoco.MjData) -> RealArray:
