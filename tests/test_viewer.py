@@ -14,13 +14,12 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import course_config
-
 from xvfb import start_xvfb
 
 TOOLS = ("Xvfb", "xdotool", "import")
@@ -145,10 +144,18 @@ def project(point: list[float], camera: dict, viewport: list[int]) -> tuple[int,
     return int(round(x)), int(round(y))
 
 
-def drag_target(app: App, start: dict, k: int, step: tuple[int, int]) -> tuple[dict, dict]:
-    """Double-click target ``k`` where the camera draws it, Ctrl+right-drag it by 15 ``step``s (pixels), as
-    a hand would; (state once selected, state once IK and skinning settled)."""
-    x, y = project(start["targets"][k], start["camera"], start["viewport"])
+def drag_target(
+    app: App,
+    start: dict,
+    k: int,
+    step: tuple[int, int],
+    point: list[float] | None = None,
+    during: Callable[[int], None] | None = None,
+) -> tuple[dict, dict]:
+    """Double-click target ``k`` (or ``point``) where the camera draws it, Ctrl+right-drag it by 15 ``step``s
+    (pixels), as a hand would, calling ``during(n)`` after move n; (state once selected, state once IK and
+    skinning settled)."""
+    x, y = project(point or start["targets"][k], start["camera"], start["viewport"])
     app.xdo("mousemove", "--window", app.window, x, y)
     time.sleep(0.3)
     app.xdo("click", "--repeat", 2, "--delay", 80, 1)
@@ -158,7 +165,10 @@ def drag_target(app: App, start: dict, k: int, step: tuple[int, int]) -> tuple[d
     app.xdo("mousedown", 3)
     for n in range(1, 16):
         app.xdo("mousemove", "--window", app.window, x + step[0] * n, y + step[1] * n)
-        time.sleep(0.04)
+        if during is not None:
+            during(n)
+        else:
+            time.sleep(0.04)
     app.xdo("mouseup", 3)
     app.xdo("keyup", "ctrl")
     time.sleep(0.3)
@@ -214,8 +224,18 @@ def test_drag_a_target_and_the_mesh_follows(display: str, tmp_path: Path) -> Non
     bone_pick = app.state()
     assert bone_pick["selected_joint"] == 13 and bone_pick["highlighted"] == [13, 14, 15]
 
-    picked, moved = drag_target(app, start, 0, (5, 3))
+    # the surface moves with the target: every shot taken during the drag shows a new mesh
+    shots: list[np.ndarray] = []
+
+    def shoot(n: int) -> None:
+        if n % 3 == 0:
+            shots.append(skin_pixels(app.screenshot(tmp_path / f"drag{n}.png")))
+
+    picked, moved = drag_target(app, start, 0, (5, 3), during=shoot)
     assert picked["selected_joint"] == 15 and 15 in picked["highlighted"]
+    assert len(shots) == 5
+    for earlier, later in zip(shots, shots[1:], strict=False):
+        assert (earlier != later).sum() > 200, "the mesh did not change between two shots of the drag"
     target = np.array(moved["targets"][0])
     shift = target - np.array(start["targets"][0])
     assert shift[0] > 0.05 and shift[2] < 0.0, f"the target did not follow the drag right and down: {shift}"
@@ -242,7 +262,9 @@ def test_drag_a_target_and_the_mesh_follows(display: str, tmp_path: Path) -> Non
 
     shot = Image.open(next(app.output.glob("*.png")))
     assert shot.size == (800, 600)
-    assert keyed["display_hz"] > 0 and keyed["pose_hz"] >= 0
+    time.sleep(1.5)  # past the screenshot (made on the display loop) by more than the rates' window
+    assert app.state()["display_hz"] > 0  # the display loop runs while idle
+    assert moved["poses_shown"] > picked["poses_shown"] + 5  # the drag's poses reached the screen, many of them
 
     # End records JPEG frames until End again; Home puts everything back at rest
     app.xdo("key", "--window", app.window, "End")
@@ -352,3 +374,60 @@ def test_demo_with_a_display_opens_the_viewer_mirrored_to_an_emulated_puppet(dis
     assert process.returncode == 0, err
     assert "mirrored to an emulated puppet on /" in out
     assert not (tmp_path / "demo" / "frames").exists()  # the viewer path renders no animation
+
+
+def test_vertex_handles_from_the_command_line_and_by_double_click(display: str, tmp_path: Path) -> None:
+    import mujoco
+
+    from kinrig.viewer.character import load_character
+
+    config = course_config("armadillo")
+    character = load_character(config, verbose=False)
+    hand = character.index.body[15]
+    data = mujoco.MjData(character.model)
+    mujoco.mj_resetDataKeyframe(character.model, data, 0)
+    mujoco.mj_kinematics(character.model, data)
+    vertex = int(np.argmin(np.linalg.norm(character.vertices - data.xpos[hand], axis=1)))  # on joint 15's hand
+    app = App(display, [str(config), "--handles", f"4,v{vertex}"], tmp_path)
+    start = app.wait_ready()
+    assert start["handles"] == [4] and start["vertex_handles"][0] == vertex
+    target, shown = np.array(start["vertex_targets"][0]), np.array(start["mesh"]["slot_vertices"]["0"])
+    assert np.linalg.norm(target - shown) < 1e-5, "the vertex handle's target starts on the skinned surface"
+
+    # drag the orange target: the vertex follows it through its skin weights
+    size = character.size()
+    _, moved = drag_target(app, start, 0, (-4, -3), point=list(target))
+    for _ in range(50):
+        if np.linalg.norm(np.array(moved["vertex_targets"][0]) - moved["mesh"]["slot_vertices"]["0"]) < 0.01 * size:
+            break
+        time.sleep(0.2)
+        moved = app.state(via_signal=True)
+    dragged = np.array(moved["vertex_targets"][0])
+    assert np.linalg.norm(dragged - target) > 0.05 * size, "the target did not follow the drag"
+    assert np.linalg.norm(dragged - moved["mesh"]["slot_vertices"]["0"]) < 0.01 * size, "the vertex lags its target"
+
+    # with the skeleton hidden, a double-click on the mesh adds a vertex handle there; Delete removes it
+    app.xdo("key", "--window", app.window, "F10")
+    belly = np.array(start["joint_positions"][1])
+    camera, viewport = start["camera"], start["viewport"]
+    app.xdo("mousemove", "--window", app.window, *project(list(belly), camera, viewport))
+    time.sleep(0.3)
+    app.xdo("click", "--repeat", 2, "--delay", 80, 1)
+    for _ in range(50):
+        added = app.state()
+        if added["vertex_handles"][1] is not None:
+            break
+        time.sleep(0.2)
+    new = added["vertex_handles"][1]
+    assert new is not None and new != vertex
+    assert np.linalg.norm(np.array(added["vertex_targets"][1]) - added["mesh"]["slot_vertices"]["1"]) < 1e-3 * size
+    app.xdo("key", "--window", app.window, "Delete")  # the new handle is selected: Delete removes it
+    for _ in range(50):
+        removed = app.state()
+        if removed["vertex_handles"][1] is None:
+            break
+        time.sleep(0.2)
+    assert removed["vertex_handles"][:2] == [vertex, None]
+    code, out, err = app.quit()
+    assert code == 0 and "Traceback" not in err
+    assert f"vertex handle {new} (slot 1)" in out and f"removed vertex handle {new}" in out
