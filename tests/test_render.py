@@ -131,7 +131,9 @@ def test_render_command_writes_the_course_frames(tmp_path: Path) -> None:
     short = tmp_path / "short.toml"
     short.write_text('seconds = 0.2\n[[move]]\nhandle = 1\nmotion = "reach"\noffset = [0, 0, 0.05]\n')
     command = [sys.executable, "-m", "kinrig", "render", str(course_config("armadillo")), "--script", str(short)]
-    result = subprocess.run(command + ["-o", str(out), "--skinning", "dqs", "--no-progress"], capture_output=True)
+    result = subprocess.run(
+        command + ["-o", str(out), "--skinning", "dqs", "--no-progress"], capture_output=True, text=True
+    )
     assert result.returncode == 0
     assert [f.name for f in sorted(out.iterdir())] == ["000.jpg", "001.jpg", "002.jpg"]
     assert Image.open(out / "000.jpg").size == (800, 600)

@@ -363,7 +363,8 @@ def test_demo_with_a_display_opens_the_viewer_mirrored_to_an_emulated_puppet(dis
             ).stdout.split()
             window = found[-1] if found else ""
             time.sleep(0.2)
-        assert window, f"no viewer window (exit {process.poll()}): {process.stderr.read() if process.poll() else ''}"
+        failed = process.stderr.read() if process.poll() is not None and process.stderr is not None else ""
+        assert window, f"no viewer window (exit {process.poll()}): {failed}"
         time.sleep(2.0)  # a few frames with the puppet mirroring
         subprocess.run(["xdotool", "key", "--window", window, "ctrl+q"], env=env, check=True)
         out, err = process.communicate(timeout=60)

@@ -537,7 +537,7 @@ class InteractiveViewer:
                     "centroid": vertices.mean(axis=0).tolist(),
                     "max_displacement": float(displacement.max()),
                     "mean_displacement": float(displacement.mean()),
-                    "shown_vertices": {
+                    "slot_vertices": {
                         str(s): vertices[v].tolist() for s, v in enumerate(session.slots) if v is not None
                     },
                 },
