@@ -432,3 +432,17 @@ def test_vertex_handles_from_the_command_line_and_by_double_click(display: str, 
     code, out, err = app.quit()
     assert code == 0 and "Traceback" not in err
     assert f"vertex handle {new} (slot 1)" in out and f"removed vertex handle {new}" in out
+
+
+def test_rates_are_over_the_last_second_not_since_start() -> None:
+    from kinrig.viewer.rates import RateMeter
+
+    meter = RateMeter(span=1.0)
+    for k in range(11):  # 10 Hz for a second
+        meter.tick(now=100.0 + 0.1 * k)
+    assert meter.rate_at(101.0) == pytest.approx(10.0)
+    for k in range(1, 51):  # then 50 Hz (a drag) for a second: the window shows 50, not an average
+        meter.tick(now=101.0 + 0.02 * k)
+    assert meter.rate_at(102.0) == pytest.approx(50.0)
+    assert meter.rate_at(103.5) == 0.0  # idle for longer than the window: nothing happens now
+    assert meter.count == 61

@@ -22,6 +22,7 @@ write stands), i.e. what a drag does, without a mouse.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import io
 import json
 import os
@@ -115,7 +116,8 @@ def viewer_rates(character: Character, seconds: float) -> dict[str, float]:
 
     sampler = threading.Thread(target=sample)
     sampler.start()
-    app.run()
+    with contextlib.redirect_stdout(sys.stderr):  # the viewer's banner: stdout stays the figures (--json)
+        app.run()
     sampler.join()
     samples["mesh_ratio"] = samples["mesh_hz"] / max(samples["display_hz"], 1e-9)
     samples["inline_hz"] = inline_rate(load_character(character.source, verbose=False), seconds)

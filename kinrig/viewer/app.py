@@ -56,6 +56,8 @@ RECORD_FPS = 15
 RECORD_LIMIT = 600
 #: The display loop's pause between syncs (it runs at most this often: picks up drags, keys, new poses).
 IDLE_PERIOD = 1.0 / 60.0
+#: How long the display loop waits, beyond that pause, for the pose of the targets it submitted (seconds).
+POSE_WAIT = 0.05
 
 
 @dataclass
@@ -256,6 +258,7 @@ class InteractiveViewer:
         if self.session.slots != self.slots_shown:
             self.show_vertex_targets(viewer)
         time.sleep(IDLE_PERIOD)
+        self.worker.wait_published(self.shown_serial, POSE_WAIT)  # the pose of these targets, for the next sync
         if self.recording is not None and time.monotonic() - self.last_record >= 1.0 / RECORD_FPS:
             self.record_frame(viewer)
 

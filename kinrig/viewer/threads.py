@@ -5,14 +5,16 @@
     PoseWorker:           wait for new targets → IK (warm start, sub-steps) → skinning → publish a Frame
     OverlayWriter:        the HUD text a few times a second (``viewer.set_texts`` waits for a drawn frame)
 
-IK runs at the rate the targets change, whatever the display does, on the worker's own ``MjData``; every pose
-it publishes is skinned, so the display loop only copies vertices into ``model.skin_vert`` (no upload, no
-wait: :mod:`~kinrig.viewer.stage`) and each displayed frame shows the newest pose.
+IK runs at the rate the targets change, on the worker's own ``MjData``; every pose it publishes is skinned, so
+the display loop only copies vertices into ``model.skin_vert`` (no upload, no wait: :mod:`~kinrig.viewer.stage`).
+After submitting new targets the display loop waits (briefly, :meth:`PoseWorker.wait_published`) for their
+pose, so that each sync hands the viewer the pose of the newest targets rather than the previous one.
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -49,6 +51,7 @@ class PoseWorker(threading.Thread):
         self._stopping = False
         self._latest: Frame | None = None
         self._serial = 0
+        self._busy = False  # a job taken and not yet published
         self.error: BaseException | None = None
 
     def submit(self, targets: FloatArray) -> None:
@@ -56,7 +59,7 @@ class PoseWorker(threading.Thread):
             if self._targets is None or not np.array_equal(targets, self._targets):
                 self._targets = targets.copy()
                 self._rounds_left = REFINE_ROUNDS
-                self._cond.notify()
+                self._cond.notify_all()
 
     def request(self, action: Callable[[], object], targets: FloatArray | None = None) -> None:
         """Run ``action`` on the worker before its next solve (then solve again, for ``targets`` if given)."""
@@ -65,7 +68,7 @@ class PoseWorker(threading.Thread):
             if targets is not None:
                 self._targets = targets.copy()
             self._rounds_left = max(self._rounds_left, 1)
-            self._cond.notify()
+            self._cond.notify_all()
 
     def reset(self, targets: FloatArray) -> None:
         """Back to the rest pose with ``targets`` (the rest targets) at once: IK warm-started anywhere else
@@ -76,6 +79,20 @@ class PoseWorker(threading.Thread):
 
         self.request(rest, targets)
 
+    def wait_published(self, serial: int, timeout: float) -> None:
+        """Wait until a pose newer than ``serial`` is published or the worker has nothing left to do, at most
+        ``timeout`` seconds: the display loop syncs the pose for the targets it just submitted, not a stale one."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while self._serial <= serial and not self._stopping and (self._busy or self._pending()):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return
+                self._cond.wait(remaining)
+
+    def _pending(self) -> bool:
+        return self.reader is None and self._targets is not None and self._rounds_left > 0
+
     def latest(self) -> tuple[int, Frame | None]:
         with self._cond:
             return self._serial, self._latest
@@ -83,7 +100,7 @@ class PoseWorker(threading.Thread):
     def stop(self) -> None:
         with self._cond:
             self._stopping = True
-            self._cond.notify()
+            self._cond.notify_all()
         if self.ident is not None:  # started
             self.join(timeout=5.0)
 
@@ -100,6 +117,8 @@ class PoseWorker(threading.Thread):
         self.rate.tick()
         with self._cond:
             self._latest, self._serial = frame, self._serial + 1
+            self._busy = False
+            self._cond.notify_all()
 
     def _loop(self) -> None:
         while True:
@@ -111,10 +130,14 @@ class PoseWorker(threading.Thread):
                 targets = self._targets.copy()
                 actions, self._actions = self._actions, []
                 self._rounds_left -= 1
+                self._busy = True
             for action in actions:
                 action()
             if targets.shape != (self.session.solver.count, 3):
-                continue  # submitted before a vertex handle came or went: the next submission fits
+                with self._cond:  # submitted before a vertex handle came or went: the next submission fits
+                    self._busy = False
+                    self._cond.notify_all()
+                continue
             frame = self.session.step(self.data, targets)
             if self.mirror is not None:
                 self.mirror.submit(frame.qpos)
