@@ -305,7 +305,7 @@ class EmulatedServo:
         vmax, amax = self._limits()
         kind = 0 if math.isinf(vmax) else (2 if math.isinf(amax) else 3)
         in_position = abs(self.get(116) - present) <= 1
-        table[123] = int(in_position) | (2 if moving else 0) | (kind << 4)
+        table[123] = (int(in_position) | (2 if moving else 0) | (kind << 4)) if table[64] else 0
 
     def alert(self, bits: int) -> None:
         """A hardware error: bits into Hardware Error Status; torque off for the bits set in Shutdown."""
