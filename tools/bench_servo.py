@@ -4,7 +4,9 @@ A cycle is one GroupSyncWrite of 12 goals and one GroupSyncRead of 12 present po
 kinrig's Driver, against the emulator running in its own process (a pty adds no wire delay). Beside it:
 the time the same bytes take on the wire at 1 and 4 Mbaud, bare SDK calls (the peer), and a viewer-like
 loop's rate alone and with a 100 Hz Mirror thread running, with our select() wait and with the SDK's spin.
-``--json`` prints only {"servos", "cycles_per_s", "overhead_ms_per_cycle", "wire_ms_1M", "wire_ms_4M"}.
+``--json`` prints only {"servos", "cycles_per_s", "overhead_ms_per_cycle", "sdk_ms_per_cycle",
+"driver_vs_sdk", "wire_ms_1M", "wire_ms_4M"} (medians; the driver's and the bare SDK's cycles taken in turns
+in the same run).
 """
 
 from __future__ import annotations
@@ -142,8 +144,7 @@ def main(argv: list[str]) -> int:
                 times += block
                 for kind, count in block_faults.items():
                     faults[kind] = faults.get(kind, 0) + count
-                if not args.json:
-                    bare += bare_sdk_cycles(bus.port, ids, args.cycles // blocks)
+                bare += bare_sdk_cycles(bus.port, ids, args.cycles // blocks)
         viewer = None
         if not args.json:
             from kinrig.bundle import load_bundle
@@ -169,10 +170,13 @@ def main(argv: list[str]) -> int:
         + len(ids) * len(p.status(1, 0, p.u32(2048)))
     )
     median = statistics.median(times) * 1000.0
+    sdk_median = statistics.median(bare) * 1000.0
     figures = {
         "servos": args.servos,
         "cycles_per_s": round(len(times) / sum(times), 1),
         "overhead_ms_per_cycle": round(median, 4),
+        "sdk_ms_per_cycle": round(sdk_median, 4),
+        "driver_vs_sdk": round(median / sdk_median, 3),
         "wire_ms_1M": round(p.wire_ms(cycle_bytes, 1_000_000), 4),
         "wire_ms_4M": round(p.wire_ms(cycle_bytes, 4_000_000), 4),
     }
@@ -188,7 +192,8 @@ def main(argv: list[str]) -> int:
         f"p99 {np.percentile(times, 99) * 1000:.3f} ms, faults {faults or 'none'}"
     )
     print(
-        f"  bare SDK      : {len(bare) / sum(bare):8.1f} cycles/s, median {statistics.median(bare) * 1000:.3f} ms/cycle"
+        f"  bare SDK      : {len(bare) / sum(bare):8.1f} cycles/s, median {sdk_median:.3f} ms/cycle "
+        f"(driver/SDK {figures['driver_vs_sdk']:.2f})"
     )
     print(
         f"  on the wire   : {figures['wire_ms_1M']:.2f} ms at 1 Mbaud, {figures['wire_ms_4M']:.2f} ms at 4 Mbaud "

@@ -151,7 +151,7 @@ class Emulator:
         """The baud rate the client set on the pty (None: not a standard speed, or unknown)."""
         try:
             return _SPEEDS.get(termios.tcgetattr(self._slave)[4])
-        except (termios.error, OSError):
+        except (termios.error, OSError, ValueError):  # ValueError: no pty (unplugged)
             return None
 
     def unplug(self) -> None:

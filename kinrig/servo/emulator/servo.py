@@ -68,6 +68,8 @@ class EmulatedServo:
         self.model = model
         self.spec = model.table
         self.table = bytearray(self.spec.size)
+        #: address → (end, signed) of every item: the hot lookups of get() and put()
+        self._fields = {item.address: (item.address + item.size, item.signed) for item in self.spec.items}
         self.thermal_s = thermal_s
         self.overload_s = overload_s
         self.position = float(model.resolution // 2 if position is None else position)  # shaft, ticks
@@ -82,6 +84,8 @@ class EmulatedServo:
         self.registered: tuple[int, bytes] | None = None  # Reg Write waiting for Action
         self.backup: bytes | None = None
         self._time_profile: tuple[float, float] | None = None  # (vmax, amax) of a time-based move
+        self._velocity_profile: tuple[float, float] | None = None  # (vmax, amax) from the table, remembered
+        self._a_stall = ACCEL_AT_STALL * model.resolution
         self._ticks_per_unit = model.velocity_unit_rpm * model.resolution / 60.0  # ticks/s of 0.229 rpm
         self._no_load = model.no_load_rpm * model.resolution / 60.0
         self.factory_reset(0xFF)
@@ -98,12 +102,12 @@ class EmulatedServo:
 
     def get(self, item: m.Field | int) -> int:
         address = item if isinstance(item, int) else item.address
-        spec = self.spec.by_address[address]
-        return int.from_bytes(self.table[address : address + spec.size], "little", signed=spec.signed)
+        end, signed = self._fields[address]
+        return int.from_bytes(self.table[address:end], "little", signed=signed)
 
     def put(self, address: int, value: int) -> None:
-        size = self.spec.by_address[address].size
-        self.table[address : address + size] = p.encode(int(value), size)
+        end = self._fields[address][0]
+        self.table[address:end] = p.encode(int(value), end - address)
 
     @property
     def torque(self) -> bool:
@@ -151,7 +155,7 @@ class EmulatedServo:
         self.velocity = self.accel = self.load = 0.0
         self.overloaded_s = 0.0
         self.registered = None
-        self._time_profile = None
+        self._time_profile = self._velocity_profile = None
         if 147 in self.spec.by_address:
             self.table[147] = int(self.backup is not None)  # Backup Ready
         self.put(116, round(self.present_position()))
@@ -166,9 +170,15 @@ class EmulatedServo:
         return float(self.get(116) - self.get(20))
 
     def _limits(self) -> tuple[float, float]:
-        """(max speed ticks/s, max acceleration ticks/s²) of the profile (inf: unlimited)."""
+        """(max speed ticks/s, max acceleration ticks/s²) of the profile (inf: unlimited), remembered until
+        a write or a reboot (the bench's hot path reads them every update)."""
         if self._time_profile is not None:
             return self._time_profile
+        if self._velocity_profile is None:
+            self._velocity_profile = self._velocity_limits()
+        return self._velocity_profile
+
+    def _velocity_limits(self) -> tuple[float, float]:
         velocity = self.get(112) or self.get(44)
         accel = self.get(108)
         vmax = velocity * self._ticks_per_unit if velocity else math.inf
@@ -216,7 +226,10 @@ class EmulatedServo:
     def _move(self, dt: float) -> None:
         if dt <= 0:
             return
-        target = self._target()
+        table = self.table  # the target (goal − homing offset) read inline: the bench's hottest lines
+        target = float(
+            int.from_bytes(table[116:120], "little", signed=True) - int.from_bytes(table[20:24], "little", signed=True)
+        )
         if not self.table[64] or (self.velocity == 0.0 and self.position == target and not self.blocked):
             self.velocity = self.accel = self.load = 0.0
             self.overloaded_s = 0.0
@@ -234,40 +247,47 @@ class EmulatedServo:
             return
         steps = max(1, math.ceil(dt / STEP_S))
         h = dt / steps
-        position, velocity = self.position, self.velocity
+        position, velocity, accel = self.position, self.velocity, 0.0
+        limit = amax * h
         load_sum = 0.0
+        no_load, a_stall = self._no_load, self._a_stall
         for _ in range(steps):
             gap = target - position
             if gap == 0.0 and velocity == 0.0:
                 break
-            brake = math.sqrt(2.0 * amax * abs(gap)) if not math.isinf(amax) else math.inf
-            wanted = math.copysign(min(vmax, brake, abs(gap) / h), gap)
-            change = wanted - velocity
-            limit = amax * h
-            if abs(change) > limit:
-                change = math.copysign(limit, change)
+            distance = gap if gap > 0 else -gap
+            speed = distance / h
+            if vmax < speed:
+                speed = vmax
+            if limit != math.inf:
+                brake = math.sqrt(2.0 * amax * distance)
+                if brake < speed:
+                    speed = brake
+            change = (speed if gap > 0 else -speed) - velocity
+            if change > limit:
+                change = limit
+            elif change < -limit:
+                change = -limit
             velocity += change
             step = velocity * h
-            if (gap > 0 and step >= gap) or (gap < 0 and step <= gap) or abs(gap) < 1e-6:
+            if (gap > 0 and step >= gap) or (gap < 0 and step <= gap) or distance < 1e-6:
                 position, velocity = target, 0.0
             else:
                 position += step
-            self.accel = change / h
-            load_sum += self._load_share(velocity, self.accel)
-        self.position, self.velocity = position, velocity
+            accel = change / h
+            if velocity:  # the load share f of the module docstring
+                f = 0.1 + 0.2 * (velocity if velocity > 0 else -velocity) / no_load + abs(accel) / a_stall
+                load_sum += f if f < 1.0 else 1.0
+        self.position, self.velocity, self.accel = position, velocity, accel
         self.load = load_sum / steps if velocity else 0.0
         self._heat(dt, load_sum / steps)
-
-    def _load_share(self, velocity: float, accel: float) -> float:
-        if velocity == 0.0:
-            return 0.0
-        a_stall = ACCEL_AT_STALL * self.model.resolution
-        return min(1.0, 0.1 + 0.2 * abs(velocity) / self._no_load + abs(accel) / a_stall)
 
     def _heat(self, dt: float, load: float) -> None:
         """Exact over ``dt`` for a constant load: T → T∞ + (T − T∞)·e^(−dt/τ), T∞ = 30 °C + 80 °C·f²."""
         steady = AMBIENT_C + HEAT_RISE_C * load * load
-        self.temperature = steady + (self.temperature - steady) * math.exp(-dt / self.thermal_s)
+        x = dt / self.thermal_s
+        decay = 1.0 - x + 0.5 * x * x if x < 1e-3 else math.exp(-x)  # the series is exact to 1e-10 there
+        self.temperature = steady + (self.temperature - steady) * decay
         bits = 0
         if self.temperature >= self.table[31]:
             bits |= m.HW_OVERHEATING
@@ -316,6 +336,11 @@ class EmulatedServo:
 
     # -- instructions -------------------------------------------------------------------------------------
     def read(self, address: int, size: int, now: float) -> tuple[int, bytes]:
+        if address == 132 and size == 4:  # Present Position alone (the mirror's sync read; bench: 2× faster)
+            self.advance(now)
+            present = p.encode(round(self.present_position()), 4)
+            self.table[132:136] = present
+            return 0, present
         if size < 1 or address + size > len(self.table):
             return p.ERR_ACCESS, b""
         self.refresh(now)
@@ -383,6 +408,16 @@ class EmulatedServo:
     def write(self, address: int, data: bytes, now: float) -> tuple[int, str]:
         """Apply a write; (error number, outcome) with outcome "applied", "ignored" or "rejected"."""
         self.advance(now)
+        table = self.table
+        if address == 116 and len(data) == 4 and table[64] and table[98] != 0xFF and table[11] == 3:
+            # a goal alone with torque on in position mode (the mirror's sync write; bench: 2× faster)
+            goal = int.from_bytes(data, "little", signed=True)
+            if not self.get(52) <= goal <= self.get(48):
+                return p.ERR_DATA_LIMIT, "rejected"
+            table[116:120] = data
+            if table[10] & 0x04:
+                self._start_time_profile()
+            return 0, "applied"
         error = self.check(address, data)
         if error:
             return error, "rejected"
@@ -404,6 +439,7 @@ class EmulatedServo:
                 if pointer < len(table) and owner[pointer] is not None and owner[pointer].writable:  # type: ignore[union-attr]
                     staged[pointer] = data[a - address]
         outcome = "applied"
+        self._velocity_profile = None
         if touches_goal and not torque_was and not staged[64]:
             staged[116:120] = table[116:120]  # goals are ignored while torque is off (the rest lands)
             outcome = "ignored"
