@@ -38,6 +38,7 @@ from kinrig.errors import InputError, KinrigError
 from kinrig.naming import RigIndex, dof_hinge, dof_name
 from kinrig.pose import rest_qpos
 from kinrig.rotations import AXES
+from kinrig.textfile import read_text
 
 FORMAT_LINE = "kinrig clip 1"
 ROOT_COLUMNS = ("root_tx", "root_ty", "root_tz")
@@ -252,14 +253,7 @@ class ClipRecorder:
 def read_clip(path: str | Path, model: mujoco.MjModel) -> Clip:
     """Read and check a clip file against ``model`` (module docstring); InputError ``file:line`` on a defect."""
     path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
-    except FileNotFoundError:
-        raise InputError(path, "clip not found") from None
-    except IsADirectoryError:
-        raise InputError(path, "clip is a directory, not a file") from None
-    except OSError as err:
-        raise InputError(path, f"cannot read clip: {err.strerror}") from None
+    lines = read_text(path, "clip").splitlines()  # a BOM and CRLF line ends read like any other text
     character, fps, metadata, header, rows = _split(path, lines)
     if header is None:
         raise InputError(path, "empty clip (expected a header line 't,joint_<i>_<axis>,...')")

@@ -11,12 +11,11 @@ from pathlib import Path
 import pytest
 
 from kinrig.bundle import load_bundle
+from kinrig.clip import read_clip
 from kinrig.errors import BundleError, InputError
 from kinrig.mjcf import build_model
 from kinrig.paths import default_bundle, puppet_config
-from kinrig.pose import rest_qpos
 from kinrig.servo import load_puppet_config
-from kinrig.servo.play import load_pose_sequence
 from kinrig.textfile import read_text
 from kinrig.viewer.script import load_script
 
@@ -88,9 +87,9 @@ def test_puppet_config_pose_csv_and_script_accept_bom_and_crlf(tmp_path: Path) -
     model = build_model(load_bundle(default_bundle()), mesh=False)
     wave = tmp_path / "wave.csv"
     shutil.copy(puppet_config("critter").parent / "critter_wave.csv", wave)
-    plain = load_pose_sequence(wave, model, rest_qpos(model))
+    plain = read_clip(wave, model)
     windows(wave)
-    sequence = load_pose_sequence(wave, model, rest_qpos(model))
+    sequence = read_clip(wave, model)
     assert (sequence.qpos == plain.qpos).all() and (sequence.times == plain.times).all()
 
     script = tmp_path / "pose.toml"
