@@ -92,10 +92,11 @@ class Clip:
             model.body_pos[root_body(model)] = turn @ self.root[k]
 
     def resample(self, fps: float) -> Clip:
-        """The clip at ``fps`` frames a second from its first time (the last frame at or before its end)."""
+        """The clip at ``fps`` frames a second from its first time, up to its end (a frame within 1/1000 of an
+        interval past the end counts: written times are rounded to 1e-6 s)."""
         if not (math.isfinite(fps) and fps > 0):
             raise KinrigError(f"fps must be > 0, got {fps}")
-        count = int(math.floor(self.duration * fps + 1e-9)) + 1
+        count = int(math.floor(self.duration * fps + 1e-3)) + 1
         times = self.times[0] + np.arange(count) / fps
         root = None if self.root is None else _interpolate(self.times, self.root, times)
         return replace(self, times=times, qpos=_interpolate(self.times, self.qpos, times), root=root, fps=float(fps))

@@ -185,3 +185,67 @@ def test_clips_from_poses_are_checked(model: mujoco.MjModel) -> None:
         clip_from_poses(model, [0.0], pose[None], metadata=["fps: 3"])
     names, addresses = rig_dofs(model)
     assert len(names) == model.nq and sorted(addresses.tolist()) == list(range(model.nq))
+
+
+SHORT_SCRIPT = """seconds = 1
+[[move]]
+handle = 0
+motion = "reach"
+offset = [0.0, -0.1, 0.15]
+"""
+
+
+def frames_of(directory: Path) -> list[np.ndarray]:
+    from PIL import Image
+
+    return [np.asarray(Image.open(p), dtype=np.float64) for p in sorted(directory.glob("[0-9][0-9][0-9].jpg"))]
+
+
+def test_render_writes_the_clip_of_its_script_and_renders_it_back(tmp_path: Path) -> None:
+    """``render --script S --clip C`` then ``render --clip C``: the same 15 poses, so the same pictures."""
+    from kinrig.cli import main
+
+    script = tmp_path / "s.toml"
+    script.write_text(SHORT_SCRIPT)
+    clip_path = tmp_path / "c.csv"
+    assert (
+        main(["render", "--script", str(script), "--clip", str(clip_path), "-o", str(tmp_path / "a"), "--no-progress"])
+        == 0
+    )
+    clip = read_clip(clip_path, model := build_model(load_bundle(default_bundle()), mesh=False))
+    assert clip.num_frames == 15 and clip.fps == 15.0 and clip.character == str(default_bundle().resolve())
+    assert clip.metadata == (f"made by: kinrig render --script {script}",)
+    hand = RigIndex.from_model(model).qpos[12:14].ravel()  # the left arm moved
+    assert np.abs(clip.qpos[-1, hand] - clip.qpos[0, hand]).max() > 0.05
+    assert main(["render", "--clip", str(clip_path), "-o", str(tmp_path / "b"), "--no-progress"]) == 0
+    scripted, played = frames_of(tmp_path / "a"), frames_of(tmp_path / "b")
+    assert len(scripted) == len(played) == 15
+    for a, b in zip(scripted, played, strict=True):
+        assert np.abs(a - b).mean() < 1.0  # JPEG noise and the targets (on the target vs on the handle)
+    assert np.abs(played[0] - played[-1]).mean() > 1.0  # and the motion shows
+
+
+def test_render_plays_the_root_travel_and_refuses_long_clips(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from kinrig.cli import main
+
+    model = build_model(load_bundle(default_bundle()), mesh=False)
+    rest = rest_qpos(model)
+    root = load_bundle(default_bundle()).rest_translations[0]
+    travel = root + np.outer([0.0, 1.0], [0.3, 0.0, 0.0])  # 0.3 m to the right (+x) over the clip
+    clip = clip_from_poses(model, [0.0, 1.0], np.stack([rest, rest]), root=travel)
+    clip.write(tmp_path / "walk.csv")
+    assert main(["render", "--clip", str(tmp_path / "walk.csv"), "-o", str(tmp_path / "w"), "--no-progress"]) == 0
+    images = frames_of(tmp_path / "w")
+    assert len(images) == 16  # 0 .. 1 s at 15 fps
+
+    def centre_x(image: np.ndarray) -> float:
+        mask = image[..., 0] - image[..., 2] > 25  # the tan skin against the blue-grey backdrop
+        return float(np.argwhere(mask)[:, 1].mean())
+
+    assert centre_x(images[-1]) - centre_x(images[0]) > 40  # pixels: the character moved right
+    long = clip_from_poses(model, [0.0, 41.0], np.stack([rest, rest]))
+    long.write(tmp_path / "long.csv")
+    assert main(["render", "--clip", str(tmp_path / "long.csv"), "-o", str(tmp_path / "l"), "--no-progress"]) == 2
+    assert "616 frames at 15 fps" in capsys.readouterr().err
+    assert main(["render", "-o", str(tmp_path / "n")]) == 2
+    assert "give --script FILE.toml, --demo or --clip CLIP" in capsys.readouterr().err

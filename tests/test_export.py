@@ -14,9 +14,10 @@ from typing import Any
 import mujoco
 import numpy as np
 import pytest
+from conftest import course_config
 
 from kinrig.cli import main
-from kinrig.clip import Clip, clip_from_poses
+from kinrig.clip import Clip, clip_from_poses, read_clip
 from kinrig.gltf import Z_UP_TO_Y_UP, gltf_document, influences, write_gltf
 from kinrig.mjcf import build_model
 from kinrig.paths import REPO_ROOT, default_bundle
@@ -24,7 +25,6 @@ from kinrig.pose import rest_qpos
 from kinrig.rig import Rig, SkinWeights
 from kinrig.skinning import Skinner
 from kinrig.viewer.character import Character, load_character, upright_turn
-from tests.conftest import course_config
 
 pygltflib = pytest.importorskip("pygltflib")
 VALIDATOR = REPO_ROOT / "tools" / "gltf_validate.mjs"
@@ -235,3 +235,22 @@ def test_the_validator_reports_a_broken_file(tmp_path: Path) -> None:
     write_gltf(tmp_path / "broken.glb", document, binary)
     (report,) = validate(tmp_path / "broken.glb")
     assert report["errors"] > 0 and any("ACCESSOR_MAX_MISMATCH" in m for m in report["messages"])
+
+
+def test_the_demo_animation_leaves_as_gltf(tmp_path: Path) -> None:
+    """The issue's end-to-end check: ``render --demo --clip``, then ``export --clip`` (the clip names the
+    character): the validator is silent and the file skins as kinrig does."""
+    clip_path, glb = tmp_path / "c.csv", tmp_path / "c.glb"
+    assert main(["render", "--demo", "--clip", str(clip_path), "-o", str(tmp_path / "r"), "--no-progress"]) == 0
+    assert main(["export", "--clip", str(clip_path), "-o", str(glb)]) == 0
+    (report,) = validate(glb)
+    assert (report["errors"], report["warnings"]) == (0, 0), report["messages"]
+    character = character_of("critter")
+    rig = character.rig
+    clip = read_clip(clip_path, character.model)
+    assert clip.num_frames == 90
+    gltf, blob = load_gltf(glb)
+    turn = Z_UP_TO_Y_UP @ upright_turn(rig.vertices)[0]
+    for k in (0, 30, 89):
+        expected = kinrig_lbs(rig, clip, k) @ turn.T
+        assert np.abs(gltf_skinned_vertices(gltf, blob, k) - expected).max() < 1e-5 * rig.size()

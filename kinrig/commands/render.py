@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import textwrap
+from dataclasses import replace
 from pathlib import Path
 
+from kinrig.errors import KinrigError
 from kinrig.paths import default_bundle
-from kinrig.viewer.session import IK_METHODS, SKINNING_METHODS
+from kinrig.viewer.session import IK_METHODS, SKINNING_METHODS, Frame
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -34,9 +36,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "character", nargs="?", type=Path, help="skin.config (or its folder) or a MODEL.xml (default: bundled)"
     )
-    source = parser.add_mutually_exclusive_group(required=True)
+    source = parser.add_mutually_exclusive_group()
     source.add_argument("--script", type=Path, help="animation script (TOML)")
     source.add_argument("--demo", action="store_true", help="the built-in 6 s script: a circle, a reach, a wave")
+    parser.add_argument(
+        "--clip",
+        type=Path,
+        help="with --script/--demo: also write the animation's clip (CSV) here; alone: render this clip at 15 fps",
+    )
     parser.add_argument("-o", "--output", type=Path, required=True, help="folder for the JPEG frames")
     parser.add_argument("--handles", help="IK handle joint ids, e.g. 15,19,4,8 (replaces the bundle's)")
     parser.add_argument("--skinning", choices=SKINNING_METHODS, default="lbs", help="skinning method (default lbs)")
@@ -49,27 +56,51 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from kinrig.clip import ClipRecorder, read_clip
     from kinrig.viewer.character import load_character
-    from kinrig.viewer.render import render_animation
+    from kinrig.viewer.render import render_animation, render_clip
     from kinrig.viewer.script import demo_script, limb_lengths, load_script
 
+    if not (args.script or args.demo or args.clip):
+        raise KinrigError("give --script FILE.toml, --demo or --clip CLIP")
     character = load_character(args.character or default_bundle(), handles=args.handles)
-    if args.demo:
-        script = demo_script(limb_lengths(character.rig))
-    else:
-        script = load_script(args.script, character.handles)
-    summary = render_animation(
-        character,
-        script,
-        args.output,
+    options = dict(
         skinning=args.skinning,
-        ik_method=args.ik,
         side_by_side=args.side_by_side,
         skeleton=args.skeleton,
         mp4=args.mp4,
         show_progress=not args.no_progress,
     )
+    if not (args.script or args.demo):
+        summary = render_clip(character, read_clip(args.clip, character.model), args.output, **options)
+        print(
+            f"wrote {summary.frames} frames {summary.size[0]}x{summary.size[1]} of {args.clip} to "
+            f"{summary.directory}/{f', {summary.mp4}' if summary.mp4 else ''} in {summary.seconds:.1f} s"
+        )
+        return 0
+    if args.demo:
+        script = demo_script(limb_lengths(character.rig))
+    else:
+        script = load_script(args.script, character.handles)
+    recorder = ClipRecorder(character.model)
+
+    def record(frame: Frame) -> None:
+        recorder.append(len(recorder) / script.fps, frame.qpos)
+
+    summary = render_animation(
+        character,
+        script,
+        args.output,
+        ik_method=args.ik,
+        on_frame=record,
+        **options,
+    )
+    if args.clip:
+        made = "kinrig render --demo" if args.demo else f"kinrig render --script {args.script}"
+        clip = recorder.clip(character=Path(character.source).resolve(), metadata=[f"made by: {made}"])
+        replace(clip, fps=float(script.fps)).write(args.clip)
     movie = f", {summary.mp4}" if summary.mp4 else ""
+    movie += f", clip {args.clip}" if args.clip else ""
     print(
         f"wrote {summary.frames} frames {summary.size[0]}x{summary.size[1]} to {summary.directory}/{movie} "
         f"in {summary.seconds:.1f} s ({summary.frames / max(summary.seconds, 1e-9):.1f} frames/s, "

@@ -25,11 +25,12 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from kinrig.clip import Clip
 from kinrig.errors import KinrigError
 from kinrig.progress import progress
-from kinrig.viewer.character import Character
+from kinrig.viewer.character import Character, upright_turn
 from kinrig.viewer.scene import SKIN_GROUP, MeshWriter, SkeletonStyle, default_camera
-from kinrig.viewer.script import MAX_FRAMES, Script
+from kinrig.viewer.script import FPS, MAX_FRAMES, Script
 from kinrig.viewer.session import Frame, Session
 
 WIDTH, HEIGHT = 800, 600
@@ -255,12 +256,71 @@ def render_animation(
             save_image(renderer.frame(data, meshes, labels), directory / FRAME_NAME.format(number))
     finally:
         renderer.close()
-    for stale in sorted(directory.glob("[0-9][0-9][0-9].jpg")):
-        if int(stale.stem) >= frames:  # frames of a longer earlier render
-            stale.unlink()
+    remove_stale_frames(directory, frames)
     elapsed = time.perf_counter() - start
     movie = Path(mp4) if mp4 is not None else None
     if movie is not None:
         encode_mp4(directory, script.fps, movie)
     width = 2 * WIDTH if side_by_side else WIDTH
     return RenderSummary(frames, directory, elapsed, renderer.offscreen.backend, (width, HEIGHT), worst, movie)
+
+
+def remove_stale_frames(directory: Path, frames: int) -> None:
+    """Delete ``NNN.jpg`` from ``frames`` on: the frames of a longer earlier render."""
+    for stale in sorted(directory.glob("[0-9][0-9][0-9].jpg")):
+        if int(stale.stem) >= frames:
+            stale.unlink()
+
+
+def render_clip(
+    character: Character,
+    clip: Clip,
+    directory: str | Path,
+    *,
+    skinning: str = "lbs",
+    side_by_side: bool = False,
+    skeleton: bool = False,
+    mp4: str | Path | None = None,
+    show_progress: bool = True,
+    backend: str | None = None,
+) -> RenderSummary:
+    """Render ``clip`` (read against ``character.model``) resampled to 15 fps into ``directory``, as
+    :func:`render_animation` renders a script: no IK, the targets sit on the handles, the root travels."""
+    frames_clip = clip.resample(FPS)
+    frames = frames_clip.num_frames
+    if frames > MAX_FRAMES:
+        raise KinrigError(
+            f"the clip has {frames} frames at {FPS} fps ({clip.duration:.1f} s); the course's format allows "
+            f"{MAX_FRAMES} ({MAX_FRAMES / FPS:.0f} s)"
+        )
+    if mp4 is not None and shutil.which("ffmpeg") is None:
+        raise KinrigError("--mp4 needs ffmpeg on PATH (Debian: apt-get install ffmpeg)")
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    model = character.model
+    session = Session(character, skinning=skinning)
+    data = session.new_data()
+    up = upright_turn(character.rig.vertices)[0]
+    root = model.body_pos.copy()  # apply() moves the root body; put it back afterwards
+    renderer = FrameRenderer(character, side_by_side, skeleton, backend)
+    start = time.perf_counter()
+    try:
+        for number in progress(range(frames), frames, f"rendering {directory}", enabled=show_progress):
+            frames_clip.apply(data, number, model, up=up)
+            frame = session.pose_frame(data)
+            data.mocap_pos[character.index.mocap] = frame.targets
+            meshes = [session.skin(data, "lbs" if side_by_side else skinning)]
+            labels = ["LBS", "DQS"] if side_by_side else [""]
+            if side_by_side:
+                meshes.append(session.skin(data, "dqs"))
+            save_image(renderer.frame(data, meshes, labels), directory / FRAME_NAME.format(number))
+    finally:
+        renderer.close()
+        model.body_pos[:] = root
+    remove_stale_frames(directory, frames)
+    elapsed = time.perf_counter() - start
+    movie = Path(mp4) if mp4 is not None else None
+    if movie is not None:
+        encode_mp4(directory, FPS, movie)
+    width = 2 * WIDTH if side_by_side else WIDTH
+    return RenderSummary(frames, directory, elapsed, renderer.offscreen.backend, (width, HEIGHT), 0.0, movie)
