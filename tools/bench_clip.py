@@ -32,7 +32,7 @@ import numpy as np
 
 from kinrig.clip import Clip, ClipRecorder, read_clip
 from kinrig.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
-from kinrig.paths import REPO_ROOT, default_bundle
+from kinrig.paths import default_bundle
 from kinrig.viewer.character import Character, load_character, upright_turn
 from kinrig.viewer.render import FrameRenderer
 from kinrig.viewer.session import Session
@@ -123,7 +123,7 @@ def render_seconds(character: Character, clip: Clip, frames: int = 15) -> float:
 
 
 def command_seconds(clip_path: Path, out: Path) -> float:
-    env = dict(os.environ, PYTHONPATH=str(REPO_ROOT))
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parent.parent))
     start = time.perf_counter()
     subprocess.run(
         [sys.executable, "-m", "kinrig", "export", "--clip", str(clip_path), "-o", str(out)],
