@@ -93,11 +93,14 @@ class Clip:
 
     def resample(self, fps: float) -> Clip:
         """The clip at ``fps`` frames a second from its first time, up to its end (a frame within 1/1000 of an
-        interval past the end counts: written times are rounded to 1e-6 s)."""
+        interval past the end counts: written times are rounded to 1e-6 s). A clip already on that grid keeps its
+        frames as they are."""
         if not (math.isfinite(fps) and fps > 0):
             raise KinrigError(f"fps must be > 0, got {fps}")
         count = int(math.floor(self.duration * fps + 1e-3)) + 1
         times = self.times[0] + np.arange(count) / fps
+        if count == self.num_frames and np.abs(times - self.times).max() <= 2e-6:
+            return replace(self, times=times, fps=float(fps))  # on that grid already (up to the 1e-6 s rounding)
         root = None if self.root is None else _interpolate(self.times, self.root, times)
         return replace(self, times=times, qpos=_interpolate(self.times, self.qpos, times), root=root, fps=float(fps))
 

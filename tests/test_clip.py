@@ -146,6 +146,15 @@ def test_resampling_keeps_the_motion(model: mujoco.MjModel) -> None:
         clip.resample(0)
 
 
+def test_a_clip_read_back_on_its_grid_keeps_its_frames(model: mujoco.MjModel, tmp_path: Path) -> None:
+    poses = random_poses(model, 16, seed=6)
+    clip_from_poses(model, np.arange(16) / 15.0, poses, fps=15).write(tmp_path / "g.csv")
+    back = read_clip(tmp_path / "g.csv", model)  # times rounded to 1e-6 s
+    again = back.resample(15)
+    np.testing.assert_array_equal(again.qpos, back.qpos)  # no interpolation over the rounding
+    np.testing.assert_allclose(again.times, np.arange(16) / 15.0, rtol=0, atol=1e-15)
+
+
 def test_the_recorder_keeps_poses_in_time_order(model: mujoco.MjModel) -> None:
     recorder = ClipRecorder(model, capacity=4)
     poses = random_poses(model, 10, seed=4)

@@ -21,9 +21,11 @@ from kinrig.cli import main
 from kinrig.clip import Clip, clip_from_poses, read_clip
 from kinrig.gltf import Z_UP_TO_Y_UP, gltf_document, influences, write_gltf
 from kinrig.mjcf import build_model
+from kinrig.naming import RigIndex
 from kinrig.paths import default_bundle
 from kinrig.pose import rest_qpos
 from kinrig.rig import Rig, SkinWeights
+from kinrig.rotations import axis_rotation
 from kinrig.skinning import Skinner
 from kinrig.viewer.character import Character, load_character, upright_turn
 
@@ -255,3 +257,82 @@ def test_the_demo_animation_leaves_as_gltf(tmp_path: Path) -> None:
     for k in (0, 30, 89):
         expected = kinrig_lbs(rig, clip, k) @ turn.T
         assert np.abs(gltf_skinned_vertices(gltf, blob, k) - expected).max() < 1e-5 * rig.size()
+
+
+def bvh_joint_positions(path: Path) -> tuple[list[str], np.ndarray]:
+    """(joint names, (T, n, 3) world positions) by reading a BVH as BVH readers do: per joint
+    M = M_parent · T(offset) · R_1 · R_2 · R_3 for its channels in the listed order (the root also T(position))."""
+    tokens = path.read_text().split()
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[np.ndarray] = []
+    channels: list[list[str]] = []
+    stack: list[int] = []
+    k = 1  # after HIERARCHY
+    while tokens[k] != "MOTION":
+        word = tokens[k]
+        if word in ("ROOT", "JOINT"):
+            names.append(tokens[k + 1])
+            parents.append(stack[-1] if stack else -1)
+            k += 2
+        elif word == "End":  # End Site { OFFSET x y z }: skipped
+            k += 8
+        elif word == "{":
+            stack.append(len(names) - 1)
+            k += 1
+        elif word == "}":
+            stack.pop()
+            k += 1
+        elif word == "OFFSET":
+            offsets.append(np.array([float(v) for v in tokens[k + 1 : k + 4]]))
+            k += 4
+        elif word == "CHANNELS":
+            count = int(tokens[k + 1])
+            channels.append(tokens[k + 2 : k + 2 + count])
+            k += 2 + count
+        else:
+            raise AssertionError(f"unexpected BVH token {word!r}")
+    frames = int(tokens[k + 2])
+    values = np.array([float(v) for v in tokens[k + 6 :]]).reshape(frames, -1)
+    positions = np.zeros((frames, len(names), 3))
+    for f in range(frames):
+        column = 0
+        world: list[np.ndarray] = []
+        for j, listed in enumerate(channels):
+            local = np.eye(4)
+            local[:3, 3] = offsets[j]
+            for channel in listed:
+                value = values[f, column]
+                column += 1
+                if channel.endswith("position"):
+                    local[:3, 3] += value * np.eye(3)["XYZ".index(channel[0])]
+                else:
+                    turn = np.eye(4)
+                    turn[:3, :3] = axis_rotation(channel[0].lower(), math.radians(value))
+                    local = local @ turn
+            world.append(local if parents[j] < 0 else world[parents[j]] @ local)
+            positions[f, j] = world[j][:3, 3]
+    return names, positions
+
+
+def test_a_bvh_of_the_clip_moves_the_joints_as_kinrig_does(tmp_path: Path) -> None:
+    """BVH FK (a reader's composition of each joint's channels) equals MuJoCo's joint positions, up-turned."""
+    character = character_of("critter")
+    rig, model = character.rig, character.model
+    poses = random_clip_poses(model, 6, seed=11)
+    root = rig.rest_translations[rig.root] + np.linspace(0, 0.2, 6)[:, None] * [0.0, 1.0, 0.0]
+    clip = clip_from_poses(model, np.arange(6) / 15.0, poses, root=root, fps=15)
+    clip.write(tmp_path / "c.csv")
+    bvh = tmp_path / "c.bvh"
+    assert main(["export", "--clip", str(tmp_path / "c.csv"), "-o", str(bvh)]) == 0
+    names, positions = bvh_joint_positions(bvh)
+    order = [names.index(rig.joint_name(j)) for j in range(rig.num_joints)]
+    bundle_model = build_model(rig, mesh=False)
+    data = mujoco.MjData(bundle_model)
+    index = RigIndex.from_model(bundle_model)
+    turn = Z_UP_TO_Y_UP @ upright_turn(rig.vertices)[0]
+    for k in range(6):
+        clip.apply(data, k, bundle_model)
+        mujoco.mj_kinematics(bundle_model, data)
+        expected = data.xpos[index.body] @ turn.T
+        assert np.abs(positions[k][order] - expected).max() < 1e-6 * rig.size()

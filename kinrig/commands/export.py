@@ -9,11 +9,14 @@ from pathlib import Path
 import numpy as np
 
 from kinrig.arrays import FloatArray
+from kinrig.atomic import write_text_atomic
 from kinrig.errors import InputError, KinrigError
 from kinrig.rig import Rig
 from kinrig.textfile import read_text
 
-FORMATS = (".glb", ".gltf")
+FORMATS = (".glb", ".gltf", ".bvh")
+#: Frame rate of a BVH of a clip without one (BVH frames are evenly spaced).
+BVH_FPS = 30.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,7 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "joint with its rest local transform (joint orient x rest Euler), inverse bind matrices, and with "
             "--clip one animation (each joint's rotation and the root's translation at the clip's frames). "
             "glTF is y-up: z-up characters are turned (-90 degrees about x) as kinrig's viewer stands them. "
-            "Without --clip the nodes hold the rest pose, or the pose of --pose.",
+            "Without --clip the nodes hold the rest pose, or the pose of --pose. -o OUT.bvh writes the skeleton "
+            "and the clip as BVH (each joint's channels in its rotate order, the joint orient folded in; a clip "
+            "without a frame rate is resampled to 30 fps).",
             width=100,
         ),
         epilog="examples:\n"
@@ -46,7 +51,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     source.add_argument(
         "--pose", type=Path, help="a 'kinrig solve' output (the Euler block, or a whole jointRestTransforms.txt)"
     )
-    parser.add_argument("-o", "--output", type=Path, required=True, help="OUT.glb or OUT.gltf")
+    parser.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        action="append",
+        required=True,
+        help="OUT.glb, OUT.gltf or OUT.bvh (repeat -o for several)",
+    )
     parser.set_defaults(run=run)
 
 
@@ -76,30 +88,43 @@ def read_pose(path: Path, rig: Rig) -> FloatArray:
 
 
 def run(args: argparse.Namespace) -> int:
+    from kinrig.bvh_export import bvh_text
     from kinrig.clip import clip_character, read_clip
     from kinrig.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
     from kinrig.paths import default_bundle
     from kinrig.viewer.character import load_character, upright_turn
 
-    output: Path = args.output
-    if output.suffix.lower() not in FORMATS:
-        raise KinrigError(f"-o {output}: the file must end in {' or '.join(FORMATS)}")
+    outputs: list[Path] = args.output
+    for output in outputs:
+        if output.suffix.lower() not in FORMATS:
+            raise KinrigError(f"-o {output}: the file must end in {', '.join(FORMATS)}")
     named = clip_character(args.clip) if args.clip is not None and args.character is None else None
     source = args.character or (Path(named) if named and Path(named).exists() else default_bundle())
     character = load_character(source)
     rig = character.rig
     turn = Z_UP_TO_Y_UP @ upright_turn(rig.vertices)[0]
-    options: dict = {}
-    what = "the rest pose"
-    if args.clip is not None:
-        clip = read_clip(args.clip, character.model)
-        index = character.index
-        options = {"times": clip.times, "euler": clip.qpos[:, index.qpos], "root": clip.root}
-        what = f"{clip.num_frames} frames ({clip.duration:.2f} s) of {args.clip}"
-    elif args.pose is not None:
-        options = {"pose": np.radians(read_pose(args.pose, rig))}
-        what = f"the pose of {args.pose}"
-    document, binary = gltf_document(rig, turn=turn, name=Path(character.source).parent.name or "kinrig", **options)
-    size = write_gltf(output, document, binary)
-    print(f"wrote {output}: {rig.vertices.shape[0]:,} vertices, {rig.num_joints} joints, {what}; {size / 1e6:.2f} MB")
+    clip = read_clip(args.clip, character.model) if args.clip is not None else None
+    pose = np.radians(read_pose(args.pose, rig)) if args.pose is not None else np.radians(rig.rest_euler_deg)
+    name = Path(character.source).parent.name or "kinrig"
+    for output in outputs:
+        if output.suffix.lower() == ".bvh":
+            if clip is None:
+                text = bvh_text(rig, pose[None], 1.0 / BVH_FPS, turn=turn)
+            else:
+                even = clip.resample(clip.fps or BVH_FPS)
+                euler = even.qpos[:, character.index.qpos]
+                text = bvh_text(rig, euler, 1.0 / (clip.fps or BVH_FPS), turn=turn, root=even.root)
+            write_text_atomic(output, text)
+            size = len(text.encode())
+        else:
+            options: dict = {"pose": pose}
+            if clip is not None:
+                options = {"times": clip.times, "euler": clip.qpos[:, character.index.qpos], "root": clip.root}
+            document, binary = gltf_document(rig, turn=turn, name=name, **options)
+            size = write_gltf(output, document, binary)
+        what = "the rest pose" if args.pose is None else f"the pose of {args.pose}"
+        if clip is not None:
+            what = f"{clip.num_frames} frames ({clip.duration:.2f} s) of {args.clip}"
+        mesh = "" if output.suffix.lower() == ".bvh" else f"{rig.vertices.shape[0]:,} vertices, "
+        print(f"wrote {output}: {mesh}{rig.num_joints} joints, {what}; {size / 1e6:.2f} MB")
     return 0
