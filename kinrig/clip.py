@@ -88,8 +88,16 @@ class Clip:
         viewer's y-up characters are turned). Run ``mj_kinematics`` afterwards."""
         data.qpos[:] = self.qpos[k]
         if self.root is not None and model is not None:
-            turn = np.eye(3) if up is None else np.asarray(up)
-            model.body_pos[root_body(model)] = turn @ self.root[k]
+            _move_root(model, self.root[k], up)
+
+    def apply_at(
+        self, data: mujoco.MjData, t: float, model: mujoco.MjModel | None = None, up: FloatArray | None = None
+    ) -> None:
+        """:meth:`apply` at time ``t``, interpolated between frames (clamped to the clip): for playback."""
+        data.qpos[:] = self.at(t)
+        root = self.root_at(t)
+        if root is not None and model is not None:
+            _move_root(model, root, up)
 
     def resample(self, fps: float) -> Clip:
         """The clip at ``fps`` frames a second from its first time, up to its end (a frame within 1/1000 of an
@@ -139,12 +147,16 @@ class Clip:
 
 
 def root_body(model: mujoco.MjModel) -> int:
-    """Body id of the rig's root joint (the joint body whose parent is the world)."""
-    index = RigIndex.from_model(model)
-    roots = [int(b) for b in index.body if model.body_parentid[b] == 0]
-    if len(roots) != 1:
-        raise KinrigError(f"the model has {len(roots)} root joint bodies, expected 1")
-    return roots[0]
+    """Body id of the rig's root joint: the one body under the world that is not a mocap target."""
+    roots = np.flatnonzero((model.body_parentid == 0) & (model.body_mocapid < 0))
+    roots = roots[roots > 0]  # the world body is its own parent
+    if roots.size != 1:
+        raise KinrigError(f"the model has {roots.size} root bodies under the world, expected 1")
+    return int(roots[0])
+
+
+def _move_root(model: mujoco.MjModel, translation: FloatArray, up: FloatArray | None) -> None:
+    model.body_pos[root_body(model)] = translation if up is None else np.asarray(up) @ translation
 
 
 def rig_dofs(model: mujoco.MjModel) -> tuple[list[str], IntArray]:

@@ -183,6 +183,10 @@ def test_apply_writes_the_pose_and_moves_the_root(model: mujoco.MjModel) -> None
     mujoco.mj_kinematics(model, data)
     np.testing.assert_array_equal(data.qpos, poses[1])
     np.testing.assert_allclose(data.xpos[root_body(model)], up @ root[1])
+    assert root_body(model) == RigIndex.from_model(model).body[0]
+    clip.apply_at(data, 0.25, model)  # a quarter of the way, no turn
+    np.testing.assert_allclose(data.qpos, 0.75 * poses[0] + 0.25 * poses[1])
+    np.testing.assert_allclose(model.body_pos[root_body(model)], 0.75 * root[0] + 0.25 * root[1])
 
 
 def test_clips_from_poses_are_checked(model: mujoco.MjModel) -> None:
