@@ -212,7 +212,7 @@ def test_bad_export_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixt
     assert main(["export", "--clip", str(clip), "-o", str(tmp_path / "x.glb")]) == 2
     assert f"{clip}:3: t = 0 does not increase" in capsys.readouterr().err
     assert main(["export", "-o", str(tmp_path / "x.obj")]) == 2
-    assert "must end in .glb or .gltf" in capsys.readouterr().err
+    assert "must end in .glb, .gltf, .bvh" in capsys.readouterr().err
     assert not list(tmp_path.glob("x.*"))
 
 
