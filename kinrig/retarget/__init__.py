@@ -1,0 +1,167 @@
+"""Retargeting motion capture (BVH) onto any kinrig rig by IK on its handles.
+
+    from kinrig.bvh import read_bvh
+    from kinrig.retarget import retarget
+    result = retarget(rig, read_bvh("walk.bvh"))        # Retargeted: qpos per frame, root travel, quality
+    result.clip(model, character="data/critter/skin.config").write("walk.csv")
+
+Steps: match handles to BVH joints (:mod:`~kinrig.retarget.mapping`, names in
+:mod:`~kinrig.retarget.names`), put the capture into the character's frame and scale and make the handles'
+target paths (:mod:`~kinrig.retarget.align`), solve IK frame by frame and measure the result
+(:mod:`~kinrig.retarget.solve`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from kinrig.arrays import FloatArray
+from kinrig.bvh import Motion
+from kinrig.clip import Clip, clip_from_poses
+from kinrig.errors import KinrigError
+from kinrig.mjcf import build_model
+from kinrig.retarget.align import Alignment, align, handle_targets, root_path
+from kinrig.retarget.mapping import HandleMap, handle_label, map_handles
+from kinrig.retarget.names import parse_name
+from kinrig.retarget.solve import MAX_ITERS, POSTURE, TOL_SCALE, Quality, quality, solve_frames, turn_root
+from kinrig.rig import Rig
+
+__all__ = ["Retargeted", "frame_range", "retarget", "sample_positions"]
+
+
+@dataclass
+class Retargeted:
+    """A retargeted clip: ``qpos`` (T, nq) at ``times`` (T,) seconds, the root's translation ``root`` (T, 3)
+    (its rest position plus the capture's scaled travel; None with ``in_place``), the handles' ``targets``
+    (T, k, 3) and ``errors`` (T, k), the capture's joints in the character's frame ``source`` (T, J, 3)
+    (root at the character's root, for drawing beside it), and the ``quality`` report."""
+
+    motion: Motion
+    handles: HandleMap
+    alignment: Alignment
+    times: FloatArray
+    fps: float
+    qpos: FloatArray
+    root: FloatArray | None
+    targets: FloatArray
+    errors: FloatArray
+    source: FloatArray
+    quality: Quality
+    mapping: list[str]  # 'hand_L (14) <- LeftHand' for each handle
+
+    def clip(self, model: mujoco.MjModel, character: str | None = None) -> Clip:
+        """The result in kinrig's clip format, with the quality report in its header."""
+        a = self.alignment
+        header = [
+            f"retargeted from: {self.motion.path.name} ({self.motion.num_frames} frames at {self.motion.fps:g} fps)",
+            f"scale: {a.scale:.6g}",
+            *(f"handle: {line}" for line in self.mapping),
+            *self.quality.lines(),
+        ]
+        return clip_from_poses(
+            model, self.times, self.qpos, root=self.root, character=character, fps=self.fps, metadata=header
+        )
+
+
+def frame_range(text: str | None, count: int) -> slice:
+    """``'A:B'`` (Python slice bounds, either may be empty) → a slice of ``count`` frames; KinrigError if empty."""
+    if not text:
+        return slice(None)
+    start_text, sep, stop_text = text.partition(":")
+    try:
+        start = int(start_text) if start_text.strip() else None
+        stop = int(stop_text) if stop_text.strip() else None
+    except ValueError:
+        raise KinrigError(f"--frames: {text!r} is not A:B (frame numbers)") from None
+    if not sep:
+        raise KinrigError(f"--frames: {text!r} is not A:B (frame numbers)")
+    chosen = slice(start, stop)
+    if len(range(count)[chosen]) < 1:
+        raise KinrigError(f"--frames {text}: no frames of the {count} in the file")
+    return chosen
+
+
+def sample_positions(positions: FloatArray, fps_in: float, fps_out: float) -> tuple[FloatArray, FloatArray]:
+    """(times (T,), positions (T, J, 3)): joint positions resampled from ``fps_in`` to ``fps_out``, linearly."""
+    frames = positions.shape[0]
+    duration = (frames - 1) / fps_in
+    count = int(math.floor(duration * fps_out + 1e-9)) + 1
+    times = np.arange(count) / fps_out
+    u = np.clip(times * fps_in, 0, frames - 1)
+    k = np.minimum(np.floor(u).astype(np.int64), max(frames - 2, 0))
+    w = (u - k)[:, None, None] if frames > 1 else np.zeros((count, 1, 1))
+    upper = np.minimum(k + 1, frames - 1)
+    return times, (1 - w) * positions[k] + w * positions[upper]
+
+
+def retarget(
+    rig: Rig,
+    motion: Motion,
+    *,
+    mapping: dict[int, int | None] | None = None,
+    handles: list[int] | None = None,
+    limb_weight: float = 0.0,
+    scale: float | None = None,
+    fps: float | None = None,
+    frames: slice = slice(None),
+    in_place: bool = False,
+    posture: float = POSTURE,
+    tol_scale: float = TOL_SCALE,
+    max_iters: int = MAX_ITERS,
+    model: mujoco.MjModel | None = None,
+) -> Retargeted:
+    """Retarget ``motion`` onto ``rig`` (see the package and module docstrings)."""
+    handle_map = map_handles(rig, motion, mapping, limb_weight, handles)
+    positions, _ = motion.forward(frames)
+    out_fps = motion.fps if fps is None else float(fps)
+    if not (math.isfinite(out_fps) and out_fps > 0):
+        raise KinrigError(f"--fps must be a positive number, got {fps}")
+    times, positions = sample_positions(positions, motion.fps, out_fps)
+    rest = rig.rest_joint_positions()
+    root = rig.root
+    bvh_parts = [parse_name(n)[:2] for n in motion.names]
+    rig_parts = [parse_name(n)[:2] if rig.names else (None, None) for n in (rig.names or [""] * rig.num_joints)]
+    for joint, source in zip(handle_map.joints, handle_map.sources, strict=True):
+        rig_parts[joint] = bvh_parts[source]  # the mapping says what a handle is, also on unnamed rigs
+    pairs = list(zip(handle_map.joints, handle_map.sources, strict=True))
+    alignment = align(positions, bvh_parts, rest, rig_parts, pairs, root, scale)
+    targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
+    if model is None:
+        model = build_model(rig, mesh=False)
+    qpos, errors, converged = solve_frames(
+        model,
+        handle_map.joints,
+        handle_map.weights,
+        targets,
+        posture=posture,
+        tol=tol_scale * rig.size(),
+        max_iters=max_iters,
+    )
+    turns = alignment.turns()
+    turn_root(rig, model, qpos, turns)
+    targets = rest[root] + np.einsum("fij,fkj->fki", turns, targets - rest[root])  # world targets
+    travel = None if in_place else rest[root] + root_path(positions, alignment)
+    source = rest[root] + alignment.scale * (positions - positions[:, :1]) @ alignment.rotation.T
+    labels = [handle_label(rig, j) for j in handle_map.joints]
+    dof_names = [""] * model.nq
+    for j in range(model.njnt):
+        dof_names[model.jnt_qposadr[j]] = model.joint(j).name
+    report = quality(rig, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, rig.size())
+    return Retargeted(
+        motion,
+        handle_map,
+        alignment,
+        times,
+        out_fps,
+        qpos,
+        travel,
+        targets,
+        errors,
+        source,
+        report,
+        handle_map.describe(rig, motion),
+    )

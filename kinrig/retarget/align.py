@@ -1,0 +1,191 @@
+"""Putting a capture into the character's frame: up axis, facing, scale, and the handles' target paths.
+
+**Axes.** On each skeleton, up is the coordinate axis (±x, ±y, ±z) nearest to the mean of the upper-body
+joints minus the mean of the leg joints (known by name, :mod:`kinrig.retarget.names`, or through the handle
+mapping on rigs without names); left is left − right of the first named pair (thighs, upper arms, …,
+hands) made orthogonal to up; forward = left × up. The BVH's are taken in every frame (its facing ψ(t));
+its reference facing is the mean of those directions. The alignment A is the rotation taking the BVH's
+(forward, left, up) to the character's rest (forward, left, up).
+
+**Scale** S (unless given): the ratio of leg lengths, the height of the root above the mapped feet in the
+character's rest pose and in the BVH's first frame; without mapped feet, the ratio of the mapped joints'
+heights (extent along up).
+
+**Targets.** With d_h(t) = b_h(t) − b_root(t) (BVH world positions, the handle's joint minus the root),
+e_h(t) = S·A·d_h(t), and H(t) the turn by ψ(t) about up::
+
+    target_h(t) = c_root + e_h(t) + H(t)·o_h,    o_h = (c_h − c_root) − median_t H(t)ᵀ e_h(t)
+
+(c the character's rest positions): the handles move along the scaled BVH paths relative to the root, and
+the capture's median pose lands on the character's rest pose, so different proportions (a critter's short
+legs, an A-pose against a T-pose) do not put targets out of reach. The offset o_h turns with the capture's
+facing. IK solves the targets with the facing taken out, H(t)ᵀ(target − c_root) + c_root, and the turn
+H(t) is then put into the root joint's rotation: the character turns as the capture does, and the posture
+term (a pull towards the rest pose) acts in the capture's facing instead of against a turn.
+
+**Root travel** S·A·(b_root(t) − b_root(0)), its vertical part taken from the median height instead (so
+feet in stance stay at the rest pose's height), becomes the clip's root translation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kinrig.arrays import FloatArray
+from kinrig.errors import KinrigError
+from kinrig.retarget.names import LEG_PARTS, PAIR_PARTS
+
+Parts = list[tuple[str | None, str | None]]
+#: parts not used for the up axis (legs are the "lower" set, the hips sit between)
+_MIDDLE_PARTS = frozenset({"hips", "thigh"})
+
+
+def snap_axis(vector: FloatArray) -> FloatArray:
+    """The signed coordinate axis nearest to ``vector``."""
+    axis = int(np.argmax(np.abs(vector)))
+    out = np.zeros(3)
+    out[axis] = np.sign(vector[axis]) or 1.0
+    return out
+
+
+def up_axis(positions: FloatArray, parts: Parts) -> FloatArray | None:
+    """Up (a signed axis) from (J, 3) positions: upper-body joints minus leg joints; None if either is missing."""
+    lower = [j for j, (part, _) in enumerate(parts) if part in LEG_PARTS]
+    upper = [j for j, (part, _) in enumerate(parts) if part is not None and part not in LEG_PARTS | _MIDDLE_PARTS]
+    if not lower or not upper:
+        return None
+    return snap_axis(positions[upper].mean(axis=0) - positions[lower].mean(axis=0))
+
+
+def left_vectors(positions: FloatArray, parts: Parts) -> FloatArray | None:
+    """Left − right of the first part named on both sides: (..., 3) for positions (..., J, 3)."""
+    for pair_part in PAIR_PARTS:
+        left = [j for j, (part, side) in enumerate(parts) if part == pair_part and side == "L"]
+        right = [j for j, (part, side) in enumerate(parts) if part == pair_part and side == "R"]
+        if left and right:
+            return np.asarray(positions[..., left[0], :] - positions[..., right[0], :])
+    return None
+
+
+def _horizontal(vectors: FloatArray, up: FloatArray) -> FloatArray:
+    flat = vectors - np.multiply.outer(vectors @ up, up)
+    length = np.linalg.norm(flat, axis=-1, keepdims=True)
+    if (length < 1e-12).any():
+        raise KinrigError("cannot tell the facing: left and right joints lie on the up axis")
+    return np.asarray(flat / length)
+
+
+def frame_of(up: FloatArray, left: FloatArray) -> FloatArray:
+    """The 3×3 matrix with columns (forward, left, up) for up and a left vector (made horizontal)."""
+    side = _horizontal(left, up)
+    return np.column_stack([np.cross(side, up), side, up])
+
+
+@dataclass
+class Alignment:
+    """BVH → character: ``rotation`` A (3×3), ``scale`` S, the character's ``up`` and ``forward``, and the
+    capture's facing ``heading`` ψ(t) (F,) in radians about up, relative to its mean facing."""
+
+    rotation: FloatArray
+    scale: float
+    up: FloatArray
+    forward: FloatArray
+    heading: FloatArray
+
+    def turns(self) -> FloatArray:
+        """(F, 3, 3): H(t), the turn by ψ(t) about the character's up (Rodrigues)."""
+        up = self.up
+        cross = np.array([[0, -up[2], up[1]], [up[2], 0, -up[0]], [-up[1], up[0], 0]])
+        c, s = np.cos(self.heading), np.sin(self.heading)
+        return np.eye(3) + s[:, None, None] * cross + (1 - c)[:, None, None] * (cross @ cross)
+
+
+def align(
+    bvh_positions: FloatArray,
+    bvh_parts: Parts,
+    rest: FloatArray,
+    rig_parts: Parts,
+    pairs: list[tuple[int, int]],
+    root: int,
+    scale: float | None = None,
+) -> Alignment:
+    """The alignment of a capture (positions (F, J, 3), root joint 0) to a character's rest joint positions
+    ``rest`` (n, 3); ``pairs`` (rig joint, BVH joint) are the mapped handles (module docstring)."""
+    median = np.median(bvh_positions, axis=0)
+    bvh_up = up_axis(median, bvh_parts)
+    bvh_up = np.array([0.0, 1.0, 0.0]) if bvh_up is None else bvh_up  # BVH's own convention: y up
+    up = up_axis(rest, rig_parts)
+    if up is None:
+        extent = rest.max(axis=0) - rest.min(axis=0)
+        up = np.eye(3)[int(np.argmax(extent))]
+    bvh_left = left_vectors(bvh_positions, bvh_parts)
+    rig_left = left_vectors(rest, rig_parts)
+    if bvh_left is None or rig_left is None:
+        which = "BVH" if bvh_left is None else "character"
+        raise KinrigError(f"cannot tell left from right on the {which}: map a left and a right hand or foot (--map)")
+    character = frame_of(up, rig_left)
+    forwards = np.cross(_horizontal(bvh_left, bvh_up), bvh_up)  # (F, 3)
+    mean = forwards.mean(axis=0)
+    if np.linalg.norm(mean) < 1e-9:
+        mean = forwards[0]
+    reference = frame_of(bvh_up, np.cross(bvh_up, mean))
+    rotation = character @ reference.T
+    turned = forwards @ rotation.T
+    heading = np.unwrap(np.arctan2(turned @ character[:, 1], turned @ character[:, 0]))
+    if scale is None:
+        scale = _scale(bvh_positions[0], bvh_up, bvh_parts, rest, up, pairs, root)
+    return Alignment(rotation, float(scale), up, character[:, 0], heading)
+
+
+def _scale(
+    first: FloatArray,
+    bvh_up: FloatArray,
+    bvh_parts: Parts,
+    rest: FloatArray,
+    up: FloatArray,
+    pairs: list[tuple[int, int]],
+    root: int,
+) -> float:
+    """Leg length ratio (root height over the mapped feet), else the mapped joints' height ratio."""
+    feet = [(r, b) for r, b in pairs if bvh_parts[b][0] in ("foot", "toe", "toe_tip")]
+    if feet:
+        rig_leg = float((rest[root] - rest[[r for r, _ in feet]].mean(axis=0)) @ up)
+        bvh_leg = float((first[0] - first[[b for _, b in feet]].mean(axis=0)) @ bvh_up)
+        if rig_leg > 0 and bvh_leg > 0:
+            return rig_leg / bvh_leg
+    rig_heights = rest[[root] + [r for r, _ in pairs]] @ up
+    bvh_heights = first[[0] + [b for _, b in pairs]] @ bvh_up
+    rig_span, bvh_span = np.ptp(rig_heights), np.ptp(bvh_heights)
+    if rig_span <= 0 or bvh_span <= 0:
+        raise KinrigError("cannot work out the scale from the mapped joints: give --scale")
+    return float(rig_span / bvh_span)
+
+
+def handle_targets(
+    bvh_positions: FloatArray,
+    sources: list[int],
+    alignment: Alignment,
+    rest: FloatArray,
+    joints: list[int],
+    root: int,
+) -> FloatArray:
+    """(F, k, 3) targets of the handles (rig joint ``joints[h]`` follows BVH joint ``sources[h]``) with the
+    capture's facing taken out: c_root + H(t)ᵀ e_h(t) + o_h. Turned by H(t) about c_root they are the
+    world targets of the module docstring; :func:`kinrig.retarget.solve.turn_root` puts that turn into the
+    solved poses' root."""
+    relative = bvh_positions[:, sources] - bvh_positions[:, :1]  # (F, k, 3)
+    scaled = alignment.scale * relative @ alignment.rotation.T
+    local = np.einsum("fji,fkj->fki", alignment.turns(), scaled)  # Hᵀ e
+    offsets = rest[joints] - rest[root] - np.median(local, axis=0)
+    return rest[root] + local + offsets
+
+
+def root_path(bvh_positions: FloatArray, alignment: Alignment) -> FloatArray:
+    """(F, 3) root translation: the scaled travel from the first frame, the vertical part from the median."""
+    root = bvh_positions[:, 0] @ alignment.rotation.T * alignment.scale
+    up = alignment.up
+    travel = root - root[0]
+    height = root @ up
+    return travel - np.outer(travel @ up, up) + np.outer(height - np.median(height), up)

@@ -1,0 +1,157 @@
+"""Which BVH joint drives which IK handle of the character.
+
+The handles are the rig's IK handles (``*IKJointIDs``: hands, feet, head on the critter) plus any joint
+named in ``--map``. Each is matched by name (:mod:`kinrig.retarget.names`: the same part on the same side)
+unless ``--map HANDLE=BVHJOINT`` says otherwise (HANDLE a rig joint id or name; ``HANDLE=-`` drops a
+handle). Rigs without joint names (the course's armadillo) need ``--map`` with joint ids.
+
+Limb handles: with ``limb_weight`` w > 0, each mapped hand or foot whose rig has a named elbow or knee on
+that side (part ``forearm`` / ``shin``) and whose BVH has one too gets that joint as an extra handle of
+weight w (the end handles weigh 1): it keeps elbows and knees bending the way the capture's do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from kinrig.bvh import Motion
+from kinrig.errors import InputError, KinrigError
+from kinrig.retarget.names import LIMB_ENDS, find_part, parse_name
+from kinrig.rig import Rig
+
+#: the elbow or knee part of a limb end
+_LIMB_MIDDLE = {"hand": "forearm", "hand_tip": "forearm", "foot": "shin", "toe": "shin", "toe_tip": "shin"}
+
+
+@dataclass(frozen=True)
+class HandleMap:
+    """Handles in order: rig joint ids, the BVH joint (index into ``motion.names``) each follows, its IK
+    weight, and whether it is a limb handle (an elbow or knee)."""
+
+    joints: list[int]
+    sources: list[int]
+    weights: list[float]
+    limb: list[bool]
+
+    def describe(self, rig: Rig, motion: Motion) -> list[str]:
+        """``'hand_L (14) <- LeftHand'`` for each handle."""
+        return [
+            f"{handle_label(rig, j)} <- {motion.names[s]}" + (f" (limb, weight {w:g})" if is_limb else "")
+            for j, s, w, is_limb in zip(self.joints, self.sources, self.weights, self.limb, strict=True)
+        ]
+
+
+def handle_label(rig: Rig, joint: int) -> str:
+    return f"{rig.names[joint]} ({joint})" if rig.names else f"joint {joint}"
+
+
+def parse_map(text: str | None, rig: Rig, motion: Motion) -> dict[int, int | None]:
+    """``'15=LeftHand,hand_R=RightWrist,5=-'`` → {rig joint: BVH joint index or None (dropped)}."""
+    mapping: dict[int, int | None] = {}
+    if not text:
+        return mapping
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        handle_text, sep, joint_text = item.partition("=")
+        if not sep or not handle_text.strip() or not joint_text.strip():
+            raise KinrigError(f"--map: {item!r} is not HANDLE=BVHJOINT")
+        joint = rig_joint(handle_text.strip(), rig)
+        name = joint_text.strip()
+        if joint in mapping:
+            raise KinrigError(f"--map: handle {handle_text.strip()} is mapped twice")
+        mapping[joint] = None if name == "-" else bvh_joint(name, motion)
+    return mapping
+
+
+def rig_joint(token: str, rig: Rig) -> int:
+    """A rig joint by id or name (``--map`` HANDLE)."""
+    if token.lstrip("-").isdigit():
+        joint = int(token)
+        if not 0 <= joint < rig.num_joints:
+            raise KinrigError(f"--map: joint {joint} is out of range 0..{rig.num_joints - 1}")
+        return joint
+    if rig.names and token in rig.names:
+        return rig.names.index(token)
+    known = f"its names: {', '.join(rig.names)}" if rig.names else "it has no joint names: use ids"
+    raise KinrigError(f"--map: the rig has no joint {token!r} ({known})")
+
+
+def bvh_joint(name: str, motion: Motion) -> int:
+    """A BVH joint by exact name, else by a unique case-insensitive match."""
+    if name in motion.names:
+        return motion.names.index(name)
+    folded = [i for i, n in enumerate(motion.names) if n.lower() == name.lower()]
+    if len(folded) == 1:
+        return folded[0]
+    raise InputError(motion.path, f"--map: no joint {name!r}; the BVH's joints: {', '.join(motion.names)}")
+
+
+def map_handles(
+    rig: Rig,
+    motion: Motion,
+    explicit: dict[int, int | None] | None = None,
+    limb_weight: float = 0.0,
+    handles: list[int] | None = None,
+) -> HandleMap:
+    """Match each handle (``handles``, default the rig's, plus ``explicit``'s keys) to a BVH joint."""
+    explicit = dict(explicit or {})
+    wanted = list(rig.handles if handles is None else handles)
+    wanted += [j for j in explicit if j not in wanted]
+    joints: list[int] = []
+    sources: list[int] = []
+    missing: list[int] = []
+    for joint in wanted:
+        if joint in explicit:
+            source = explicit[joint]
+            if source is None:
+                continue  # dropped
+        else:
+            source = _by_name(rig, motion, joint)
+            if source is None:
+                missing.append(joint)
+                continue
+        joints.append(joint)
+        sources.append(source)
+    if missing:
+        labels = ", ".join(handle_label(rig, j) for j in missing)
+        raise InputError(
+            motion.path,
+            f"no BVH joint matches handle{'s' if len(missing) > 1 else ''} {labels}; the BVH's joints: "
+            f"{', '.join(motion.names)}; map them with --map HANDLE=BVHJOINT,... (HANDLE: a rig joint id or name; "
+            "HANDLE=- drops one)",
+        )
+    if not joints:
+        raise InputError(motion.path, "no handle is left to retarget (every one was dropped)")
+    weights = [1.0] * len(joints)
+    limb = [False] * len(joints)
+    if limb_weight > 0:
+        for joint, source in list(zip(joints, sources, strict=True)):
+            extra = _limb_pair(rig, motion, joint, source)
+            if extra is not None and extra[0] not in joints:
+                joints.append(extra[0])
+                sources.append(extra[1])
+                weights.append(limb_weight)
+                limb.append(True)
+    return HandleMap(joints, sources, weights, limb)
+
+
+def _by_name(rig: Rig, motion: Motion, joint: int) -> int | None:
+    if not rig.names:
+        return None
+    part, side, _ = parse_name(rig.names[joint])
+    return None if part is None else find_part(motion.names, part, side)
+
+
+def _limb_pair(rig: Rig, motion: Motion, joint: int, source: int) -> tuple[int, int] | None:
+    """(rig elbow/knee, BVH elbow/knee) for a limb-end handle, if both are named."""
+    part, side, _ = parse_name(motion.names[source])
+    if part not in LIMB_ENDS or side is None or not rig.names:
+        return None
+    middle = _LIMB_MIDDLE[part]
+    rig_middle = find_part(rig.names, middle, side)
+    bvh_middle = find_part(motion.names, middle, side)
+    if rig_middle is None or bvh_middle is None:
+        return None
+    return rig_middle, bvh_middle

@@ -1,0 +1,183 @@
+"""The per-frame IK loop and the quality report of a retargeted clip.
+
+Each frame is solved by :class:`kinrig.ik.IKSolver` warm-started from the previous frame's pose (the first
+from the rest pose), with the model's joint limits and a posture term (a pull towards the rest pose in the
+handles' null space, so joints no handle needs stay put). The solver's steps never raise the handle error
+within a frame and are capped in length, so consecutive poses differ only as much as the targets move:
+no flips.
+
+Quality, for each handle: the distance between the handle and its target in every frame, as a fraction of
+the character's size L (bounding-box diagonal of the rest pose), its median and maximum, and the maximum
+over the frames where the target is within reach (closer to the root than the summed bone lengths from the
+root to the handle: a bound that ignores joint limits); the frames that did not converge (within the
+solver's tolerance); the largest change of one joint angle between consecutive frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from kinrig.arrays import FloatArray
+from kinrig.ik import IKSolver
+from kinrig.naming import RigIndex
+from kinrig.pose import reset_to_rest
+from kinrig.rig import Rig
+from kinrig.rotations import euler_matrix
+
+#: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
+TOL_SCALE = 2e-4
+MAX_ITERS = 30
+POSTURE = 0.1
+#: the first frame: steps per sub-step, and the sub-step length in model sizes
+FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 200, 0.02, 50
+SUBSTEP_ALL = None
+
+
+@dataclass
+class Quality:
+    """The numbers of a retargeted clip (module docstring); distances are fractions of the character's size."""
+
+    frames: int
+    labels: list[str]
+    median: FloatArray  # (k,)
+    max: FloatArray  # (k,)
+    max_reachable: FloatArray  # (k,) nan where a target is never within reach
+    reachable: FloatArray  # (k,) fraction of frames whose target is within reach
+    not_converged: int
+    max_change_deg: float
+    max_change_frame: int  # the later frame of the largest change
+    max_change_dof: str
+
+    def lines(self) -> list[str]:
+        """The report as ``key: value`` lines (printed, and written into the clip's header)."""
+        out = [
+            f"frames: {self.frames}",
+            f"not converged: {self.not_converged} frames",
+            f"largest joint change per frame: {self.max_change_deg:.2f} deg ({self.max_change_dof}, frame "
+            f"{self.max_change_frame})",
+        ]
+        for h, label in enumerate(self.labels):
+            out_of_reach = round((1 - self.reachable[h]) * self.frames)
+            reach = f", out of reach in {out_of_reach} frames" if out_of_reach else ""
+            out.append(
+                f"handle {label}: median {100 * self.median[h]:.3f} %, max {100 * self.max[h]:.3f} %, max within "
+                f"reach {100 * self.max_reachable[h]:.3f} % of size{reach}"
+            )
+        return out
+
+
+def solve_frames(
+    model: mujoco.MjModel,
+    joints: list[int],
+    weights: list[float],
+    targets: FloatArray,
+    *,
+    posture: float = POSTURE,
+    tol: float | None = None,
+    max_iters: int = MAX_ITERS,
+) -> tuple[FloatArray, FloatArray, np.ndarray]:
+    """IK for every frame of ``targets`` (F, k, 3): (qpos (F, nq), handle errors (F, k), converged (F,));
+    ``tol`` in model units (default TOL_SCALE × the model's size)."""
+    solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters)
+    solver.tol = TOL_SCALE * solver.size if tol is None else tol
+    data = mujoco.MjData(model)
+    reset_to_rest(model, data)
+    frames = targets.shape[0]
+    qpos = np.empty((frames, model.nq))
+    errors = np.empty((frames, len(joints)))
+    converged = np.empty(frames, dtype=bool)
+    for f in range(frames):
+        if f < 2:  # the first frame starts from rest, maybe far away: long, sub-stepped (then back to normal)
+            solver.max_iters = FIRST_ITERS if f == 0 else max_iters
+            solver.max_substep = FIRST_SUBSTEP * solver.size if f == 0 else SUBSTEP_ALL
+        result = solver.solve(data, targets[f])
+        if f == 0:  # a settled solve restarts with fresh damping: repeat while that still helps
+            for _ in range(FIRST_REPEATS):
+                before = float(result.errors.max())
+                if result.converged:
+                    break
+                result = solver.solve(data, targets[f])
+                if float(result.errors.max()) > before * (1 - 1e-6):
+                    break
+        qpos[f] = data.qpos
+        errors[f] = result.errors
+        converged[f] = result.converged
+    return qpos, errors, converged
+
+
+def turn_root(rig: Rig, model: mujoco.MjModel, qpos: FloatArray, turns: FloatArray) -> None:
+    """Turn every solved pose (T, nq) by ``turns`` (T, 3, 3) about the root, in place, through the root
+    joint's Euler angles: R_euler' = R_orientᵀ · H · R_orient · R_euler (its world rotation is
+    R_orient · R_euler). Of the two Euler solutions of a rotation (a, b, c) and (a + π, π − b, c + π), each
+    frame takes the one nearest (mod 2π) to the previous frame's, so the angles stay continuous."""
+    index = RigIndex.from_model(model)
+    root = rig.root
+    order = rig.rotate_orders[root]
+    orient = euler_matrix(np.radians(rig.joint_orients_deg[root]), "xyz")
+    address = index.qpos[root]  # (3,) qpos of the x, y, z angles
+    angles = qpos[:, address]  # (T, 3) x, y, z
+    columns = ["xyz".index(a) for a in order]  # the angles in rotate order
+    current = Rotation.from_euler(order, angles[:, columns]).as_matrix()  # lower case: R = R_c R_b R_a
+    turned = orient.T @ turns @ orient @ current
+    first = Rotation.from_matrix(turned).as_euler(order)  # (T, 3) in rotate order
+    second = first + np.array([np.pi, 0.0, np.pi])
+    second[:, 1] = np.pi - first[:, 1]
+    previous = angles[0, columns]
+    for t in range(len(qpos)):
+        options = [_nearest_turn(first[t], previous), _nearest_turn(second[t], previous)]
+        chosen = min(options, key=lambda o: float(np.abs(o - previous).max()))
+        qpos[t, address[columns]] = chosen
+        previous = chosen
+
+
+def _nearest_turn(angles: FloatArray, near: FloatArray) -> FloatArray:
+    """``angles`` shifted by whole turns to be nearest to ``near``."""
+    return np.asarray(angles - 2 * np.pi * np.round((angles - near) / (2 * np.pi)))
+
+
+def reach(rig: Rig, joint: int) -> float:
+    """Summed bone lengths from the root to ``joint`` (rest pose)."""
+    positions = rig.rest_joint_positions()
+    total = 0.0
+    while rig.parents[joint] >= 0:
+        parent = int(rig.parents[joint])
+        total += float(np.linalg.norm(positions[joint] - positions[parent]))
+        joint = parent
+    return total
+
+
+def quality(
+    rig: Rig,
+    joints: list[int],
+    labels: list[str],
+    targets: FloatArray,
+    errors: FloatArray,
+    converged: np.ndarray,
+    qpos: FloatArray,
+    dof_names: list[str],
+    size: float,
+) -> Quality:
+    """The report (module docstring) of a solved clip."""
+    root = rig.rest_joint_positions()[rig.root]
+    distance = np.linalg.norm(targets - root, axis=2)  # (F, k)
+    within = distance <= np.array([reach(rig, j) for j in joints]) * (1 + 1e-9)
+    relative = errors / size
+    masked = np.where(within, relative, -np.inf).max(axis=0)
+    changes = np.abs(np.diff(qpos, axis=0)) if len(qpos) > 1 else np.zeros((1, qpos.shape[1]))
+    frame, dof = np.unravel_index(int(np.argmax(changes)), changes.shape)
+    return Quality(
+        frames=len(qpos),
+        labels=labels,
+        median=np.median(relative, axis=0),
+        max=relative.max(axis=0),
+        max_reachable=np.where(np.isfinite(masked), masked, np.nan),
+        reachable=within.mean(axis=0),
+        not_converged=int((~converged).sum()),
+        max_change_deg=float(np.degrees(changes[frame, dof])),
+        max_change_frame=int(frame) + 1 if len(qpos) > 1 else 0,
+        max_change_dof=dof_names[dof],
+    )
