@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "kinrig.commands.render",
     "kinrig.commands.puppet",
     "kinrig.commands.servo_sim",
+    "kinrig.commands.retarget",
 )
 
 

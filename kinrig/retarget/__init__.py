@@ -27,7 +27,18 @@ from kinrig.mjcf import build_model
 from kinrig.retarget.align import Alignment, align, handle_targets, root_path
 from kinrig.retarget.mapping import HandleMap, handle_label, map_handles
 from kinrig.retarget.names import parse_name
-from kinrig.retarget.solve import MAX_ITERS, POSTURE, TOL_SCALE, Quality, quality, solve_frames, turn_root
+from kinrig.retarget.solve import (
+    MAX_CHANGE_DEG,
+    MAX_ITERS,
+    POSTURE,
+    TOL_SCALE,
+    Quality,
+    capture_jumps,
+    capture_turns,
+    quality,
+    solve_frames,
+    turn_root,
+)
 from kinrig.rig import Rig
 
 __all__ = ["Retargeted", "frame_range", "retarget", "sample_positions"]
@@ -112,15 +123,19 @@ def retarget(
     posture: float = POSTURE,
     tol_scale: float = TOL_SCALE,
     max_iters: int = MAX_ITERS,
+    max_change_deg: float | None = MAX_CHANGE_DEG,
     model: mujoco.MjModel | None = None,
 ) -> Retargeted:
     """Retarget ``motion`` onto ``rig`` (see the package and module docstrings)."""
     handle_map = map_handles(rig, motion, mapping, limb_weight, handles)
-    positions, _ = motion.forward(frames)
+    positions, rotations = motion.forward(frames)
     out_fps = motion.fps if fps is None else float(fps)
     if not (math.isfinite(out_fps) and out_fps > 0):
         raise KinrigError(f"--fps must be a positive number, got {fps}")
+    source_frames = positions.shape[0]
     times, positions = sample_positions(positions, motion.fps, out_fps)
+    nearest = np.minimum(np.round(times * motion.fps).astype(np.int64), source_frames - 1)
+    source_turns = capture_turns(rotations[nearest], motion.parents)
     rest = rig.rest_joint_positions()
     root = rig.root
     bvh_parts = [parse_name(n)[:2] for n in motion.names]
@@ -132,7 +147,7 @@ def retarget(
     targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
     if model is None:
         model = build_model(rig, mesh=False)
-    qpos, errors, converged = solve_frames(
+    qpos, errors, converged, capped = solve_frames(
         model,
         handle_map.joints,
         handle_map.weights,
@@ -140,6 +155,8 @@ def retarget(
         posture=posture,
         tol=tol_scale * rig.size(),
         max_iters=max_iters,
+        max_change_deg=max_change_deg,
+        jumps=capture_jumps(source_turns),
     )
     turns = alignment.turns()
     turn_root(rig, model, qpos, turns)
@@ -150,7 +167,9 @@ def retarget(
     dof_names = [""] * model.nq
     for j in range(model.njnt):
         dof_names[model.jnt_qposadr[j]] = model.joint(j).name
-    report = quality(rig, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, rig.size())
+    report = quality(
+        rig, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, rig.size(), source_turns, capped
+    )
     return Retargeted(
         motion,
         handle_map,

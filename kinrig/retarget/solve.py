@@ -15,13 +15,14 @@ solver's tolerance); the largest change of one joint angle between consecutive f
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from kinrig.arrays import FloatArray
+from kinrig.arrays import FloatArray, IntArray
 from kinrig.ik import IKSolver
 from kinrig.naming import RigIndex
 from kinrig.pose import reset_to_rest
@@ -33,6 +34,10 @@ TOL_SCALE = 2e-4
 MAX_ITERS = 30
 POSTURE = 0.1
 #: the first frame: steps per sub-step, and the sub-step length in model sizes
+#: the largest change of one joint angle between consecutive frames (degrees)
+MAX_CHANGE_DEG = 20.0
+#: a capture "jumps" in a frame where one of its joints turns by more than this (degrees)
+JUMP_DEG = 20.0
 FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 200, 0.02, 50
 SUBSTEP_ALL = None
 
@@ -51,14 +56,19 @@ class Quality:
     max_change_deg: float
     max_change_frame: int  # the later frame of the largest change
     max_change_dof: str
+    capped: int  # frames moved only part of the way (the per-frame cap on joint change)
+    capture_jumps: int  # frames in which the capture itself turns a joint by more than JUMP_DEG
+    max_change_smooth_deg: float  # the largest joint change in the other frames
 
     def lines(self) -> list[str]:
         """The report as ``key: value`` lines (printed, and written into the clip's header)."""
         out = [
             f"frames: {self.frames}",
-            f"not converged: {self.not_converged} frames",
+            f"not converged: {self.not_converged} frames ({self.capped} of them capped at "
+            f"{MAX_CHANGE_DEG:g} deg of joint change where the capture does not jump)",
             f"largest joint change per frame: {self.max_change_deg:.2f} deg ({self.max_change_dof}, frame "
-            f"{self.max_change_frame})",
+            f"{self.max_change_frame}); {self.max_change_smooth_deg:.2f} deg where the capture turns no joint by "
+            f"more than {JUMP_DEG:g} deg a frame (it does in {self.capture_jumps} frames)",
         ]
         for h, label in enumerate(self.labels):
             out_of_reach = round((1 - self.reachable[h]) * self.frames)
@@ -79,9 +89,17 @@ def solve_frames(
     posture: float = POSTURE,
     tol: float | None = None,
     max_iters: int = MAX_ITERS,
-) -> tuple[FloatArray, FloatArray, np.ndarray]:
-    """IK for every frame of ``targets`` (F, k, 3): (qpos (F, nq), handle errors (F, k), converged (F,));
-    ``tol`` in model units (default TOL_SCALE × the model's size)."""
+    max_change_deg: float | None = MAX_CHANGE_DEG,
+    jumps: np.ndarray | None = None,
+) -> tuple[FloatArray, FloatArray, np.ndarray, np.ndarray]:
+    """IK for every frame of ``targets`` (F, k, 3): (qpos (F, nq), handle errors (F, k), converged (F,),
+    capped (F,)); ``tol`` in model units (default TOL_SCALE × the model's size).
+
+    No joint angle changes by more than ``max_change_deg`` from one frame to the next (None: no cap): a
+    frame whose solve would change one more is moved only part of the way, θ ← θ_prev + (c / max|Δθ|)·Δθ
+    (a pose between two poses inside the joint ranges, so inside them too), and is marked capped; the
+    next frames catch up from there. ``jumps`` (F − 1,) marks the frames where the capture itself jumps
+    (a joint turning more than JUMP_DEG): there the pose follows uncapped."""
     solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters)
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
     data = mujoco.MjData(model)
@@ -90,6 +108,8 @@ def solve_frames(
     qpos = np.empty((frames, model.nq))
     errors = np.empty((frames, len(joints)))
     converged = np.empty(frames, dtype=bool)
+    capped = np.zeros(frames, dtype=bool)
+    cap = math.inf if max_change_deg is None else math.radians(max_change_deg)
     for f in range(frames):
         if f < 2:  # the first frame starts from rest, maybe far away: long, sub-stepped (then back to normal)
             solver.max_iters = FIRST_ITERS if f == 0 else max_iters
@@ -106,7 +126,16 @@ def solve_frames(
         qpos[f] = data.qpos
         errors[f] = result.errors
         converged[f] = result.converged
-    return qpos, errors, converged
+        if f and not (jumps is not None and jumps[f - 1]):
+            step = qpos[f] - qpos[f - 1]
+            largest = float(np.abs(step).max())
+            if largest > cap:
+                qpos[f] = qpos[f - 1] + step * (cap / largest)
+                data.qpos[:] = qpos[f]
+                errors[f] = np.linalg.norm(solver.positions(data) - targets[f], axis=1)
+                converged[f] = False
+                capped[f] = True
+    return qpos, errors, converged, capped
 
 
 def turn_root(rig: Rig, model: mujoco.MjModel, qpos: FloatArray, turns: FloatArray) -> None:
@@ -139,6 +168,23 @@ def _nearest_turn(angles: FloatArray, near: FloatArray) -> FloatArray:
     return np.asarray(angles - 2 * np.pi * np.round((angles - near) / (2 * np.pi)))
 
 
+def capture_turns(rotations: FloatArray, parents: IntArray) -> FloatArray:
+    """(F − 1,) degrees: the largest turn of any joint's local rotation between consecutive frames of world
+    rotations (F, J, 3, 3) (the angle of R_local(t)ᵀ R_local(t + 1))."""
+    if len(rotations) < 2:
+        return np.zeros(0)
+    parent = np.where((parents >= 0)[None, :, None, None], rotations[:, np.maximum(parents, 0)], np.eye(3))
+    local = np.einsum("fjki,fjkl->fjil", parent, rotations)
+    relative = np.einsum("fjki,fjkl->fjil", local[:-1], local[1:])
+    cosine = (np.trace(relative, axis1=2, axis2=3) - 1) / 2
+    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))).max(axis=1)
+
+
+def capture_jumps(source_turns: FloatArray) -> np.ndarray:
+    """(F − 1,) True where the capture turns a joint by more than JUMP_DEG between frames."""
+    return np.asarray(source_turns > JUMP_DEG)
+
+
 def reach(rig: Rig, joint: int) -> float:
     """Summed bone lengths from the root to ``joint`` (rest pose)."""
     positions = rig.rest_joint_positions()
@@ -160,6 +206,8 @@ def quality(
     qpos: FloatArray,
     dof_names: list[str],
     size: float,
+    source_turns: FloatArray,
+    capped: np.ndarray,
 ) -> Quality:
     """The report (module docstring) of a solved clip."""
     root = rig.rest_joint_positions()[rig.root]
@@ -169,6 +217,8 @@ def quality(
     masked = np.where(within, relative, -np.inf).max(axis=0)
     changes = np.abs(np.diff(qpos, axis=0)) if len(qpos) > 1 else np.zeros((1, qpos.shape[1]))
     frame, dof = np.unravel_index(int(np.argmax(changes)), changes.shape)
+    jumps = capture_jumps(source_turns)
+    smooth = changes[~jumps] if len(qpos) > 1 and (~jumps).any() else np.zeros(1)
     return Quality(
         frames=len(qpos),
         labels=labels,
@@ -180,4 +230,7 @@ def quality(
         max_change_deg=float(np.degrees(changes[frame, dof])),
         max_change_frame=int(frame) + 1 if len(qpos) > 1 else 0,
         max_change_dof=dof_names[dof],
+        capped=int(capped.sum()),
+        capture_jumps=int(jumps.sum()),
+        max_change_smooth_deg=float(np.degrees(smooth.max())),
     )

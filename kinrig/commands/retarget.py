@@ -1,0 +1,119 @@
+"""``kinrig retarget``: a BVH motion capture clip onto a rig by IK, written as a kinrig clip."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import textwrap
+from pathlib import Path
+
+from kinrig.errors import KinrigError
+
+EPILOG = """\
+handles: the bundle's IK handles (*IKJointIDs), matched to BVH joints by name: the same part on the same
+side, across dialects (CMU LeftHand / LeftFoot / Head, Mixamo mixamorig:LeftHand, Blender/Rigify hand.L,
+HumanIK LeftWrist, l_hand, hand_L, LeftFingerBase, ...; an End Site is <joint>_End, e.g. Head_End for the
+top of the head). --map sets or adds handles: HANDLE=BVHJOINT, comma-separated, HANDLE a rig joint id or
+name, HANDLE=- drops one. Rigs without joint names need it, e.g. the course armadillo:
+
+  kinrig retarget walk.bvh ../shared/data/cs520/armadillo/skin.config -o walk.csv \\
+      --map 15=LeftHand,19=RightHand,4=LeftFoot,8=RightFoot
+
+method: the BVH's up axis and facing are turned onto the character's, it is scaled by the ratio of leg
+lengths (root height above the feet; BVH first frame, character rest pose), and each handle's target moves
+along its BVH joint's scaled path relative to the root, the capture's median pose placed on the
+character's rest pose. IK is solved frame by frame, warm-started, with joint limits and a posture term;
+no joint angle changes by more than 20 deg between frames except where the capture itself jumps. The
+root's travel becomes the clip's root_tx/ty/tz columns (not with --in-place).
+
+report (printed, and written into the clip's header): frames; per handle, the median and largest distance
+between handle and target as a percentage of the character's size (bounding-box diagonal), also over the
+frames whose target is within reach; frames that did not converge; the largest joint change per frame."""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "retarget",
+        help="retarget a BVH motion capture clip onto a rig by IK; write a kinrig clip (CSV)",
+        description=textwrap.fill(
+            "Read a BVH file, match the rig's IK handles to its joints, and solve IK frame by frame so the "
+            "handles follow the capture, scaled and turned onto the character. Writes a kinrig clip (the CSV "
+            "that 'kinrig view --clip', 'render --clip', 'export --clip' and 'puppet --play' read) atomically, "
+            "with the quality report in its header.",
+            width=100,
+        ),
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("motion", type=Path, metavar="MOTION.bvh", help="the BVH file")
+    parser.add_argument("config", nargs="?", type=Path, help="skin.config (default: the bundled character)")
+    parser.add_argument("-o", "--output", type=Path, required=True, metavar="CLIP.csv", help="clip to write")
+    parser.add_argument("--map", metavar="HANDLE=BVHJOINT,...", help="set, add or drop (HANDLE=-) handles")
+    parser.add_argument("--fps", type=float, help="frame rate of the clip (default: the BVH's)")
+    parser.add_argument("--in-place", action="store_true", help="no root travel (what the puppet plays)")
+    parser.add_argument("--scale", type=float, help="BVH units to model units (default: leg length ratio)")
+    parser.add_argument("--frames", metavar="A:B", help="BVH frames A to B-1 (Python slice; either may be empty)")
+    parser.add_argument(
+        "--limb-weight",
+        type=float,
+        default=0.0,
+        metavar="W",
+        help="also follow elbows and knees (named rigs) with this handle weight (default 0: off)",
+    )
+    parser.add_argument("--posture", type=float, help="posture weight in [0, 1] (default 0.1)")
+    parser.add_argument("--quiet", action="store_true", help="print only the one-line summary")
+    parser.set_defaults(run=run)
+
+
+def _positive(name: str, value: float | None) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise KinrigError(f"{name} must be a positive number, got {value}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from kinrig.bundle import load_bundle
+    from kinrig.bvh import read_bvh
+    from kinrig.mjcf import build_model
+    from kinrig.paths import default_bundle
+    from kinrig.retarget import frame_range, retarget
+    from kinrig.retarget.mapping import parse_map
+    from kinrig.retarget.solve import POSTURE
+
+    _positive("--fps", args.fps)
+    _positive("--scale", args.scale)
+    if not (math.isfinite(args.limb_weight) and args.limb_weight >= 0):
+        raise KinrigError(f"--limb-weight must be >= 0, got {args.limb_weight}")
+    posture = POSTURE if args.posture is None else args.posture
+    if not (math.isfinite(posture) and 0 <= posture <= 1):
+        raise KinrigError(f"--posture must be in [0, 1], got {posture}")
+    config = args.config or default_bundle()
+    rig = load_bundle(config)
+    motion = read_bvh(args.motion)
+    mapping = parse_map(args.map, rig, motion)
+    frames = frame_range(args.frames, motion.num_frames)
+    model = build_model(rig, mesh=False)
+    result = retarget(
+        rig,
+        motion,
+        mapping=mapping,
+        limb_weight=args.limb_weight,
+        scale=args.scale,
+        fps=args.fps,
+        frames=frames,
+        in_place=args.in_place,
+        posture=posture,
+        model=model,
+    )
+    result.clip(model, character=str(config)).write(args.output)
+    if not args.quiet:
+        for line in [*(f"handle {m}" for m in result.mapping), f"scale: {result.alignment.scale:.6g}"]:
+            print(f"  {line}")
+        for line in result.quality.lines():
+            print(f"  {line}")
+    q = result.quality
+    print(
+        f"kinrig retarget: wrote {args.output} ({q.frames} frames at {result.fps:g} fps); handle error median "
+        f"{100 * q.median.max():.3f} %, max {100 * q.max.max():.2f} % of size; {q.not_converged} frames not "
+        f"converged; largest joint change {q.max_change_deg:.1f} deg a frame",
+    )
+    return 0
