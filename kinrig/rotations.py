@@ -80,3 +80,22 @@ def quat_to_matrix(quat: NDArray[np.float64]) -> NDArray[np.float64]:
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+def euler_angles(rotation: NDArray[np.float64], order: str = "xyz") -> NDArray[np.float64]:
+    """The Euler angles (θx, θy, θz) in radians with ``euler_matrix(angles, order) == rotation``.
+
+    For order abc (axes i, j, k), R = R_k(γ) · R_j(β) · R_i(α) and, with s = +1 for the cyclic orders
+    (xyz, yzx, zxy) and −1 for the others: β = asin(−s·R_ki), α = atan2(s·R_kj, R_kk),
+    γ = atan2(s·R_ji, R_ii); β ∈ [−π/2, π/2] (the other solution is (α + π, π − β, γ + π)).
+    """
+    if order not in ROTATE_ORDERS:
+        raise ValueError(f"unknown rotate order {order!r}")
+    i, j, k = (AXES.index(a) for a in order)
+    s = 1.0 if order in ("xyz", "yzx", "zxy") else -1.0
+    m = rotation
+    angles = np.empty(3)
+    angles[j] = np.arcsin(np.clip(-s * m[k, i], -1.0, 1.0))
+    angles[i] = np.arctan2(s * m[k, j], m[k, k])
+    angles[k] = np.arctan2(s * m[j, i], m[i, i])
+    return angles

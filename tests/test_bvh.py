@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ def chain_bvh(rng: np.random.Generator, frames: int) -> tuple[str, list[dict]]:
     """A BVH text of a chain: a 6-channel root, one joint per rotation order (one of them with 6 channels,
     positions listed after rotations), an End Site; tabs and CRLF line ends. Returns the text and, per
     joint, its offset, order, whether it has position channels and its channel values."""
-    joints = []
+    joints: list[dict[str, Any]] = []
     lines = ["HIERARCHY"]
     depth = 0
     for j, order in enumerate(("ZXY", *ORDERS)):

@@ -33,11 +33,11 @@ from kinrig.retarget.solve import (
     POSTURE,
     TOL_SCALE,
     Quality,
+    RootTurn,
     capture_jumps,
     capture_turns,
     quality,
     solve_frames,
-    turn_root,
 )
 from kinrig.rig import Rig
 
@@ -147,6 +147,7 @@ def retarget(
     targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
     if model is None:
         model = build_model(rig, mesh=False)
+    turns = alignment.turns()
     qpos, errors, converged, capped = solve_frames(
         model,
         handle_map.joints,
@@ -157,9 +158,8 @@ def retarget(
         max_iters=max_iters,
         max_change_deg=max_change_deg,
         jumps=capture_jumps(source_turns),
+        turn=RootTurn(rig, model, turns),
     )
-    turns = alignment.turns()
-    turn_root(rig, model, qpos, turns)
     targets = rest[root] + np.einsum("fij,fkj->fki", turns, targets - rest[root])  # world targets
     travel = None if in_place else rest[root] + root_path(positions, alignment)
     source = rest[root] + alignment.scale * (positions - positions[:, :1]) @ alignment.rotation.T

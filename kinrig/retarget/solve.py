@@ -20,14 +20,13 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from kinrig.arrays import FloatArray, IntArray
 from kinrig.ik import IKSolver
 from kinrig.naming import RigIndex
 from kinrig.pose import reset_to_rest
 from kinrig.rig import Rig
-from kinrig.rotations import euler_matrix
+from kinrig.rotations import euler_angles, euler_matrix
 
 #: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
 TOL_SCALE = 2e-4
@@ -36,10 +35,11 @@ POSTURE = 0.1
 #: the first frame: steps per sub-step, and the sub-step length in model sizes
 #: the largest change of one joint angle between consecutive frames (degrees)
 MAX_CHANGE_DEG = 20.0
+#: shrinking rounds when a capped frame's turn still exceeds the cap
+CAP_ROUNDS = 6
 #: a capture "jumps" in a frame where one of its joints turns by more than this (degrees)
 JUMP_DEG = 20.0
 FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 200, 0.02, 50
-SUBSTEP_ALL = None
 
 
 @dataclass
@@ -91,6 +91,7 @@ def solve_frames(
     max_iters: int = MAX_ITERS,
     max_change_deg: float | None = MAX_CHANGE_DEG,
     jumps: np.ndarray | None = None,
+    turn: RootTurn | None = None,
 ) -> tuple[FloatArray, FloatArray, np.ndarray, np.ndarray]:
     """IK for every frame of ``targets`` (F, k, 3): (qpos (F, nq), handle errors (F, k), converged (F,),
     capped (F,)); ``tol`` in model units (default TOL_SCALE × the model's size).
@@ -99,7 +100,9 @@ def solve_frames(
     frame whose solve would change one more is moved only part of the way, θ ← θ_prev + (c / max|Δθ|)·Δθ
     (a pose between two poses inside the joint ranges, so inside them too), and is marked capped; the
     next frames catch up from there. ``jumps`` (F − 1,) marks the frames where the capture itself jumps
-    (a joint turning more than JUMP_DEG): there the pose follows uncapped."""
+    (a joint turning more than JUMP_DEG): there the pose follows uncapped. With ``turn`` the poses are
+    solved with the capture's facing taken out and returned turned (:class:`RootTurn`); the cap holds on
+    the turned poses."""
     solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters)
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
     data = mujoco.MjData(model)
@@ -110,10 +113,11 @@ def solve_frames(
     converged = np.empty(frames, dtype=bool)
     capped = np.zeros(frames, dtype=bool)
     cap = math.inf if max_change_deg is None else math.radians(max_change_deg)
+    last = data.qpos.copy()
     for f in range(frames):
         if f < 2:  # the first frame starts from rest, maybe far away: long, sub-stepped (then back to normal)
             solver.max_iters = FIRST_ITERS if f == 0 else max_iters
-            solver.max_substep = FIRST_SUBSTEP * solver.size if f == 0 else SUBSTEP_ALL
+            solver.max_substep = FIRST_SUBSTEP * solver.size if f == 0 else None
         result = solver.solve(data, targets[f])
         if f == 0:  # a settled solve restarts with fresh damping: repeat while that still helps
             for _ in range(FIRST_REPEATS):
@@ -123,44 +127,56 @@ def solve_frames(
                 result = solver.solve(data, targets[f])
                 if float(result.errors.max()) > before * (1 - 1e-6):
                     break
-        qpos[f] = data.qpos
+        solved = data.qpos.copy()
         errors[f] = result.errors
         converged[f] = result.converged
+        qpos[f] = solved if turn is None else turn(f, solved, qpos[f - 1] if f else None)
         if f and not (jumps is not None and jumps[f - 1]):
-            step = qpos[f] - qpos[f - 1]
-            largest = float(np.abs(step).max())
+            largest = float(np.abs(qpos[f] - qpos[f - 1]).max())
             if largest > cap:
-                qpos[f] = qpos[f - 1] + step * (cap / largest)
-                data.qpos[:] = qpos[f]
+                share = 1.0
+                for _ in range(CAP_ROUNDS):  # the turn adds the capture's own facing change: shrink until within
+                    share *= cap / largest
+                    data.qpos[:] = last + share * (solved - last)
+                    qpos[f] = data.qpos if turn is None else turn(f, data.qpos, qpos[f - 1])
+                    largest = float(np.abs(qpos[f] - qpos[f - 1]).max())
+                    if largest <= cap * (1 + 1e-9):
+                        break
                 errors[f] = np.linalg.norm(solver.positions(data) - targets[f], axis=1)
                 converged[f] = False
                 capped[f] = True
+        last = data.qpos.copy()  # the (heading-free) pose the next frame starts from
     return qpos, errors, converged, capped
 
 
-def turn_root(rig: Rig, model: mujoco.MjModel, qpos: FloatArray, turns: FloatArray) -> None:
-    """Turn every solved pose (T, nq) by ``turns`` (T, 3, 3) about the root, in place, through the root
-    joint's Euler angles: R_euler' = R_orientᵀ · H · R_orient · R_euler (its world rotation is
-    R_orient · R_euler). Of the two Euler solutions of a rotation (a, b, c) and (a + π, π − b, c + π), each
-    frame takes the one nearest (mod 2π) to the previous frame's, so the angles stay continuous."""
-    index = RigIndex.from_model(model)
-    root = rig.root
-    order = rig.rotate_orders[root]
-    orient = euler_matrix(np.radians(rig.joint_orients_deg[root]), "xyz")
-    address = index.qpos[root]  # (3,) qpos of the x, y, z angles
-    angles = qpos[:, address]  # (T, 3) x, y, z
-    columns = ["xyz".index(a) for a in order]  # the angles in rotate order
-    current = Rotation.from_euler(order, angles[:, columns]).as_matrix()  # lower case: R = R_c R_b R_a
-    turned = orient.T @ turns @ orient @ current
-    first = Rotation.from_matrix(turned).as_euler(order)  # (T, 3) in rotate order
-    second = first + np.array([np.pi, 0.0, np.pi])
-    second[:, 1] = np.pi - first[:, 1]
-    previous = angles[0, columns]
-    for t in range(len(qpos)):
-        options = [_nearest_turn(first[t], previous), _nearest_turn(second[t], previous)]
-        chosen = min(options, key=lambda o: float(np.abs(o - previous).max()))
-        qpos[t, address[columns]] = chosen
-        previous = chosen
+class RootTurn:
+    """Turns a solved pose by H(t) about the root, through the root joint's Euler angles:
+    R_euler' = R_orientᵀ · H · R_orient · R_euler (the root's world rotation is R_orient · R_euler). Of the two
+    Euler solutions of a rotation, (α, β, γ) and (α + π, π − β, γ + π) in rotate order, it takes the one
+    nearest (mod 2π) to the previous frame's, so the angles stay continuous through any turn."""
+
+    def __init__(self, rig: Rig, model: mujoco.MjModel, turns: FloatArray) -> None:
+        root = rig.root
+        self.order = rig.rotate_orders[root]
+        orient = euler_matrix(np.radians(rig.joint_orients_deg[root]), "xyz")
+        self.address = RigIndex.from_model(model).qpos[root]  # the x, y, z angles
+        self.turns = orient.T @ turns @ orient  # (T, 3, 3): H in the root's parent-side frame
+        flip = np.zeros(3)
+        flip[["xyz".index(a) for a in self.order[::2]]] = np.pi  # α + π and γ + π
+        self.flip = flip
+        self.middle = "xyz".index(self.order[1])
+
+    def __call__(self, frame: int, qpos: FloatArray, previous: FloatArray | None) -> FloatArray:
+        """The turned copy of ``qpos`` for ``frame``, continuous with the turned ``previous`` pose."""
+        out = qpos.copy()
+        angles = qpos[self.address]
+        first = euler_angles(self.turns[frame] @ euler_matrix(angles, self.order), self.order)
+        second = first + self.flip
+        second[self.middle] = np.pi - first[self.middle]
+        near = angles if previous is None else previous[self.address]
+        options = [_nearest_turn(first, near), _nearest_turn(second, near)]
+        out[self.address] = min(options, key=lambda o: float(np.abs(o - near).max()))
+        return out
 
 
 def _nearest_turn(angles: FloatArray, near: FloatArray) -> FloatArray:

@@ -1,0 +1,314 @@
+"""Retargeting the shared BVH captures onto the critter and the course armadillo: names, mapping, alignment,
+tracking error, joint changes, and the clip it writes."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from conftest import course_config, load_course
+from scipy.spatial.transform import Rotation
+from test_bvh import PYBVH, WALK, needs_motion
+
+from kinrig.bundle import load_bundle
+from kinrig.bvh import Motion, read_bvh
+from kinrig.cli import main
+from kinrig.clip import read_clip, root_body
+from kinrig.errors import InputError, KinrigError
+from kinrig.mjcf import build_model
+from kinrig.naming import RigIndex
+from kinrig.paths import default_bundle
+from kinrig.pose import reset_to_rest, rest_qpos
+from kinrig.retarget import Retargeted, frame_range, retarget
+from kinrig.retarget.mapping import map_handles, parse_map
+from kinrig.retarget.names import parse_name
+from kinrig.retarget.solve import JUMP_DEG, MAX_CHANGE_DEG, RootTurn
+from kinrig.rig import Rig
+from kinrig.rotations import euler_angles, euler_matrix
+
+ARMADILLO_MAP = "15=LeftHand,19=RightHand,4=LeftFoot,8=RightFoot"
+
+
+@pytest.mark.parametrize(
+    ("name", "part", "side"),
+    [
+        ("LeftHand", "hand", "L"),  # CMU, HumanIK, MotionBuilder
+        ("LeftWrist", "hand", "L"),
+        ("l_hand", "hand", "L"),
+        ("hand_L", "hand", "L"),  # Blender, kinrig's critter
+        ("DEF-hand.R", "hand", "R"),  # Rigify
+        ("LeftFingerBase", "hand", "L"),
+        ("mixamorig:RightHand", "hand", "R"),  # Mixamo
+        ("mixamorig:HeadTop_End", "head_top", None),
+        ("Head_End", "head_top", None),  # a BVH End Site below Head
+        ("RightUpLeg", "thigh", "R"),
+        ("thigh.L", "thigh", "L"),
+        ("LeftLeg", "shin", "L"),
+        ("Bip01 R Calf", "shin", "R"),  # 3ds Max biped
+        ("RightForeArm", "forearm", "R"),
+        ("lowerarm_l", "forearm", "L"),
+        ("LeftArm", "upper_arm", "L"),
+        ("LeftToeBase", "toe", "L"),
+        ("Hips", "hips", None),
+        ("LHipJoint", None, "L"),  # CMU's zero-length hip joint: a side, no part
+        ("LowerBack", "spine", None),
+    ],
+)
+def test_dialect_names(name: str, part: str | None, side: str | None) -> None:
+    assert parse_name(name)[:2] == (part, side)
+
+
+def test_synonyms_rank_the_plain_name_first() -> None:
+    assert parse_name("LeftHand")[2] < parse_name("LeftFingerBase")[2]
+
+
+@pytest.fixture(scope="module")
+def critter() -> Rig:
+    return load_bundle(default_bundle())
+
+
+@pytest.fixture(scope="module")
+def walk() -> Motion:
+    if not WALK.exists():
+        pytest.skip("shared motion data not found")
+    return read_bvh(WALK)
+
+
+@pytest.fixture(scope="module")
+def walk_on_critter(critter: Rig, walk: Motion) -> Retargeted:
+    return retarget(critter, walk)
+
+
+@pytest.fixture(scope="module")
+def walk_on_armadillo(walk: Motion) -> tuple[Rig, Retargeted]:
+    rig = load_course("armadillo")
+    return rig, retarget(rig, walk, mapping=parse_map(ARMADILLO_MAP, rig, walk))
+
+
+@needs_motion
+def test_critter_handles_match_the_walk_by_name(walk_on_critter: Retargeted) -> None:
+    assert walk_on_critter.mapping == [
+        "hand_L (14) <- LeftHand",
+        "hand_R (19) <- RightHand",
+        "foot_L (23) <- LeftFoot",
+        "foot_R (28) <- RightFoot",
+        "head_top (5) <- Head_End",
+    ]
+
+
+def renamed(path: Path, tmp_path: Path, rename: dict[str, str]) -> Motion:
+    """The same capture with its joints renamed (another dialect), written and read back."""
+    text = path.read_text()
+    for old, new in rename.items():
+        text = re.sub(rf"(JOINT|ROOT) {old}\b", rf"\1 {new}", text)
+    out = tmp_path / f"renamed_{path.name}"
+    out.write_text(text)
+    return read_bvh(out)
+
+
+@needs_motion
+@pytest.mark.parametrize(
+    ("rename", "expected"),
+    [
+        (  # Mixamo
+            {n: f"mixamorig:{n}" for n in ("Hips", "LeftHand", "RightHand", "LeftFoot", "RightFoot", "Head")},
+            ["mixamorig:LeftHand", "mixamorig:RightHand", "mixamorig:LeftFoot", "mixamorig:RightFoot"],
+        ),
+        (  # Blender / Rigify
+            {"LeftHand": "hand.L", "RightHand": "hand.R", "LeftFoot": "foot.L", "RightFoot": "foot.R"},
+            ["hand.L", "hand.R", "foot.L", "foot.R"],
+        ),
+        (  # HumanIK wrists, lower-case prefixes
+            {"LeftHand": "LeftWrist", "RightHand": "RightWrist", "LeftFoot": "l_foot", "RightFoot": "r_foot"},
+            ["LeftWrist", "RightWrist", "l_foot", "r_foot"],
+        ),
+        (  # no hand joint: the finger base stands for it
+            {"LeftHand": "LeftCarpus", "RightHand": "RightCarpus"},
+            ["LeftFingerBase", "RightFingerBase", "LeftFoot", "RightFoot"],
+        ),
+    ],
+)
+def test_mapping_across_dialects(critter: Rig, tmp_path: Path, rename: dict[str, str], expected: list[str]) -> None:
+    motion = renamed(WALK, tmp_path, rename)
+    handles = map_handles(critter, motion)
+    assert [motion.names[s] for s in handles.sources[:4]] == expected
+    assert parse_name(motion.names[handles.sources[4]])[0] == "head_top"
+
+
+@needs_motion
+def test_unnamed_rig_needs_map(walk: Motion) -> None:
+    rig = load_course("armadillo")
+    with pytest.raises(InputError) as caught:
+        map_handles(rig, walk)
+    message = str(caught.value)
+    assert "joint 15, joint 19, joint 4, joint 8" in message and "--map HANDLE=BVHJOINT" in message
+    assert "LeftHand" in message and "\n" not in message
+    handles = map_handles(rig, walk, parse_map("15=LeftHand,19=RightHand,4=LeftFoot,8=-,21=Head_End", rig, walk))
+    assert handles.joints == [15, 19, 4, 21]
+    with pytest.raises(InputError, match="no joint 'LeftPaw'"):
+        parse_map("15=LeftPaw", rig, walk)
+    with pytest.raises(KinrigError, match="out of range"):
+        parse_map("99=LeftHand", rig, walk)
+
+
+@needs_motion
+def test_map_by_rig_joint_name_adds_a_handle(critter: Rig, walk: Motion) -> None:
+    handles = map_handles(critter, walk, parse_map("forearm_L=LeftForeArm,head_top=Head", critter, walk))
+    assert handles.joints == [14, 19, 23, 28, 5, 13]
+    assert walk.names[handles.sources[4]] == "Head"
+
+
+def assert_goals(result: Retargeted, main_handles: int) -> None:
+    """The issue's goals: median ≤ 1 % of size, max ≤ 5 % where the target is within reach, no joint change
+    over 20° a frame (except where the capture itself jumps)."""
+    quality = result.quality
+    assert (quality.median[:main_handles] <= 0.01).all(), quality.lines()
+    reachable = quality.max_reachable[:main_handles]
+    assert (reachable[np.isfinite(reachable)] <= 0.05).all(), quality.lines()
+    assert quality.max_change_smooth_deg <= MAX_CHANGE_DEG + 1e-6
+    changes = np.degrees(np.abs(np.diff(result.qpos, axis=0)).max(axis=1))
+    assert np.isfinite(result.qpos).all()
+    assert quality.max_change_deg == pytest.approx(changes.max())
+
+
+@needs_motion
+def test_walk_on_critter_meets_the_goals(walk_on_critter: Retargeted) -> None:
+    assert_goals(walk_on_critter, 5)
+    quality = walk_on_critter.quality
+    assert quality.frames == 524
+    assert quality.capture_jumps == 1  # the conversion's first frame is a T-pose, then the walk starts
+    assert quality.max_change_smooth_deg < 15
+
+
+@needs_motion
+def test_walk_on_armadillo_meets_the_goals(walk_on_armadillo: tuple[Rig, Retargeted]) -> None:
+    _, result = walk_on_armadillo
+    assert_goals(result, 4)
+    assert (result.quality.median < 1e-3).all()
+
+
+@needs_motion
+def test_pybvh_capture_on_critter_meets_the_goals(critter: Rig) -> None:
+    result = retarget(critter, read_bvh(PYBVH))
+    assert_goals(result, 5)
+    # z-up file: its up maps onto the critter's up (z)
+    np.testing.assert_allclose(result.alignment.rotation @ [0, 0, 1], [0, 0, 1], atol=1e-12)
+
+
+@needs_motion
+def test_walk_goes_forward_upright(walk_on_critter: Retargeted, critter: Rig) -> None:
+    alignment = walk_on_critter.alignment
+    np.testing.assert_allclose(alignment.rotation @ [0, 1, 0], [0, 0, 1], atol=1e-12)  # y-up file, z-up critter
+    assert alignment.forward @ [0, -1, 0] > 0.99  # the critter faces −y
+    assert walk_on_critter.root is not None
+    travel = walk_on_critter.root[-1] - walk_on_critter.root[0]
+    assert travel @ alignment.forward > 0.5 * critter.size()  # it walks forwards, about a metre
+    assert abs(travel[2]) < 0.01 * critter.size()
+    # scale: the leg lengths (root above the feet) of the first frame and the rest pose agree
+    rest = critter.rest_joint_positions()
+    positions, _ = walk_on_critter.motion.forward(slice(0, 1))
+    legs = [walk_on_critter.motion.index(n) for n in ("LeftFoot", "RightFoot")]
+    bvh_leg = positions[0, 0, 1] - positions[0, legs, 1].mean()
+    assert alignment.scale * bvh_leg == pytest.approx(rest[0, 2] - rest[[23, 28], 2].mean())
+
+
+@needs_motion
+def test_written_clip_reproduces_the_reported_errors(
+    walk_on_armadillo: tuple[Rig, Retargeted], walk_on_critter: Retargeted, critter: Rig, tmp_path: Path
+) -> None:
+    """Played back from the file (root travel included), the handles are where the report says."""
+    for rig, result in (walk_on_armadillo, (critter, walk_on_critter)):
+        model = build_model(rig, mesh=False)
+        path = tmp_path / "clip.csv"
+        result.clip(model, character="somewhere/skin.config").write(path)
+        clip = read_clip(path, model)
+        assert clip.num_frames == result.quality.frames and clip.root is not None
+        assert any(line.startswith("handle ") and "median" in line for line in clip.metadata)
+        index = RigIndex.from_model(model)
+        sites = index.site[result.handles.joints]
+        data = mujoco.MjData(model)
+        rest_root = model.body_pos[root_body(model)].copy()
+        size = rig.size()
+        for k in range(0, clip.num_frames, 37):
+            clip.apply(data, k, model)
+            mujoco.mj_kinematics(model, data)
+            shown = data.site_xpos[sites] - (clip.root[k] - rest_root)
+            distance = np.linalg.norm(shown - result.targets[k], axis=1)
+            np.testing.assert_allclose(distance, result.errors[k], atol=1e-6 * size)
+
+
+@needs_motion
+def test_in_place_frames_and_fps(critter: Rig, walk: Motion) -> None:
+    result = retarget(critter, walk, in_place=True, frames=frame_range("1:241", walk.num_frames), fps=30)
+    assert result.root is None
+    assert result.quality.frames == 60 and result.times[-1] == pytest.approx(59 / 30)
+    assert result.quality.capture_jumps == 0  # the T-pose frame is cut off
+    assert result.quality.max_change_deg <= MAX_CHANGE_DEG + 1e-6
+    with pytest.raises(KinrigError, match="no frames"):
+        frame_range("600:", walk.num_frames)
+
+
+@needs_motion
+def test_limb_handles_follow_elbows_and_knees(critter: Rig, walk: Motion) -> None:
+    result = retarget(critter, walk, limb_weight=0.1, frames=slice(1, 121))
+    assert result.mapping[5:] == [
+        "forearm_L (13) <- LeftForeArm (limb, weight 0.1)",
+        "forearm_R (18) <- RightForeArm (limb, weight 0.1)",
+        "shin_L (22) <- LeftLeg (limb, weight 0.1)",
+        "shin_R (27) <- RightLeg (limb, weight 0.1)",
+    ]
+    assert (result.quality.median[:5] <= 0.01).all()
+
+
+@needs_motion
+def test_cli_writes_a_clip_with_the_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "walk.csv"
+    args = ["retarget", str(WALK), "-o", str(out), "--map", ARMADILLO_MAP, "--frames", ":120", "--in-place"]
+    armadillo = str(course_config("armadillo"))
+    assert main([*args[:2], armadillo, *args[2:]]) == 0
+    printed = capsys.readouterr().out
+    assert "handle joint 15 <- LeftHand" in printed and "kinrig retarget: wrote" in printed
+    text = out.read_text()
+    assert text.startswith("# kinrig clip 1\n") and "# frames: 120\n" in text and "root_tx" not in text
+    assert f"more than {JUMP_DEG:g} deg" in text
+    assert main(["retarget", str(WALK), armadillo, "-o", str(tmp_path / "x.csv")]) == 2
+    assert "--map HANDLE=BVHJOINT" in capsys.readouterr().err
+    assert main(["retarget", str(WALK), "-o", str(tmp_path / "x.csv"), "--map", "hand_L"]) == 2
+    assert main(["retarget", str(WALK), "-o", str(tmp_path / "x.csv"), "--scale", "-1"]) == 2
+    assert not (tmp_path / "x.csv").exists()
+
+
+@pytest.mark.parametrize("order", ["xyz", "yzx", "zxy", "xzy", "yxz", "zyx"])
+def test_euler_angles_invert_euler_matrix(order: str) -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        angles = rng.uniform(-np.pi, np.pi, 3)
+        matrix = Rotation.from_euler(order, angles[["xyz".index(a) for a in order]]).as_matrix()  # scipy: extrinsic
+        np.testing.assert_allclose(euler_matrix(euler_angles(matrix, order), order), matrix, atol=1e-12)
+
+
+def test_root_turn_is_continuous_through_two_full_turns(critter: Rig) -> None:
+    """Turning the rest pose about up by 0 … 720°: the root's world rotation is H · R_rest in every frame
+    and its Euler angles never jump (no flip between the two Euler solutions, no wrap at ±180°)."""
+    model = build_model(critter, mesh=False)
+    heading = np.linspace(0, 4 * np.pi, 200)
+    up = np.array([0.0, 0.0, 1.0])
+    turns = Rotation.from_rotvec(heading[:, None] * up).as_matrix()
+    turn = RootTurn(critter, model, turns)
+    data = mujoco.MjData(model)
+    reset_to_rest(model, data)
+    rest_rotation = data.xmat[RigIndex.from_model(model).body[0]].reshape(3, 3).copy()
+    previous = None
+    rows = []
+    for frame in range(len(heading)):
+        previous = turn(frame, rest_qpos(model), previous)
+        rows.append(previous)
+        data.qpos[:] = previous
+        mujoco.mj_kinematics(model, data)
+        shown = data.xmat[RigIndex.from_model(model).body[0]].reshape(3, 3)
+        np.testing.assert_allclose(shown, turns[frame] @ rest_rotation, atol=1e-9)
+    steps = np.degrees(np.abs(np.diff(np.array(rows), axis=0)).max())
+    assert steps < 10  # 3.6° of heading a frame
