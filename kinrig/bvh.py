@@ -14,7 +14,8 @@ without them). World frames follow parent first::
 
     R_j = R_parent · R_local,    p_j = p_parent + R_parent · t_local.
 
-:meth:`Motion.forward` computes this for all frames as batched (F, 3, 3) products, one joint at a time.
+:meth:`Motion.forward` computes this for all frames as batched (F, 3, 3) products, all joints of one depth
+at a time.
 
 ``End Site`` blocks become joints without channels named ``<parent>_End`` (the tip of a head, a finger or a
 toe: what a retargeter maps a head-top handle to), flagged in :attr:`Motion.end`. Every defect raises one
@@ -74,6 +75,12 @@ class Motion:
     def forward(self, frames: slice | IntArray | None = None) -> tuple[FloatArray, FloatArray]:
         """(positions (F, J, 3), rotations (F, J, 3, 3)): world frames of every joint in every frame
         (``frames`` selects some; default all)."""
+        positions, rotations, _ = self.kinematics(frames)
+        return positions, rotations
+
+    def kinematics(self, frames: slice | IntArray | None = None) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(positions, rotations, local rotations (F, J, 3, 3)): :meth:`forward` and each joint's rotation in
+        its parent's frame (the product of its rotation channels)."""
         values = self.values if frames is None else self.values[frames]
         return forward_kinematics(self.parents, self.offsets, self.channels, self.first, values)
 
@@ -97,35 +104,67 @@ def axis_rotations(axis: int, degrees: FloatArray) -> FloatArray:
     return out
 
 
+def _axis_matrices(axes: IntArray, radians: FloatArray) -> FloatArray:
+    """(F, n, 3, 3) rotations of n joints about their own axes (n,) (0/1/2) by angles (F, n)."""
+    c, s = np.cos(radians), np.sin(radians)
+    out = np.zeros((*radians.shape, 3, 3))
+    for axis, (i, j) in enumerate([(1, 2), (2, 0), (0, 1)]):  # the plane each axis turns
+        m = np.flatnonzero(axes == axis)
+        if m.size:
+            out[:, m, axis, axis] = 1.0
+            out[:, m, i, i] = c[:, m]
+            out[:, m, j, j] = c[:, m]
+            out[:, m, i, j] = -s[:, m]
+            out[:, m, j, i] = s[:, m]
+    return out
+
+
+def local_frames(
+    offsets: FloatArray, channels: list[tuple[str, ...]], first: IntArray, values: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """(translations (F, J, 3), rotations (F, J, 3, 3)) of every joint in its parent's frame: OFFSET plus
+    position channels, and the product of the rotation channels in listed order (module docstring)."""
+    frames, joints = values.shape[0], len(channels)
+    translations = np.broadcast_to(offsets, (frames, joints, 3)).copy()
+    rotations = np.broadcast_to(np.eye(3), (frames, joints, 3, 3)).copy()
+    slots: list[list[tuple[int, int, int]]] = [[], [], []]  # (joint, axis, column) of each joint's 1st/2nd/3rd rotation
+    for j, names in enumerate(channels):
+        turns = 0
+        for k, name in enumerate(names):
+            axis = "XYZ".index(name[0])
+            if name.endswith("rotation"):
+                slots[turns].append((j, axis, int(first[j]) + k))
+                turns += 1
+            else:
+                translations[:, j, axis] += values[:, first[j] + k]
+    for slot in slots:
+        if slot:
+            js, axes, columns = (np.array(column) for column in zip(*slot, strict=True))
+            rotations[:, js] = rotations[:, js] @ _axis_matrices(axes, np.radians(values[:, columns]))
+    return translations, rotations
+
+
 def forward_kinematics(
     parents: IntArray,
     offsets: FloatArray,
     channels: list[tuple[str, ...]],
     first: IntArray,
     values: FloatArray,
-) -> tuple[FloatArray, FloatArray]:
-    """World positions (F, J, 3) and rotations (F, J, 3, 3) for channel ``values`` (F, C) (module docstring)."""
-    frames, joints = values.shape[0], len(parents)
-    positions = np.empty((frames, joints, 3))
-    rotations = np.empty((frames, joints, 3, 3))
-    for j in range(joints):
-        local = np.broadcast_to(np.eye(3), (frames, 3, 3))
-        translation = np.broadcast_to(offsets[j], (frames, 3)).copy()
-        for k, name in enumerate(channels[j]):
-            column = values[:, first[j] + k]
-            axis = "XYZ".index(name[0])
-            if name.endswith("rotation"):
-                local = local @ axis_rotations(axis, column)
-            else:
-                translation[:, axis] += column
-        parent = parents[j]
-        if parent < 0:
-            rotations[:, j] = local
-            positions[:, j] = translation
-        else:
-            rotations[:, j] = rotations[:, parent] @ local
-            positions[:, j] = positions[:, parent] + np.einsum("fij,fj->fi", rotations[:, parent], translation)
-    return positions, rotations
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """World positions (F, J, 3) and rotations (F, J, 3, 3), and local rotations (F, J, 3, 3), for channel
+    ``values`` (F, C) (module docstring), all joints of one depth at once."""
+    translations, local = local_frames(offsets, channels, first, values)
+    depth = np.zeros(len(parents), dtype=np.int64)
+    for j, parent in enumerate(parents):  # parents come first in a BVH file
+        depth[j] = depth[parent] + 1 if parent >= 0 else 0
+    positions = translations.copy()
+    rotations = local.copy()
+    for level in range(1, int(depth.max(initial=0)) + 1):
+        js = np.flatnonzero(depth == level)
+        ps = parents[js]
+        rotations[:, js] = rotations[:, ps] @ local[:, js]
+        positions[:, js] = positions[:, ps] + (rotations[:, ps] @ translations[:, js, :, None])[..., 0]
+    return positions, rotations, local
 
 
 class _Tokens:

@@ -301,14 +301,12 @@ def test_root_turn_is_continuous_through_two_full_turns(critter: Rig) -> None:
     data = mujoco.MjData(model)
     reset_to_rest(model, data)
     rest_rotation = data.xmat[RigIndex.from_model(model).body[0]].reshape(3, 3).copy()
-    previous = None
-    rows = []
-    for frame in range(len(heading)):
-        previous = turn(frame, rest_qpos(model), previous)
-        rows.append(previous)
-        data.qpos[:] = previous
+    rows = turn(np.tile(rest_qpos(model), (len(heading), 1)))
+    body = RigIndex.from_model(model).body[0]
+    for frame, row in enumerate(rows):
+        data.qpos[:] = row
         mujoco.mj_kinematics(model, data)
-        shown = data.xmat[RigIndex.from_model(model).body[0]].reshape(3, 3)
-        np.testing.assert_allclose(shown, turns[frame] @ rest_rotation, atol=1e-9)
-    steps = np.degrees(np.abs(np.diff(np.array(rows), axis=0)).max())
+        np.testing.assert_allclose(data.xmat[body].reshape(3, 3), turns[frame] @ rest_rotation, atol=1e-9)
+    steps = np.degrees(np.abs(np.diff(rows, axis=0)).max())
+    np.testing.assert_allclose(np.degrees(turn.heading_change()[1:]), 720 / 199)
     assert steps < 10  # 3.6° of heading a frame

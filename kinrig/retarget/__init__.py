@@ -128,15 +128,16 @@ def retarget(
 ) -> Retargeted:
     """Retarget ``motion`` onto ``rig`` (see the package and module docstrings)."""
     handle_map = map_handles(rig, motion, mapping, limb_weight, handles)
-    positions, rotations = motion.forward(frames)
+    positions, _, local = motion.kinematics(frames)
     out_fps = motion.fps if fps is None else float(fps)
     if not (math.isfinite(out_fps) and out_fps > 0):
         raise KinrigError(f"--fps must be a positive number, got {fps}")
     source_frames = positions.shape[0]
     times, positions = sample_positions(positions, motion.fps, out_fps)
     nearest = np.minimum(np.round(times * motion.fps).astype(np.int64), source_frames - 1)
-    source_turns = capture_turns(rotations[nearest], motion.parents)
+    source_turns = capture_turns(local[nearest])
     rest = rig.rest_joint_positions()
+    size = rig.size()
     root = rig.root
     bvh_parts = [parse_name(n)[:2] for n in motion.names]
     rig_parts = [parse_name(n)[:2] if rig.names else (None, None) for n in (rig.names or [""] * rig.num_joints)]
@@ -154,7 +155,7 @@ def retarget(
         handle_map.weights,
         targets,
         posture=posture,
-        tol=tol_scale * rig.size(),
+        tol=tol_scale * size,
         max_iters=max_iters,
         max_change_deg=max_change_deg,
         jumps=capture_jumps(source_turns),
@@ -168,7 +169,7 @@ def retarget(
     for j in range(model.njnt):
         dof_names[model.jnt_qposadr[j]] = model.joint(j).name
     report = quality(
-        rig, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, rig.size(), source_turns, capped
+        rig, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, size, source_turns, capped, rest
     )
     return Retargeted(
         motion,

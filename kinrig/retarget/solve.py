@@ -21,12 +21,13 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from kinrig.arrays import FloatArray, IntArray
+from kinrig.arrays import FloatArray
+from kinrig.bvh import axis_rotations
 from kinrig.ik import IKSolver
 from kinrig.naming import RigIndex
 from kinrig.pose import reset_to_rest
 from kinrig.rig import Rig
-from kinrig.rotations import euler_angles, euler_matrix
+from kinrig.rotations import euler_matrix
 
 #: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
 TOL_SCALE = 2e-4
@@ -35,8 +36,6 @@ POSTURE = 0.1
 #: the first frame: steps per sub-step, and the sub-step length in model sizes
 #: the largest change of one joint angle between consecutive frames (degrees)
 MAX_CHANGE_DEG = 20.0
-#: shrinking rounds when a capped frame's turn still exceeds the cap
-CAP_ROUNDS = 6
 #: a capture "jumps" in a frame where one of its joints turns by more than this (degrees)
 JUMP_DEG = 20.0
 FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 200, 0.02, 50
@@ -101,8 +100,8 @@ def solve_frames(
     (a pose between two poses inside the joint ranges, so inside them too), and is marked capped; the
     next frames catch up from there. ``jumps`` (F − 1,) marks the frames where the capture itself jumps
     (a joint turning more than JUMP_DEG): there the pose follows uncapped. With ``turn`` the poses are
-    solved with the capture's facing taken out and returned turned (:class:`RootTurn`); the cap holds on
-    the turned poses."""
+    solved with the capture's facing taken out and returned turned (:class:`RootTurn`); the cap is lowered
+    by twice the capture's turn in that frame, room for the root angles' share of it."""
     solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters)
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
     data = mujoco.MjData(model)
@@ -113,7 +112,7 @@ def solve_frames(
     converged = np.empty(frames, dtype=bool)
     capped = np.zeros(frames, dtype=bool)
     cap = math.inf if max_change_deg is None else math.radians(max_change_deg)
-    last = data.qpos.copy()
+    headings = np.zeros(frames) if turn is None else turn.heading_change()
     for f in range(frames):
         if f < 2:  # the first frame starts from rest, maybe far away: long, sub-stepped (then back to normal)
             solver.max_iters = FIRST_ITERS if f == 0 else max_iters
@@ -127,33 +126,29 @@ def solve_frames(
                 result = solver.solve(data, targets[f])
                 if float(result.errors.max()) > before * (1 - 1e-6):
                     break
-        solved = data.qpos.copy()
+        qpos[f] = data.qpos
         errors[f] = result.errors
         converged[f] = result.converged
-        qpos[f] = solved if turn is None else turn(f, solved, qpos[f - 1] if f else None)
         if f and not (jumps is not None and jumps[f - 1]):
-            largest = float(np.abs(qpos[f] - qpos[f - 1]).max())
-            if largest > cap:
-                share = 1.0
-                for _ in range(CAP_ROUNDS):  # the turn adds the capture's own facing change: shrink until within
-                    share *= cap / largest
-                    data.qpos[:] = last + share * (solved - last)
-                    qpos[f] = data.qpos if turn is None else turn(f, data.qpos, qpos[f - 1])
-                    largest = float(np.abs(qpos[f] - qpos[f - 1]).max())
-                    if largest <= cap * (1 + 1e-9):
-                        break
+            step = qpos[f] - qpos[f - 1]
+            largest = float(np.abs(step).max())
+            limit = cap - 2.0 * headings[f]  # room for the root's share of the capture's own turn
+            if largest > limit:
+                qpos[f] = qpos[f - 1] + step * (max(limit, 0.0) / largest)
+                data.qpos[:] = qpos[f]
                 errors[f] = np.linalg.norm(solver.positions(data) - targets[f], axis=1)
                 converged[f] = False
                 capped[f] = True
-        last = data.qpos.copy()  # the (heading-free) pose the next frame starts from
+    if turn is not None:
+        qpos = turn(qpos)
     return qpos, errors, converged, capped
 
 
 class RootTurn:
-    """Turns a solved pose by H(t) about the root, through the root joint's Euler angles:
+    """Turns solved poses by H(t) about the root, through the root joint's Euler angles:
     R_euler' = R_orientᵀ · H · R_orient · R_euler (the root's world rotation is R_orient · R_euler). Of the two
-    Euler solutions of a rotation, (α, β, γ) and (α + π, π − β, γ + π) in rotate order, it takes the one
-    nearest (mod 2π) to the previous frame's, so the angles stay continuous through any turn."""
+    Euler solutions of a rotation, (α, β, γ) and (α + π, π − β, γ + π) in rotate order, each frame takes the
+    one nearest (mod 2π) to the previous frame's, so the angles stay continuous through any turn."""
 
     def __init__(self, rig: Rig, model: mujoco.MjModel, turns: FloatArray) -> None:
         root = rig.root
@@ -161,38 +156,57 @@ class RootTurn:
         orient = euler_matrix(np.radians(rig.joint_orients_deg[root]), "xyz")
         self.address = RigIndex.from_model(model).qpos[root]  # the x, y, z angles
         self.turns = orient.T @ turns @ orient  # (T, 3, 3): H in the root's parent-side frame
-        flip = np.zeros(3)
-        flip[["xyz".index(a) for a in self.order[::2]]] = np.pi  # α + π and γ + π
-        self.flip = flip
-        self.middle = "xyz".index(self.order[1])
+        self.headings = turns
 
-    def __call__(self, frame: int, qpos: FloatArray, previous: FloatArray | None) -> FloatArray:
-        """The turned copy of ``qpos`` for ``frame``, continuous with the turned ``previous`` pose."""
+    def __call__(self, qpos: FloatArray) -> FloatArray:
+        """The turned copy of poses ``qpos`` (T, nq), one turn per frame."""
         out = qpos.copy()
-        angles = qpos[self.address]
-        first = euler_angles(self.turns[frame] @ euler_matrix(angles, self.order), self.order)
-        second = first + self.flip
-        second[self.middle] = np.pi - first[self.middle]
-        near = angles if previous is None else previous[self.address]
-        options = [_nearest_turn(first, near), _nearest_turn(second, near)]
-        out[self.address] = min(options, key=lambda o: float(np.abs(o - near).max()))
+        angles = qpos[:, self.address]
+        current = np.broadcast_to(np.eye(3), (len(qpos), 3, 3))
+        for axis in self.order:  # R_euler = R_c · R_b · R_a for order abc
+            current = axis_rotations("xyz".index(axis), np.degrees(angles[:, "xyz".index(axis)])) @ current
+        turned = self.turns @ current
+        i, j, k = ("xyz".index(a) for a in self.order)  # the inverse of euler_matrix (kinrig.rotations.euler_angles)
+        s = 1.0 if self.order in ("xyz", "yzx", "zxy") else -1.0
+        first = np.empty_like(angles)
+        first[:, j] = np.arcsin(np.clip(-s * turned[:, k, i], -1.0, 1.0))
+        first[:, i] = np.arctan2(s * turned[:, k, j], turned[:, k, k])
+        first[:, k] = np.arctan2(s * turned[:, j, i], turned[:, i, i])
+        second = first.copy()
+        second[:, [i, k]] += np.pi
+        second[:, j] = np.pi - first[:, j]
+        near = angles[0].tolist()  # plain floats: a Python loop over 3-vectors beats numpy's per-call cost
+        chosen = np.empty_like(angles)
+        for t, (a, b) in enumerate(zip(first.tolist(), second.tolist(), strict=True)):
+            a, b = _nearest_turn(a, near), _nearest_turn(b, near)
+            near = (
+                a
+                if max(abs(x - y) for x, y in zip(a, near, strict=True))
+                <= max(abs(x - y) for x, y in zip(b, near, strict=True))
+                else b
+            )
+            chosen[t] = near
+        out[:, self.address] = chosen
         return out
 
+    def heading_change(self) -> FloatArray:
+        """(T,) radians: the turn from each frame's H to the next (0 for the first frame)."""
+        relative = (self.headings[:-1] * self.headings[1:]).sum(axis=(1, 2))  # trace(H_tᵀ H_t+1)
+        angles = np.arccos(np.clip((relative - 1) / 2, -1.0, 1.0))
+        return np.concatenate([[0.0], angles])
 
-def _nearest_turn(angles: FloatArray, near: FloatArray) -> FloatArray:
+
+def _nearest_turn(angles: list[float], near: list[float]) -> list[float]:
     """``angles`` shifted by whole turns to be nearest to ``near``."""
-    return np.asarray(angles - 2 * np.pi * np.round((angles - near) / (2 * np.pi)))
+    return [a - math.tau * round((a - n) / math.tau) for a, n in zip(angles, near, strict=True)]
 
 
-def capture_turns(rotations: FloatArray, parents: IntArray) -> FloatArray:
-    """(F − 1,) degrees: the largest turn of any joint's local rotation between consecutive frames of world
-    rotations (F, J, 3, 3) (the angle of R_local(t)ᵀ R_local(t + 1))."""
-    if len(rotations) < 2:
+def capture_turns(local: FloatArray) -> FloatArray:
+    """(F − 1,) degrees: the largest turn of any joint's local rotation (F, J, 3, 3) between consecutive
+    frames (the angle of R_local(t)ᵀ R_local(t + 1))."""
+    if len(local) < 2:
         return np.zeros(0)
-    parent = np.where((parents >= 0)[None, :, None, None], rotations[:, np.maximum(parents, 0)], np.eye(3))
-    local = np.einsum("fjki,fjkl->fjil", parent, rotations)
-    relative = np.einsum("fjki,fjkl->fjil", local[:-1], local[1:])
-    cosine = (np.trace(relative, axis1=2, axis2=3) - 1) / 2
+    cosine = ((local[:-1] * local[1:]).sum(axis=(2, 3)) - 1) / 2  # trace(AᵀB) = Σ A∘B
     return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))).max(axis=1)
 
 
@@ -201,9 +215,8 @@ def capture_jumps(source_turns: FloatArray) -> np.ndarray:
     return np.asarray(source_turns > JUMP_DEG)
 
 
-def reach(rig: Rig, joint: int) -> float:
-    """Summed bone lengths from the root to ``joint`` (rest pose)."""
-    positions = rig.rest_joint_positions()
+def reach(rig: Rig, joint: int, positions: FloatArray) -> float:
+    """Summed bone lengths from the root to ``joint`` (``positions``: the rest joint positions)."""
     total = 0.0
     while rig.parents[joint] >= 0:
         parent = int(rig.parents[joint])
@@ -224,11 +237,12 @@ def quality(
     size: float,
     source_turns: FloatArray,
     capped: np.ndarray,
+    rest: FloatArray,
 ) -> Quality:
-    """The report (module docstring) of a solved clip."""
-    root = rig.rest_joint_positions()[rig.root]
+    """The report (module docstring) of a solved clip; ``rest`` the rig's rest joint positions."""
+    root = rest[rig.root]
     distance = np.linalg.norm(targets - root, axis=2)  # (F, k)
-    within = distance <= np.array([reach(rig, j) for j in joints]) * (1 + 1e-9)
+    within = distance <= np.array([reach(rig, j, rest) for j in joints]) * (1 + 1e-9)
     relative = errors / size
     masked = np.where(within, relative, -np.inf).max(axis=0)
     changes = np.abs(np.diff(qpos, axis=0)) if len(qpos) > 1 else np.zeros((1, qpos.shape[1]))
