@@ -1,0 +1,266 @@
+"""The per-frame IK loop and the quality report of a retargeted clip.
+
+Each frame is solved by :class:`kinrig.ik.IKSolver` warm-started from the previous frame's pose (the first
+from the rest pose), with the model's joint limits and a posture term (a pull towards the rest pose in the
+handles' null space, so joints no handle needs stay put). The solver's steps never raise the handle error
+within a frame and are capped in length, so consecutive poses differ only as much as the targets move:
+no flips.
+
+Quality, for each handle: the distance between the handle and its target in every frame, as a fraction of
+the character's size L (bounding-box diagonal of the rest pose), its median and maximum, and the maximum
+over the frames where the target is within reach (closer to the root than the summed bone lengths from the
+root to the handle: a bound that ignores joint limits); the frames that did not converge (within the
+solver's tolerance); the largest change of one joint angle between consecutive frames.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from kinrig.arrays import FloatArray
+from kinrig.bvh import axis_rotations
+from kinrig.ik import IKSolver
+from kinrig.naming import RigIndex
+from kinrig.pose import reset_to_rest
+from kinrig.rig import Rig
+from kinrig.rotations import euler_matrix
+
+#: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
+TOL_SCALE = 2e-4
+MAX_ITERS = 30
+POSTURE = 0.1
+#: the first frame: steps per sub-step, and the sub-step length in model sizes
+#: the largest change of one joint angle between consecutive frames (degrees)
+MAX_CHANGE_DEG = 20.0
+#: a capture "jumps" in a frame where one of its joints turns by more than this (degrees)
+JUMP_DEG = 20.0
+FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 200, 0.02, 50
+
+
+@dataclass
+class Quality:
+    """The numbers of a retargeted clip (module docstring); distances are fractions of the character's size."""
+
+    frames: int
+    labels: list[str]
+    median: FloatArray  # (k,)
+    max: FloatArray  # (k,)
+    max_reachable: FloatArray  # (k,) nan where a target is never within reach
+    reachable: FloatArray  # (k,) fraction of frames whose target is within reach
+    not_converged: int
+    max_change_deg: float
+    max_change_frame: int  # the later frame of the largest change
+    max_change_dof: str
+    capped: int  # frames moved only part of the way (the per-frame cap on joint change)
+    capture_jumps: int  # frames in which the capture itself turns a joint by more than JUMP_DEG
+    max_change_smooth_deg: float  # the largest joint change in the other frames
+
+    def lines(self) -> list[str]:
+        """The report as ``key: value`` lines (printed, and written into the clip's header)."""
+        out = [
+            f"frames: {self.frames}",
+            f"not converged: {self.not_converged} frames ({self.capped} of them capped at "
+            f"{MAX_CHANGE_DEG:g} deg of joint change where the capture does not jump)",
+            f"largest joint change per frame: {self.max_change_deg:.2f} deg ({self.max_change_dof}, frame "
+            f"{self.max_change_frame}); {self.max_change_smooth_deg:.2f} deg where the capture turns no joint by "
+            f"more than {JUMP_DEG:g} deg a frame (it does in {self.capture_jumps} frames)",
+        ]
+        for h, label in enumerate(self.labels):
+            out_of_reach = round((1 - self.reachable[h]) * self.frames)
+            reach = f", out of reach in {out_of_reach} frames" if out_of_reach else ""
+            out.append(
+                f"handle {label}: median {100 * self.median[h]:.3f} %, max {100 * self.max[h]:.3f} %, max within "
+                f"reach {100 * self.max_reachable[h]:.3f} % of size{reach}"
+            )
+        return out
+
+
+def solve_frames(
+    model: mujoco.MjModel,
+    joints: list[int],
+    weights: list[float],
+    targets: FloatArray,
+    *,
+    posture: float = POSTURE,
+    tol: float | None = None,
+    max_iters: int = MAX_ITERS,
+    max_change_deg: float | None = MAX_CHANGE_DEG,
+    jumps: np.ndarray | None = None,
+    turn: RootTurn | None = None,
+) -> tuple[FloatArray, FloatArray, np.ndarray, np.ndarray]:
+    """IK for every frame of ``targets`` (F, k, 3): (qpos (F, nq), handle errors (F, k), converged (F,),
+    capped (F,)); ``tol`` in model units (default TOL_SCALE × the model's size).
+
+    No joint angle changes by more than ``max_change_deg`` from one frame to the next (None: no cap): a
+    frame whose solve would change one more is moved only part of the way, θ ← θ_prev + (c / max|Δθ|)·Δθ
+    (a pose between two poses inside the joint ranges, so inside them too), and is marked capped; the
+    next frames catch up from there. ``jumps`` (F − 1,) marks the frames where the capture itself jumps
+    (a joint turning more than JUMP_DEG): there the pose follows uncapped. With ``turn`` the poses are
+    solved with the capture's facing taken out and returned turned (:class:`RootTurn`); the cap is lowered
+    by twice the capture's turn in that frame, room for the root angles' share of it."""
+    solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters)
+    solver.tol = TOL_SCALE * solver.size if tol is None else tol
+    data = mujoco.MjData(model)
+    reset_to_rest(model, data)
+    frames = targets.shape[0]
+    qpos = np.empty((frames, model.nq))
+    errors = np.empty((frames, len(joints)))
+    converged = np.empty(frames, dtype=bool)
+    capped = np.zeros(frames, dtype=bool)
+    cap = math.inf if max_change_deg is None else math.radians(max_change_deg)
+    headings = np.zeros(frames) if turn is None else turn.heading_change()
+    for f in range(frames):
+        if f < 2:  # the first frame starts from rest, maybe far away: long, sub-stepped (then back to normal)
+            solver.max_iters = FIRST_ITERS if f == 0 else max_iters
+            solver.max_substep = FIRST_SUBSTEP * solver.size if f == 0 else None
+        result = solver.solve(data, targets[f])
+        if f == 0:  # a settled solve restarts with fresh damping: repeat while that still helps
+            for _ in range(FIRST_REPEATS):
+                before = float(result.errors.max())
+                if result.converged:
+                    break
+                result = solver.solve(data, targets[f])
+                if float(result.errors.max()) > before * (1 - 1e-6):
+                    break
+        qpos[f] = data.qpos
+        errors[f] = result.errors
+        converged[f] = result.converged
+        if f and not (jumps is not None and jumps[f - 1]):
+            step = qpos[f] - qpos[f - 1]
+            largest = float(np.abs(step).max())
+            limit = cap - 2.0 * headings[f]  # room for the root's share of the capture's own turn
+            if largest > limit:
+                qpos[f] = qpos[f - 1] + step * (max(limit, 0.0) / largest)
+                data.qpos[:] = qpos[f]
+                errors[f] = np.linalg.norm(solver.positions(data) - targets[f], axis=1)
+                converged[f] = False
+                capped[f] = True
+    if turn is not None:
+        qpos = turn(qpos)
+    return qpos, errors, converged, capped
+
+
+class RootTurn:
+    """Turns solved poses by H(t) about the root, through the root joint's Euler angles:
+    R_euler' = R_orientᵀ · H · R_orient · R_euler (the root's world rotation is R_orient · R_euler). Of the two
+    Euler solutions of a rotation, (α, β, γ) and (α + π, π − β, γ + π) in rotate order, each frame takes the
+    one nearest (mod 2π) to the previous frame's, so the angles stay continuous through any turn."""
+
+    def __init__(self, rig: Rig, model: mujoco.MjModel, turns: FloatArray) -> None:
+        root = rig.root
+        self.order = rig.rotate_orders[root]
+        orient = euler_matrix(np.radians(rig.joint_orients_deg[root]), "xyz")
+        self.address = RigIndex.from_model(model).qpos[root]  # the x, y, z angles
+        self.turns = orient.T @ turns @ orient  # (T, 3, 3): H in the root's parent-side frame
+        self.headings = turns
+
+    def __call__(self, qpos: FloatArray) -> FloatArray:
+        """The turned copy of poses ``qpos`` (T, nq), one turn per frame."""
+        out = qpos.copy()
+        angles = qpos[:, self.address]
+        current = np.broadcast_to(np.eye(3), (len(qpos), 3, 3))
+        for axis in self.order:  # R_euler = R_c · R_b · R_a for order abc
+            current = axis_rotations("xyz".index(axis), np.degrees(angles[:, "xyz".index(axis)])) @ current
+        turned = self.turns @ current
+        i, j, k = ("xyz".index(a) for a in self.order)  # the inverse of euler_matrix (kinrig.rotations.euler_angles)
+        s = 1.0 if self.order in ("xyz", "yzx", "zxy") else -1.0
+        first = np.empty_like(angles)
+        first[:, j] = np.arcsin(np.clip(-s * turned[:, k, i], -1.0, 1.0))
+        first[:, i] = np.arctan2(s * turned[:, k, j], turned[:, k, k])
+        first[:, k] = np.arctan2(s * turned[:, j, i], turned[:, i, i])
+        second = first.copy()
+        second[:, [i, k]] += np.pi
+        second[:, j] = np.pi - first[:, j]
+        near = angles[0].tolist()  # plain floats: a Python loop over 3-vectors beats numpy's per-call cost
+        chosen = np.empty_like(angles)
+        for t, (a, b) in enumerate(zip(first.tolist(), second.tolist(), strict=True)):
+            a, b = _nearest_turn(a, near), _nearest_turn(b, near)
+            near = (
+                a
+                if max(abs(x - y) for x, y in zip(a, near, strict=True))
+                <= max(abs(x - y) for x, y in zip(b, near, strict=True))
+                else b
+            )
+            chosen[t] = near
+        out[:, self.address] = chosen
+        return out
+
+    def heading_change(self) -> FloatArray:
+        """(T,) radians: the turn from each frame's H to the next (0 for the first frame)."""
+        relative = (self.headings[:-1] * self.headings[1:]).sum(axis=(1, 2))  # trace(H_tᵀ H_t+1)
+        angles = np.arccos(np.clip((relative - 1) / 2, -1.0, 1.0))
+        return np.concatenate([[0.0], angles])
+
+
+def _nearest_turn(angles: list[float], near: list[float]) -> list[float]:
+    """``angles`` shifted by whole turns to be nearest to ``near``."""
+    return [a - math.tau * round((a - n) / math.tau) for a, n in zip(angles, near, strict=True)]
+
+
+def capture_turns(local: FloatArray) -> FloatArray:
+    """(F − 1,) degrees: the largest turn of any joint's local rotation (F, J, 3, 3) between consecutive
+    frames (the angle of R_local(t)ᵀ R_local(t + 1))."""
+    if len(local) < 2:
+        return np.zeros(0)
+    cosine = ((local[:-1] * local[1:]).sum(axis=(2, 3)) - 1) / 2  # trace(AᵀB) = Σ A∘B
+    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))).max(axis=1)
+
+
+def capture_jumps(source_turns: FloatArray) -> np.ndarray:
+    """(F − 1,) True where the capture turns a joint by more than JUMP_DEG between frames."""
+    return np.asarray(source_turns > JUMP_DEG)
+
+
+def reach(rig: Rig, joint: int, positions: FloatArray) -> float:
+    """Summed bone lengths from the root to ``joint`` (``positions``: the rest joint positions)."""
+    total = 0.0
+    while rig.parents[joint] >= 0:
+        parent = int(rig.parents[joint])
+        total += float(np.linalg.norm(positions[joint] - positions[parent]))
+        joint = parent
+    return total
+
+
+def quality(
+    rig: Rig,
+    joints: list[int],
+    labels: list[str],
+    targets: FloatArray,
+    errors: FloatArray,
+    converged: np.ndarray,
+    qpos: FloatArray,
+    dof_names: list[str],
+    size: float,
+    source_turns: FloatArray,
+    capped: np.ndarray,
+    rest: FloatArray,
+) -> Quality:
+    """The report (module docstring) of a solved clip; ``rest`` the rig's rest joint positions."""
+    root = rest[rig.root]
+    distance = np.linalg.norm(targets - root, axis=2)  # (F, k)
+    within = distance <= np.array([reach(rig, j, rest) for j in joints]) * (1 + 1e-9)
+    relative = errors / size
+    masked = np.where(within, relative, -np.inf).max(axis=0)
+    changes = np.abs(np.diff(qpos, axis=0)) if len(qpos) > 1 else np.zeros((1, qpos.shape[1]))
+    frame, dof = np.unravel_index(int(np.argmax(changes)), changes.shape)
+    jumps = capture_jumps(source_turns)
+    smooth = changes[~jumps] if len(qpos) > 1 and (~jumps).any() else np.zeros(1)
+    return Quality(
+        frames=len(qpos),
+        labels=labels,
+        median=np.median(relative, axis=0),
+        max=relative.max(axis=0),
+        max_reachable=np.where(np.isfinite(masked), masked, np.nan),
+        reachable=within.mean(axis=0),
+        not_converged=int((~converged).sum()),
+        max_change_deg=float(np.degrees(changes[frame, dof])),
+        max_change_frame=int(frame) + 1 if len(qpos) > 1 else 0,
+        max_change_dof=dof_names[dof],
+        capped=int(capped.sum()),
+        capture_jumps=int(jumps.sum()),
+        max_change_smooth_deg=float(np.degrees(smooth.max())),
+    )
