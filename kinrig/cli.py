@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "kinrig.commands.export",
     "kinrig.commands.puppet",
     "kinrig.commands.servo_sim",
+    "kinrig.commands.retarget",
 )
 
 

@@ -16,7 +16,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,12 +25,15 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from kinrig.arrays import RealArray
+from kinrig.clip import Clip
 from kinrig.errors import KinrigError
 from kinrig.progress import progress
 from kinrig.viewer.character import Character
-from kinrig.viewer.scene import SKIN_GROUP, MeshWriter, SkeletonStyle, default_camera
-from kinrig.viewer.script import MAX_FRAMES, Script
+from kinrig.viewer.scene import SkeletonStyle, SkinDisplay, default_camera
+from kinrig.viewer.script import FPS, MAX_FRAMES, Script
 from kinrig.viewer.session import Frame, Session
+from kinrig.viewer.stage import show_vertex_targets, upright_turn
 
 WIDTH, HEIGHT = 800, 600
 FRAME_NAME = "{:03d}.jpg"
@@ -90,12 +93,7 @@ class Offscreen:
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         self.option = mujoco.MjvOption()
         SkeletonStyle.show_skeleton(self.option, False)
-        self.option.geomgroup[SKIN_GROUP] = 1  # no mouse here: the skin is drawn as a model geom
         self.pixels = np.empty((height, width, 3), dtype=np.uint8)
-
-    def upload_mesh(self, mesh_id: int) -> None:
-        self.gl.make_current()
-        mujoco.mjr_uploadMesh(self.model, self.context, mesh_id)
 
     def draw(self, data: mujoco.MjData, camera: mujoco.MjvCamera, viewport: mujoco.MjrRect, label: str = "") -> None:
         self.gl.make_current()
@@ -170,7 +168,8 @@ def encode_mp4(directory: Path, fps: int, output: Path) -> None:
 
 
 class FrameRenderer:
-    """Shows poses of one character offscreen: the mesh written from a skinning result, then drawn."""
+    """Shows poses of one character offscreen: skinned vertices written into the display skin, then drawn
+    (MuJoCo streams skin vertices with every frame: no mesh upload; :mod:`~kinrig.viewer.stage`)."""
 
     def __init__(
         self,
@@ -183,23 +182,20 @@ class FrameRenderer:
         """``style``: the caller's (the viewer's), whose colours are kept; else a new one."""
         self.character = character
         self.side_by_side = side_by_side
-        self.mesh = MeshWriter.of_skin(character.model)
-        if style is None:
-            style = SkeletonStyle(character.model, character.index, character.rig.parents)
-            style.set_skin(visible=True, translucent=skeleton)
-        self.style = style
+        self.skin = SkinDisplay(character.model)
         width = 2 * WIDTH if side_by_side else WIDTH
         self.offscreen = Offscreen(character.model, width, HEIGHT, backend)
+        if style is None:
+            style = SkeletonStyle(character.model, character.index, character.rig.parents)
+            style.set_skin(self.offscreen.option, visible=True, translucent=skeleton)
+        self.style = style
         SkeletonStyle.show_skeleton(self.offscreen.option, skeleton)
         self.camera = default_camera(character.model, character.vertices, WIDTH / HEIGHT)
 
-    def frame(
-        self, data: mujoco.MjData, meshes: list[tuple[NDArray[np.float64], NDArray[np.float64]]], labels: list[str]
-    ) -> NDArray[np.uint8]:
-        """Render ``meshes`` (one per viewport: positions, normals) in the pose of ``data``."""
-        for k, (positions, normals) in enumerate(meshes):
-            self.mesh.write(positions, normals)
-            self.offscreen.upload_mesh(self.mesh.mesh_id)
+    def frame(self, data: mujoco.MjData, meshes: Sequence[RealArray], labels: Sequence[str]) -> NDArray[np.uint8]:
+        """Render ``meshes`` (one per viewport: (V, 3) vertex positions, world frame) in the pose of ``data``."""
+        for k, positions in enumerate(meshes):
+            self.skin.write(positions)
             self.offscreen.draw(data, self.camera, mujoco.MjrRect(k * WIDTH, 0, WIDTH, HEIGHT), labels[k])
         return self.offscreen.read()
 
@@ -235,32 +231,92 @@ def render_animation(
     data = session.new_data()
     rest = session.rest_targets()
     size = character.size()
+    show_vertex_targets(character.model, [v is not None for v in session.slots])
     renderer = FrameRenderer(character, side_by_side, skeleton, backend)
     start = time.perf_counter()
     worst = 0.0
     try:
         for number in progress(range(frames), frames, f"rendering {directory}", enabled=show_progress):
             targets = script.targets(number, rest, size)
-            data.mocap_pos[character.index.mocap] = targets
+            data.mocap_pos[session.target_mocap] = targets
             result = session.step(data, targets, skinning="lbs" if side_by_side else skinning)
             worst = max(worst, float(result.errors.max(initial=0.0)))
             if on_frame is not None:
                 on_frame(result)
-            assert result.positions is not None and result.normals is not None
-            meshes = [(result.positions, result.normals)]
+            assert result.positions is not None
+            meshes = [result.positions]
             labels = [""]
             if side_by_side:
-                meshes.append(session.skin(data, "dqs"))
+                meshes.append(session.skin(data, "dqs")[0])
                 labels = ["LBS", "DQS"]
             save_image(renderer.frame(data, meshes, labels), directory / FRAME_NAME.format(number))
     finally:
         renderer.close()
-    for stale in sorted(directory.glob("[0-9][0-9][0-9].jpg")):
-        if int(stale.stem) >= frames:  # frames of a longer earlier render
-            stale.unlink()
+    remove_stale_frames(directory, frames)
     elapsed = time.perf_counter() - start
     movie = Path(mp4) if mp4 is not None else None
     if movie is not None:
         encode_mp4(directory, script.fps, movie)
     width = 2 * WIDTH if side_by_side else WIDTH
     return RenderSummary(frames, directory, elapsed, renderer.offscreen.backend, (width, HEIGHT), worst, movie)
+
+
+def remove_stale_frames(directory: Path, frames: int) -> None:
+    """Delete ``NNN.jpg`` from ``frames`` on: the frames of a longer earlier render."""
+    for stale in sorted(directory.glob("[0-9][0-9][0-9].jpg")):
+        if int(stale.stem) >= frames:
+            stale.unlink()
+
+
+def render_clip(
+    character: Character,
+    clip: Clip,
+    directory: str | Path,
+    *,
+    skinning: str = "lbs",
+    side_by_side: bool = False,
+    skeleton: bool = False,
+    mp4: str | Path | None = None,
+    show_progress: bool = True,
+    backend: str | None = None,
+) -> RenderSummary:
+    """Render ``clip`` (read against ``character.model``) resampled to 15 fps into ``directory``, as
+    :func:`render_animation` renders a script: no IK, the targets sit on the handles, the root travels."""
+    frames_clip = clip.resample(FPS)
+    frames = frames_clip.num_frames
+    if frames > MAX_FRAMES:
+        raise KinrigError(
+            f"the clip has {frames} frames at {FPS} fps ({clip.duration:.1f} s); the course's format allows "
+            f"{MAX_FRAMES} ({MAX_FRAMES / FPS:.0f} s)"
+        )
+    if mp4 is not None and shutil.which("ffmpeg") is None:
+        raise KinrigError("--mp4 needs ffmpeg on PATH (Debian: apt-get install ffmpeg)")
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    model = character.model
+    session = Session(character, skinning=skinning)
+    data = session.new_data()
+    up = upright_turn(character.rig.vertices)[0]
+    root = model.body_pos.copy()  # apply() moves the root body; put it back afterwards
+    renderer = FrameRenderer(character, side_by_side, skeleton, backend)
+    start = time.perf_counter()
+    try:
+        for number in progress(range(frames), frames, f"rendering {directory}", enabled=show_progress):
+            frames_clip.apply(data, number, model, up=up)
+            frame = session.pose_frame(data)
+            data.mocap_pos[session.target_mocap] = frame.targets
+            meshes = [session.skin(data, "lbs" if side_by_side else skinning)[0]]
+            labels = ["LBS", "DQS"] if side_by_side else [""]
+            if side_by_side:
+                meshes.append(session.skin(data, "dqs")[0])
+            save_image(renderer.frame(data, meshes, labels), directory / FRAME_NAME.format(number))
+    finally:
+        renderer.close()
+        model.body_pos[:] = root
+    remove_stale_frames(directory, frames)
+    elapsed = time.perf_counter() - start
+    movie = Path(mp4) if mp4 is not None else None
+    if movie is not None:
+        encode_mp4(directory, FPS, movie)
+    width = 2 * WIDTH if side_by_side else WIDTH
+    return RenderSummary(frames, directory, elapsed, renderer.offscreen.backend, (width, HEIGHT), 0.0, movie)
