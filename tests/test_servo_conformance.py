@@ -20,8 +20,12 @@ OK = (sdk.COMM_SUCCESS, 0)
 
 
 @pytest.fixture
-def bus() -> Iterator[Open]:
-    """``bus(ids, **EmulatedBus options)`` → (bus, opened SDK port); all closed at the end, whatever happened."""
+def bus(monkeypatch: pytest.MonkeyPatch) -> Iterator[Open]:
+    """``bus(ids, **EmulatedBus options)`` → (bus, opened SDK port); all closed at the end, whatever happened.
+
+    The SDK's reply timeout is 2 · LATENCY_TIMER + 2 ms; 50 ms instead of its 16 ms lets a loaded machine
+    delay the emulator's thread without a false timeout (the tests that expect a timeout just wait longer)."""
+    monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 50)
     opened: list[tuple[EmulatedBus, sdk.PortHandler]] = []
 
     def open_bus(ids: list[int], baudrate: int = 1_000_000, **options: object) -> tuple[EmulatedBus, sdk.PortHandler]:
@@ -299,3 +303,11 @@ def test_tables_are_consistent() -> None:
         for field in (m.TORQUE_ENABLE, m.GOAL_POSITION, m.PRESENT_POSITION, m.BUS_WATCHDOG, m.HOMING_OFFSET):
             assert table.by_address[field.address].size == field.size
         assert table["Model Number"].initial in {model.model_number for model in m.MODELS.values()}
+
+
+def test_load_share_units_per_model() -> None:
+    xm, xl330, xl430 = (m.model_by_name(n) for n in ("XM430-W350", "XL330-M288", "XL430-W250"))
+    assert (xm.current_unit_ma, xl330.current_unit_ma, xl430.current_unit_ma) == (2.69, 1.0, None)
+    assert xm.raw_load(1.0) == round(2300 / 2.69) and xl430.raw_load(-0.5) == -500
+    for model in (xm, xl330, xl430):
+        assert abs(model.load_share(model.raw_load(-0.8)) - 0.8) < 0.01

@@ -203,6 +203,11 @@ def test_fault_and_id_parsing() -> None:
     assert (faults.drop, faults.corrupt, faults.late, faults.late_ms, faults.seed) == (0.1, 0.05, 0.01, 30.0, 7)
     assert faults.alerts == [(2.5, 3, 0x04)] and (faults.unplug_at, faults.unplug_for) == (5.0, 1.5)
     assert parse_faults(format_faults(faults)) == faults
+    heat = parse_faults("block=2@1.5+3,block=4@2,temp=5@0.5:75,thermal=2,overload_s=0.5")
+    assert heat.blocks == [(1.5, 2, 3.0), (2.0, 4, None)] and heat.temps == [(0.5, 5, 75.0)]
+    assert (heat.thermal_s, heat.overload_s) == (2.0, 0.5) and parse_faults(format_faults(heat)) == heat
+    with pytest.raises(KinrigError, match="cannot read"):
+        parse_faults("temp=5@0.5")
     assert parse_ids("1-3,7,9-10") == [1, 2, 3, 7, 9, 10]
     with pytest.raises(KinrigError, match="unknown fault 'jitter'"):
         parse_faults("jitter=1")
@@ -221,8 +226,11 @@ def test_scheduled_alert_and_unplug() -> None:
 
 
 @pytest.fixture
-def sdk_port():
-    """Open stock-SDK ports on emulated buses; every one is closed at the end, whatever happened."""
+def sdk_port(monkeypatch: pytest.MonkeyPatch):
+    """Open stock-SDK ports on emulated buses; every one is closed at the end, whatever happened. The SDK's
+    reply timeout (2 · LATENCY_TIMER + 2 ms) is widened from 34 to 102 ms so that a loaded machine delaying the
+    emulator thread is not a timeout."""
+    monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 50)
     opened: list[sdk.PortHandler] = []
 
     def open_port(path: str, baudrate: int = 1_000_000) -> sdk.PortHandler:
@@ -268,15 +276,15 @@ def test_bus_watchdog_is_fed_by_traffic_and_idle_with_torque_off(sdk_port) -> No
     handler = sdk.PacketHandler(2.0)
     with EmulatedBus([1]) as bus:
         port = sdk_port(bus.port)
-        handler.write1ByteTxRx(port, 1, m.BUS_WATCHDOG.address, 3)  # 60 ms, torque still off
-        time.sleep(0.2)  # torque off: the watchdog does not watch
-        assert bus.emulator.value(1, m.BUS_WATCHDOG) == 3
+        handler.write1ByteTxRx(port, 1, m.BUS_WATCHDOG.address, 10)  # 200 ms, torque still off
+        time.sleep(0.3)  # torque off: the watchdog does not watch
+        assert bus.emulator.value(1, m.BUS_WATCHDOG) == 10
         handler.write1ByteTxRx(port, 1, m.TORQUE_ENABLE.address, 1)
-        deadline = time.monotonic() + 0.4
+        deadline = time.monotonic() + 0.6
         while time.monotonic() < deadline:  # a packet every 10 ms keeps it fed
             assert handler.ping(port, 1)[1] == sdk.COMM_SUCCESS
             time.sleep(0.01)
-        assert bus.emulator.value(1, m.BUS_WATCHDOG) == 3
+        assert bus.emulator.value(1, m.BUS_WATCHDOG) == 10
         until(lambda: bus.emulator.value(1, m.BUS_WATCHDOG) == -1, "the watchdog to trip")
 
 

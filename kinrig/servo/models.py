@@ -111,9 +111,21 @@ class ServoModel:
         return ct.TABLES[self.family].with_model_number(self.model_number)
 
     @property
-    def senses_current(self) -> bool:
-        """Present Current (126) in mA-like units; False: Present Load (0.1 % of the stall torque)."""
-        return ct.TABLES[self.family].by_address[126].name == "Present Current"
+    def current_unit_ma(self) -> float | None:
+        """mA of one Present Current unit (2.69 on XM430, 1 on XL330), None for Present Load models."""
+        unit = ct.TABLES[self.family].by_address[126].unit
+        return float(unit.split()[0]) if unit.endswith("mA") else None
+
+    def load_share(self, raw: int) -> float:
+        """|Present Current| (or |Present Load|) ``raw`` as a share of the stall current: 1.0 = stalled."""
+        unit = self.current_unit_ma
+        return abs(raw) * unit / self.stall_current_ma if unit is not None else abs(raw) / 1000.0
+
+    def raw_load(self, share: float) -> int:
+        """The Present Current (or Load) value of a signed ``share`` of the stall current (inverse of
+        :meth:`load_share`)."""
+        unit = self.current_unit_ma
+        return round(share * self.stall_current_ma / unit) if unit is not None else round(share * 1000.0)
 
 
 MODELS: dict[str, ServoModel] = {

@@ -443,7 +443,8 @@ class Emulator:
             after()
 
     def _backup(self, servo: EmulatedServo, params: bytes, now: float) -> int:
-        """Control Table Backup: 0x01 stores the table (torque off), 0x02 restores it (then reboots)."""
+        """Control Table Backup ("CTRL"): 0x01 stores the table, 0x02 restores its EEPROM area and reboots;
+        with torque on Access Error, a restore without a backup Result Fail."""
         if len(params) != 5 or params[1:] != _BACKUP_MAGIC or params[0] not in (0x01, 0x02):
             return p.ERR_DATA_RANGE
         if servo.torque:
@@ -455,9 +456,7 @@ class Emulator:
             return 0
         if servo.backup is None:
             return p.ERR_RESULT_FAIL
-        servo.table[:64] = servo.backup[:64]
-        servo.power_on(now)
-        servo.table[64:] = bytes(a if i not in (64, 70, 98) else 0 for i, a in enumerate(servo.backup) if i >= 64)
+        servo.table[:64] = servo.backup[:64]  # the EEPROM area comes back; RAM as after a reboot
         servo.power_on(now)
         return 0
 

@@ -311,11 +311,7 @@ class EmulatedServo:
         velocity_units = round(self.velocity / self._ticks_per_unit)
         self.put(128, velocity_units)
         self.put(136, velocity_units)
-        if self.model.senses_current:
-            unit_ma = 2.69 if self.model.family.startswith("XM") else 1.0
-            self.put(126, round(sign * self.load * self.model.stall_current_ma / unit_ma))
-        else:
-            self.put(126, round(sign * self.load * 1000))
+        self.put(126, self.model.raw_load(sign * self.load))
         pwm = min(1.0, abs(self.velocity) / self._no_load + self.load / 2) if table[64] else 0.0
         self.put(124, round(sign * pwm * 885))
         self.put(146, min(255, round(self.temperature)))
