@@ -17,11 +17,16 @@ from kinrig.bundle import load_bundle
 from kinrig.errors import InputError
 from kinrig.mjcf import build_model
 from kinrig.servo import load_puppet_config, write_zero_offsets
-from kinrig.servo.config import parse_puppet_config
+from kinrig.servo.config import PuppetConfig, parse_puppet_config
 from kinrig.servo.worker import dof_addresses
 
 HARDWARE = ROOT / "hardware"
 SHIPPED = sorted(HARDWARE.glob("*.toml"))
+
+
+def _character(config: PuppetConfig) -> Path:
+    assert config.character is not None, f"{config.path}: no character"
+    return config.character
 
 
 def test_the_two_configs_ship() -> None:
@@ -35,7 +40,7 @@ def test_shipped_config_binds_to_its_character(path: Path) -> None:
         course_config(course.group(1))  # skips without the course's bundles
     config = load_puppet_config(path)
     assert config.character is not None and config.character.exists(), f"{path}: character missing"
-    model = build_model(load_bundle(config.character), mesh=False)
+    model = build_model(load_bundle(_character(config)), mesh=False)
     addresses, rest = dof_addresses(model, [s.dof for s in config.servos])
     assert len(set(addresses.tolist())) == len(config.servos)  # one servo per DOF
     for servo, address in zip(config.servos, addresses, strict=True):
@@ -49,7 +54,7 @@ def test_armadillo_config_is_an_arm_of_six_or_more_servos() -> None:
     course_config("armadillo")
     config = load_puppet_config(HARDWARE / "armadillo_arm.toml")
     assert len(config.servos) >= 6
-    rig = load_bundle(config.character)
+    rig = load_bundle(_character(config))
     joints = {int(s.dof.split("_")[1]) for s in config.servos}
     # an arm: a chain that branches off the spine above the hips and ends in an IK handle
     positions = rig.rest_joint_positions()
@@ -139,7 +144,7 @@ def test_write_zero_offsets_keeps_comments_and_is_atomic(tmp_path: Path) -> None
 
 def test_dof_names_resolve_by_index_or_hinge_name() -> None:
     config = load_puppet_config(HARDWARE / "critter.toml")
-    model = build_model(load_bundle(config.character), mesh=False)
+    model = build_model(load_bundle(_character(config)), mesh=False)
     addresses, _ = dof_addresses(model, ["joint_12_y", "upper_arm_L_y"])
     assert addresses[0] == addresses[1]
     name = mujoco.mj_id2name(
@@ -150,26 +155,38 @@ def test_dof_names_resolve_by_index_or_hinge_name() -> None:
         dof_addresses(model, ["joint_99_x"])
 
 
-def test_pose_sequences_load_and_bad_ones_are_located(tmp_path: Path) -> None:
-    from kinrig.pose import rest_qpos
-    from kinrig.servo.play import load_pose_sequence
+def test_the_shipped_clip_is_within_the_critter_servos_speeds() -> None:
+    from kinrig.clip import read_clip
+    from kinrig.servo.play import fastest_servo
 
     config = load_puppet_config(HARDWARE / "critter.toml")
-    model = build_model(load_bundle(config.character), mesh=False)
-    rest = rest_qpos(model)
-    sequence = load_pose_sequence(HARDWARE / "critter_wave.csv", model, rest)
-    assert sequence.duration > 1.0 and sequence.qpos.shape[1] == model.nq
-    address = dof_addresses(model, ["joint_17_z"])[0][0]
-    middle = 0.5 * (sequence.times[0] + sequence.times[1])
-    assert math.isclose(sequence.at(middle)[address], sequence.qpos[:2, address].mean())  # linear in between
-    for text, needle, line in [
-        ("t,joint_17_z\n0,1\n0,2\n", "does not increase", 3),
-        ("t,joint_99_z\n0,1\n", "joint_99_z", 1),
-        ("# comment\nt,joint_17_z\n0,abc\n", "not a number", 3),
-        ("time,joint_17_z\n", "first column must be 't'", 1),
-    ]:
-        path = tmp_path / "bad.csv"
-        path.write_text(text)
-        with pytest.raises(InputError, match=needle) as info:
-            load_pose_sequence(path, model, rest)
-        assert info.value.line == line
+    model = build_model(load_bundle(_character(config)), mesh=False)
+    clip = read_clip(HARDWARE / "critter_wave.csv", model)
+    index, rest = dof_addresses(model, [s.dof for s in config.servos])
+    fastest = fastest_servo(clip, config.servos, index, rest)
+    assert clip.duration > 1.0 and fastest is not None and 0.2 < fastest.ratio <= 1.0, fastest
+
+
+@pytest.mark.parametrize(
+    ("line", "needle"),
+    [
+        ("bus_watchdog_ms = 3000", "[safety]: bus_watchdog_ms must be 0 (off) … 2540, got 3000"),
+        ("stall_share = 1.5", "[safety]: stall_share must be in (0, 1]"),
+        ("heat_margin_c = 2.0", "[safety]: heat_margin_c must be above heat_off_margin_c"),
+        ("stall_time = 1.0", "[safety]: unknown key 'stall_time'"),
+        ("poll_every = 0", "[safety]: poll_every must be ≥ 1"),
+    ],
+)
+def test_bad_safety_table_is_located(tmp_path: Path, line: str, needle: str) -> None:
+    text = config_text([_servo()]) + f"\n[safety]\nheat_off_margin_c = 3.0\n{line}\n"
+    err = _error(tmp_path, text)
+    assert needle in str(err) and err.line == len(text.splitlines())
+
+
+def test_safety_defaults_and_the_shipped_tables() -> None:
+    from kinrig.servo.config import SafetyConfig
+
+    default = parse_puppet_config(config_text([_servo()]), Path("x.toml")).safety
+    assert default == SafetyConfig() and default.bus_watchdog_ms == 100
+    for path in SHIPPED:  # the shipped configs spell the defaults out
+        assert load_puppet_config(path).safety == SafetyConfig(), path.name

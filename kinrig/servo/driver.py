@@ -1,6 +1,6 @@
 """The bus driver, on the real ``dynamixel_sdk``: connect, scan, check, configure, sync write/read, faults.
 
-SDK faults it works around (measured, see ../shared/FACTS.md):
+SDK faults it works around (measured on dynamixel-sdk 4.1.0; docs/notes.md has the details):
 
 - ``txPacket`` drops ``addStuffing``'s result, so ``FF FF FD`` inside parameters went out unstuffed:
   :class:`StuffedPacketHandler` makes the stuffing land in the packet that is sent.
@@ -54,6 +54,22 @@ class ServoError(KinrigError):
 
 class PortGone(ServoError):
     """The serial port failed (unplugged adapter): close it and reconnect."""
+
+
+class WatchdogTripped(ServoError):
+    """Servos found stopped by their Bus Watchdog (-1): an earlier run ended without shutting down."""
+
+    def __init__(self, message: str, ids: list[int]) -> None:
+        super().__init__(message)
+        self.ids = ids
+
+
+WATCHDOG_UNIT_MS = 20  # Bus Watchdog (98) counts in 20 ms; 0 = off, 1…127 = armed, -1 (0xFF) = tripped
+
+
+def watchdog_units(ms: int) -> int:
+    """The Bus Watchdog value for a timeout of ``ms`` milliseconds (rounded up; 0 = off)."""
+    return 0 if ms <= 0 else min(127, -(-ms // WATCHDOG_UNIT_MS))
 
 
 class BusPort(sdk.PortHandler):
@@ -257,6 +273,14 @@ class Driver:
         self.port = port
         self._writer = None
 
+    def __enter__(self) -> Driver:
+        """``with Driver(config, port) as driver:`` opens the port and always closes it."""
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     def close(self) -> None:
         if self.port is not None:
             try:
@@ -459,6 +483,21 @@ class Driver:
             return rd.COMM_TX_FAIL
         port.setPacketTimeout((11 + size) * len(ids))
         return rd.COMM_SUCCESS
+
+    # -- the servos' own Bus Watchdog ---------------------------------------------------------------------
+    def tripped_watchdogs(self, ids: Iterable[int] | None = None) -> list[int]:
+        """The servos (of ``ids``, default all) whose Bus Watchdog reads -1: stopped, no instruction came in time."""
+        values = self.sync_read_all(m.BUS_WATCHDOG, self.config.ids if ids is None else ids)
+        return [i for i, value in values.items() if value == m.BUS_WATCHDOG_TRIPPED]
+
+    def set_watchdogs(self, ms: int, ids: Iterable[int] | None = None) -> None:
+        """Arm every servo's Bus Watchdog to stop it ``ms`` after the last instruction (0: off). A servo
+        whose watchdog tripped is cleared first (the e-Manual: -1 is left by writing 0)."""
+        units = watchdog_units(ms)
+        for servo_id in self.config.ids if ids is None else ids:
+            self.write(servo_id, m.BUS_WATCHDOG, 0)
+            if units:
+                self.write(servo_id, m.BUS_WATCHDOG, units)
 
     def read_positions(self, ids: Iterable[int] | None = None) -> dict[int, int]:
         return self.sync_read(m.PRESENT_POSITION, self.config.ids if ids is None else ids)
