@@ -1,11 +1,11 @@
 """Stall and heat guards: per-servo state from present current and temperature readings (no bus here).
 
-Stall. A servo's load share is |Present Current| / its model's stall current (``stall_current_ma``; models
-that report Present Load, in 0.1 % of the stall torque, give |load| / 1000 directly). Above ``stall_share``
-for ``stall_s`` seconds the servo is *stalled*: the mirror freezes its goal where the servo is (so it stops
-pushing) and reports it. Still above the share ``stall_off_s`` after the freeze: its torque goes off. A frozen
-servo follows the pose again as soon as the pose asks it to turn back, away from what it pushed against
-(:meth:`Guard.release`).
+Stall. A servo's load share is |Present Current| / its model's stall current
+(:meth:`~kinrig.servo.models.ServoModel.load_share`; models that report Present Load, in 0.1 % of the stall
+torque, give |load| / 1000). Above ``stall_share`` for ``stall_s`` seconds the servo is *stalled*: the mirror
+freezes its goal where the servo is (so it stops pushing) and reports it. Still above the share
+``stall_off_s`` after the freeze: its torque goes off. A frozen servo follows the pose again as soon as the
+pose asks it to turn back, away from what it pushed against (:meth:`Guard.release`).
 
 Heat. With Temperature Limit L (the servo's own, address 31, where it shuts itself down) and Present
 Temperature T: T ≥ L − ``heat_margin_c`` derates the servo to ``heat_derate`` of its max_speed (step limit
@@ -20,19 +20,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from kinrig.servo import models as m
 from kinrig.servo.config import SafetyConfig, ServoConfig
 
 HEAT_HYSTERESIS_C = 2.0
-
-
-def load_scale(model: m.ServoModel) -> float:
-    """Share of the stall current per unit of address 126 (its unit from the model's control table):
-    Present Current in ``u`` mA → u / stall_current_ma; Present Load in 0.1 % → 0.001."""
-    number, unit = model.table.by_address[m.PRESENT_CURRENT.address].unit.split()
-    if unit == "%":
-        return float(number) / 100.0
-    return float(number) / model.stall_current_ma
 
 
 @dataclass(frozen=True)
@@ -57,7 +47,6 @@ class Guard:
         self.servos = {s.id: s for s in servos}
         self.safety = safety
         self.state = {s.id: _State() for s in servos}
-        self.scale = {s.id: load_scale(s.model) for s in servos}  # share of stall current per register unit
         self.temperature_limit: dict[int, int] = {}  # id → Temperature Limit (°C), read at connect
 
     def frozen(self, servo_id: int) -> bool:
@@ -74,7 +63,7 @@ class Guard:
             state, servo = self.state[servo_id], self.servos[servo_id]
             if state.off:
                 continue
-            share = abs(value) * self.scale[servo_id]
+            share = servo.model.load_share(value)
             if share <= safety.stall_share:
                 state.over_since = None
                 continue
