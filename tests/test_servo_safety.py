@@ -15,6 +15,7 @@ from conftest import ROOT
 from servo_testing import config_text
 from waiting import until
 
+from kinrig.cli import main
 from kinrig.servo import EmulatedBus, Faults, Mirror, PuppetConfig, load_puppet_config
 from kinrig.servo import models as m
 from kinrig.servo import protocol as p
@@ -296,7 +297,9 @@ def test_an_injected_temperature_derates_the_step_limit(tmp_path: Path) -> None:
         assert int(mirror.step_ticks[0]) == full
 
 
-def test_a_tripped_servo_refuses_the_start_unless_reset_is_asked_for(tmp_path: Path) -> None:
+def test_a_tripped_servo_refuses_the_start_unless_reset_is_asked_for(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     servos = [{"id": i, "dof": f"joint_{i}_x", "min_angle": -45.0, "max_angle": 45.0} for i in (1, 2)]
     config = write_config(tmp_path / "p.toml", servos)
     with EmulatedBus([1, 2]) as bus:
@@ -311,3 +314,5 @@ def test_a_tripped_servo_refuses_the_start_unless_reset_is_asked_for(tmp_path: P
             assert mirror.stats()["faults_by_id"]["watchdog"] == {2: 1}
             assert [_watchdog(bus, i) for i in (1, 2)] == [5, 5]  # cleared and armed
         assert [_watchdog(bus, i) for i in (1, 2)] == [0, 0]
+        assert main(["puppet", "reset", str(config.path), "--port", bus.port]) == 0
+    assert "nothing to clear" in capsys.readouterr().out
