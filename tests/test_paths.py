@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import mujoco
@@ -92,3 +93,15 @@ def test_unknown_puppet_name_is_one_line_exit_2(tmp_path: Path) -> None:
     )
     result = run_kinrig(["servo-sim", "--config", "nonesuch"], tmp_path, ROOT)
     assert result.returncode == 2 and "nonesuch: puppet config not found" in result.stderr
+
+
+def test_a_zipped_kinrig_says_its_data_must_be_unzipped(installed_copy: Path, tmp_path: Path) -> None:
+    archive = tmp_path / "kinrig.zip"
+    with zipfile.ZipFile(archive, "w") as bundle:
+        for path in sorted((installed_copy / "kinrig").rglob("*")):
+            if path.is_file():
+                bundle.write(path, str(path.relative_to(installed_copy)))
+    result = run_kinrig(["convert", "-o", str(tmp_path / "x.xml")], tmp_path, archive)
+    assert result.returncode == 2 and not (tmp_path / "x.xml").exists()
+    assert result.stderr.startswith("kinrig: error: kinrig's data") and "install kinrig unzipped" in result.stderr
+    assert result.stderr.count("\n") == 1
