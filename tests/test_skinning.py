@@ -248,6 +248,10 @@ def test_out_buffers_are_filled_and_returned(skinned, normals):
             assert returned[0] is buffers[0] and returned[1] is buffers[1], name
             np.testing.assert_array_equal(returned[0], fresh[0])
             np.testing.assert_array_equal(returned[1], fresh[1])
+            alone = skinner.positions(data, method, out=buffers[0])  # positions without normals: the same
+            assert alone is buffers[0]
+            np.testing.assert_array_equal(alone, fresh[0])
+        np.testing.assert_array_equal(skinner.positions(data, method), fresh[0])
         assert np.abs(np.linalg.norm(fresh[1], axis=1) - 1).max() <= 1e-5
     with pytest.raises(ValueError, match="out normals must be a"):
         skinner.deform(data, out=(layouts["c"][0], np.empty((count, 3))))  # float64 for a float32 skinner

@@ -160,6 +160,29 @@ class Skinner:
         v = self.num_vertices
         return np.empty((3, v), dtype=self.dtype).T, np.empty((3, v), dtype=self.dtype).T
 
+    def positions(self, data: mujoco.MjData, method: str = "lbs", out: RealArray | None = None) -> RealArray:
+        """(V, 3) skinned positions, world frame, without normals (for a display that computes its own, such as
+        MuJoCo's skin); ``out`` as in :meth:`deform`."""
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
+        positions = self.buffers()[0] if out is None else out
+        self._deform_positions(data, method, positions)
+        return positions
+
+    def _deform_positions(self, data: mujoco.MjData, method: str, positions: RealArray) -> RealArray | None:
+        """Write the skinned positions into ``positions``; the DQS blend coefficients (None for LBS)."""
+        positions_rows = positions.T if positions.T.flags.c_contiguous else self._points
+        coefficients = None
+        if method == "lbs":
+            self._lbs.blend_rows(self._lbs_rows(data), self._maps)
+            apply_homogeneous(self._maps, self._rest_homogeneous, positions_rows)
+        else:
+            coefficients = self._dqs.coefficients(self._joint_quaternions(data))
+            self._dqs.apply(coefficients, self._rest_shifted, positions_rows)
+        if positions_rows is self._points:
+            np.copyto(positions, positions_rows.T)
+        return coefficients
+
     def deform(
         self,
         data: mujoco.MjData,
@@ -185,15 +208,7 @@ class Skinner:
                         f"out {name} must be a ({v}, 3) {self.dtype} array, "
                         f"got {getattr(array, 'dtype', type(array).__name__)} {getattr(array, 'shape', '')}"
                     )
-        positions_rows = positions.T if positions.T.flags.c_contiguous else self._points
-        if method == "lbs":
-            self._lbs.blend_rows(self._lbs_rows(data), self._maps)
-            apply_homogeneous(self._maps, self._rest_homogeneous, positions_rows)
-        else:
-            coefficients = self._dqs.coefficients(self._joint_quaternions(data))
-            self._dqs.apply(coefficients, self._rest_shifted, positions_rows)
-        if positions_rows is self._points:
-            np.copyto(positions, positions_rows.T)
+        coefficients = self._deform_positions(data, method, positions)
         if self.normal_mode == "mesh":
             self._normals(positions, out=normals)
             return positions, normals
@@ -202,6 +217,7 @@ class Skinner:
             apply(self._maps, self._rest_normals, rows, translate=False)
             normalise(rows, self._scratch)  # a blend of rotations is not a rotation: renormalise
         else:
+            assert coefficients is not None
             self._dqs.apply(coefficients, self._rest_normals_shifted, rows)
         if rows is self._directions:
             np.copyto(normals, rows.T)

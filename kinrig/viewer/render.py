@@ -246,7 +246,7 @@ def render_animation(
             meshes = [result.positions]
             labels = [""]
             if side_by_side:
-                meshes.append(session.skin(data, "dqs")[0])
+                meshes.append(session.skin(data, "dqs"))
                 labels = ["LBS", "DQS"]
             save_image(renderer.frame(data, meshes, labels), directory / FRAME_NAME.format(number))
     finally:

@@ -1,7 +1,9 @@
 """The per-frame pipeline shared by the live viewer and the offscreen renderer:
 
     targets (k, 3) → IK (warm-started from the last pose, sub-stepped on long moves) → qpos
-                   → skinning (LBS or DQS) → deformed mesh: positions and normals (V, 3), world frame.
+                   → skinning (LBS or DQS) → deformed mesh: positions (V, 3), world frame.
+
+No normals: the display skin gets MuJoCo's, computed from the faces as it draws (:mod:`~kinrig.viewer.stage`).
 
 It runs on an ``MjData`` the caller owns. The renderer runs it inline; the viewer runs it on a worker thread
 at the rate the targets change (see :mod:`kinrig.viewer.threads`).
@@ -19,7 +21,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from kinrig.arrays import FloatArray, IntArray
+from kinrig.arrays import FloatArray, IntArray, RealArray
 from kinrig.ik import METHODS as IK_METHODS
 from kinrig.ik import IKSolver, VertexHandle
 from kinrig.pose import reset_to_rest
@@ -40,8 +42,7 @@ class Frame:
     """One solved and skinned pose."""
 
     qpos: FloatArray
-    positions: FloatArray | None  # (V, 3) deformed vertices, world frame (None: not skinned yet)
-    normals: FloatArray | None  # (V, 3) unit vertex normals
+    positions: RealArray | None  # (V, 3) deformed vertices, world frame (None: not skinned)
     targets: FloatArray  # (k, 3) what IK was asked to reach
     errors: FloatArray  # (k,) distance from each handle to its target after IK
     iterations: int
@@ -168,12 +169,11 @@ class Session:
         start = time.perf_counter()
         result = self.solver.solve(data, targets)
         solved = time.perf_counter()
-        positions, normals = self.skin(data, skinning or self.skinning) if skin else (None, None)
+        positions = self.skin(data, skinning or self.skinning) if skin else None
         done = time.perf_counter()
         return Frame(
             qpos=data.qpos.copy(),
             positions=positions,
-            normals=normals,
             targets=targets.copy(),
             errors=np.asarray(result.errors, dtype=np.float64),
             iterations=int(result.iterations),
@@ -189,11 +189,10 @@ class Session:
         Its ``targets`` are where the handles are."""
         start = time.perf_counter()
         handles = self.solver.positions(data)  # runs mj_kinematics
-        positions, normals = self.skin(data)
+        positions = self.skin(data)
         return Frame(
             qpos=data.qpos.copy(),
             positions=positions,
-            normals=normals,
             targets=handles,
             errors=np.zeros(len(handles)),
             iterations=0,
@@ -204,10 +203,9 @@ class Session:
             skinning=self.skinning,
         )
 
-    def skin(self, data: mujoco.MjData, method: str | None = None) -> tuple[FloatArray, FloatArray]:
-        """(positions, normals) (V, 3) of the mesh in the pose of ``data`` (kinematics up to date)."""
-        positions, normals = self.skinner.deform(data, method=method or self.skinning)
-        return np.asarray(positions), np.asarray(normals)
+    def skin(self, data: mujoco.MjData, method: str | None = None) -> RealArray:
+        """(V, 3) positions of the mesh in the pose of ``data`` (kinematics up to date), a new array."""
+        return self.skinner.positions(data, method=method or self.skinning)
 
 
 def check_choice(name: str, value: str, choices: tuple[str, ...]) -> None:
