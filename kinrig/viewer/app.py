@@ -218,6 +218,9 @@ class InteractiveViewer:
             if self.snapshots is not None:
                 self.snapshots.close()
             viewer.close()
+            deadline = time.monotonic() + 5.0
+            while viewer.is_running() and time.monotonic() < deadline:
+                time.sleep(0.05)
             time.sleep(0.5)  # let the viewer's thread let go of GLX before the process exits
             for name, handler in handlers.items():
                 signal.signal(getattr(signal, name), handler)
