@@ -310,3 +310,28 @@ def test_root_turn_is_continuous_through_two_full_turns(critter: Rig) -> None:
     steps = np.degrees(np.abs(np.diff(rows, axis=0)).max())
     np.testing.assert_allclose(np.degrees(turn.heading_change()[1:]), 720 / 199)
     assert steps < 10  # 3.6° of heading a frame
+
+
+def pelvis_yaw_range(rig: Rig, qpos: np.ndarray) -> float:
+    """Degrees the root body turns about the critter's up (z) over the poses."""
+    model = build_model(rig, mesh=False)
+    data = mujoco.MjData(model)
+    body = RigIndex.from_model(model).body[rig.root]
+    angles, first = [], None
+    for row in qpos:
+        data.qpos[:] = row
+        mujoco.mj_kinematics(model, data)
+        rotation = data.xmat[body].reshape(3, 3).copy()
+        first = rotation if first is None else first
+        relative = rotation @ first.T  # the turn since the first pose, in world axes
+        angles.append(np.arctan2(relative[1, 0], relative[0, 0]))
+    return float(np.degrees(np.ptp(np.unwrap(angles))))
+
+
+@needs_motion
+def test_pelvis_stays_square_to_the_capture(critter: Rig, walk: Motion, walk_on_critter: Retargeted) -> None:
+    """The capture's hips turn through about 11° in the walk; held within ±15° of its facing, the critter's
+    pelvis turns through less than 40°, while free it would swing the body round to make the stride."""
+    held = pelvis_yaw_range(critter, walk_on_critter.qpos[1:])
+    free = pelvis_yaw_range(critter, retarget(critter, walk, root_span=None, frames=slice(1, None)).qpos)
+    assert held < 40 < 60 < free

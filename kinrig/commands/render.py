@@ -44,6 +44,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         help="with --script/--demo: also write the animation's clip (CSV) here; alone: render this clip at 15 fps",
     )
+    parser.add_argument(
+        "--side-by-side-source",
+        type=Path,
+        metavar="MOTION.bvh",
+        help="with --clip from 'kinrig retarget': draw that BVH's skeleton beside the character, same frame",
+    )
     parser.add_argument("-o", "--output", type=Path, required=True, help="folder for the JPEG frames")
     parser.add_argument("--handles", help="IK handle joint ids, e.g. 15,19,4,8 (replaces the bundle's)")
     parser.add_argument("--skinning", choices=SKINNING_METHODS, default="lbs", help="skinning method (default lbs)")
@@ -71,8 +77,18 @@ def run(args: argparse.Namespace) -> int:
         mp4=args.mp4,
         show_progress=not args.no_progress,
     )
+    if args.side_by_side_source and (args.script or args.demo or not args.clip):
+        raise KinrigError("--side-by-side-source goes with --clip CLIP (a clip written by 'kinrig retarget')")
     if not (args.script or args.demo):
-        summary = render_clip(character, read_clip(args.clip, character.model), args.output, **options)
+        clip = read_clip(args.clip, character.model)
+        beside = None
+        if args.side_by_side_source:
+            from kinrig.bvh import read_bvh
+            from kinrig.retarget import SourceSkeleton
+
+            source = SourceSkeleton.from_clip(clip, read_bvh(args.side_by_side_source))
+            beside = (source.at, source.parents)
+        summary = render_clip(character, clip, args.output, beside=beside, **options)
         print(
             f"wrote {summary.frames} frames {summary.size[0]}x{summary.size[1]} of {args.clip} to "
             f"{summary.directory}/{f', {summary.mp4}' if summary.mp4 else ''} in {summary.seconds:.1f} s"

@@ -22,9 +22,10 @@ name, HANDLE=- drops one. Rigs without joint names need it, e.g. the course arma
 method: the BVH's up axis and facing are turned onto the character's, it is scaled by the ratio of leg
 lengths (root height above the feet; BVH first frame, character rest pose), and each handle's target moves
 along its BVH joint's scaled path relative to the root, the capture's median pose placed on the
-character's rest pose. IK is solved frame by frame, warm-started, with joint limits and a posture term;
-no joint angle changes by more than 20 deg between frames except where the capture itself jumps. The
-root's travel becomes the clip's root_tx/ty/tz columns (not with --in-place).
+character's rest pose. IK is solved frame by frame, warm-started, with joint limits and a posture term,
+the pelvis held within --root-span of rest and turned with the capture's facing; no joint angle changes
+by more than 20 deg between frames except where the capture itself jumps. The root's travel becomes the
+clip's root_tx/ty/tz columns (not with --in-place).
 
 report (printed, and written into the clip's header): frames; per handle, the median and largest distance
 between handle and target as a percentage of the character's size (bounding-box diagonal), also over the
@@ -61,6 +62,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="also follow elbows and knees (named rigs) with this handle weight (default 0: off)",
     )
     parser.add_argument("--posture", type=float, help="posture weight in [0, 1] (default 0.1)")
+    parser.add_argument(
+        "--root-span",
+        type=float,
+        metavar="DEG",
+        help="the root (pelvis) stays within DEG of rest, turned with the capture's facing (default 15; "
+        "a negative value: free)",
+    )
     parser.add_argument("--quiet", action="store_true", help="print only the one-line summary")
     parser.set_defaults(run=run)
 
@@ -77,13 +85,16 @@ def run(args: argparse.Namespace) -> int:
     from kinrig.paths import default_bundle
     from kinrig.retarget import frame_range, retarget
     from kinrig.retarget.mapping import parse_map
-    from kinrig.retarget.solve import POSTURE
+    from kinrig.retarget.solve import POSTURE, ROOT_SPAN_DEG
 
     _positive("--fps", args.fps)
     _positive("--scale", args.scale)
     if not (math.isfinite(args.limb_weight) and args.limb_weight >= 0):
         raise KinrigError(f"--limb-weight must be >= 0, got {args.limb_weight}")
     posture = POSTURE if args.posture is None else args.posture
+    root_span = ROOT_SPAN_DEG if args.root_span is None else (None if args.root_span < 0 else args.root_span)
+    if root_span is not None and not math.isfinite(root_span):
+        raise KinrigError(f"--root-span must be a number of degrees, got {args.root_span}")
     if not (math.isfinite(posture) and 0 <= posture <= 1):
         raise KinrigError(f"--posture must be in [0, 1], got {posture}")
     config = args.config or default_bundle()
@@ -102,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         frames=frames,
         in_place=args.in_place,
         posture=posture,
-        model=model,
+        root_span=root_span,
     )
     result.clip(model, character=str(config)).write(args.output)
     if not args.quiet:

@@ -14,7 +14,7 @@ target paths (:mod:`~kinrig.retarget.align`), solve IK frame by frame and measur
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -31,6 +31,7 @@ from kinrig.retarget.solve import (
     MAX_CHANGE_DEG,
     MAX_ITERS,
     POSTURE,
+    ROOT_SPAN_DEG,
     TOL_SCALE,
     Quality,
     RootTurn,
@@ -39,9 +40,10 @@ from kinrig.retarget.solve import (
     quality,
     solve_frames,
 )
-from kinrig.rig import Rig
+from kinrig.retarget.source import SourceSkeleton, source_metadata
+from kinrig.rig import JointLimit, Rig
 
-__all__ = ["Retargeted", "frame_range", "retarget", "sample_positions"]
+__all__ = ["Retargeted", "SourceSkeleton", "frame_range", "ik_model", "retarget", "sample_positions"]
 
 
 @dataclass
@@ -49,7 +51,7 @@ class Retargeted:
     """A retargeted clip: ``qpos`` (T, nq) at ``times`` (T,) seconds, the root's translation ``root`` (T, 3)
     (its rest position plus the capture's scaled travel; None with ``in_place``), the handles' ``targets``
     (T, k, 3) and ``errors`` (T, k), the capture's joints in the character's frame ``source`` (T, J, 3)
-    (root at the character's root, for drawing beside it), and the ``quality`` report."""
+    (its root where the character's root is, for drawing beside it), and the ``quality`` report."""
 
     motion: Motion
     handles: HandleMap
@@ -63,6 +65,8 @@ class Retargeted:
     source: FloatArray
     quality: Quality
     mapping: list[str]  # 'hand_L (14) <- LeftHand' for each handle
+    frames: slice  # the BVH frames used
+    origin: FloatArray  # the character's root at rest
 
     def clip(self, model: mujoco.MjModel, character: str | None = None) -> Clip:
         """The result in kinrig's clip format, with the quality report in its header."""
@@ -72,10 +76,30 @@ class Retargeted:
             f"scale: {a.scale:.6g}",
             *(f"handle: {line}" for line in self.mapping),
             *self.quality.lines(),
+            *source_metadata(self.motion, self.frames, a.scale, a.rotation, self.origin),
         ]
         return clip_from_poses(
             model, self.times, self.qpos, root=self.root, character=character, fps=self.fps, metadata=header
         )
+
+
+def ik_model(rig: Rig, root_span: float | None = ROOT_SPAN_DEG) -> mujoco.MjModel:
+    """The model IK solves on: ``rig``'s, with the root's Euler angles limited to rest ± ``root_span``
+    degrees (None: as the rig has them). The capture's facing is put into the root afterwards
+    (:class:`~kinrig.retarget.solve.RootTurn`), so this keeps the pelvis square to the capture's facing:
+    without it, minimum-norm IK steps reach a long stride by swinging the whole body about the pelvis
+    (the critter's pelvis turned through 95° on the CMU walk, the capture's hips through 11°)."""
+    if root_span is None:
+        return build_model(rig, mesh=False)
+    root = rig.root
+    own = rig.limits.get(root, {})
+    held = {}
+    for axis, rest in zip("xyz", rig.rest_euler_deg[root].tolist(), strict=True):
+        low, high = rest - root_span, rest + root_span
+        if axis in own:  # the rig's own range too
+            low, high = max(low, own[axis].lower), min(high, own[axis].upper)
+        held[axis] = JointLimit(low, high)
+    return build_model(replace(rig, limits={**rig.limits, root: held}), mesh=False)
 
 
 def frame_range(text: str | None, count: int) -> slice:
@@ -124,9 +148,11 @@ def retarget(
     tol_scale: float = TOL_SCALE,
     max_iters: int = MAX_ITERS,
     max_change_deg: float | None = MAX_CHANGE_DEG,
+    root_span: float | None = ROOT_SPAN_DEG,
     model: mujoco.MjModel | None = None,
 ) -> Retargeted:
-    """Retarget ``motion`` onto ``rig`` (see the package and module docstrings)."""
+    """Retarget ``motion`` onto ``rig`` (see the package and module docstrings). ``model``: the IK model,
+    default :func:`ik_model` (``rig`` with the root held within ``root_span`` degrees of rest)."""
     handle_map = map_handles(rig, motion, mapping, limb_weight, handles)
     positions, _, local = motion.kinematics(frames)
     out_fps = motion.fps if fps is None else float(fps)
@@ -147,7 +173,7 @@ def retarget(
     alignment = align(positions, bvh_parts, rest, rig_parts, pairs, root, scale)
     targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
     if model is None:
-        model = build_model(rig, mesh=False)
+        model = ik_model(rig, root_span)
     turns = alignment.turns()
     qpos, errors, converged, capped = solve_frames(
         model,
@@ -163,7 +189,8 @@ def retarget(
     )
     targets = rest[root] + np.einsum("fij,fkj->fki", turns, targets - rest[root])  # world targets
     travel = None if in_place else rest[root] + root_path(positions, alignment)
-    source = rest[root] + alignment.scale * (positions - positions[:, :1]) @ alignment.rotation.T
+    base = rest[root] if travel is None else travel
+    source = base[..., None, :] + alignment.scale * (positions - positions[:, :1]) @ alignment.rotation.T
     labels = [handle_label(rig, j) for j in handle_map.joints]
     dof_names = [""] * model.nq
     for j in range(model.njnt):
@@ -184,4 +211,6 @@ def retarget(
         source,
         report,
         handle_map.describe(rig, motion),
+        frames,
+        rest[root].copy(),
     )

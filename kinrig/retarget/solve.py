@@ -30,10 +30,12 @@ from kinrig.rig import Rig
 from kinrig.rotations import euler_matrix
 
 #: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
-TOL_SCALE = 2e-4
-MAX_ITERS = 30
+TOL_SCALE = 1e-3
+MAX_ITERS = 5
 POSTURE = 0.1
 #: the first frame: steps per sub-step, and the sub-step length in model sizes
+#: the root's Euler angles stay within this many degrees of rest in the capture's facing frame
+ROOT_SPAN_DEG = 15.0
 #: the largest change of one joint angle between consecutive frames (degrees)
 MAX_CHANGE_DEG = 20.0
 #: a capture "jumps" in a frame where one of its joints turns by more than this (degrees)

@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from kinrig.arrays import FloatArray, IntArray
 from kinrig.clip import Clip
 from kinrig.errors import KinrigError
 from kinrig.progress import progress
@@ -98,9 +99,19 @@ class Offscreen:
         self.gl.make_current()
         mujoco.mjr_uploadMesh(self.model, self.context, mesh_id)
 
-    def draw(self, data: mujoco.MjData, camera: mujoco.MjvCamera, viewport: mujoco.MjrRect, label: str = "") -> None:
+    def draw(
+        self,
+        data: mujoco.MjData,
+        camera: mujoco.MjvCamera,
+        viewport: mujoco.MjrRect,
+        label: str = "",
+        extra: Callable[[mujoco.MjvScene], None] | None = None,
+    ) -> None:
+        """Render ``data``'s pose; ``extra`` may add geoms to the scene before it is drawn."""
         self.gl.make_current()
         mujoco.mjv_updateScene(self.model, data, self.option, None, camera, mujoco.mjtCatBit.mjCAT_ALL, self.scene)
+        if extra is not None:
+            extra(self.scene)
         mujoco.mjr_render(viewport, self.scene, self.context)
         if label:
             mujoco.mjr_overlay(
@@ -195,13 +206,18 @@ class FrameRenderer:
         self.camera = default_camera(character.model, character.vertices, WIDTH / HEIGHT)
 
     def frame(
-        self, data: mujoco.MjData, meshes: list[tuple[NDArray[np.float64], NDArray[np.float64]]], labels: list[str]
+        self,
+        data: mujoco.MjData,
+        meshes: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+        labels: list[str],
+        extra: Callable[[mujoco.MjvScene], None] | None = None,
     ) -> NDArray[np.uint8]:
         """Render ``meshes`` (one per viewport: positions, normals) in the pose of ``data``."""
         for k, (positions, normals) in enumerate(meshes):
             self.mesh.write(positions, normals)
             self.offscreen.upload_mesh(self.mesh.mesh_id)
-            self.offscreen.draw(data, self.camera, mujoco.MjrRect(k * WIDTH, 0, WIDTH, HEIGHT), labels[k])
+            viewport = mujoco.MjrRect(k * WIDTH, 0, WIDTH, HEIGHT)
+            self.offscreen.draw(data, self.camera, viewport, labels[k], extra)
         return self.offscreen.read()
 
     def close(self) -> None:
@@ -265,6 +281,62 @@ def render_animation(
     return RenderSummary(frames, directory, elapsed, renderer.offscreen.backend, (width, HEIGHT), worst, movie)
 
 
+class StickFigure:
+    """Bones (capsules) and joints (spheres) of a skeleton given by positions over time, drawn beside a
+    character: turned upright like it and moved right by 1.2 times its width."""
+
+    RGBA = np.array([0.15, 0.45, 0.9, 1.0], dtype=np.float32)
+
+    def __init__(
+        self,
+        beside: tuple[Callable[[float], FloatArray], IntArray],
+        character: Character,
+        clip: Clip,
+        up: FloatArray,
+    ) -> None:
+        self.at, self.parents = beside
+        self.up = up
+        extent = character.vertices.max(axis=0) - character.vertices.min(axis=0)
+        self.shift = np.array([1.2 * extent[0], 0.0, 0.0])
+        self.radius = 0.012 * float(np.linalg.norm(extent))
+        self.times = clip.times
+        self.vertices = character.vertices
+
+    def points(self, t: float) -> FloatArray:
+        return np.asarray(self.at(t) @ self.up.T + self.shift)
+
+    def fit_points(self) -> FloatArray:
+        """The character's rest mesh and the figure in every frame: what the camera must see."""
+        return np.vstack([self.vertices, *(self.points(float(t)) for t in self.times)])
+
+    def drawer(self, t: float) -> Callable[[mujoco.MjvScene], None]:
+        points = self.points(t)
+
+        def draw(scene: mujoco.MjvScene) -> None:
+            for j, parent in enumerate(self.parents):
+                if scene.ngeom + 2 > scene.maxgeom:
+                    return
+                geom = scene.geoms[scene.ngeom]
+                mujoco.mjv_initGeom(
+                    geom,
+                    mujoco.mjtGeom.mjGEOM_SPHERE,
+                    np.full(3, 1.4 * self.radius),
+                    points[j],
+                    np.eye(3).ravel(),
+                    self.RGBA,
+                )
+                scene.ngeom += 1
+                if parent >= 0 and np.linalg.norm(points[j] - points[parent]) > 1e-9:
+                    geom = scene.geoms[scene.ngeom]
+                    mujoco.mjv_initGeom(
+                        geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), self.RGBA
+                    )
+                    mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, self.radius, points[parent], points[j])
+                    scene.ngeom += 1
+
+        return draw
+
+
 def remove_stale_frames(directory: Path, frames: int) -> None:
     """Delete ``NNN.jpg`` from ``frames`` on: the frames of a longer earlier render."""
     for stale in sorted(directory.glob("[0-9][0-9][0-9].jpg")):
@@ -283,9 +355,13 @@ def render_clip(
     mp4: str | Path | None = None,
     show_progress: bool = True,
     backend: str | None = None,
+    beside: tuple[Callable[[float], FloatArray], IntArray] | None = None,
 ) -> RenderSummary:
     """Render ``clip`` (read against ``character.model``) resampled to 15 fps into ``directory``, as
-    :func:`render_animation` renders a script: no IK, the targets sit on the handles, the root travels."""
+    :func:`render_animation` renders a script: no IK, the targets sit on the handles, the root travels.
+
+    ``beside`` = (positions at clip time t → (J, 3) in the bundle's frame, parents (J,)): a stick figure (the
+    capture a clip was retargeted from) drawn to the character's right, same frame, same camera."""
     frames_clip = clip.resample(FPS)
     frames = frames_clip.num_frames
     if frames > MAX_FRAMES:
@@ -303,9 +379,13 @@ def render_clip(
     up = upright_turn(character.rig.vertices)[0]
     root = model.body_pos.copy()  # apply() moves the root body; put it back afterwards
     renderer = FrameRenderer(character, side_by_side, skeleton, backend)
+    figure = None if beside is None else StickFigure(beside, character, frames_clip, up)
+    if figure is not None:
+        renderer.camera = default_camera(model, figure.fit_points(), WIDTH / HEIGHT)
     start = time.perf_counter()
     try:
         for number in progress(range(frames), frames, f"rendering {directory}", enabled=show_progress):
+            extra = None if figure is None else figure.drawer(float(frames_clip.times[number]))
             frames_clip.apply(data, number, model, up=up)
             frame = session.pose_frame(data)
             data.mocap_pos[character.index.mocap] = frame.targets
@@ -313,7 +393,7 @@ def render_clip(
             labels = ["LBS", "DQS"] if side_by_side else [""]
             if side_by_side:
                 meshes.append(session.skin(data, "dqs"))
-            save_image(renderer.frame(data, meshes, labels), directory / FRAME_NAME.format(number))
+            save_image(renderer.frame(data, meshes, labels, extra), directory / FRAME_NAME.format(number))
     finally:
         renderer.close()
         model.body_pos[:] = root
