@@ -12,8 +12,11 @@ from scipy.spatial.transform import Rotation
 from kinrig.bvh import read_bvh
 from kinrig.cli import main
 from kinrig.errors import InputError
+from kinrig.paths import find_course_data
 
-MOTION = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "motion"
+_COURSE = find_course_data()
+#: the shared captures, beside the course's bundles (``…/data/motion``), else beside the checkout
+MOTION = (_COURSE.parent if _COURSE else Path(__file__).resolve().parents[1].parent / "shared" / "data") / "motion"
 WALK = MOTION / "cmu_12_01_walk.bvh"
 PYBVH = MOTION / "pybvh_example.bvh"
 needs_motion = pytest.mark.skipif(not WALK.exists(), reason="shared motion data not found")

@@ -335,3 +335,26 @@ def test_pelvis_stays_square_to_the_capture(critter: Rig, walk: Motion, walk_on_
     held = pelvis_yaw_range(critter, walk_on_critter.qpos[1:])
     free = pelvis_yaw_range(critter, retarget(critter, walk, root_span=None, frames=slice(1, None)).qpos)
     assert held < 40 < 60 < free
+
+
+@needs_motion
+def test_render_clip_beside_its_capture(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``render --clip --side-by-side-source``: the capture's skeleton (blue) stands right of the critter."""
+    from PIL import Image
+
+    clip = tmp_path / "walk.csv"
+    assert main(["retarget", str(WALK), "-o", str(clip), "--frames", "1:61", "--in-place", "--quiet"]) == 0
+    out = tmp_path / "frames"
+    args = ["render", "--clip", str(clip), "--side-by-side-source", str(WALK), "-o", str(out), "--no-progress"]
+    assert main(args) == 0
+    frames = sorted(out.glob("*.jpg"))
+    assert len(frames) == 8  # 0.5 s at 15 fps
+    pixels = np.asarray(Image.open(frames[4]).convert("RGB")).astype(int)
+    blue = (pixels[..., 2] > 150) & (pixels[..., 2] > pixels[..., 0] + 80)
+    columns = np.flatnonzero(blue.any(axis=0))
+    assert blue.sum() > 500 and columns.min() > pixels.shape[1] // 2  # the figure, all in the right half
+    capsys.readouterr()
+    plain = tmp_path / "plain.csv"
+    plain.write_text("t,joint_0_x\n0,4\n1,5\n")
+    assert main([*args[:2], str(plain), *args[3:]]) == 2
+    assert "kinrig retarget" in capsys.readouterr().err

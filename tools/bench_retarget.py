@@ -9,7 +9,9 @@ second = frames / that time. mink: one position-only ``FrameTask`` per handle si
 solved (the capture's facing taken out), warm-started from the previous frame's pose, iterated each frame
 until every handle is within the same tolerance or the same iteration cap; only this loop is timed.
 
-``--json`` prints ``{"critter": {"frames_per_s", "mink_frames_per_s", "speedup_vs_mink"}, "armadillo": {…}}``.
+``--json`` prints ``{"critter": {"frames_per_s", "mink_frames_per_s", "speedup_vs_mink", "ik_frames_per_s",
+"ik_speedup_vs_mink"}, "armadillo": {…}}``: the last two time kinrig's per-frame IK loop alone on the same
+targets, like for like with mink's loop.
 Without it, a table with each solver's tracking error, and ``--limbs`` adds the elbow/knee handle
 measurement (critter: limb handle weight 0, 0.1, 0.3).
 """
@@ -33,16 +35,17 @@ sys.path.insert(0, str(ROOT))
 
 from kinrig.bundle import load_bundle  # noqa: E402
 from kinrig.bvh import Motion, read_bvh  # noqa: E402
-from kinrig.mjcf import build_model  # noqa: E402
 from kinrig.naming import RigIndex  # noqa: E402
-from kinrig.paths import COURSE_DATA, default_bundle  # noqa: E402
+from kinrig.paths import default_bundle, find_course_data  # noqa: E402
 from kinrig.pose import rest_qpos  # noqa: E402
-from kinrig.retarget import Retargeted, retarget  # noqa: E402
+from kinrig.retarget import Retargeted, ik_model, retarget  # noqa: E402
 from kinrig.retarget.mapping import parse_map  # noqa: E402
-from kinrig.retarget.solve import MAX_ITERS, TOL_SCALE  # noqa: E402
+from kinrig.retarget.solve import MAX_ITERS, TOL_SCALE, solve_frames  # noqa: E402
 from kinrig.rig import Rig  # noqa: E402
 
-WALK = ROOT.parent / "shared" / "data" / "motion" / "cmu_12_01_walk.bvh"
+COURSE = find_course_data()
+#: the shared motion folder sits beside the course's bundles (``…/data/motion``)
+WALK = (COURSE.parent if COURSE else ROOT.parent / "shared" / "data") / "motion" / "cmu_12_01_walk.bvh"
 ARMADILLO_MAP = "15=LeftHand,19=RightHand,4=LeftFoot,8=RightFoot"
 MINK_DAMPING = 1e-4  # as in tools/bench_ik.py
 
@@ -50,9 +53,9 @@ MINK_DAMPING = 1e-4  # as in tools/bench_ik.py
 def characters() -> list[tuple[str, Rig, str | None]]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        out = [("critter", load_bundle(default_bundle()), None)]
-        armadillo = COURSE_DATA / "armadillo" / "skin.config"
-        if armadillo.exists():
+        out: list[tuple[str, Rig, str | None]] = [("critter", load_bundle(default_bundle()), None)]
+        armadillo = COURSE / "armadillo" / "skin.config" if COURSE else None
+        if armadillo is not None and armadillo.exists():
             out.append(("armadillo", load_bundle(armadillo), ARMADILLO_MAP))
     return out
 
@@ -79,6 +82,21 @@ def ik_targets(result: Retargeted, rig: Rig) -> np.ndarray:
     centre = rig.rest_joint_positions()[rig.root]
     turns = result.alignment.turns()
     return centre + np.einsum("fji,fkj->fki", turns, result.targets - centre)
+
+
+def time_kinrig_ik(model: mujoco.MjModel, result: Retargeted, targets: np.ndarray, tol: float, repeat: int) -> float:
+    """Seconds of kinrig's per-frame IK loop alone (:func:`kinrig.retarget.solve.solve_frames`) on ``targets``,
+    fastest of ``repeat``: the like-for-like figure beside mink's loop."""
+    best = np.inf
+    gc.disable()
+    try:
+        for _ in range(repeat):
+            start = time.perf_counter()
+            solve_frames(model, result.handles.joints, result.handles.weights, targets, tol=tol)
+            best = min(best, time.perf_counter() - start)
+    finally:
+        gc.enable()
+    return float(best)
 
 
 def time_mink(model: mujoco.MjModel, joints: list[int], targets: np.ndarray, tol: float) -> tuple[float, np.ndarray]:
@@ -124,22 +142,24 @@ def main(argv: list[str]) -> int:
     summary: dict[str, dict[str, Any]] = {}
     rows = []
     for name, rig, mapping in characters():
-        model = build_model(rig, mesh=False)
+        model = ik_model(rig)
         seconds, result = time_kinrig(rig, motion, model, mapping, args.repeat)
         frames = result.quality.frames
         entry: dict[str, Any] = {"frames_per_s": round(frames / seconds, 1)}
         size = rig.size()
         rows.append((name, "kinrig", frames / seconds, np.median(result.errors) / size, result.errors.max() / size))
+        targets = ik_targets(result, rig)
+        ik_seconds = time_kinrig_ik(model, result, targets, TOL_SCALE * size, args.repeat)
+        entry["ik_frames_per_s"] = round(frames / ik_seconds, 1)
         if not args.no_mink:
             try:
-                mink_seconds, mink_errors = time_mink(
-                    model, result.handles.joints, ik_targets(result, rig), TOL_SCALE * size
-                )
+                mink_seconds, mink_errors = time_mink(model, result.handles.joints, targets, TOL_SCALE * size)
             except ImportError:
                 mink_seconds = None
             if mink_seconds is not None:
                 entry["mink_frames_per_s"] = round(frames / mink_seconds, 1)
                 entry["speedup_vs_mink"] = round(mink_seconds / seconds, 1)
+                entry["ik_speedup_vs_mink"] = round(mink_seconds / ik_seconds, 1)
                 rows.append(
                     (name, "mink", frames / mink_seconds, np.median(mink_errors) / size, mink_errors.max() / size)
                 )
@@ -153,10 +173,13 @@ def main(argv: list[str]) -> int:
         print(f"{name:<10} {solver:<7} {rate:>9.0f} {100 * median:>9.4f} {100 * largest:>7.2f}")
     for name, entry in summary.items():
         if "speedup_vs_mink" in entry:
-            print(f"{name}: {entry['speedup_vs_mink']:.1f}x mink")
+            print(
+                f"{name}: whole retarget {entry['speedup_vs_mink']:.1f}x mink's IK loop; kinrig's IK loop alone "
+                f"{entry['ik_frames_per_s']:.0f} frames/s, {entry['ik_speedup_vs_mink']:.1f}x"
+            )
     if args.limbs:
         rig = characters()[0][1]
-        model = build_model(rig, mesh=False)
+        model = ik_model(rig)
         print("\nelbow/knee handles on the critter (the hands, feet and head are the first 5 handles):")
         print(f"{'limb weight':>11} {'median %':>9} {'max %':>7} {'not conv.':>9} {'change deg':>10} {'frames/s':>9}")
         for weight in (0.0, 0.1, 0.3):
