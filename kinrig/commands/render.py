@@ -8,8 +8,10 @@ from dataclasses import replace
 from pathlib import Path
 
 from kinrig.errors import KinrigError
+from kinrig.ik import METHODS as IK_METHODS
 from kinrig.paths import default_bundle
-from kinrig.viewer.session import IK_METHODS, SKINNING_METHODS, Frame
+from kinrig.skinning import METHODS as SKINNING_METHODS
+from kinrig.viewer.session import Frame
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,7 +53,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="with --clip from 'kinrig retarget': draw that BVH's skeleton beside the character, same frame",
     )
     parser.add_argument("-o", "--output", type=Path, required=True, help="folder for the JPEG frames")
-    parser.add_argument("--handles", help="IK handle joint ids, e.g. 15,19,4,8 (replaces the bundle's)")
+    parser.add_argument(
+        "--handles", help="IK handles: joint ids and vertices v<N>, e.g. 15,19,v1234 (joint ids replace the bundle's)"
+    )
     parser.add_argument("--skinning", choices=SKINNING_METHODS, default="lbs", help="skinning method (default lbs)")
     parser.add_argument("--ik", choices=IK_METHODS, default="dls", help="IK method (default dls)")
     parser.add_argument("--side-by-side", action="store_true", help="1600x600 frames: LBS left, DQS right")
