@@ -358,3 +358,57 @@ def test_render_clip_beside_its_capture(tmp_path: Path, capsys: pytest.CaptureFi
     plain.write_text("t,joint_0_x\n0,4\n1,5\n")
     assert main([*args[:2], str(plain), *args[3:]]) == 2
     assert "kinrig retarget" in capsys.readouterr().err
+
+
+@needs_motion
+def test_walk_plays_on_the_emulated_puppet_within_every_servo_speed(tmp_path: Path) -> None:
+    """The retargeted walk (in place) on ``servo-sim``'s 12 servos with ``--fit``: every goal the bus gets is
+    inside the servo's limits and no faster than its max_speed from one cycle to the next."""
+    import os
+    import subprocess
+    import sys
+
+    from kinrig.paths import puppet_config
+    from kinrig.servo import EmulatedBus, load_puppet_config
+
+    clip = tmp_path / "walk.csv"
+    assert main(["retarget", str(WALK), "-o", str(clip), "--in-place", "--frames", "1:241", "--quiet"]) == 0
+    config_path = puppet_config("critter")
+    config = load_puppet_config(config_path)
+    command = [sys.executable, "-m", "kinrig", "puppet", str(config_path), "--play", str(clip), "--fit"]
+    with EmulatedBus.for_config(config) as bus:
+        done = subprocess.run(
+            [*command, "--port", bus.port], capture_output=True, text=True, timeout=180, env=dict(os.environ)
+        )
+        log = list(bus.emulator.goal_log)
+    assert done.returncode == 0, done.stderr
+    assert "played" in done.stdout
+    dt = 1.0 / config.bus.rate_hz
+    last: dict[int, int] = {}
+    moved: set[int] = set()
+    for _, servo_id, tick, outcome in log:
+        servo = config.servo(servo_id)
+        low, high = servo.tick_limits
+        assert low <= tick <= high and outcome == "applied"
+        if servo_id in last:
+            assert abs(tick - last[servo_id]) <= servo.step_ticks(dt)
+            if tick != last[servo_id]:
+                moved.add(servo_id)
+        last[servo_id] = tick
+    assert len(moved) >= 8  # the walk moves the neck, the arms, the hips and the tail
+
+
+@needs_motion
+def test_readme_example_runs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = Path(__file__).resolve().parent.parent
+    readme = (root / "README.md").read_text()
+    section = readme.split("## Retargeting motion capture", 1)[1].split("\n## ", 1)[0]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    course = course_config("armadillo").parent.parent
+    code = code.replace("../shared/data/cs520", str(course)).replace("../shared/data/motion", str(WALK.parent))
+    monkeypatch.chdir(tmp_path)
+    exec(code, {})
+    assert "handle joint 15: median" in capsys.readouterr().out
+    assert read_clip(tmp_path / "walk.csv", build_model(load_course("armadillo"), mesh=False)).num_frames == 524

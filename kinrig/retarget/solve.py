@@ -65,20 +65,24 @@ class Quality:
         """The report as ``key: value`` lines (printed, and written into the clip's header)."""
         out = [
             f"frames: {self.frames}",
-            f"not converged: {self.not_converged} frames ({self.capped} of them capped at "
+            f"not converged: {_frames(self.not_converged)} ({self.capped} of them capped at "
             f"{MAX_CHANGE_DEG:g} deg of joint change where the capture does not jump)",
             f"largest joint change per frame: {self.max_change_deg:.2f} deg ({self.max_change_dof}, frame "
             f"{self.max_change_frame}); {self.max_change_smooth_deg:.2f} deg where the capture turns no joint by "
-            f"more than {JUMP_DEG:g} deg a frame (it does in {self.capture_jumps} frames)",
+            f"more than {JUMP_DEG:g} deg a frame (it does in {_frames(self.capture_jumps)})",
         ]
         for h, label in enumerate(self.labels):
             out_of_reach = round((1 - self.reachable[h]) * self.frames)
-            reach = f", out of reach in {out_of_reach} frames" if out_of_reach else ""
+            reach = f", out of reach in {_frames(out_of_reach)}" if out_of_reach else ""
             out.append(
                 f"handle {label}: median {100 * self.median[h]:.3f} %, max {100 * self.max[h]:.3f} %, max within "
                 f"reach {100 * self.max_reachable[h]:.3f} % of size{reach}"
             )
         return out
+
+
+def _frames(count: int) -> str:
+    return f"{count} frame" if count == 1 else f"{count} frames"
 
 
 def solve_frames(
