@@ -109,13 +109,13 @@ def render_seconds(character: Character, clip: Clip, frames: int = 15) -> float:
     data = session.new_data()
     renderer = FrameRenderer(character)
     try:
-        renderer.frame(data, [session.skin(data)], [""])  # warm-up: context, first upload
+        renderer.frame(data, [session.skin(data)[0]], [""])  # warm-up: the context, the first frame
         start = time.perf_counter()
         for k in range(frames):
             clip.apply(data, k, character.model)
             frame = session.pose_frame(data)
-            data.mocap_pos[character.index.mocap] = frame.targets
-            pixels = renderer.frame(data, [session.skin(data)], [""])
+            data.mocap_pos[session.target_mocap] = frame.targets
+            pixels = renderer.frame(data, [session.skin(data)[0]], [""])
             Image.fromarray(pixels).save(io.BytesIO(), format="JPEG", quality=92)
         return time.perf_counter() - start
     finally:
