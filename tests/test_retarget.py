@@ -310,3 +310,105 @@ def test_root_turn_is_continuous_through_two_full_turns(critter: Rig) -> None:
     steps = np.degrees(np.abs(np.diff(rows, axis=0)).max())
     np.testing.assert_allclose(np.degrees(turn.heading_change()[1:]), 720 / 199)
     assert steps < 10  # 3.6° of heading a frame
+
+
+def pelvis_yaw_range(rig: Rig, qpos: np.ndarray) -> float:
+    """Degrees the root body turns about the critter's up (z) over the poses."""
+    model = build_model(rig, mesh=False)
+    data = mujoco.MjData(model)
+    body = RigIndex.from_model(model).body[rig.root]
+    angles, first = [], None
+    for row in qpos:
+        data.qpos[:] = row
+        mujoco.mj_kinematics(model, data)
+        rotation = data.xmat[body].reshape(3, 3).copy()
+        first = rotation if first is None else first
+        relative = rotation @ first.T  # the turn since the first pose, in world axes
+        angles.append(np.arctan2(relative[1, 0], relative[0, 0]))
+    return float(np.degrees(np.ptp(np.unwrap(angles))))
+
+
+@needs_motion
+def test_pelvis_stays_square_to_the_capture(critter: Rig, walk: Motion, walk_on_critter: Retargeted) -> None:
+    """The capture's hips turn through about 11° in the walk; held within ±15° of its facing, the critter's
+    pelvis turns through less than 40°, while free it would swing the body round to make the stride."""
+    held = pelvis_yaw_range(critter, walk_on_critter.qpos[1:])
+    free = pelvis_yaw_range(critter, retarget(critter, walk, root_span=None, frames=slice(1, None)).qpos)
+    assert held < 40 < 60 < free
+
+
+@needs_motion
+def test_render_clip_beside_its_capture(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``render --clip --side-by-side-source``: the capture's skeleton (blue) stands right of the critter."""
+    from PIL import Image
+
+    clip = tmp_path / "walk.csv"
+    assert main(["retarget", str(WALK), "-o", str(clip), "--frames", "1:61", "--in-place", "--quiet"]) == 0
+    out = tmp_path / "frames"
+    args = ["render", "--clip", str(clip), "--side-by-side-source", str(WALK), "-o", str(out), "--no-progress"]
+    assert main(args) == 0
+    frames = sorted(out.glob("*.jpg"))
+    assert len(frames) == 8  # 0.5 s at 15 fps
+    pixels = np.asarray(Image.open(frames[4]).convert("RGB")).astype(int)
+    blue = (pixels[..., 2] > 150) & (pixels[..., 2] > pixels[..., 0] + 80)
+    columns = np.flatnonzero(blue.any(axis=0))
+    assert blue.sum() > 500 and columns.min() > pixels.shape[1] // 2  # the figure, all in the right half
+    capsys.readouterr()
+    plain = tmp_path / "plain.csv"
+    plain.write_text("t,joint_0_x\n0,4\n1,5\n")
+    assert main([*args[:2], str(plain), *args[3:]]) == 2
+    assert "kinrig retarget" in capsys.readouterr().err
+
+
+@needs_motion
+def test_walk_plays_on_the_emulated_puppet_within_every_servo_speed(tmp_path: Path) -> None:
+    """The retargeted walk (in place) on ``servo-sim``'s 12 servos with ``--fit``: every goal the bus gets is
+    inside the servo's limits and no faster than its max_speed from one cycle to the next."""
+    import os
+    import subprocess
+    import sys
+
+    from kinrig.paths import puppet_config
+    from kinrig.servo import EmulatedBus, load_puppet_config
+
+    clip = tmp_path / "walk.csv"
+    assert main(["retarget", str(WALK), "-o", str(clip), "--in-place", "--frames", "1:241", "--quiet"]) == 0
+    config_path = puppet_config("critter")
+    config = load_puppet_config(config_path)
+    command = [sys.executable, "-m", "kinrig", "puppet", str(config_path), "--play", str(clip), "--fit"]
+    with EmulatedBus.for_config(config) as bus:
+        done = subprocess.run(
+            [*command, "--port", bus.port], capture_output=True, text=True, timeout=180, env=dict(os.environ)
+        )
+        log = list(bus.emulator.goal_log)
+    assert done.returncode == 0, done.stderr
+    assert "played" in done.stdout
+    dt = 1.0 / config.bus.rate_hz
+    last: dict[int, int] = {}
+    moved: set[int] = set()
+    for _, servo_id, tick, outcome in log:
+        servo = config.servo(servo_id)
+        low, high = servo.tick_limits
+        assert low <= tick <= high and outcome == "applied"
+        if servo_id in last:
+            assert abs(tick - last[servo_id]) <= servo.step_ticks(dt)
+            if tick != last[servo_id]:
+                moved.add(servo_id)
+        last[servo_id] = tick
+    assert len(moved) >= 8  # the walk moves the neck, the arms, the hips and the tail
+
+
+@needs_motion
+def test_readme_example_runs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    root = Path(__file__).resolve().parent.parent
+    readme = (root / "README.md").read_text()
+    section = readme.split("## Retargeting motion capture", 1)[1].split("\n## ", 1)[0]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    course = course_config("armadillo").parent.parent
+    code = code.replace("../shared/data/cs520", str(course)).replace("../shared/data/motion", str(WALK.parent))
+    monkeypatch.chdir(tmp_path)
+    exec(code, {})
+    assert "handle joint 15: median" in capsys.readouterr().out
+    assert read_clip(tmp_path / "walk.csv", build_model(load_course("armadillo"), mesh=False)).num_frames == 524
