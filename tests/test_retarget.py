@@ -412,3 +412,18 @@ def test_readme_example_runs(
     exec(code, {})
     assert "handle joint 15: median" in capsys.readouterr().out
     assert read_clip(tmp_path / "walk.csv", build_model(load_course("armadillo"), mesh=False)).num_frames == 524
+
+
+@needs_motion
+def test_kinrig_export_bvh_retargets_back_onto_the_critter(tmp_path: Path, critter: Rig) -> None:
+    """A retargeted clip exported as BVH by ``kinrig export`` (the critter's own joint names, its rotate
+    orders as channel orders) reads back and retargets onto the critter by name, tracking within 0.5 %."""
+    clip = tmp_path / "walk.csv"
+    assert main(["retarget", str(WALK), "-o", str(clip), "--frames", "1:241", "--in-place", "--quiet"]) == 0
+    exported = tmp_path / "walk.bvh"
+    assert main(["export", "--clip", str(clip), "-o", str(exported)]) == 0
+    motion = read_bvh(exported)
+    assert sorted(n for n, end in zip(motion.names, motion.end, strict=True) if not end) == sorted(critter.names)
+    again = retarget(critter, motion)
+    assert [line.split(" <- ")[1] for line in again.mapping] == ["hand_L", "hand_R", "foot_L", "foot_R", "head_top"]
+    assert (again.quality.max <= 0.005).all(), again.quality.lines()

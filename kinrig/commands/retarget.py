@@ -47,7 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("motion", type=Path, metavar="MOTION.bvh", help="the BVH file")
-    parser.add_argument("config", nargs="?", type=Path, help="skin.config (default: the bundled character)")
+    parser.add_argument(
+        "config", nargs="?", type=Path, metavar="SKIN_CONFIG", help="skin.config (default: the bundled character)"
+    )
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="CLIP.csv", help="clip to write")
     parser.add_argument("--map", metavar="HANDLE=BVHJOINT,...", help="set, add or drop (HANDLE=-) handles")
     parser.add_argument("--fps", type=float, help="frame rate of the clip (default: the BVH's)")
