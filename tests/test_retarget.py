@@ -423,7 +423,7 @@ def test_kinrig_export_bvh_retargets_back_onto_the_critter(tmp_path: Path, critt
     exported = tmp_path / "walk.bvh"
     assert main(["export", "--clip", str(clip), "-o", str(exported)]) == 0
     motion = read_bvh(exported)
-    assert sorted(n for n, end in zip(motion.names, motion.end, strict=True) if not end) == sorted(critter.names)
+    assert sorted(n for n, end in zip(motion.names, motion.end, strict=True) if not end) == sorted(critter.names or [])
     again = retarget(critter, motion)
     assert [line.split(" <- ")[1] for line in again.mapping] == ["hand_L", "hand_R", "foot_L", "foot_R", "head_top"]
     assert (again.quality.max <= 0.005).all(), again.quality.lines()
