@@ -1,10 +1,11 @@
 """The per-frame IK loop and the quality report of a retargeted clip.
 
 Each frame is solved by :class:`kinrig.ik.IKSolver` warm-started from the previous frame's pose (the first
-from the rest pose), with the model's joint limits and a posture term (a pull towards the rest pose in the
-handles' null space, so joints no handle needs stay put). The solver's steps never raise the handle error
-within a frame and are capped in length, so consecutive poses differ only as much as the targets move:
-no flips.
+from the rest pose, long and sub-stepped), a few steps a frame, with the model's joint limits and a posture
+term (a pull towards the rest pose in the handles' null space, so joints no handle needs stay put). The
+solver's steps never raise the handle error within a frame and are capped in length, and a frame's joint
+change is capped (:func:`solve_frames`), so consecutive poses differ only as much as the targets move: no
+flips.
 
 Quality, for each handle: the distance between the handle and its target in every frame, as a fraction of
 the character's size L (bounding-box diagonal of the rest pose), its median and maximum, and the maximum
@@ -33,13 +34,14 @@ from kinrig.rotations import euler_matrix
 TOL_SCALE = 1e-3
 MAX_ITERS = 5
 POSTURE = 0.1
-#: the first frame: steps per sub-step, and the sub-step length in model sizes
 #: the root's Euler angles stay within this many degrees of rest in the capture's facing frame
 ROOT_SPAN_DEG = 15.0
 #: the largest change of one joint angle between consecutive frames (degrees)
 MAX_CHANGE_DEG = 20.0
 #: a capture "jumps" in a frame where one of its joints turns by more than this (degrees)
 JUMP_DEG = 20.0
+#: the first frame (from rest, maybe far away): steps per sub-step, sub-step length in model sizes, and
+#: how often a settled solve is restarted while that still lowers the error
 FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 200, 0.02, 50
 
 
