@@ -105,28 +105,30 @@ def axis_rotations(axis: int, degrees: FloatArray) -> FloatArray:
 
 
 def _axis_matrices(axes: IntArray, radians: FloatArray) -> FloatArray:
-    """(F, n, 3, 3) rotations of n joints about their own axes (n,) (0/1/2) by angles (F, n)."""
+    """(n, F, 3, 3) rotations of n joints about their own axes (n,) (0/1/2) by angles (n, F)."""
     c, s = np.cos(radians), np.sin(radians)
     out = np.zeros((*radians.shape, 3, 3))
     for axis, (i, j) in enumerate([(1, 2), (2, 0), (0, 1)]):  # the plane each axis turns
         m = np.flatnonzero(axes == axis)
         if m.size:
-            out[:, m, axis, axis] = 1.0
-            out[:, m, i, i] = c[:, m]
-            out[:, m, j, j] = c[:, m]
-            out[:, m, i, j] = -s[:, m]
-            out[:, m, j, i] = s[:, m]
+            out[m, :, axis, axis] = 1.0
+            out[m, :, i, i] = c[m]
+            out[m, :, j, j] = c[m]
+            out[m, :, i, j] = -s[m]
+            out[m, :, j, i] = s[m]
     return out
 
 
-def local_frames(
+def _local_frames(
     offsets: FloatArray, channels: list[tuple[str, ...]], first: IntArray, values: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """(translations (F, J, 3), rotations (F, J, 3, 3)) of every joint in its parent's frame: OFFSET plus
-    position channels, and the product of the rotation channels in listed order (module docstring)."""
+    """Joint-major (J, F, 3) translations and (J, F, 3, 3) rotations of every joint in its parent's frame:
+    OFFSET plus position channels, and the product of the rotation channels in listed order. Joint-major,
+    so that gathering the joints of one depth reads whole blocks."""
     frames, joints = values.shape[0], len(channels)
-    translations = np.broadcast_to(offsets, (frames, joints, 3)).copy()
-    rotations = np.broadcast_to(np.eye(3), (frames, joints, 3, 3)).copy()
+    columns_first = np.ascontiguousarray(values.T)  # (C, F)
+    translations = np.broadcast_to(offsets[:, None, :], (joints, frames, 3)).copy()
+    rotations = np.broadcast_to(np.eye(3), (joints, frames, 3, 3)).copy()
     slots: list[list[tuple[int, int, int]]] = [[], [], []]  # (joint, axis, column) of each joint's 1st/2nd/3rd rotation
     for j, names in enumerate(channels):
         turns = 0
@@ -136,12 +138,21 @@ def local_frames(
                 slots[turns].append((j, axis, int(first[j]) + k))
                 turns += 1
             else:
-                translations[:, j, axis] += values[:, first[j] + k]
+                translations[j, :, axis] += columns_first[first[j] + k]
     for slot in slots:
         if slot:
             js, axes, columns = (np.array(column) for column in zip(*slot, strict=True))
-            rotations[:, js] = rotations[:, js] @ _axis_matrices(axes, np.radians(values[:, columns]))
+            rotations[js] = rotations[js] @ _axis_matrices(axes, np.radians(columns_first[columns]))
     return translations, rotations
+
+
+def local_frames(
+    offsets: FloatArray, channels: list[tuple[str, ...]], first: IntArray, values: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """(translations (F, J, 3), rotations (F, J, 3, 3)) of every joint in its parent's frame: OFFSET plus
+    position channels, and the product of the rotation channels in listed order (module docstring)."""
+    translations, rotations = _local_frames(offsets, channels, first, values)
+    return np.ascontiguousarray(translations.swapaxes(0, 1)), np.ascontiguousarray(rotations.swapaxes(0, 1))
 
 
 def forward_kinematics(
@@ -153,7 +164,7 @@ def forward_kinematics(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """World positions (F, J, 3) and rotations (F, J, 3, 3), and local rotations (F, J, 3, 3), for channel
     ``values`` (F, C) (module docstring), all joints of one depth at once."""
-    translations, local = local_frames(offsets, channels, first, values)
+    translations, local = _local_frames(offsets, channels, first, values)
     depth = np.zeros(len(parents), dtype=np.int64)
     for j, parent in enumerate(parents):  # parents come first in a BVH file
         depth[j] = depth[parent] + 1 if parent >= 0 else 0
@@ -162,9 +173,14 @@ def forward_kinematics(
     for level in range(1, int(depth.max(initial=0)) + 1):
         js = np.flatnonzero(depth == level)
         ps = parents[js]
-        rotations[:, js] = rotations[:, ps] @ local[:, js]
-        positions[:, js] = positions[:, ps] + (rotations[:, ps] @ translations[:, js, :, None])[..., 0]
-    return positions, rotations, local
+        parent_rotations = rotations[ps]
+        rotations[js] = parent_rotations @ local[js]
+        positions[js] = positions[ps] + (parent_rotations @ translations[js, :, :, None])[..., 0]
+
+    def frame_major(array: FloatArray) -> FloatArray:
+        return np.ascontiguousarray(array.swapaxes(0, 1))
+
+    return frame_major(positions), frame_major(rotations), frame_major(local)
 
 
 class _Tokens:
