@@ -29,7 +29,6 @@ import os
 import shutil
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -97,28 +96,25 @@ def viewer_rates(character: Character, seconds: float) -> dict[str, float]:
     """Our threaded viewer, then the inline peer, each for ``seconds`` with the target on its circle."""
     from kinrig.viewer.app import InteractiveViewer, ViewerOptions
 
-    app = InteractiveViewer(character, ViewerOptions(quit_after=seconds, handle_signals=False))
+    app = InteractiveViewer(character, ViewerOptions(handle_signals=False))
     rest, radius = app.session.rest_targets(), 0.05 * character.size()
-    start = time.perf_counter()
     plain_tick = app.tick
+    samples: dict[str, float] = {}
+    started: list[float] = []
 
-    def tick(viewer: Any) -> None:  # the drag, without a mouse
+    def tick(viewer: Any) -> None:  # the drag, without a mouse; timed from the first tick (the window is up)
+        now = time.perf_counter()
+        started[:] = started or [now]
         with viewer.lock():
-            app.data.mocap_pos[app.session.target_mocap] = circle(rest, radius, time.perf_counter() - start)
+            app.data.mocap_pos[app.session.target_mocap] = circle(rest, radius, now - started[0])
         plain_tick(viewer)
+        if now - started[0] >= seconds:  # rates over the last second, at the end of the run
+            samples.update(app.rates())
+            app.stop_requested = True
 
     app.tick = tick  # type: ignore[method-assign]
-    samples: dict[str, float] = {}
-
-    def sample() -> None:  # rates over the last second, just before the run ends
-        time.sleep(max(seconds - 0.3, 0.5))
-        samples.update(app.rates())
-
-    sampler = threading.Thread(target=sample)
-    sampler.start()
     with contextlib.redirect_stdout(sys.stderr):  # the viewer's banner: stdout stays the figures (--json)
         app.run()
-    sampler.join()
     samples["mesh_ratio"] = samples["mesh_hz"] / max(samples["display_hz"], 1e-9)
     samples["inline_hz"] = inline_rate(load_character(character.source, verbose=False), seconds)
     return samples
