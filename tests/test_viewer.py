@@ -264,7 +264,8 @@ def test_drag_a_target_and_the_mesh_follows(display: str, tmp_path: Path) -> Non
     assert shot.size == (800, 600)
     time.sleep(1.5)  # past the screenshot (made on the display loop) by more than the rates' window
     assert app.state()["display_hz"] > 0  # the display loop runs while idle
-    assert moved["poses_shown"] > picked["poses_shown"] + 5  # the drag's poses reached the screen, many of them
+    # each change seen between two shots of the drag was a new pose handed to the viewer
+    assert moved["poses_shown"] - picked["poses_shown"] >= len(shots) - 1
 
     # End records JPEG frames until End again; Home puts everything back at rest
     app.xdo("key", "--window", app.window, "End")

@@ -21,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Open a character in MuJoCo's viewer. Each IK handle has a red target: double-click it to "
             "select it, then Ctrl+right-drag to move it in the screen plane (Ctrl+Shift+right-drag: horizontal "
             "plane) — MuJoCo's own gestures. Every change of a target runs IK (warm start, sub-steps on long "
-            "moves) and skinning on a worker thread; the mesh, shaded with its deformed normals, follows. "
+            "moves) and skinning on a worker thread; the mesh follows in every displayed frame. "
             "Double-clicking a bone or a target highlights that joint and its descendants and prints its id "
             "(to choose --handles). Double-clicking the mesh where no bone or target lies behind it (hide the "
             "skeleton with F10 to pick anywhere on the surface) puts a vertex handle on the nearest vertex: an "
