@@ -36,19 +36,16 @@ from typing import Any
 import numpy as np
 
 from kinrig.arrays import FloatArray
-from kinrig.paths import COURSE_DATA, DEFAULT_CHARACTER, default_bundle
+from kinrig.paths import DEFAULT_CHARACTER, character_bundle
 from kinrig.viewer.character import Character, load_character
 from kinrig.viewer.render import FrameRenderer
 from kinrig.viewer.session import Session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from xvfb import start_xvfb  # noqa: E402  (the tests' helper: one piece of code)
+from xvfb import start_xvfb
 
 CHARACTERS = f"{DEFAULT_CHARACTER},armadillo,dragon"
 
-
-def config_of(name: str) -> Path:
-    return default_bundle() if name == DEFAULT_CHARACTER else COURSE_DATA / name / "skin.config"
 
 
 def circle(rest: FloatArray, radius: float, t: float) -> FloatArray:
@@ -173,7 +170,7 @@ def main(argv: list[str]) -> int:
     results: dict[str, dict[str, float]] = {}
     try:
         for name in args.characters.split(","):
-            character = load_character(config_of(name), verbose=False)
+            character = load_character(character_bundle(name), verbose=False)
             figures = pipeline_rate(character, args.seconds)
             figures["offscreen_fps"] = offscreen_rate(character, args.seconds)
             if not args.no_viewer and os.environ.get("DISPLAY"):
