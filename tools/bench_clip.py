@@ -109,13 +109,13 @@ def render_seconds(character: Character, clip: Clip, frames: int = 15) -> float:
     data = session.new_data()
     renderer = FrameRenderer(character)
     try:
-        renderer.frame(data, [session.skin(data)[0]], [""])  # warm-up: the context, the first frame
+        renderer.frame(data, [session.skin(data)], [""])  # warm-up: the context, the first frame
         start = time.perf_counter()
         for k in range(frames):
             clip.apply(data, k, character.model)
-            frame = session.pose_frame(data)
+            frame = session.pose_frame(data, skin=False)
             data.mocap_pos[session.target_mocap] = frame.targets
-            pixels = renderer.frame(data, [session.skin(data)[0]], [""])
+            pixels = renderer.frame(data, [session.skin(data)], [""])
             Image.fromarray(pixels).save(io.BytesIO(), format="JPEG", quality=92)
         return time.perf_counter() - start
     finally:

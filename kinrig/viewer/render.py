@@ -385,12 +385,12 @@ def render_clip(
         for number in progress(range(frames), frames, f"rendering {directory}", enabled=show_progress):
             extra = None if figure is None else figure.drawer(float(frames_clip.times[number]))
             frames_clip.apply(data, number, model, up=up)
-            frame = session.pose_frame(data)
+            frame = session.pose_frame(data, skin=False)
             data.mocap_pos[session.target_mocap] = frame.targets
-            meshes = [session.skin(data, "lbs" if side_by_side else skinning)[0]]
+            meshes = [session.skin(data, "lbs" if side_by_side else skinning)]
             labels = ["LBS", "DQS"] if side_by_side else [""]
             if side_by_side:
-                meshes.append(session.skin(data, "dqs")[0])
+                meshes.append(session.skin(data, "dqs"))
             save_image(renderer.frame(data, meshes, labels, extra), directory / FRAME_NAME.format(number))
     finally:
         renderer.close()

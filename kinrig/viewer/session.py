@@ -184,12 +184,12 @@ class Session:
             skinning=skinning or self.skinning,
         )
 
-    def pose_frame(self, data: mujoco.MjData) -> Frame:
-        """The pose already in ``data.qpos`` (set by someone else: the servo puppet), skinned, no IK.
-        Its ``targets`` are where the handles are."""
+    def pose_frame(self, data: mujoco.MjData, skin: bool = True) -> Frame:
+        """The pose already in ``data.qpos`` (set by someone else: the servo puppet, a clip), no IK; skinned if
+        ``skin``. Its ``targets`` are where the handles are."""
         start = time.perf_counter()
         handles = self.solver.positions(data)  # runs mj_kinematics
-        positions = self.skin(data)
+        positions = self.skin(data) if skin else None
         return Frame(
             qpos=data.qpos.copy(),
             positions=positions,
