@@ -132,27 +132,22 @@ class EmulatedBus:
             raise
 
     def _start(self) -> EmulatedBus:
-        if not self.process:
-            self._emulator = Emulator(
-                self.ids,
-                model=self.model,
-                faults=self.faults,
-                link=self.link,
-                positions=self.positions,
-                wire_baud=self.wire_baud,
-                baudrate=self.baudrate,
-                return_delay=self.return_delay,
-            ).start()
-            return self
-        spec = {
-            "ids": self.ids,
-            "model": self.model if isinstance(self.model, str) else {str(k): v for k, v in self.model.items()},
-            "faults": format_faults(self.faults),
+        options = {
             "link": str(self.link),
-            "positions": {str(k): v for k, v in (self.positions or {}).items()},
+            "positions": self.positions,
             "wire_baud": self.wire_baud,
             "baudrate": self.baudrate,
             "return_delay": self.return_delay,
+        }
+        if not self.process:
+            self._emulator = Emulator(self.ids, model=self.model, faults=self.faults, **options).start()  # type: ignore[arg-type]
+            return self
+        spec = {
+            **options,
+            "ids": self.ids,
+            "model": self.model if isinstance(self.model, str) else {str(k): v for k, v in self.model.items()},
+            "faults": format_faults(self.faults),
+            "positions": {str(k): v for k, v in (self.positions or {}).items()},
         }
         command = [sys.executable, "-m", "kinrig.servo.emulator", json.dumps(spec)]
         self._child = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
