@@ -114,7 +114,7 @@ def test_limits_and_step_limit_hold_for_wild_input(tmp_path: Path, model: mujoco
             stop.set()
             feeder.join()
         stats = mirror.stats()
-        step = mirror.step_ticks
+        step = mirror.full_step_ticks  # the configured speed; the heat guard may only lower it
     log = bus.emulator.goal_log
     assert len(log) >= 12 * 100
     _check_goals(log, config, step)
