@@ -47,7 +47,6 @@ from xvfb import start_xvfb
 CHARACTERS = f"{DEFAULT_CHARACTER},armadillo,dragon"
 
 
-
 def circle(rest: FloatArray, radius: float, t: float) -> FloatArray:
     targets = rest.copy()
     targets[0] += radius * np.array([np.cos(2 * np.pi * t) - 1.0, 0.0, np.sin(2 * np.pi * t)])
