@@ -6,7 +6,10 @@
 - IK handle k (skin.config order) → mocap body ``target_<k>`` at the handle's rest position;
 - keyframe ``rest`` holds the rest Euler angles; mesh ``skin`` is the mesh at rest, in world coordinates;
 - custom texts ``kinrig_joints`` (body names in joint order) and ``kinrig_handles`` (handle joint ids) let
-  a model file be used without its bundle.
+  a model file be used without its bundle;
+- custom numeric ``kinrig_stiffness`` (optional): the IK stiffness of each joint, in joint order, 0 where the
+  bundle gives none (the IK's default rule applies there); custom text ``kinrig_orient`` (optional): the
+  handle joint ids that take an orientation target by default.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ SKIN_MESH = "skin"
 REST_KEY = "rest"
 JOINTS_TEXT = "kinrig_joints"
 HANDLES_TEXT = "kinrig_handles"
+STIFFNESS_NUMERIC = "kinrig_stiffness"
+ORIENT_TEXT = "kinrig_orient"
 
 
 def hinge_name(body: str, axis: str) -> str:
@@ -42,6 +47,14 @@ def _custom_text(model: mujoco.MjModel, name: str) -> str | None:
     return bytes(model.text_data[start : start + size - 1]).decode()
 
 
+def _custom_numeric(model: mujoco.MjModel, name: str) -> NDArray[np.float64] | None:
+    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+    if index < 0:
+        return None
+    start, size = model.numeric_adr[index], model.numeric_size[index]
+    return np.array(model.numeric_data[start : start + size], dtype=np.float64)
+
+
 @dataclass(frozen=True)
 class RigIndex:
     """Ids of a rig's bodies, hinges, sites and targets in a compiled model (joint order = rig order)."""
@@ -54,6 +67,9 @@ class RigIndex:
     site: NDArray[np.int64]  # (n,) site id at each joint origin
     mocap: NDArray[np.int64]  # (k,) mocap index of target_k
     mesh: int  # mesh id of the skin mesh, -1 if the model has none
+    parents: NDArray[np.int64]  # (n,) parent joint of each joint, -1 for the root
+    stiffness: NDArray[np.float64] | None  # (n,) IK stiffness per joint (0: not given), None if the model has none
+    orient: list[int]  # handle joint ids that take orientation by default
 
     @property
     def num_joints(self) -> int:
@@ -96,6 +112,12 @@ class RigIndex:
             [model.body_mocapid[lookup(mujoco.mjtObj.mjOBJ_BODY, target_name(k))] for k in range(len(handles))],
             dtype=np.int64,
         )
+        joint_of_body = {int(b): i for i, b in enumerate(body)}
+        parents = np.array([joint_of_body.get(int(model.body_parentid[b]), -1) for b in body], dtype=np.int64)
+        stiffness = _custom_numeric(model, STIFFNESS_NUMERIC)
+        if stiffness is not None and stiffness.shape != (len(names),):
+            raise ValueError(f"custom numeric {STIFFNESS_NUMERIC} has {stiffness.size} values for {len(names)} joints")
+        orient_text = _custom_text(model, ORIENT_TEXT)
         return RigIndex(
             names=names,
             handles=handles,
@@ -105,6 +127,9 @@ class RigIndex:
             site=site,
             mocap=mocap,
             mesh=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MESH, SKIN_MESH),
+            parents=parents,
+            stiffness=stiffness,
+            orient=[int(h) for h in orient_text.split()] if orient_text else [],
         )
 
     def euler(self, qpos: NDArray[np.float64]) -> NDArray[np.float64]:

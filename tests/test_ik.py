@@ -265,7 +265,7 @@ def test_targets_default_to_the_mocap_targets(armadillo: tuple[Rig, mujoco.MjMod
 def test_alpha_is_the_course_tikhonov_constant_in_radians(armadillo: tuple[Rig, mujoco.MjModel]) -> None:
     """With error_damping=0 one step is exactly the course's (JᵀJ + αI)Δθ = JᵀΔb, θ in radians."""
     _, model = armadillo
-    solver = IKSolver(model, alpha=0.05, error_damping=0.0, max_iters=1)
+    solver = IKSolver(model, alpha=0.05, error_damping=0.0, max_iters=1, stiffness=1.0)
     data = mujoco.MjData(model)
     targets = reachable_targets(solver, random_pose(model, np.random.default_rng(12), 10))
     reset_to_rest(model, data)

@@ -42,6 +42,23 @@ stopped after ``max_iters`` at an arbitrary point of that cycle, so every handle
 that never moved, through the shared palm — jumped between frames. The damping itself was not wrongly
 scaled: α ∝ L² and β_e‖r‖² are both in length², so the solver behaves the same at any model scale.
 
+**Stiffness and pinning.** With a per-DOF stiffness K = diag(k) (:mod:`kinrig.ik.stiffness`: where it comes
+from, and the default rule) the damped step is ``(JᵀJ + λK) Δθ = Jᵀr``. It is solved by substitution: with
+S = K^-½, J̃ = J S and Δθ = S Δφ it becomes the plain rule on J̃, ``(J̃ᵀJ̃ + λI) Δφ = J̃ᵀr`` — so the dual form
+is ``Δθ = K⁻¹Jᵀ(JK⁻¹Jᵀ + λI)⁻¹ r`` — and ``pinv`` and ``transpose`` take the same weighting: pinv gives the
+step of least Σ k_d Δθ_d² that solves JΔθ = r, transpose Δθ = γ K⁻¹Jᵀr. A pinned DOF has s = 0 (k = ∞): its
+column is 0, its step 0, and the posture pull leaves it alone, so it never moves. K = I skips the scaling
+entirely: the solver is then exactly the one without stiffness.
+Stiffness is a preference, not a constraint: when a step with it keeps more than ``RELAX_RATIO`` (¼) of the
+error — the light joints cannot do the move alone, for example every target moved with the whole body —
+the rest of the solve runs with K = I (pins stay). A one-limb drag converges on the first steps and never
+relaxes; the benchmark's random whole-body poses relax after a step or two and take 5 iterations instead of
+4. The switch is per solve, so a whole-body path that needs the stiff joints every frame alternates between
+stiff and relaxed frames, and its angles are less smooth than with K = I (the errors stay smooth).
+A step that is rejected is retried without the posture pull (a plain descent step, which a large enough
+damping always makes acceptable; the pull alone can raise the error forever when the stiff joints cannot
+undo it).
+
 **Holding still.** A solve *holds* when it gets the same targets as the last solve, from the pose that solve
 left (the viewer's case while nothing is dragged). Then it takes no sub-steps, and a step must lower the
 weighted error norm by at least ``STALL`` · tol (5 % of the tolerance) to be kept; a smaller gain is undone and
@@ -68,7 +85,7 @@ are out of reach too) and the rest of the move is solved in one piece.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -80,6 +97,7 @@ from kinrig.arrays import FloatArray
 from kinrig.ik.handles import Handle, HandleSet
 from kinrig.ik.limits import HOLD_ROUNDS, JointLimits
 from kinrig.ik.steps import METHODS, DampedLeastSquares, StepRule, make_rule
+from kinrig.ik.stiffness import dof_stiffness
 from kinrig.ik.substeps import substep_targets
 from kinrig.naming import RigIndex
 from kinrig.pose import reset_to_rest, rest_qpos
@@ -92,6 +110,9 @@ SUBSTEP_REACH = 2.0
 #: the damping boost μ: × BOOST_UP on a rejected step, × BOOST_DOWN (down to 1) on an accepted one; a solve
 #: whose μ passes MAX_BOOST without lowering the error has settled (a stationary point of the error)
 BOOST_UP, BOOST_DOWN, MAX_BOOST = 4.0, 1.0 / 3.0, 4.0**10
+#: a step that keeps more than RELAX_RATIO of the weighted error relaxes the stiffness to 1 for the rest of the
+#: solve (see "Stiffness and pinning")
+RELAX_RATIO = 0.25
 #: held targets: a step must lower the weighted error norm by STALL · tol to be kept (see "Holding still")
 STALL = 0.05
 
@@ -190,6 +211,8 @@ class IKSolver:
         error_damping: float = 0.25,
         max_step: float = 1.0,
         max_error: float | None = None,
+        stiffness: ArrayLike | None = None,
+        pinned: Iterable[int] = (),
     ) -> None:
         kinds = set(model.jnt_type.tolist())
         if not kinds <= {int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)}:
@@ -231,15 +254,74 @@ class IKSolver:
         self._saved = np.zeros(model.nq)  # the pose with the lowest error so far in a solve
         #: the targets of the last solve and the pose it left (sub-steps continue from those targets)
         self._last_goal, self._last_qpos = b"", b""
+        self._scale = np.ones(cols)  # s = K^-½ per DOF, 0 where pinned (see "Stiffness and pinning")
+        self._active_scale = self._scale
+        self._pulling = True  # the posture pull is on (off while a rejected step is retried)
+        self._jac_scaled = np.zeros((rows, cols))
+        self._pinned: frozenset[int] = frozenset()
         self.method = method
         self.handle_weights = handle_weights  # type: ignore[assignment]
         self.posture_weight = posture_weight
+        self.stiffness = stiffness  # type: ignore[assignment]
+        self.pinned = pinned  # type: ignore[assignment]
 
     # -- settings that can change between solves ---------------------------------------------------------
 
     def __setattr__(self, name: str, value: Any) -> None:
         check = _SETTINGS.get(name)
         object.__setattr__(self, name, value if check is None else check(name, value))
+        if not name.startswith("_"):
+            object.__setattr__(self, "_last_qpos", b"")  # a changed setting: the next solve is not a held one
+
+    @property
+    def stiffness(self) -> FloatArray:
+        """Per-DOF stiffness K (nv,) of the step (see the module docstring), a copy. Set it to an (nv,)
+        array (per DOF), an (n,) array (per rig joint, for its three hinges), a number, or None: the model's
+        own (:func:`kinrig.ik.stiffness.model_stiffness`: its ``kinrig_stiffness`` numeric, else the default
+        rule from the handles). Positive and finite; pinning (infinite stiffness) is :attr:`pinned`."""
+        return self._stiffness.copy()
+
+    @stiffness.setter
+    def stiffness(self, value: ArrayLike | None) -> None:
+        self._stiffness = dof_stiffness(self.model, self.index, self.handles, value)
+        self._update_scale()
+
+    @property
+    def pinned(self) -> frozenset[int]:
+        """Rig joint ids whose DOFs are frozen (stiffness ∞): no solve moves them. Assign any iterable of
+        joint ids, or use :meth:`pin` / :meth:`unpin`; takes effect at the next solve, no rebuild."""
+        return self._pinned
+
+    @pinned.setter
+    def pinned(self, joints: Iterable[int]) -> None:
+        chosen = frozenset(int(j) for j in joints)
+        outside = sorted(j for j in chosen if not 0 <= j < self.index.num_joints)
+        if outside:
+            raise ValueError(f"pinned: joint {outside[0]} is outside 0..{self.index.num_joints - 1}")
+        self._pinned = chosen
+        self._update_scale()
+
+    def pin(self, joint: int, pinned: bool = True) -> None:
+        """Pin (or with ``pinned=False`` unpin) rig joint ``joint``."""
+        self.pinned = self._pinned | {joint} if pinned else self._pinned - {joint}
+
+    def unpin(self, joint: int) -> None:
+        self.pin(joint, False)
+
+    def _update_scale(self) -> None:
+        if not hasattr(self, "_stiffness"):
+            return  # during __init__, before the stiffness is set
+        scale = 1.0 / np.sqrt(self._stiffness)
+        frozen = np.array(sorted(self._pinned), dtype=np.int64)
+        self._pinned_dofs = self.index.dof[frozen].reshape(-1)
+        scale[self._pinned_dofs] = 0.0
+        self._scale[:] = scale
+        self._scaled = not bool((scale == 1.0).all())
+        self._free = np.where(scale > 0, 1.0, 0.0)  # the relaxed scale: K = 1, pinned DOFs still 0
+        self._has_pins = bool(self._pinned_dofs.size)
+        self._scaling = self._scaled  # the step in progress uses the scaled rule
+        #: ‖Δθ‖ ≤ √bound2 · ‖r‖ / (2√λ) for dls, stiff or relaxed
+        self._bound2 = max(1.0, float((scale * scale).max()))
 
     @property
     def method(self) -> str:
@@ -376,6 +458,9 @@ class IKSolver:
         limits = self.limits
         limited = limits.active
         constrained = self._posture > 0 or limited
+        scaled, bound2 = self._scaled, self._bound2
+        stiff = scaled  # the stiffness is in use (until relaxed; pinned DOFs stay pinned)
+        self._active_scale = self._scale
         last = self.max_iters
         subtract, dot, multiply, copyto = np.subtract, np.dot, np.multiply, np.copyto
         saved = self._saved
@@ -413,8 +498,18 @@ class IKSolver:
             if stall and not retry and best - merit < stall * (math.sqrt(best) + math.sqrt(merit)):
                 # held targets: a step that lowers the error norm by less than ``stall`` is not worth taking
                 copyto(qpos, saved)  # √best − √merit < stall, written without a division
-                self._evaluate(data, goal)
-                return iteration, False
+                if not stiff:
+                    self._evaluate(data, goal)
+                    return iteration, False
+                stiff = False  # ... unless the stiff joints, relaxed, can make it worth it
+                self._active_scale = self._free
+                scaled = self._has_pins  # relaxed without pins: the plain rule
+                best, retry = math.inf, True
+                continue
+            if stiff and not retry and merit > RELAX_RATIO * best:
+                stiff = False  # the light joints alone are not getting there: let the stiff ones help
+                self._active_scale = self._free
+                scaled = self._has_pins  # relaxed without pins: the plain rule
             best = merit
             copyto(saved, qpos)
             if retry:
@@ -440,14 +535,19 @@ class IKSolver:
                 damping = boost * max(damping, floor)
             shrink = 1.0 if damped else 1.0 / boost  # pinv and transpose have no damping: shorter steps instead
             if constrained:
+                self._scaling = scaled
+                self._pulling = boost == 1.0  # a retried step is a plain descent step: no posture pull
                 self._constrained_step(qpos, jac, residual, damping, shrink)
             else:
-                rule(jac, residual, damping, step)
+                if scaled:
+                    self._scaled_rule(jac, residual, damping, step)
+                else:
+                    rule(jac, residual, damping, step)
                 if shrink < 1.0:
                     self._shorten(step, shrink)
-                elif damped and total <= 4.0 * damping * cap2:
-                    # ‖Jᵀ(JJᵀ + λI)⁻¹r‖ ≤ ‖r‖ / (2√λ) (each singular value σ maps to σ/(σ² + λ) ≤ 1/(2√λ)):
-                    # within max_step, so the step needs no check (finite r, λ > 0 ⇒ finite)
+                elif damped and total * bound2 <= 4.0 * damping * cap2:
+                    # ‖S J̃ᵀ(J̃J̃ᵀ + λI)⁻¹r‖ ≤ max(s) ‖r‖ / (2√λ) (each singular value σ of J̃ = JS maps to
+                    # σ/(σ² + λ) ≤ 1/(2√λ)): within max_step, so no check is needed (finite r, λ > 0 ⇒ finite)
                     qpos += step
                     continue
             length2 = float(step @ step)
@@ -460,6 +560,13 @@ class IKSolver:
             if limited:
                 limits.clip(qpos)  # θ + (clip(θ + Δθ) − θ) can round past a bound by an ulp
         return last, False
+
+    def _scaled_rule(self, jac: FloatArray, residual: FloatArray, damping: float, out: FloatArray) -> None:
+        """The rule on J̃ = J S, then Δθ = S Δφ with S = K^-½ (0 on pinned DOFs; see the module docstring)."""
+        scale = self._active_scale
+        np.multiply(jac, scale, out=self._jac_scaled)
+        self._rule(self._jac_scaled, residual, damping, out)
+        out *= scale
 
     def _evaluate(self, data: mujoco.MjData, goal: FloatArray) -> None:
         """Kinematics and the handle errors (``self._error``) at the pose in ``data``."""
@@ -520,8 +627,9 @@ class IKSolver:
     ) -> None:
         """``self._step`` = m + rule(J, r − J m) with m = β_p (θ_r − θ) (0 on held DOFs), or rule(J, r);
         then capped and shortened by ``shrink`` (< 1 only for the undamped rules, see :meth:`_shorten`)."""
-        rule, step = self._rule, self._step
-        if not self._posture:
+        rule = self._scaled_rule if self._scaling else self._rule
+        step = self._step
+        if not (self._posture and self._pulling):
             rule(jac, residual, damping, step)
         else:
             pull = self._pull
@@ -529,6 +637,7 @@ class IKSolver:
             pull *= self._posture
             if held is not None:
                 pull[held] = 0.0
+            pull[self._pinned_dofs] = 0.0
             rule(jac, residual - jac @ pull, damping, step)
             step += pull
         if shrink < 1.0:

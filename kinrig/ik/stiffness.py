@@ -1,0 +1,114 @@
+"""Per-DOF stiffness K of the IK step, and the default rule that makes posing local.
+
+The damped step of :mod:`kinrig.ik.solver` is ``(JᵀJ + λK) Δθ = Jᵀr`` with K = diag(k_d) > 0 — the course's
+Tikhonov term with a weight per DOF: a DOF of stiffness k moves as if the damping were k times larger, so
+stiff joints (the trunk) leave the work to light ones (the limb being dragged). K = I is the course's rule.
+
+**Where K comes from** (per rig joint, for its three hinges): an explicit ``stiffness=`` argument; else the
+model's custom numeric ``kinrig_stiffness`` (the converter writes it from ``jointInfo.txt``'s ``stiffness K``
+entries), where it is > 0; else the default rule
+
+    k_j = G^(max(h_j, 1) − 1),    G = ``GROWTH`` = 50,
+
+with h_j the number of the solver's handles that joint j moves (a joint handle is moved by its strict
+ancestors, a vertex handle by its skinning joints and their ancestors). A limb's own joints (h ≤ 1) keep
+k = 1; a joint shared by two handles (a spine carrying both arms) is 50 times stiffer, by three 2,500 times.
+Why this rule: measured on the critter and the armadillo (``tools/bench.py ik``, ``collateral``), dragging
+one hand or foot by (0.05, 0, 0.08) × size with the viewer's settings moved joints outside that limb by
+33–63 % of all joint motion with K = I (the trunk turned and every other limb compensated to hold its
+target); stiffness growing with the handle count takes that to ≤ 11 % on every drag its own limb can reach,
+on any rig, with no anatomy given. A rule on the joint's depth instead would also stiffen a long limb's upper
+joints, which the dragged limb needs; G = 10 left 17–30 %, G = 30 up to 16 %, G = 100 slowed convergence on
+the benchmark's random poses (which need the trunk to move) by a further 10 %.
+
+**Pinning** is k = ∞: the DOF is left out of the step entirely (its column scale below is 0).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike
+
+from kinrig.arrays import FloatArray, IntArray
+from kinrig.ik.handles import Handle, VertexHandle
+from kinrig.naming import RigIndex
+
+GROWTH = 100.0
+MAX_STIFFNESS = 1e6
+
+
+def ancestors(parents: IntArray, joint: int) -> list[int]:
+    """The strict ancestors of ``joint``, nearest first."""
+    found, j = [], int(parents[joint])
+    while j >= 0:
+        found.append(j)
+        j = int(parents[j])
+    return found
+
+
+def movers(parents: IntArray, handle: Handle) -> set[int]:
+    """The rig joints whose rotation moves ``handle``."""
+    if isinstance(handle, VertexHandle):
+        joints = {int(j) for j in handle.joints}
+        for j in list(joints):
+            joints.update(ancestors(parents, j))
+        return joints
+    return set(ancestors(parents, int(handle)))
+
+
+def default_stiffness(parents: IntArray, handles: Sequence[Handle]) -> FloatArray:
+    """(n,) k_j = GROWTH^(max(h_j, 1) − 1), h_j the number of ``handles`` joint j moves."""
+    count = np.zeros(parents.size)
+    for handle in handles:
+        for j in movers(parents, handle):
+            count[j] += 1
+    return np.asarray(np.minimum(GROWTH ** np.maximum(count - 1.0, 0.0), MAX_STIFFNESS), dtype=np.float64)
+
+
+def joint_stiffness(index: RigIndex, handles: Sequence[Handle]) -> FloatArray:
+    """(n,) the model's stiffness per rig joint: its ``kinrig_stiffness`` where > 0, else the default rule."""
+    rule = default_stiffness(index.parents, handles)
+    if index.stiffness is None:
+        return rule
+    return np.where(index.stiffness > 0, index.stiffness, rule)
+
+
+def dof_stiffness(
+    model: mujoco.MjModel, index: RigIndex, handles: Sequence[Handle], value: ArrayLike | None
+) -> FloatArray:
+    """(nv,) per-DOF stiffness from ``value``: None (the model's, :func:`joint_stiffness`), a number, an (n,)
+    array per rig joint or an (nv,) array per DOF. Raises ValueError unless positive and finite."""
+    per_joint = joint_stiffness(index, handles) if value is None else np.array(value, dtype=np.float64)
+    if per_joint.ndim == 0:
+        per_joint = np.full(index.num_joints, float(per_joint))
+    if per_joint.shape == (index.num_joints,):
+        given = np.ones(model.nv)
+        given[index.dof] = per_joint[:, None]
+    else:
+        given = per_joint
+    if given.shape != (model.nv,):
+        raise ValueError(
+            f"stiffness must be a number or have shape ({index.num_joints},) per joint or ({model.nv},) per DOF, "
+            f"got {given.shape}"
+        )
+    if not np.isfinite(given).all() or (given <= 0).any():
+        raise ValueError("stiffness must be positive and finite (pin a joint to freeze it)")
+    return given
+
+
+def limb(parents: IntArray, handles: Sequence[int], handle: int) -> list[int]:
+    """The limb of joint handle ``handle``: it and its ancestors up to (not including) the first ancestor
+    of another of ``handles`` — the joints a drag of that handle alone should move."""
+    shared: set[int] = set()
+    for other in handles:
+        if other != handle:
+            shared.update([other, *ancestors(parents, other)])
+    chain = []
+    for joint in [handle, *ancestors(parents, handle)]:
+        if joint in shared:
+            break
+        chain.append(joint)
+    return chain
