@@ -12,6 +12,7 @@ from __future__ import annotations
 import re
 import warnings
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -198,11 +199,28 @@ def read_weights(path: Path, num_vertices: int, num_joints: int) -> SkinWeights:
     return SkinWeights.from_triples(vertex, joint, weight, num_vertices, num_joints)
 
 
-def read_joint_info(path: Path, count: int) -> tuple[list[str] | None, dict[int, dict[str, JointLimit]]]:
-    """Names and limits from a joint info file: ``index [name|-] [axis lower upper]...`` (degrees)."""
+@dataclass
+class JointInfo:
+    """What a joint info file says: names (None: none given), limits, stiffness and orientation handles."""
+
+    names: list[str] | None
+    limits: dict[int, dict[str, JointLimit]]
+    stiffness: dict[int, float]
+    orient: list[int]
+
+
+#: joint info keywords: ``stiffness K`` (the joint's IK stiffness) and ``orient`` (its handle takes orientation)
+INFO_KEYWORDS = ("stiffness", "orient")
+
+
+def read_joint_info(path: Path, count: int) -> JointInfo:
+    """A joint info file: ``index [name|-] [axis lower upper]... [stiffness K] [orient]`` (degrees)."""
     text = read_text(path, "joint info file")
     names: dict[int, str] = {}
     limits: dict[int, dict[str, JointLimit]] = {}
+    stiffness: dict[int, float] = {}
+    orient: list[int] = []
+    seen: set[int] = set()
     for number, raw in enumerate(text.splitlines(), start=1):
         tokens = raw.split("#", 1)[0].split()
         if not tokens:
@@ -210,12 +228,24 @@ def read_joint_info(path: Path, count: int) -> tuple[list[str] | None, dict[int,
         index = _integer(path, (tokens[0], number), "joint index")
         if not 0 <= index < count:
             raise BundleError(path, f"joint {index} is out of range 0..{count - 1}", number)
-        if index in names or index in limits:
+        if index in seen:
             raise BundleError(path, f"joint {index} is listed twice", number)
-        rest = tokens[1:]
+        seen.add(index)
+        rest = []
+        words = iter(tokens[1:])
+        for word in words:  # the keywords (never names: those may not be keywords) may stand anywhere
+            if word == "orient":
+                orient.append(index)
+            elif word == "stiffness":
+                value = _number(path, (next(words, "(missing)"), number), "stiffness")
+                if value <= 0:
+                    raise BundleError(path, f"stiffness {value} must be positive", number)
+                stiffness[index] = value
+            else:
+                rest.append(word)
         if len(rest) % 3 == 1:
             if rest[0] != "-":
-                if not NAME_PATTERN.match(rest[0]) or re.fullmatch(r"target_\d+", rest[0]):
+                if not NAME_PATTERN.match(rest[0]) or re.fullmatch(r"target_\d+", rest[0]) or rest[0] in INFO_KEYWORDS:
                     raise BundleError(path, f"{rest[0]!r} is not a usable joint name", number)
                 names[index] = rest[0]
             rest = rest[1:]
@@ -231,11 +261,11 @@ def read_joint_info(path: Path, count: int) -> tuple[list[str] | None, dict[int,
                 raise BundleError(path, f"limit {axis}: lower {lower} is above upper {upper}", number)
             limits.setdefault(index, {})[axis] = JointLimit(lower, upper)
     if not names:
-        return None, limits
+        return JointInfo(None, limits, stiffness, orient)
     full = [names.get(i, f"joint_{i}") for i in range(count)]
     if len(set(full)) != count:
         raise BundleError(path, "joint names must be unique")
-    return full, limits
+    return JointInfo(full, limits, stiffness, orient)
 
 
 def _read_handles(path: Path, value: str, line: int, count: int) -> list[int]:
@@ -277,11 +307,24 @@ def load_bundle(config_path: str | Path) -> Rig:
     handles: list[int] = []
     if "IKJointIDs" in config:
         handles = _read_handles(config_path, *config["IKJointIDs"], count)
-    names: list[str] | None = None
-    limits: dict[int, dict[str, JointLimit]] = {}
+    info = JointInfo(None, {}, {}, [])
     if "jointInfoFilename" in config:
-        names, limits = read_joint_info(folder / config["jointInfoFilename"][0], count)
-    return Rig(parents, translations, euler, orients, orders, vertices, faces, weights, handles, names, limits)
+        info = read_joint_info(folder / config["jointInfoFilename"][0], count)
+    return Rig(
+        parents,
+        translations,
+        euler,
+        orients,
+        orders,
+        vertices,
+        faces,
+        weights,
+        handles,
+        info.names,
+        info.limits,
+        info.stiffness,
+        info.orient,
+    )
 
 
 def format_weights(weights: SkinWeights) -> str:
@@ -324,15 +367,20 @@ def write_bundle(rig: Rig, folder: str | Path, mesh_name: str = "mesh.obj") -> P
         write_weights(folder / "jointWeights.txt", rig.weights)
         config.append(("jointWeightsFilename", "jointWeights.txt"))
     config.append(("IKJointIDs", ", ".join(str(h) for h in rig.handles)))
-    if rig.names or rig.limits:
+    if rig.names or rig.limits or rig.stiffness or rig.orient:
         with atomic_open(folder / "jointInfo.txt") as handle:
-            handle.write("# kinrig joint info: index, name ('-' for none), then 'axis lower upper' in degrees\n")
+            handle.write(
+                "# kinrig joint info: index, name ('-' for none), 'axis lower upper' (degrees), 'stiffness K' (IK),"
+                " 'orient' (the handle's target takes an orientation)\n"
+            )
             for i in range(rig.num_joints):
                 name = rig.names[i] if rig.names else "-"
-                ranges = " ".join(
-                    f"{axis} {lim.lower!r} {lim.upper!r}" for axis, lim in sorted(rig.limits.get(i, {}).items())
-                )
-                handle.write(f"{i} {name} {ranges}".rstrip() + "\n")
+                fields = [f"{axis} {lim.lower!r} {lim.upper!r}" for axis, lim in sorted(rig.limits.get(i, {}).items())]
+                if i in rig.stiffness:
+                    fields.append(f"stiffness {rig.stiffness[i]!r}")
+                if i in rig.orient:
+                    fields.append("orient")
+                handle.write(" ".join([str(i), name, *fields]) + "\n")
         config.append(("jointInfoFilename", "jointInfo.txt"))
     if not rig.handles:
         config = [entry for entry in config if entry[0] != "IKJointIDs"]

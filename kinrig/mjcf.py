@@ -17,7 +17,16 @@ import numpy as np
 
 from kinrig.atomic import write_text_atomic
 from kinrig.errors import KinrigError
-from kinrig.naming import HANDLES_TEXT, JOINTS_TEXT, REST_KEY, SKIN_MESH, hinge_name, target_name
+from kinrig.naming import (
+    HANDLES_TEXT,
+    JOINTS_TEXT,
+    ORIENT_TEXT,
+    REST_KEY,
+    SKIN_MESH,
+    STIFFNESS_NUMERIC,
+    hinge_name,
+    target_name,
+)
 from kinrig.rig import Rig
 from kinrig.rotations import euler_matrix, hinge_axis_sequence, matrix_to_quat
 
@@ -111,6 +120,11 @@ def mjcf_xml(rig: Rig, *, mesh: bool = True, model_name: str = "kinrig") -> str:
     ]
     if rig.handles:
         lines.append(f'    <text name="{HANDLES_TEXT}" data="{" ".join(str(h) for h in rig.handles)}"/>')
+    if rig.orient:
+        lines.append(f'    <text name="{ORIENT_TEXT}" data="{" ".join(str(h) for h in rig.orient)}"/>')
+    if rig.stiffness:  # 0: not given, the IK's default rule applies (kinrig.ik.stiffness)
+        values = [rig.stiffness.get(i, 0.0) for i in range(rig.num_joints)]
+        lines.append(f'    <numeric name="{STIFFNESS_NUMERIC}" size="{rig.num_joints}" data="{_numbers(values)}"/>')
     lines += ["  </custom>", "</mujoco>", ""]
     return "\n".join(lines)
 

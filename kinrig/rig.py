@@ -105,6 +105,10 @@ class Rig:
     names: list[str] | None = None
     #: ``limits[i][axis]`` for axis in "xyz"; joints or axes without an entry are free.
     limits: dict[int, dict[str, JointLimit]] = field(default_factory=dict)
+    #: ``stiffness[i]``: the IK stiffness of joint i (> 0); joints without one take the IK's default rule.
+    stiffness: dict[int, float] = field(default_factory=dict)
+    #: joint ids (ascending) whose IK targets take an orientation by default when they are handles.
+    orient: list[int] = field(default_factory=list)
 
     @property
     def num_joints(self) -> int:
@@ -190,6 +194,8 @@ class Rig:
             and self.handles == other.handles
             and self.names == other.names
             and self.limits == other.limits
+            and self.stiffness == other.stiffness
+            and self.orient == other.orient
         )
 
     __hash__ = None  # type: ignore[assignment]

@@ -3,6 +3,8 @@ step, pinned DOFs never move, and the default stiffness keeps a one-limb drag in
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -137,3 +139,43 @@ def test_a_one_limb_drag_moves_that_limb(name: str) -> None:
             checked += 1
             assert shares["default"][1] and shares["default"][0] <= 0.15, (handle, shares)
     assert checked >= 3
+
+
+def test_joint_info_stiffness_reaches_the_solver_through_the_model(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from kinrig.bundle import load_bundle, write_bundle
+    from kinrig.ik.stiffness import joint_stiffness
+
+    rig = replace(synthetic_rig(), stiffness={0: 500.0, 2: 0.5}, orient=[5])
+    loaded = load_bundle(write_bundle(rig, tmp_path / "bundle"))
+    assert loaded == rig and loaded.stiffness == {0: 500.0, 2: 0.5} and loaded.orient == [5]
+    text = (tmp_path / "bundle" / "jointInfo.txt").read_text()
+    assert "0 joint_0 stiffness 500.0" in text or "0 - stiffness 500.0" in text
+    model = build_model(loaded, mesh=False)
+    solver = IKSolver(model)
+    rule = default_stiffness(rig.parents, rig.handles)
+    expected = rule.copy()
+    expected[[0, 2]] = [500.0, 0.5]
+    assert np.array_equal(joint_stiffness(solver.index, solver.handles), expected)
+    assert np.array_equal(solver.stiffness[solver.index.dof[2]], [0.5] * 3)
+    assert solver.index.orient == [5]
+    assert np.array_equal(IKSolver(model, stiffness=2.0).stiffness, np.full(model.nv, 2.0))  # explicit wins
+
+
+def test_joint_info_without_stiffness_still_loads(tmp_path: Path) -> None:
+    """Backward compatible: the old format (names and limits only) and a bad stiffness value."""
+    from kinrig.bundle import read_joint_info
+    from kinrig.errors import BundleError
+
+    path = tmp_path / "jointInfo.txt"
+    path.write_text("0 pelvis\n1 - x -45 45\n2 knee y -10 10 stiffness 7 orient\n")
+    info = read_joint_info(path, 3)
+    assert info.names == ["pelvis", "joint_1", "knee"] and info.stiffness == {2: 7.0} and info.orient == [2]
+    assert info.limits[1]["x"].lower == -45.0
+    path.write_text("0 pelvis stiffness -1\n")
+    with pytest.raises(BundleError, match=r"jointInfo.txt:1: stiffness"):
+        read_joint_info(path, 3)
+    path.write_text("0 stiffness\n")
+    with pytest.raises(BundleError, match=r"jointInfo.txt:1:"):
+        read_joint_info(path, 3)

@@ -20,6 +20,10 @@ and non-trivial (as a rigger's are), and zero angles are a different, valid pose
 xyz Euler angles. Right-side joints mirror the left: the frame is mirrored through x = 0 and angles and
 limits map (x, y, z) → (−x, −y, z), which is the same rotation seen in a mirror.
 
+IK. ``jointInfo.txt`` also gives each trunk joint an IK stiffness (``STIFFNESS``: pelvis, spine and chest much
+stiffer than the limbs, so that dragging a hand moves that arm) and marks the hands and the head as handles
+whose targets take an orientation (``ORIENT``).
+
 Mesh. A smooth union of round cones and ellipsoids around the bones (belly, big head with cheeks, muzzle,
 button nose, eyes with button pupils, a carved smile, long cupped ears, mitten hands, big flat-soled feet, a
 bushy curled tail), meshed with marching cubes and Taubin-smoothed (see implicit_surface.py). Weights are
@@ -127,6 +131,12 @@ HELPERS = [
 ]
 # fmt: on
 HANDLES = ("hand_L", "hand_R", "foot_L", "foot_R", "head_top")
+#: IK stiffness by joint name (both sides for paired joints; others 1): the trunk is stiff so that a dragged limb
+#: does the work (the pelvis carries every handle, spine and chest both arms and the head),
+#: the neck a little stiff (the head turns first), tail, limbs and ears free.
+STIFFNESS = {"pelvis": 1e6, "spine": 1e4, "chest": 1e4, "neck": 10.0}
+#: handles whose targets take an orientation by default: the hands and the head
+ORIENT = ("hand_L", "hand_R", "head_top")
 
 
 def expand(specs: list[JointSpec]) -> list[JointSpec]:
@@ -236,6 +246,12 @@ def build_skeleton(specs: list[JointSpec]) -> Rig:
         handles=[index[h] for h in HANDLES],
         names=[s.name for s in specs],
         limits=limits,
+        stiffness={
+            i: STIFFNESS[n.removesuffix("_L").removesuffix("_R")]
+            for n, i in index.items()
+            if n.removesuffix("_L").removesuffix("_R") in STIFFNESS
+        },
+        orient=sorted(index[h] for h in HANDLES if h in ORIENT),
     )
 
 

@@ -8,18 +8,22 @@ stiff joints (the trunk) leave the work to light ones (the limb being dragged). 
 model's custom numeric ``kinrig_stiffness`` (the converter writes it from ``jointInfo.txt``'s ``stiffness K``
 entries), where it is > 0; else the default rule
 
-    k_j = G^(max(h_j, 1) − 1),    G = ``GROWTH`` = 50,
+    k_j = min(G^(h_j − 1), K_max),    G = ``GROWTH`` = 100, K_max = ``MAX_STIFFNESS`` = 10⁶,
 
 with h_j the number of the solver's handles that joint j moves (a joint handle is moved by its strict
 ancestors, a vertex handle by its skinning joints and their ancestors). A limb's own joints (h ≤ 1) keep
-k = 1; a joint shared by two handles (a spine carrying both arms) is 50 times stiffer, by three 2,500 times.
-Why this rule: measured on the critter and the armadillo (``tools/bench.py ik``, ``collateral``), dragging
-one hand or foot by (0.05, 0, 0.08) × size with the viewer's settings moved joints outside that limb by
+k = 1; a spine carrying both arms is 100 times stiffer, a pelvis carrying five handles 10⁶. The solver
+relaxes the stiffness to 1 within a solve when the light joints cannot make the move (see
+:mod:`kinrig.ik.solver`), so even that pelvis still turns when every target moves with the whole body.
+
+Why this rule: measured on the critter and the armadillo (``tools/bench.py ik``, ``collateral``): dragging
+one hand or foot by (0.05, 0, 0.08) × size with the viewer's settings, the joints outside that limb made
 33–63 % of all joint motion with K = I (the trunk turned and every other limb compensated to hold its
-target); stiffness growing with the handle count takes that to ≤ 11 % on every drag its own limb can reach,
-on any rig, with no anatomy given. A rule on the joint's depth instead would also stiffen a long limb's upper
-joints, which the dragged limb needs; G = 10 left 17–30 %, G = 30 up to 16 %, G = 100 slowed convergence on
-the benchmark's random poses (which need the trunk to move) by a further 10 %.
+target). Stiffness growing with the handle count takes that to ≤ 7 % on every drag its own limb can reach,
+on any rig, with no anatomy given: the trunk is exactly the set of joints shared by several handles. G = 10
+left 12–30 %, G = 30 up to 16 %; a rule on the joint's depth would also stiffen a long limb's upper joints,
+which the dragged limb needs; stiffness alone without the relaxation made whole-body targets (the
+benchmark's random poses, all five fingertips moved) converge slowly or not at all.
 
 **Pinning** is k = ∞: the DOF is left out of the step entirely (its column scale below is 0).
 """
@@ -60,7 +64,8 @@ def movers(parents: IntArray, handle: Handle) -> set[int]:
 
 
 def default_stiffness(parents: IntArray, handles: Sequence[Handle]) -> FloatArray:
-    """(n,) k_j = GROWTH^(max(h_j, 1) − 1), h_j the number of ``handles`` joint j moves."""
+    """(n,) k_j = min(GROWTH^(h_j − 1), MAX_STIFFNESS) (1 where h_j ≤ 1), h_j the number of ``handles`` joint j
+    moves."""
     count = np.zeros(parents.size)
     for handle in handles:
         for j in movers(parents, handle):
