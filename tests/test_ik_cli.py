@@ -142,3 +142,19 @@ def test_help_documents_the_targets_format(capsys: pytest.CaptureFixture) -> Non
         main(["solve", "--help"])
     text = capsys.readouterr().out
     assert "HANDLE x y z" in text and "v<N>" in text and "degrees" in text
+
+
+def test_solve_pins_joints(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """``--pin 0,9``: the root and the lower spine keep their rest angles; the limbs still reach."""
+    rig = load_course("armadillo")
+    targets = rig.rest_joint_positions()[rig.handles] + [0.03 * rig.size(), 0.0, 0.0]
+    target_file = tmp_path / "targets.txt"
+    target_file.write_text("\n".join(" ".join(map(str, p.tolist())) for p in targets))
+    out = tmp_path / "pose.txt"
+    config = str(course_config("armadillo"))
+    assert main(["solve", config, "--targets", str(target_file), "--pin", "0,9", "-o", str(out)]) == 0
+    euler = read_euler(out, rig.num_joints)
+    assert np.array_equal(euler[[0, 9]], rig.rest_euler_deg[[0, 9]])
+    assert not np.allclose(euler[10], rig.rest_euler_deg[10])
+    assert main(["solve", config, "--targets", str(target_file), "--pin", "0,99"]) == 2
+    assert "--pin: joint 99 is out of range" in capsys.readouterr().err

@@ -6,6 +6,10 @@ random poses within ±25° of rest on every DOF; every solve starts at rest; tol
 bounding-box diagonal. mink: one position-only ``FrameTask`` per handle site, ``solve_ik`` with daqp,
 dt = 1 (a full Gauss–Newton step per iteration), iterated until the same tolerance.
 
+Collateral (issue 17): per character (critter, armadillo, hand) each handle's target is dragged by
+(0.05, 0, 0.08) × size from rest with the viewer's settings; the figure is the share of joint motion outside the
+dragged limb, with the default stiffness and with stiffness 1 (see ``collateral``).
+
 Timing: each case is solved ``--repeat`` times and its fastest time kept (noise from other processes on a
 shared machine only ever adds time); ms per solve is the median over cases, µs per iteration is the total
 time over the total number of iterations. ``--json`` prints only the issue's summary object. The plot
@@ -118,6 +122,47 @@ def mink_solver(model: mujoco.MjModel, sites: np.ndarray, tol: float, max_iters:
     return solve
 
 
+COLLATERAL_CHARACTERS = ("critter", "armadillo", "hand")
+DRAG = np.array([0.05, 0.0, 0.08])  # × the character's size, in the viewer's (upright, z-up) frame
+
+
+def collateral(name: str) -> dict[str, dict[str, object]]:
+    """Per handle of the character: drag its target by DRAG × size from rest (the others held), solve once with
+    the viewer's settings, and give the share of Σ|Δθ| that falls outside the dragged limb (the handle joint and
+    its ancestors below the first one shared with another handle), with the default stiffness and with K = 1;
+    ``own_limb``: the limb alone (everything else pinned) reaches the target."""
+    from kinrig.ik.stiffness import limb
+    from kinrig.paths import REPO_ROOT
+    from kinrig.pose import reset_to_rest
+    from kinrig.viewer.character import load_character
+    from kinrig.viewer.session import MAX_SUBSTEP, POSTURE
+
+    folder = REPO_ROOT / "data" / "critter" if name == "critter" else COURSE_DATA / name
+    character = load_character(folder, verbose=False)
+    rig, model, index = character.rig, character.model, character.index
+    size, rest = rig.size(), rest_qpos(model)
+    rows: dict[str, dict[str, object]] = {}
+    for k, handle in enumerate(rig.handles):
+        chain = limb(rig.parents, rig.handles, handle)
+        outside = set(range(rig.num_joints)) - set(chain)
+        row: dict[str, object] = {}
+        for label, options in (("default", {}), ("stiffness_1", {"stiffness": 1.0}), ("own_limb", {"pinned": outside})):
+            solver = IKSolver(model, max_substep=MAX_SUBSTEP * size, posture_weight=POSTURE, **options)  # type: ignore[arg-type]
+            data = mujoco.MjData(model)
+            reset_to_rest(model, data)
+            targets = data.mocap_pos[index.mocap].copy()
+            targets[k] += DRAG * size
+            result = solver.solve(data, targets)
+            moved = np.abs(data.qpos - rest)[index.qpos].sum(axis=1)
+            share = float(1.0 - moved[chain].sum() / moved.sum()) if moved.sum() > 0 else 0.0
+            if label == "own_limb":
+                row[label] = bool(result.converged)
+            else:
+                row[label], row[f"{label}_converged"] = round(share, 4), bool(result.converged)
+        rows[str(handle)] = row
+    return rows
+
+
 def error_curves(solve_for: Callable[[int, np.ndarray], float], cases: list[np.ndarray], iters: int) -> np.ndarray:
     """(cases, iters + 1): the largest handle error after i iterations (a solve capped at i steps)."""
     return np.array([[solve_for(i, target) for i in range(iters + 1)] for target in cases])
@@ -176,6 +221,7 @@ def main(argv: list[str]) -> int:
     if not args.json:  # the general path: what weights, a posture term and joint ranges cost
         limited = build_model(rig.limited_around_rest(LIMIT_SPAN_DEG))
         for name, on, options in (
+            ("dls, stiffness 1", model, {"stiffness": 1.0}),
             ("dls + weights", model, {"handle_weights": [2.0, 1.0, 1.0, 1.0]}),
             ("dls + posture", model, {"posture_weight": 0.05}),
             (f"dls + ranges ±{LIMIT_SPAN_DEG:g}°", limited, {}),
@@ -186,6 +232,7 @@ def main(argv: list[str]) -> int:
         results["mink"] = time_cases(mink_solver(model, sites, tol), cases, args.repeat)
     except ImportError:
         results["mink"] = None
+    shares = {name: collateral(name) for name in COLLATERAL_CHARACTERS}
     dls, peer = results["dls"], results["mink"]
     assert dls is not None
     speedup = peer["ms_per_solve"] / dls["ms_per_solve"] if peer else None
@@ -196,6 +243,13 @@ def main(argv: list[str]) -> int:
             "kinrig": {k: dls[k] for k in ("converged", "ms_per_solve", "us_per_iter")},
             "mink": {k: peer[k] for k in ("converged", "ms_per_solve")} if peer else None,
             "speedup_vs_mink": speedup,
+            "collateral": {n: {h: row["default"] for h, row in rows.items()} for n, rows in shares.items()},
+            "collateral_stiffness_1": {
+                n: {h: row["stiffness_1"] for h, row in rows.items()} for n, rows in shares.items()
+            },
+            "collateral_own_limb_reachable": {
+                n: [h for h, row in rows.items() if row["own_limb"]] for n, rows in shares.items()
+            },
         }
         print(json.dumps(summary))
     else:
@@ -217,6 +271,18 @@ def main(argv: list[str]) -> int:
                 f"{label:<24}{row['converged']:>7}/{args.cases}{row['median_iters']:>10.1f}{row['max_iters']:>10}"
                 f"{row['ms_per_solve']:>10.3f}{row['us_per_iter']:>9.1f}{ratio:>10}"
             )
+
+    if not args.json:
+        print(
+            "\ncollateral share (joint motion outside the dragged limb), drag "
+            f"({', '.join(f'{v:g}' for v in DRAG)}) × size, the viewer's settings; * = the limb alone can reach it"
+        )
+        for name, rows in shares.items():
+            cells = "  ".join(
+                f"{h}{'*' if row['own_limb'] else ''} {row['default']:.3f} ({row['stiffness_1']:.3f})"
+                for h, row in rows.items()
+            )
+            print(f"  {name:<10} default stiffness (stiffness 1): {cells}")
 
     target_path = args.plot or (None if args.json or args.no_plot else ROOT / "docs" / "ik_convergence.png")
     if target_path is not None:

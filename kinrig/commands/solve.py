@@ -57,6 +57,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--tol", type=float, help="convergence distance, model units (default: 1e-4 x size)")
     parser.add_argument("--max-substep", type=float, help="split target moves into pieces this long")
     parser.add_argument("--posture", type=float, default=0.0, help="posture weight in [0, 1] (default: 0)")
+    parser.add_argument(
+        "--pin", metavar="IDS", default="", help="comma-separated rig joint ids to hold still (their angles stay at rest)"
+    )
+    parser.add_argument(
+        "--stiffness-one",
+        action="store_true",
+        help="stiffness 1 on every joint (the course's step) instead of the bundle's / the default rule",
+    )
     parser.set_defaults(run=run)
 
 
@@ -132,8 +140,23 @@ def format_rest_transforms(rig: Rig, euler_deg: np.ndarray) -> str:
     return "\n".join([*lines, " ".join(rig.rotate_orders)]) + "\n"
 
 
+def joint_ids(text: str, rig: Rig, option: str) -> list[int]:
+    """Comma-separated rig joint ids from a command-line option; a bad one is a KinrigError naming it."""
+    ids = []
+    for part in text.replace(",", " ").split():
+        try:
+            joint = int(part)
+        except ValueError:
+            raise KinrigError(f"{option}: {part!r} is not a joint id") from None
+        if not 0 <= joint < rig.num_joints:
+            raise KinrigError(f"{option}: joint {joint} is out of range 0..{rig.num_joints - 1}")
+        ids.append(joint)
+    return ids
+
+
 def run(args: argparse.Namespace) -> int:
     rig = load_bundle(args.config or default_bundle())
+    pinned = joint_ids(args.pin, rig, "--pin")
     handles, targets = read_targets(args.targets, rig)
     model = build_model(rig, mesh=False)  # vertex handles take their rest positions from the rig
     size = rig.size()
@@ -147,6 +170,8 @@ def run(args: argparse.Namespace) -> int:
             tol=args.tol if args.tol is not None else 1e-4 * size,
             max_substep=args.max_substep,
             posture_weight=args.posture,
+            stiffness=1.0 if args.stiffness_one else None,
+            pinned=pinned,
         )
     except ValueError as err:
         raise KinrigError(str(err)) from None
