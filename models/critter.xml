@@ -342,7 +342,6 @@
   <custom>
     <text name="kinrig_joints" data="pelvis spine chest neck head head_top nose ear_L ear_tip_L ear_R ear_tip_R clavicle_L upper_arm_L forearm_L hand_L hand_tip_L clavicle_R upper_arm_R forearm_R hand_R hand_tip_R thigh_L shin_L foot_L toe_L toe_tip_L thigh_R shin_R foot_R toe_R toe_tip_R tail_1 tail_2 tail_3 tail_4 tail_tip belly breast back"/>
     <text name="kinrig_handles" data="14 19 23 28 5"/>
-    <text name="kinrig_orient" data="5 14 19"/>
     <numeric name="kinrig_stiffness" size="39" data="1000000.0 10000.0 10000.0 10.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0"/>
   </custom>
 </mujoco>

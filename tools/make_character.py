@@ -21,8 +21,7 @@ xyz Euler angles. Right-side joints mirror the left: the frame is mirrored throu
 limits map (x, y, z) → (−x, −y, z), which is the same rotation seen in a mirror.
 
 IK. ``jointInfo.txt`` also gives each trunk joint an IK stiffness (``STIFFNESS``: pelvis, spine and chest much
-stiffer than the limbs, so that dragging a hand moves that arm) and marks the hands and the head as handles
-whose targets take an orientation (``ORIENT``).
+stiffer than the limbs, so that dragging a hand moves that arm).
 
 Mesh. A smooth union of round cones and ellipsoids around the bones (belly, big head with cheeks, muzzle,
 button nose, eyes with button pupils, a carved smile, long cupped ears, mitten hands, big flat-soled feet, a
@@ -135,8 +134,6 @@ HANDLES = ("hand_L", "hand_R", "foot_L", "foot_R", "head_top")
 #: does the work (the pelvis carries every handle, spine and chest both arms and the head),
 #: the neck a little stiff (the head turns first), tail, limbs and ears free.
 STIFFNESS = {"pelvis": 1e6, "spine": 1e4, "chest": 1e4, "neck": 10.0}
-#: handles whose targets take an orientation by default: the hands and the head
-ORIENT = ("hand_L", "hand_R", "head_top")
 
 
 def expand(specs: list[JointSpec]) -> list[JointSpec]:
@@ -251,7 +248,6 @@ def build_skeleton(specs: list[JointSpec]) -> Rig:
             for n, i in index.items()
             if n.removesuffix("_L").removesuffix("_R") in STIFFNESS
         },
-        orient=sorted(index[h] for h in HANDLES if h in ORIENT),
     )
 
 
