@@ -231,7 +231,7 @@ def test_warm_start_at_the_solution_takes_no_step(armadillo: tuple[Rig, mujoco.M
     assert first.converged and first.iterations > 0
     pose = data.qpos.copy()
     again = solver.solve(data, targets)
-    assert again == IKResult(0, again.errors, True) and np.array_equal(data.qpos, pose)
+    assert again == IKResult(0, again.errors, True, again.orientation_errors) and np.array_equal(data.qpos, pose)
 
 
 def test_method_switches_at_run_time(armadillo: tuple[Rig, mujoco.MjModel]) -> None:

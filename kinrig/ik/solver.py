@@ -86,19 +86,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from kinrig.arrays import FloatArray
-from kinrig.ik.handles import Handle, HandleSet
+from kinrig.arrays import FloatArray, IntArray
+from kinrig.ik.frames import angle_between, rotation_error, slerp, unit_quaternions
+from kinrig.ik.handles import Handle, HandleSet, VertexHandle
 from kinrig.ik.limits import HOLD_ROUNDS, JointLimits
 from kinrig.ik.steps import METHODS, DampedLeastSquares, StepRule, make_rule
 from kinrig.ik.stiffness import dof_stiffness
-from kinrig.ik.substeps import substep_targets
+from kinrig.ik.substeps import longest_move, substep_fractions
 from kinrig.naming import RigIndex
 from kinrig.pose import reset_to_rest, rest_qpos
 
@@ -120,11 +121,14 @@ STALL = 0.05
 @dataclass(slots=True)
 class IKResult:
     """What a solve did: steps taken (all sub-steps together), the final distance of each handle to its
-    target (k,) in model units, and whether every weighted handle ended within ``tol``."""
+    target (k,) in model units, whether every weighted handle ended within ``tol`` (and every orientation
+    within ``orientation_tol``), and the final angle to each orientation target (k,) in radians (0 for
+    handles without one)."""
 
     iterations: int
     errors: FloatArray
     converged: bool
+    orientation_errors: FloatArray = field(default_factory=lambda: np.zeros(0))
 
 
 def model_size(model: mujoco.MjModel) -> float:
@@ -169,6 +173,7 @@ _SETTINGS: dict[str, Callable[[str, Any], Any]] = {
     "error_damping": lambda name, v: _positive(name, v, allow_zero=True),
     "max_step": _positive,
     "max_error": _positive,
+    "orientation_tol": _positive,
 }
 
 
@@ -213,6 +218,9 @@ class IKSolver:
         max_error: float | None = None,
         stiffness: ArrayLike | None = None,
         pinned: Iterable[int] = (),
+        orientation_weights: ArrayLike | None = None,
+        orientation_length: float | None = None,
+        orientation_tol: float = TOL_SCALE,
     ) -> None:
         kinds = set(model.jnt_type.tolist())
         if not kinds <= {int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)}:
@@ -236,20 +244,24 @@ class IKSolver:
         self.max_error: float = self.size if max_error is None else max_error
         self.limits = JointLimits(model)
         self.rest = rest_qpos(model)
+        self.orientation_length: float = self.size if orientation_length is None else orientation_length
+        self.orientation_tol: float = orientation_tol
+        #: the body of each joint handle's site (its frame); -1 for vertex handles (no orientation)
+        self._frame_bodies = np.array(
+            [-1 if isinstance(h, VertexHandle) else int(model.site_bodyid[self.index.site[h]]) for h in self.handles],
+            dtype=np.int64,
+        )
+        rest_data = mujoco.MjData(model)
+        reset_to_rest(model, rest_data)
+        #: (k, 4) each handle's world orientation at rest (identity for vertex handles)
+        self.rest_orientations = np.where(
+            self._frame_bodies[:, None] >= 0, rest_data.xquat[np.maximum(self._frame_bodies, 0)], [1.0, 0, 0, 0]
+        )
 
-        rows, cols = 3 * self.count, model.nv
-        self._rules: dict[str, StepRule] = {}
+        cols = model.nv
+        self._rules: dict[tuple[str, int], StepRule] = {}
         self._position = np.zeros((self.count, 3))
-        self._error = np.zeros((self.count, 3))
-        self._error_flat = self._error.reshape(-1)
-        self._jac = np.zeros((rows, cols))
-        self._jac_rows = self.handle_set.jacobian_rows(self._jac)
-        #: (block, site) pairs for the inlined mj_jacSite calls when every handle is a joint handle
-        only_joints = self.handle_set.only_joints
-        self._jac_site_blocks = list(zip(self._jac_rows, self.handle_set.sites, strict=True)) if only_joints else []
-        self._jac_t = self._jac.T
         self._step = np.zeros(cols)
-        self._weighted = np.zeros(rows)
         self._pull = np.zeros(cols)
         self._saved = np.zeros(model.nq)  # the pose with the lowest error so far in a solve
         #: the targets of the last solve and the pose it left (sub-steps continue from those targets)
@@ -257,8 +269,13 @@ class IKSolver:
         self._scale = np.ones(cols)  # s = K^-½ per DOF, 0 where pinned (see "Stiffness and pinning")
         self._active_scale = self._scale
         self._pulling = True  # the posture pull is on (off while a rejected step is retried)
-        self._jac_scaled = np.zeros((rows, cols))
         self._pinned: frozenset[int] = frozenset()
+        self._rows: int = 0  # set by _update_rows
+        self._oriented: IntArray = np.zeros(0, dtype=np.int64)
+        self._weights = np.ones(self.count)
+        self._orient_weights = np.zeros(self.count)
+        self._method = method
+        self.orientation_weights = orientation_weights  # type: ignore[assignment]
         self.method = method
         self.handle_weights = handle_weights  # type: ignore[assignment]
         self.posture_weight = posture_weight
@@ -331,9 +348,10 @@ class IKSolver:
     def method(self, value: str) -> None:
         if value not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {value!r}")
-        if value not in self._rules:
-            self._rules[value] = make_rule(value, 3 * self.count, self.model.nv)
-        self._method, self._rule = value, self._rules[value]
+        key = (value, self._rows)
+        if key not in self._rules:
+            self._rules[key] = make_rule(value, self._rows, self.model.nv)
+        self._method, self._rule = value, self._rules[key]
 
     @property
     def handle_weights(self) -> FloatArray:
@@ -344,11 +362,78 @@ class IKSolver:
         weights = np.ones(self.count) if value is None else np.array(value, dtype=np.float64)
         if weights.shape != (self.count,):
             raise ValueError(f"handle_weights must have shape ({self.count},), got {weights.shape}")
-        if not np.isfinite(weights).all() or (weights < 0).any() or not (weights > 0).any():
-            raise ValueError(f"handle_weights must be finite, non-negative and not all 0, got {weights.tolist()}")
+        if not np.isfinite(weights).all() or (weights < 0).any():
+            raise ValueError(f"handle_weights must be finite and non-negative, got {weights.tolist()}")
+        if not (weights > 0).any() and not (self._orient_weights > 0).any():
+            raise ValueError("handle_weights: all 0 and no orientation target: nothing to solve for")
         self._weights = weights
-        self._uniform = bool((weights == 1.0).all())
-        self._row_scale = np.repeat(np.sqrt(weights), 3)
+        self._update_rows()
+
+    @property
+    def orientation_weights(self) -> FloatArray:
+        """(k,) weight of each handle's orientation target (0: position only; the default is the model's
+        ``kinrig_orient`` handles at weight 1). One radian of orientation error weighs as much as
+        ``orientation_length`` (default: the model's size L) of position error, times this weight. Set it at
+        any time, e.g. ``w = solver.orientation_weights; w[h] = 1.0; solver.orientation_weights = w``, or with
+        :meth:`set_orientation`; vertex handles have no orientation."""
+        return self._orient_weights.copy()
+
+    @orientation_weights.setter
+    def orientation_weights(self, value: ArrayLike | None) -> None:
+        if value is None:
+            marked = set(self.index.orient)
+            value = [1.0 if not isinstance(h, VertexHandle) and h in marked else 0.0 for h in self.handles]
+        weights = np.array(value, dtype=np.float64)
+        if weights.shape != (self.count,):
+            raise ValueError(f"orientation_weights must have shape ({self.count},), got {weights.shape}")
+        if not np.isfinite(weights).all() or (weights < 0).any():
+            raise ValueError(f"orientation_weights must be finite and non-negative, got {weights.tolist()}")
+        if (weights[self._frame_bodies < 0] > 0).any():
+            raise ValueError("orientation_weights: a vertex handle has no orientation")
+        if not (weights > 0).any() and not (self._weights > 0).any():
+            raise ValueError("orientation_weights: all 0 and every handle weight 0: nothing to solve for")
+        self._orient_weights = weights
+        self._update_rows()
+
+    def set_orientation(self, handle: int, weight: float = 1.0) -> None:
+        """Give handle number ``handle`` (its index in :attr:`handles`) an orientation target of ``weight``
+        (0 turns it off); the next solve uses it, the solver is not rebuilt."""
+        weights = self._orient_weights.copy()
+        weights[handle] = weight
+        self.orientation_weights = weights
+
+    def _update_rows(self) -> None:
+        """The stacked rows: 3 position rows per handle, then 3 orientation rows (radians × ℓ) per handle
+        with an orientation weight; buffers are rebuilt when their number changes."""
+        oriented = np.flatnonzero(self._orient_weights > 0)
+        rows = 3 * (self.count + oriented.size)
+        if self._rows != rows or not np.array_equal(oriented, self._oriented):
+            self._rows, self._oriented = rows, oriented
+            cols = self.model.nv
+            self._residual = np.zeros(rows)
+            self._error_flat = self._residual  # every row: position (length) and ℓ · rotation vector
+            self._error = self._residual[: 3 * self.count].reshape(self.count, 3)
+            self._rot_error = self._residual[3 * self.count :].reshape(oriented.size, 3)
+            self._jac = np.zeros((rows, cols))
+            self._jac_rows = self.handle_set.jacobian_rows(self._jac[: 3 * self.count])
+            self._jacr_rows = [self._jac[3 * (self.count + i) : 3 * (self.count + i) + 3] for i in range(oriented.size)]
+            only_joints = self.handle_set.only_joints
+            jacr = dict(zip(oriented.tolist(), self._jacr_rows, strict=True))
+            #: (position block, orientation block or None, site) for the inlined mj_jacSite calls
+            blocks = zip(self._jac_rows, self.handle_set.sites, strict=True)
+            self._jac_site_blocks = [(b, jacr.get(h), s) for h, (b, s) in enumerate(blocks)] if only_joints else []
+            self._weighted = np.zeros(rows)
+            self._jac_scaled = np.zeros((rows, cols))
+            self._orient_bodies = self._frame_bodies[oriented]
+            self._goal_quats = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
+            self._last_qpos = b""
+            if hasattr(self, "_rule"):
+                self.method = self._method  # a rule sized for the new rows
+        weights = self._weights
+        self._row_scale = np.concatenate(
+            [np.repeat(np.sqrt(weights), 3), np.repeat(np.sqrt(self._orient_weights[oriented]), 3)]
+        )
+        self._uniform = bool((self._row_scale == 1.0).all())
         self._counted = weights > 0  # handles that must reach their targets to converge
         self._all_counted = bool(self._counted.all())
 
@@ -373,47 +458,77 @@ class IKSolver:
         self.handle_set.positions(data, out)
         return out
 
-    def solve(self, data: mujoco.MjData, targets: ArrayLike | None = None) -> IKResult:
+    def orientations(self, data: mujoco.MjData) -> FloatArray:
+        """(k, 4) world orientations (w, x, y, z) of the handles' frames at ``data``'s pose (runs
+        ``mj_kinematics``; identity for vertex handles). A viewer that turns a handle's orientation on starts
+        its target here: ``data.mocap_quat[index.mocap[h]] = solver.orientations(data)[h]``."""
+        self._check_data(data)
+        mujoco.mj_kinematics(self.model, data)
+        return np.where(self._frame_bodies[:, None] >= 0, data.xquat[np.maximum(self._frame_bodies, 0)], [1.0, 0, 0, 0])
+
+    def solve(
+        self, data: mujoco.MjData, targets: ArrayLike | None = None, orientations: ArrayLike | None = None
+    ) -> IKResult:
         """Move ``data.qpos`` so the handles reach ``targets`` (k, 3); warm-started from the current pose.
 
-        ``targets`` default to the model's mocap targets (``data.mocap_pos`` of ``target_<k>``). On return
-        ``data`` holds the final pose with ``mj_kinematics`` run on it.
+        ``targets`` default to the model's mocap targets (``data.mocap_pos`` of ``target_<k>``).
+        ``orientations`` (k, 4): target orientations as unit quaternions (w, x, y, z) in world coordinates,
+        used for the handles with an orientation weight (other rows are ignored); default: each handle's
+        rest orientation (:attr:`rest_orientations`). On return ``data`` holds the final pose with
+        ``mj_kinematics`` run on it.
         """
         self._check_data(data)
         limits = self.limits
+        oriented = self._oriented
         plain = self.max_substep is None and not limits.active
         goal = self._targets(data, targets, check_finite=not plain)
+        quats = self.rest_orientations if orientations is None else unit_quaternions(orientations, self.count)
+        goal_quats = quats[oriented]
         if limits.active:
             limits.clip(data.qpos)
+        key = goal.tobytes() + goal_quats.tobytes()
         # held: the same targets again, from the pose the last solve left (see "Holding still")
-        held = data.qpos.tobytes() == self._last_qpos and goal.tobytes() == self._last_goal
+        held = data.qpos.tobytes() == self._last_qpos and key == self._last_goal
         stall = STALL * self.tol if held else 0.0
         if self.max_substep is None or held:
+            self._goal_quats = goal_quats
             iterations, converged = self._solve_piece(data, goal, stall)
             if plain and iterations == 0 and not converged and not np.isfinite(goal).all():
                 # checked lazily: a non-finite target makes the first error non-finite, and no step is taken
                 raise ValueError("targets must be finite (got NaN or inf)")
         else:
-            start = self._substep_start(data)
+            start, start_quats = self._substep_start(data)
             iterations, converged = 0, False
-            pieces = substep_targets(start, goal, self.max_substep, SUBSTEP_REACH * self.size)
-            for number, piece in enumerate(pieces, start=1):
-                used, converged = self._solve_piece(data, piece)
+            turn = float(angle_between(start_quats, goal_quats).max(initial=0.0)) * self.orientation_length
+            fractions = substep_fractions(
+                max(longest_move(start, goal), turn), self.max_substep, SUBSTEP_REACH * self.size
+            )
+            for fraction in fractions:
+                last = fraction == 1.0
+                self._goal_quats = goal_quats if last else slerp(start_quats, goal_quats, fraction)
+                used, converged = self._solve_piece(data, goal if last else start + (goal - start) * fraction)
                 iterations += used
-                if not converged and number < len(pieces):
+                if not converged and not last:
                     # this piece is already out of reach, so the rest are too: head straight for the target
+                    self._goal_quats = goal_quats
                     used, converged = self._solve_piece(data, goal)
                     iterations += used
                     break
-        self._last_goal, self._last_qpos = goal.tobytes(), data.qpos.tobytes()
-        return IKResult(iterations, np.hypot.reduce(self._error, axis=1), converged)
+        self._last_goal, self._last_qpos = key, data.qpos.tobytes()
+        if self.max_substep is not None:
+            self._last_targets = (goal.copy(), goal_quats.copy())
+        angles = np.zeros(self.count)
+        angles[oriented] = np.hypot.reduce(self._rot_error, axis=1) / self.orientation_length
+        return IKResult(iterations, np.hypot.reduce(self._error, axis=1), converged, angles)
 
-    def _substep_start(self, data: mujoco.MjData) -> FloatArray:
+    def _substep_start(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
         """Where sub-steps start: the last solve's targets when ``data`` holds the pose that solve left
-        (a warm-started sequence: the pieces split the targets' own move), else the handles' positions."""
-        if data.qpos.tobytes() == self._last_qpos:
-            return np.frombuffer(self._last_goal).reshape(self.count, 3)
-        return self.positions(data)
+        (a warm-started sequence: the pieces split the targets' own move), else the handles' positions and
+        orientations."""
+        last = getattr(self, "_last_targets", None)
+        if last is not None and data.qpos.tobytes() == self._last_qpos and last[1].shape == (self._oriented.size, 4):
+            return last
+        return self.positions(data), self.orientations(data)[self._oriented]
 
     def _check_data(self, data: mujoco.MjData) -> None:
         if data.qpos.shape != (self.model.nq,):
@@ -443,13 +558,18 @@ class IKSolver:
         model, handle_set, rule = self.model, self.handle_set, self._rule
         kinematics, com_pos, jac_site = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite
         error, flat, jac, step = self._error, self._error_flat, self._jac, self._step
+        positions = flat[: 3 * self.count]  # the position rows (all of ``flat`` without orientation targets)
+        oriented = self._oriented.size > 0
+        length = self.orientation_length
         qpos, site_coords = data.qpos, data.site_xpos.reshape(-1)
         sites = handle_set.site_coordinates if handle_set.only_joints else None
         goal_flat = goal.reshape(-1)
         jac_blocks = self._jac_site_blocks if handle_set.only_joints else None
         tol2 = self.tol * self.tol
-        quick = tol2 if self._all_counted else -1.0  # Σ‖e‖² ≤ tol² ⇒ every handle is within tol
-        each = self.count * tol2
+        turn2 = (length * self.orientation_tol) ** 2  # an orientation row's tolerance, ℓ · orientation_tol
+        # Σ‖e‖² ≤ min(tol², turn2) ⇒ every handle is within tol; Σ‖e‖² > each ⇒ some handle is not
+        quick = min(tol2, turn2) if self._all_counted else -1.0
+        each = self.count * tol2 + self._oriented.size * turn2
         alpha, beta, max_step = self.alpha, self.error_damping, self.max_step
         reach2 = self.max_error * self.max_error
         cap2 = max_step * max_step
@@ -471,12 +591,14 @@ class IKSolver:
         for iteration in range(last + 1):
             kinematics(model, data)
             if sites is not None:
-                subtract(goal_flat, site_coords[sites], out=flat)
+                subtract(goal_flat, site_coords[sites], out=positions)
             else:
                 handle_set.positions(data, self._position)
                 subtract(goal, self._position, out=error)
+            if oriented:
+                self._orientation_rows(data)
             total = float(dot(flat, flat))
-            if total <= quick or ((total <= each or quick < 0) and self._all_within(tol2)):
+            if total <= quick or ((total <= each or quick < 0) and self._all_within(tol2, turn2)):
                 return iteration, True
             if uniform:
                 merit = total
@@ -516,15 +638,21 @@ class IKSolver:
                 retry = False
             elif boost > 1.0:
                 boost = max(1.0, boost * BOOST_DOWN)
-            if total > reach2:  # a target far out of reach pulls no harder than one at max_error
-                flat *= math.sqrt(reach2 / total)
-                total = reach2
+            span = total if uniform else merit  # the weighted error: zero-weight rows do not count
+            if span > reach2:  # a target far out of reach pulls no harder than one at max_error
+                flat *= math.sqrt(reach2 / span)
+                total *= reach2 / span
             com_pos(model, data)
             if jac_blocks is not None:
-                for block, site in jac_blocks:
-                    jac_site(model, data, block, None, site)
+                for block, turning, site in jac_blocks:
+                    jac_site(model, data, block, turning, site)
             else:
                 handle_set.jacobian(data, self._jac_rows, same_pose=True)
+                if oriented:
+                    for turning, handle in zip(self._jacr_rows, self._oriented.tolist(), strict=True):
+                        jac_site(model, data, None, turning, handle_set.sites[handle_set.joint_rows.index(handle)])
+            if oriented:
+                jac[3 * self.count :] *= length  # rows of ℓ · rotation vector
             residual = flat
             if not uniform:
                 jac *= row_scale[:, None]
@@ -569,14 +697,23 @@ class IKSolver:
         out *= scale
 
     def _evaluate(self, data: mujoco.MjData, goal: FloatArray) -> None:
-        """Kinematics and the handle errors (``self._error``) at the pose in ``data``."""
+        """Kinematics and the handle errors (``self._error``, orientation rows too) at the pose in ``data``."""
         mujoco.mj_kinematics(self.model, data)
         self.handle_set.positions(data, self._position)
         np.subtract(goal, self._position, out=self._error)
+        if self._oriented.size:
+            self._orientation_rows(data)
 
-    def _all_within(self, tol2: float) -> bool:
+    def _orientation_rows(self, data: mujoco.MjData) -> None:
+        """ℓ · e for each oriented handle (kinrig.ik.frames), into the orientation rows of the residual."""
+        rotation_error(self._goal_quats, data.xquat[self._orient_bodies], self._rot_error)
+        self._rot_error *= self.orientation_length
+
+    def _all_within(self, tol2: float, turn2: float = math.inf) -> bool:
         per_handle = (self._error * self._error).sum(axis=1)
-        return bool((per_handle[self._counted] <= tol2).all())
+        if not (per_handle[self._counted] <= tol2).all():
+            return False
+        return bool(((self._rot_error * self._rot_error).sum(axis=1) <= turn2).all())
 
     def _shorten(self, step: FloatArray, shrink: float) -> None:
         """Cap ``step`` at ``max_step``, then scale it by ``shrink`` (the undamped rules' step control: a
