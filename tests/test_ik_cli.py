@@ -158,3 +158,42 @@ def test_solve_pins_joints(tmp_path: Path, capsys: pytest.CaptureFixture) -> Non
     assert not np.allclose(euler[10], rig.rest_euler_deg[10])
     assert main(["solve", config, "--targets", str(target_file), "--pin", "0,99"]) == 2
     assert "--pin: joint 99 is out of range" in capsys.readouterr().err
+
+
+def test_solve_reads_orientation_targets(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """'quat' and 'euler ORDER a b c' lines: the handle joints' global rotations reach them; --orient holds
+    another handle at its rest orientation."""
+    from kinrig.rotations import euler_matrix, matrix_to_quat
+
+    rig = load_course("armadillo")
+    euler, _ = posed_rig_targets(rig, seed=3)
+    world = rig.global_transforms(euler)
+    rotation_15 = world[15, :3, :3]
+    angles = np.degrees(
+        [
+            np.arctan2(rotation_15[2, 1], rotation_15[2, 2]),
+            -np.arcsin(rotation_15[2, 0]),
+            np.arctan2(rotation_15[1, 0], rotation_15[0, 0]),
+        ]
+    )  # R = Rz Ry Rx: order xyz
+    assert np.allclose(euler_matrix(np.radians(angles), "xyz"), rotation_15)
+    quat_19 = matrix_to_quat(world[19, :3, :3])
+    lines = [
+        "15 " + " ".join(map(str, world[15, :3, 3])) + " euler xyz " + " ".join(map(str, angles)),
+        "19 " + " ".join(map(str, world[19, :3, 3])) + " quat " + " ".join(map(str, quat_19)),
+        "4 " + " ".join(map(str, world[4, :3, 3])),
+    ]
+    target_file = tmp_path / "targets.txt"
+    target_file.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "pose.txt"
+    args = ["solve", str(course_config("armadillo")), "--targets", str(target_file), "--orient", "4", "-o", str(out)]
+    assert main([*args, "--max-iters", "400"]) == 0
+    assert "orientation errors" in capsys.readouterr().err
+    solved = rig.global_transforms(read_euler(out, rig.num_joints))
+    rest = rig.global_transforms()
+    for joint, goal in ((15, rotation_15), (19, world[19, :3, :3]), (4, rest[4, :3, :3])):
+        turn = solved[joint, :3, :3] @ goal.T
+        assert np.arccos(np.clip((np.trace(turn) - 1) / 2, -1, 1)) <= 2e-4, joint
+    target_file.write_text("15 0 0 0 euler abc 1 2 3\n")
+    assert main(args) == 2
+    assert "targets.txt:1: expected 'euler ORDER a b c'" in capsys.readouterr().err

@@ -6,6 +6,10 @@ random poses within ±25° of rest on every DOF; every solve starts at rest; tol
 bounding-box diagonal. mink: one position-only ``FrameTask`` per handle site, ``solve_ik`` with daqp,
 dt = 1 (a full Gauss–Newton step per iteration), iterated until the same tolerance.
 
+Frames (issue 16): the same poses, each of the 4 handles with its position and its orientation (kinrig:
+orientation weight 1; mink: FrameTask with position and orientation cost 1), tolerance 1e-4 × size and
+1e-4 rad, both in the same run.
+
 Collateral (issue 17): per character (critter, armadillo, hand) each handle's target is dragged by
 (0.05, 0, 0.08) × size from rest with the viewer's settings; the figure is the share of joint motion outside the
 dragged limb, with the default stiffness and with stiffness 1 (see ``collateral``).
@@ -46,6 +50,7 @@ SPREAD_DEG = 25.0
 MAX_ITERS = 200
 MINK_DAMPING = 1e-4  # mink's Levenberg–Marquardt damping; the fewest iterations among 1e-6 … 1e-2 here
 PLOT_ITERS = 30
+TURN_TOL = 1e-4  # radians: the frames case's orientation tolerance
 LIMIT_SPAN_DEG = 30.0
 
 
@@ -120,6 +125,65 @@ def mink_solver(model: mujoco.MjModel, sites: np.ndarray, tol: float, max_iters:
         return max_iters, False
 
     return solve
+
+
+def frame_cases(model: mujoco.MjModel, sites: np.ndarray, count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The same seeded poses as :func:`make_cases`: (site positions, site orientations as quaternions w x y z)."""
+    rng = np.random.default_rng(seed)
+    data = mujoco.MjData(model)
+    rest = rest_qpos(model)
+    bodies = model.site_bodyid[sites]
+    cases = []
+    for _ in range(count):
+        data.qpos[:] = rest + np.radians(rng.uniform(-SPREAD_DEG, SPREAD_DEG, model.nv))
+        mujoco.mj_kinematics(model, data)
+        cases.append((data.site_xpos[sites].copy(), data.xquat[bodies].copy()))
+    return cases
+
+
+def frame_solvers(
+    model: mujoco.MjModel, sites: np.ndarray, tol: float, turn_tol: float
+) -> tuple[Callable[[tuple[np.ndarray, np.ndarray]], tuple[int, bool]], Callable | None]:
+    """kinrig (4 handles with position and orientation, default stiffness) and mink (a FrameTask per handle,
+    position and orientation cost 1), both stopping at position ≤ tol and angle ≤ turn_tol."""
+    from kinrig.ik.frames import angle_between
+
+    solver = IKSolver(model, HANDLES, tol=tol, orientation_tol=turn_tol, max_iters=MAX_ITERS)
+    solver.orientation_weights = np.ones(len(HANDLES))
+    data = mujoco.MjData(model)
+    rest = rest_qpos(model)
+
+    def solve(case: tuple[np.ndarray, np.ndarray]) -> tuple[int, bool]:
+        data.qpos[:] = rest
+        result = solver.solve(data, case[0], case[1])
+        return result.iterations, result.converged
+
+    try:
+        import mink
+    except ImportError:
+        return solve, None
+    configuration = mink.Configuration(model)
+    tasks = [mink.FrameTask(f"joint_{h}", "site", position_cost=1.0, orientation_cost=1.0) for h in HANDLES]
+    bodies = model.site_bodyid[sites]
+    tol2 = tol * tol
+
+    def solve_mink(case: tuple[np.ndarray, np.ndarray]) -> tuple[int, bool]:
+        positions, quats = case
+        configuration.update(rest)
+        for task, point, quat in zip(tasks, positions, quats, strict=True):
+            task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3(quat), point))
+        for iteration in range(MAX_ITERS + 1):
+            error = positions - configuration.data.site_xpos[sites]
+            turned = angle_between(configuration.data.xquat[bodies], quats)
+            if ((error * error).sum(axis=1) <= tol2).all() and (turned <= turn_tol).all():
+                return iteration, True
+            if iteration == MAX_ITERS:
+                break
+            velocity = mink.solve_ik(configuration, tasks, 1.0, "daqp", damping=MINK_DAMPING)
+            configuration.integrate_inplace(velocity, 1.0)
+        return MAX_ITERS, False
+
+    return solve, solve_mink
 
 
 COLLATERAL_CHARACTERS = ("critter", "armadillo", "hand")
@@ -232,6 +296,10 @@ def main(argv: list[str]) -> int:
         results["mink"] = time_cases(mink_solver(model, sites, tol), cases, args.repeat)
     except ImportError:
         results["mink"] = None
+    kinrig_frames, mink_frames = frame_solvers(model, sites, tol, TURN_TOL)
+    framed = frame_cases(model, sites, args.cases, args.seed)
+    frames = time_cases(kinrig_frames, framed, args.repeat)  # type: ignore[arg-type]
+    frames_peer = time_cases(mink_frames, framed, args.repeat) if mink_frames else None  # type: ignore[arg-type]
     shares = {name: collateral(name) for name in COLLATERAL_CHARACTERS}
     dls, peer = results["dls"], results["mink"]
     assert dls is not None
@@ -243,6 +311,14 @@ def main(argv: list[str]) -> int:
             "kinrig": {k: dls[k] for k in ("converged", "ms_per_solve", "us_per_iter")},
             "mink": {k: peer[k] for k in ("converged", "ms_per_solve")} if peer else None,
             "speedup_vs_mink": speedup,
+            "frames": {
+                "cases": args.cases,
+                "converged": frames["converged"],
+                "ms_per_solve": frames["ms_per_solve"],
+                "mink_converged": frames_peer["converged"] if frames_peer else None,
+                "mink_ms_per_solve": frames_peer["ms_per_solve"] if frames_peer else None,
+                "speedup_vs_mink": frames_peer["ms_per_solve"] / frames["ms_per_solve"] if frames_peer else None,
+            },
             "collateral": {n: {h: row["default"] for h, row in rows.items()} for n, rows in shares.items()},
             "collateral_stiffness_1": {
                 n: {h: row["stiffness_1"] for h, row in rows.items()} for n, rows in shares.items()
@@ -273,6 +349,16 @@ def main(argv: list[str]) -> int:
             )
 
     if not args.json:
+        print(f"\nframes: the same cases with each handle's orientation too (angle tolerance {TURN_TOL:g} rad)")
+        for name, row in (("kinrig dls (frames)", frames), ("mink (FrameTask, frames)", frames_peer)):
+            if row is None:
+                print(f"{name:<24}  (not installed)")
+                continue
+            ratio = f"{frames_peer['ms_per_solve'] / row['ms_per_solve']:.1f}x" if frames_peer else "-"
+            print(
+                f"{name:<24}{row['converged']:>7}/{args.cases}{row['median_iters']:>10.1f}{row['max_iters']:>10}"
+                f"{row['ms_per_solve']:>10.3f}{row['us_per_iter']:>9.1f}{ratio:>10}"
+            )
         print(
             "\ncollateral share (joint motion outside the dragged limb), drag "
             f"({', '.join(f'{v:g}' for v in DRAG)}) × size, the viewer's settings; * = the limb alone can reach it"

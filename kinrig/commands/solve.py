@@ -19,16 +19,21 @@ from kinrig.mjcf import build_model
 from kinrig.paths import default_bundle
 from kinrig.pose import reset_to_rest
 from kinrig.rig import Rig
+from kinrig.rotations import ROTATE_ORDERS, euler_matrix, matrix_to_quat
 from kinrig.textfile import read_text
 
 TARGETS_FORMAT = """\
 targets file: one target per line, '#' starts a comment. Either every line is 'x y z' (world
 coordinates, model units), one line per IK handle of the bundle (IKJointIDs) in their order, or every
 line is 'HANDLE x y z' where HANDLE is a rig joint id (its origin goes to x y z) or 'v<N>' for mesh
-vertex N (moved through its skin weights; the bundle needs weights). Example:
+vertex N (moved through its skin weights; the bundle needs weights). A joint handle's line may end with an
+orientation for the joint's frame (world rotation of its global transform): 'quat qw qx qy qz' or
+'euler ORDER a b c' (degrees, ORDER one of xyz yzx zxy xzy yxz zyx, the bundle's convention: for xyz
+R = Rz Ry Rx). Handles marked 'orient' in jointInfo.txt or listed in --orient keep their rest orientation
+unless their line gives one. Example:
 
-    # joint 15 (a hand) up, vertex 1234 forward
-    15     0.30 1.25 0.10
+    # joint 15 (a hand) up and turned 90 degrees about z, vertex 1234 forward
+    15     0.30 1.25 0.10  euler xyz 0 0 90
     v1234  0.06 1.40 0.40
 
 output: one line of 3n numbers, each joint's Euler angles x y z in degrees, joints in order: the
@@ -58,7 +63,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--max-substep", type=float, help="split target moves into pieces this long")
     parser.add_argument("--posture", type=float, default=0.0, help="posture weight in [0, 1] (default: 0)")
     parser.add_argument(
-        "--pin", metavar="IDS", default="", help="comma-separated rig joint ids to hold still (their angles stay at rest)"
+        "--pin",
+        metavar="IDS",
+        default="",
+        help="comma-separated rig joint ids to hold still (their angles stay at rest)",
+    )
+    parser.add_argument(
+        "--orient",
+        metavar="IDS",
+        default="",
+        help="comma-separated handle joint ids whose orientation is held too (at rest unless the line gives one)",
     )
     parser.add_argument(
         "--stiffness-one",
@@ -68,16 +82,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
-def read_targets(path: Path, rig: Rig) -> tuple[list[Handle], np.ndarray]:
-    """(handles, targets (k, 3)) from a targets file; every defect is a InputError with its line."""
+def read_targets(path: Path, rig: Rig) -> tuple[list[Handle], np.ndarray, dict[int, np.ndarray]]:
+    """(handles, targets (k, 3), {row: orientation quaternion w x y z}) from a targets file; every defect is
+    an InputError with its line."""
     text = read_text(path, "targets file")
     handles: list[Handle] = []
     targets: list[list[float]] = []
+    orientations: dict[int, np.ndarray] = {}
     width = None
     for number, raw in enumerate(text.splitlines(), start=1):
         fields = raw.split("#", 1)[0].split()
         if not fields:
             continue
+        keyword = next((i for i, f in enumerate(fields) if f in ("quat", "euler")), len(fields))
+        fields, turn = fields[:keyword], fields[keyword:]
         if len(fields) not in (3, 4):
             raise InputError(path, f"expected 'x y z' or 'HANDLE x y z', found {len(fields)} fields", number)
         if width is not None and len(fields) != width:
@@ -91,6 +109,10 @@ def read_targets(path: Path, rig: Rig) -> tuple[list[Handle], np.ndarray]:
             raise InputError(path, "coordinates must be finite", number)
         if width == 4:
             handles.append(_handle(path, number, fields[0], rig))
+        if turn:
+            if width == 4 and isinstance(handles[-1], VertexHandle):
+                raise InputError(path, "a vertex handle has no orientation", number)
+            orientations[len(targets)] = _orientation(path, number, turn)
         targets.append(point)
     if not targets:
         raise InputError(path, "the targets file has no targets")
@@ -105,7 +127,30 @@ def read_targets(path: Path, rig: Rig) -> tuple[list[Handle], np.ndarray]:
     keys = [(type(h).__name__, h.vertex if isinstance(h, VertexHandle) else h) for h in handles]
     if len(set(keys)) != len(keys):
         raise InputError(path, "a handle is given twice")
-    return handles, np.array(targets)
+    return handles, np.array(targets), orientations
+
+
+def _orientation(path: Path, line: int, fields: list[str]) -> np.ndarray:
+    """A unit quaternion (w, x, y, z) from 'quat qw qx qy qz' or 'euler ORDER a b c' (degrees)."""
+    kind, values = fields[0], fields[1:]
+    if kind == "euler":
+        if len(values) != 4 or values[0] not in ROTATE_ORDERS:
+            raise InputError(path, f"expected 'euler ORDER a b c' with ORDER one of {', '.join(ROTATE_ORDERS)}", line)
+        order, values = values[0], values[1:]
+    elif len(values) != 4:
+        raise InputError(path, "expected 'quat qw qx qy qz'", line)
+    try:
+        numbers = np.array([float(v) for v in values])
+    except ValueError:
+        raise InputError(path, f"orientation {' '.join(values)!r} is not numbers", line) from None
+    if not np.isfinite(numbers).all():
+        raise InputError(path, "orientation values must be finite", line)
+    if kind == "euler":
+        return matrix_to_quat(euler_matrix(np.radians(numbers), order))
+    norm = float(np.linalg.norm(numbers))
+    if norm < 1e-9:
+        raise InputError(path, "a quaternion of length 0 is no orientation", line)
+    return numbers / norm
 
 
 def _handle(path: Path, line: int, token: str, rig: Rig) -> Handle:
@@ -157,7 +202,9 @@ def joint_ids(text: str, rig: Rig, option: str) -> list[int]:
 def run(args: argparse.Namespace) -> int:
     rig = load_bundle(args.config or default_bundle())
     pinned = joint_ids(args.pin, rig, "--pin")
-    handles, targets = read_targets(args.targets, rig)
+    marked = set(joint_ids(args.orient, rig, "--orient")) | set(rig.orient)
+    handles, targets, orientations = read_targets(args.targets, rig)
+    oriented = [r for r, h in enumerate(handles) if r in orientations or (isinstance(h, int) and h in marked)]
     model = build_model(rig, mesh=False)  # vertex handles take their rest positions from the rig
     size = rig.size()
     try:
@@ -172,12 +219,16 @@ def run(args: argparse.Namespace) -> int:
             posture_weight=args.posture,
             stiffness=1.0 if args.stiffness_one else None,
             pinned=pinned,
+            orientation_weights=[1.0 if r in oriented else 0.0 for r in range(len(handles))],
         )
     except ValueError as err:
         raise KinrigError(str(err)) from None
     data = mujoco.MjData(model)
     reset_to_rest(model, data)
-    result = solver.solve(data, targets)
+    quats = solver.rest_orientations.copy()
+    for row, quat in orientations.items():
+        quats[row] = quat
+    result = solver.solve(data, targets, quats)
     euler = np.degrees(solver.index.euler(data.qpos))
     text = format_rest_transforms(rig, euler) if args.full else format_euler(euler)
     if args.output:
@@ -188,6 +239,11 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"kinrig solve: {state} in {result.iterations} iterations; handle errors "
         + " ".join(f"{e:.3g}" for e in result.errors)
+        + (
+            "; orientation errors (rad) " + " ".join(f"{result.orientation_errors[r]:.3g}" for r in oriented)
+            if oriented
+            else ""
+        )
         + (f"; wrote {args.output}" if args.output else ""),
         file=sys.stderr,
     )

@@ -24,18 +24,40 @@ from numpy.typing import ArrayLike
 from kinrig.arrays import FloatArray
 
 
-def rotation_error(goal: FloatArray, current: FloatArray, out: FloatArray) -> FloatArray:
-    """Rotation vectors e (m, 3) of q_t ⊗ q̄_h for unit quaternions ``goal`` and ``current`` (m, 4); in ``out``."""
-    w = (goal * current).sum(axis=1)  # q_t ⊗ q̄_h: w = t₀h₀ + t·h, v = h₀ t − t₀ h − t × h
-    t, h = goal[:, 1:], current[:, 1:]
-    v = current[:, :1] * t - goal[:, :1] * h - np.cross(t, h)
-    sign = np.where(w < 0.0, -1.0, 1.0)  # the shorter way round
-    w = w * sign
+def left_matrices(q: FloatArray) -> FloatArray:
+    """(m, 4, 4) the matrices L(q) with q ⊗ p = L(q) p, for (m, 4) quaternions (w, x, y, z)."""
+    w, x, y, z = q.T
+    return np.stack(
+        [
+            np.stack([w, -x, -y, -z], axis=1),
+            np.stack([x, w, -z, y], axis=1),
+            np.stack([y, z, w, -x], axis=1),
+            np.stack([z, -y, x, w], axis=1),
+        ],
+        axis=1,
+    )
+
+
+#: q̄ = q · CONJUGATE
+CONJUGATE = np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def rotation_vectors(left: FloatArray, current: FloatArray, out: FloatArray) -> FloatArray:
+    """Rotation vectors e (m, 3) of q_t ⊗ q̄_h, the goals given as ``left`` = L(q_t) (:func:`left_matrices`),
+    into ``out``."""
+    error = np.matmul(left, (current * CONJUGATE)[:, :, None])[:, :, 0]
+    w, v = error[:, 0], error[:, 1:]
     sine = np.sqrt((v * v).sum(axis=1))
-    angle = 2.0 * np.arctan2(sine, w)
-    factor = np.where(sine > 1e-12, angle / np.maximum(sine, 1e-300), 2.0) * sign
+    angle = 2.0 * np.arctan2(sine, np.abs(w))  # |w|: the shorter way round (q and −q are one rotation)
+    factor = np.where(sine > 1e-12, angle / np.maximum(sine, 1e-300), 2.0)
+    factor = np.copysign(factor, w)
     np.multiply(v, factor[:, None], out=out)
     return out
+
+
+def rotation_error(goal: FloatArray, current: FloatArray, out: FloatArray) -> FloatArray:
+    """Rotation vectors e (m, 3) of q_t ⊗ q̄_h for unit quaternions ``goal`` and ``current`` (m, 4); in ``out``."""
+    return rotation_vectors(left_matrices(goal), current, out)
 
 
 def quaternion_product(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -46,7 +68,7 @@ def quaternion_product(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 def conjugate(q: FloatArray) -> FloatArray:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
+    return q * CONJUGATE
 
 
 def angle_between(a: FloatArray, b: FloatArray) -> FloatArray:

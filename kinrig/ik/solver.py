@@ -94,7 +94,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from kinrig.arrays import FloatArray, IntArray
-from kinrig.ik.frames import angle_between, rotation_error, slerp, unit_quaternions
+from kinrig.ik.frames import CONJUGATE, angle_between, slerp, unit_quaternions
 from kinrig.ik.handles import Handle, HandleSet, VertexHandle
 from kinrig.ik.limits import HOLD_ROUNDS, JointLimits
 from kinrig.ik.steps import METHODS, DampedLeastSquares, StepRule, make_rule
@@ -285,10 +285,12 @@ class IKSolver:
     # -- settings that can change between solves ---------------------------------------------------------
 
     def __setattr__(self, name: str, value: Any) -> None:
+        if name[0] == "_":  # internal state: no check, not a setting
+            object.__setattr__(self, name, value)
+            return
         check = _SETTINGS.get(name)
         object.__setattr__(self, name, value if check is None else check(name, value))
-        if not name.startswith("_"):
-            object.__setattr__(self, "_last_qpos", b"")  # a changed setting: the next solve is not a held one
+        object.__setattr__(self, "_last_qpos", b"")  # a changed setting: the next solve is not a held one
 
     @property
     def stiffness(self) -> FloatArray:
@@ -425,7 +427,10 @@ class IKSolver:
             self._weighted = np.zeros(rows)
             self._jac_scaled = np.zeros((rows, cols))
             self._orient_bodies = self._frame_bodies[oriented]
-            self._goal_quats = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
+            self._goal_conj = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
+            self._frame_conj = np.zeros((oriented.size, 4))
+            #: (residual row, q̄_h, q̄_t) views for the per-handle mju_subQuat calls
+            self._orient_rows = list(zip(self._rot_error, self._frame_conj, self._goal_conj, strict=True))
             self._last_qpos = b""
             if hasattr(self, "_rule"):
                 self.method = self._method  # a rule sized for the new rows
@@ -491,7 +496,7 @@ class IKSolver:
         held = data.qpos.tobytes() == self._last_qpos and key == self._last_goal
         stall = STALL * self.tol if held else 0.0
         if self.max_substep is None or held:
-            self._goal_quats = goal_quats
+            self._set_goal_quats(goal_quats)
             iterations, converged = self._solve_piece(data, goal, stall)
             if plain and iterations == 0 and not converged and not np.isfinite(goal).all():
                 # checked lazily: a non-finite target makes the first error non-finite, and no step is taken
@@ -505,12 +510,12 @@ class IKSolver:
             )
             for fraction in fractions:
                 last = fraction == 1.0
-                self._goal_quats = goal_quats if last else slerp(start_quats, goal_quats, fraction)
+                self._set_goal_quats(goal_quats if last else slerp(start_quats, goal_quats, fraction))
                 used, converged = self._solve_piece(data, goal if last else start + (goal - start) * fraction)
                 iterations += used
                 if not converged and not last:
                     # this piece is already out of reach, so the rest are too: head straight for the target
-                    self._goal_quats = goal_quats
+                    self._set_goal_quats(goal_quats)
                     used, converged = self._solve_piece(data, goal)
                     iterations += used
                     break
@@ -704,9 +709,16 @@ class IKSolver:
         if self._oriented.size:
             self._orientation_rows(data)
 
+    def _set_goal_quats(self, quats: FloatArray) -> None:
+        np.multiply(quats, CONJUGATE, out=self._goal_conj)  # q̄_t, for the whole piece
+
     def _orientation_rows(self, data: mujoco.MjData) -> None:
-        """ℓ · e for each oriented handle (kinrig.ik.frames), into the orientation rows of the residual."""
-        rotation_error(self._goal_quats, data.xquat[self._orient_bodies], self._rot_error)
+        """ℓ · e for each oriented handle, into the orientation rows of the residual: e = log(q_t ⊗ q̄_h)
+        (kinrig.ik.frames) as MuJoCo's ``mju_subQuat(e, q̄_h, q̄_t)`` (q̄_t ⊗ exp(e) = q̄_h), the shorter way."""
+        np.multiply(data.xquat[self._orient_bodies], CONJUGATE, out=self._frame_conj)
+        sub = mujoco.mju_subQuat
+        for row, frame, goal in self._orient_rows:
+            sub(row, frame, goal)
         self._rot_error *= self.orientation_length
 
     def _all_within(self, tol2: float, turn2: float = math.inf) -> bool:
