@@ -374,7 +374,8 @@ def main(argv: list[str]) -> int:
     if target_path is not None:
         curves = {}
         for label, method, options in (
-            ("dls (adaptive λ, default)", "dls", {}),
+            ("dls (adaptive λ, default stiffness)", "dls", {}),
+            ("dls, stiffness 1", "dls", {"stiffness": 1.0}),
             ("dls, fixed α = 0.05 (the course's rule)", "dls", {"error_damping": 0.0, "alpha": 0.05}),
             ("pinv", "pinv", {}),
             ("transpose", "transpose", {}),
