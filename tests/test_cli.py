@@ -16,9 +16,7 @@ from kinrig.naming import RigIndex
 
 
 def kinrig(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "kinrig", *args], capture_output=True, text=True, timeout=300, cwd=cwd
-    )
+    return subprocess.run([sys.executable, "-m", "kinrig", *args], capture_output=True, text=True, timeout=300, cwd=cwd)
 
 
 @pytest.mark.parametrize("name", COURSE_BUNDLES)
@@ -57,6 +55,7 @@ def test_existing_output_survives_a_failed_convert(tmp_path: Path) -> None:
 def subcommands() -> list[str]:
     parser = build_parser()
     action = next(a for a in parser._actions if a.dest == "command")
+    assert action.choices is not None
     return sorted(action.choices)
 
 

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from kinrig.atomic import write_text_atomic
-from kinrig.paths import REPO_ROOT, default_bundle
+from kinrig.paths import default_bundle, puppet_config
 
-PUPPET_CONFIG = REPO_ROOT / "hardware" / "critter.toml"
+PUPPET_CONFIG = "critter"  # the bundled puppet config, hardware/critter.toml
 TICKS_PER_TURN = 4096
 
 
@@ -53,16 +53,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _interactive() -> int:
-    from kinrig.commands import view
     from kinrig.servo import EmulatedBus, load_puppet_config
+    from kinrig.viewer.app import ViewerOptions, require_display, view
+    from kinrig.viewer.character import load_character
 
-    config = load_puppet_config(PUPPET_CONFIG)
+    require_display()
+    config = load_puppet_config(puppet_config(PUPPET_CONFIG))
+    character = load_character(config.character or default_bundle())
     with EmulatedBus.for_config(config, process=True) as bus:
         print(f"kinrig demo: viewer on the bundled character, mirrored to an emulated puppet on {bus.port}")
-        parser = argparse.ArgumentParser()
-        view.register(parser.add_subparsers())
-        args = parser.parse_args(["view", "--puppet", str(PUPPET_CONFIG), "--port", str(bus.port)])
-        return int(args.run(args))
+        return view(character, ViewerOptions(puppet=puppet_config(PUPPET_CONFIG), port=str(bus.port)))
 
 
 def _headless(output: Path, seconds: float, show_progress: bool) -> int:
@@ -75,7 +75,7 @@ def _headless(output: Path, seconds: float, show_progress: bool) -> int:
     started = time.perf_counter()
     character = load_character(default_bundle(), verbose=show_progress)
     script = demo_script(limb_lengths(character.rig), seconds=seconds)
-    config = load_puppet_config(PUPPET_CONFIG)
+    config = load_puppet_config(puppet_config(PUPPET_CONFIG))
     solve_times: list[float] = []
     last_qpos: list[np.ndarray] = []
     movie = output / "demo.mp4" if shutil.which("ffmpeg") else None

@@ -3,10 +3,13 @@
     from kinrig.ik import IKSolver, VertexHandle
     solver = IKSolver(model)                     # the model's handles, damped least squares
     result = solver.solve(data, targets)         # targets (k, 3), world positions; in place on data.qpos
+    solver.set_orientation(0); solver.pin(0)     # handle 0 holds an orientation too; joint 0 is frozen
+    result = solver.solve(data, targets, quats)  # quats (k, 4) w x y z, world orientations
 
 Modules: :mod:`~kinrig.ik.handles` (joint-site and vertex handles, their Jacobians), :mod:`~kinrig.ik.steps`
-(dls / pinv / transpose step rules), :mod:`~kinrig.ik.limits` (joint ranges), :mod:`~kinrig.ik.substeps`
-(splitting long moves), :mod:`~kinrig.ik.solver` (the iteration).
+(dls / pinv / transpose step rules, ``METHODS``), :mod:`~kinrig.ik.limits` (joint ranges),
+:mod:`~kinrig.ik.substeps` (splitting long moves), :mod:`~kinrig.ik.stiffness` (per-DOF stiffness, the default
+rule, limbs), :mod:`~kinrig.ik.frames` (orientation errors, slerp), :mod:`~kinrig.ik.solver` (the iteration).
 """
 
 from kinrig.ik.handles import HandleSet, VertexHandle

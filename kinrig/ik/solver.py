@@ -1,10 +1,16 @@
-"""The IK solver: handle targets (world positions) → joint angles, in place on ``data.qpos``.
+"""The IK solver: handle targets (world positions, optionally orientations) → joint angles, in place on
+``data.qpos``.
 
 Each iteration runs ``mj_kinematics`` (handle positions p), stops when every handle is within ``tol`` of its
 target, else runs ``mj_comPos`` and takes the handle Jacobians J (3k × nv, :mod:`kinrig.ik.handles`) and
 steps θ ← θ + Δθ by the chosen rule (:mod:`kinrig.ik.steps`) on the weighted error
 
     r = W^½ (t − p),    J_w = W^½ J,    W = diag(w_h, three times each),
+
+**Orientation targets** add three rows per handle with an orientation weight w_o: ℓ·e with e = log(R_t R_hᵀ)
+the rotation vector still to turn (:mod:`kinrig.ik.frames`), Jacobian ℓ·J_r (``mj_jacSite``'s ``jacr``) and
+weight w_o; ℓ = ``orientation_length`` (default L) makes radians lengths, and such a handle has converged when
+its angle is within ``orientation_tol`` too. Everything below applies to the stacked rows unchanged.
 
 with the damping (``dls``)
 

@@ -1,6 +1,6 @@
 """The bus driver, on the real ``dynamixel_sdk``: connect, scan, check, configure, sync write/read, faults.
 
-SDK faults it works around (measured, see ../shared/FACTS.md):
+SDK faults it works around (measured on dynamixel-sdk 4.1.0; docs/notes.md has the details):
 
 - ``txPacket`` drops ``addStuffing``'s result, so ``FF FF FD`` inside parameters went out unstuffed:
   :class:`StuffedPacketHandler` makes the stuffing land in the packet that is sent.
@@ -30,7 +30,6 @@ from typing import Any, TypeVar
 import dynamixel_sdk as sdk
 import serial
 from dynamixel_sdk import robotis_def as rd
-from dynamixel_sdk.protocol2_packet_handler import RXPACKET_MAX_LEN
 
 from kinrig.errors import KinrigError
 from kinrig.servo import models as m
@@ -38,9 +37,13 @@ from kinrig.servo import protocol as p
 from kinrig.servo.config import PuppetConfig
 
 T = TypeVar("T")
-PKT_ID, PKT_LENGTH_L, PKT_INSTRUCTION, PKT_ERROR, PKT_DATA = 4, 5, 7, 8, 9
-_STUFF_MARK = b"\xff\xff\xfd"
-HEADER = _STUFF_MARK + b"\x00"  # FF FF FD then the reserved byte 0: no FD, so not stuffing
+PKT_ID, PKT_LENGTH_L, PKT_INSTRUCTION, PKT_ERROR, PKT_DATA = (
+    p.PKT_ID,
+    p.PKT_LENGTH,
+    p.PKT_INSTRUCTION,
+    p.PKT_ERROR,
+    p.PKT_DATA,
+)
 
 SDK_LATENCY_MS = 16.0
 
@@ -51,6 +54,22 @@ class ServoError(KinrigError):
 
 class PortGone(ServoError):
     """The serial port failed (unplugged adapter): close it and reconnect."""
+
+
+class WatchdogTripped(ServoError):
+    """Servos found stopped by their Bus Watchdog (-1): an earlier run ended without shutting down."""
+
+    def __init__(self, message: str, ids: list[int]) -> None:
+        super().__init__(message)
+        self.ids = ids
+
+
+WATCHDOG_UNIT_MS = 20  # Bus Watchdog (98) counts in 20 ms; 0 = off, 1…127 = armed, -1 (0xFF) = tripped
+
+
+def watchdog_units(ms: int) -> int:
+    """The Bus Watchdog value for a timeout of ``ms`` milliseconds (rounded up; 0 = off)."""
+    return 0 if ms <= 0 else min(127, -(-ms // WATCHDOG_UNIT_MS))
 
 
 class BusPort(sdk.PortHandler):
@@ -66,11 +85,11 @@ class BusPort(sdk.PortHandler):
         self.latency_ms = latency_ms
         self.wait_s = wait_s
 
-    def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802 (SDK name)
+    def setPacketTimeout(self, packet_length: int) -> None:  # the SDK's name
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
 
-    def readPort(self, length: int) -> bytes:  # noqa: N802 (SDK name)
+    def readPort(self, length: int) -> bytes:  # the SDK's name
         # select() sleeps without the GIL until bytes arrive (or wait_s, or the packet timeout, passes);
         # the SDK's loop then looks at its timeout as before
         wait = 0.0
@@ -94,22 +113,22 @@ class StuffedPacketHandler(sdk.Protocol2PacketHandler):
     byte by byte into a 1 KiB list even when there is nothing to stuff (the common case: they return at
     once when ``FF FF FD`` does not occur, looking from LEN_L on as the SDK does)."""
 
-    def updateCRC(self, crc_accum: int, data_blk_ptr: Any, data_blk_size: int) -> int:  # noqa: N802 (SDK name)
+    def updateCRC(self, crc_accum: int, data_blk_ptr: Any, data_blk_size: int) -> int:  # the SDK's name
         data = bytes(data_blk_ptr[:data_blk_size])
         return p.packet_crc(data) if crc_accum == 0 else p.crc16(data, crc_accum)
 
-    def addStuffing(self, packet: list[int]) -> list[int]:  # noqa: N802 (SDK name)
+    def addStuffing(self, packet: list[int]) -> list[int]:  # the SDK's name
         length = packet[PKT_LENGTH_L] | packet[PKT_LENGTH_L + 1] << 8
-        if _STUFF_MARK not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length - 2]):
+        if p.MARK not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length - 2]):
             return packet
         stuffed = super().addStuffing(packet)
         if stuffed is not packet:  # the SDK built a longer list and txPacket threw it away
             packet[:] = stuffed
         return packet
 
-    def removeStuffing(self, packet: list[int]) -> list[int]:  # noqa: N802 (SDK name)
+    def removeStuffing(self, packet: list[int]) -> list[int]:  # the SDK's name
         length = packet[PKT_LENGTH_L] | packet[PKT_LENGTH_L + 1] << 8
-        if _STUFF_MARK + b"\xfd" not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length]):
+        if p.MARK + b"\xfd" not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length]):
             return packet
         return super().removeStuffing(packet)
 
@@ -117,12 +136,9 @@ class StuffedPacketHandler(sdk.Protocol2PacketHandler):
 class ReplyReader:
     """The status replies of one SYNC_READ, read in bulk: ``next(port)`` returns what the SDK's
     ``rxPacket(port, False)`` would (packet, result), one reply at a time, but waits for and reads all the
-    bytes still expected in one ``readPort`` and finds headers with ``bytes.find``.
-
-    Accepted like the SDK's ``rxPacket``: header ``FF FF FD`` not followed by ``FD``, reserved byte 0,
-    id ≤ 0xFC, length ≤ RXPACKET_MAX_LEN, instruction 0x55 (else the search resumes one byte on), CRC
-    checked (COMM_RX_CORRUPT), stuffing removed. At the packet timeout: COMM_RX_TIMEOUT with no bytes
-    pending, else COMM_RX_CORRUPT with the partial packet (as the SDK), then timeouts.
+    bytes still expected in one ``readPort``; packets are found by :func:`kinrig.servo.protocol.find_packet`
+    (the SDK's acceptance rules). CRC checked (COMM_RX_CORRUPT), stuffing removed. At the packet timeout:
+    COMM_RX_TIMEOUT with no bytes pending, else COMM_RX_CORRUPT with the partial packet (as the SDK).
     """
 
     def __init__(self, ph: sdk.Protocol2PacketHandler, expected: int) -> None:
@@ -133,12 +149,7 @@ class ReplyReader:
     def next(self, port: BusPort) -> tuple[list[int] | bytes, int]:
         buffer = self.buffer
         while True:
-            # the usual case first: a well-formed status packet, whole, at the start of the buffer
-            if len(buffer) >= 11 and buffer.startswith(HEADER) and buffer[7] == 0x55 and buffer[PKT_ID] <= p.MAX_ID:
-                length = buffer[PKT_LENGTH_L] | buffer[PKT_LENGTH_L + 1] << 8
-                if length <= RXPACKET_MAX_LEN and len(buffer) >= 7 + length:
-                    break
-            need = self._parse()
+            need = p.find_packet(buffer, status=True)
             if need == 0:
                 break
             data = port.readPort(max(need, self.expected - len(buffer)))
@@ -156,29 +167,9 @@ class ReplyReader:
         port.is_using = False
         if p.packet_crc(raw[:-2]) != raw[-2] | raw[-1] << 8:
             return raw, rd.COMM_RX_CORRUPT
-        if _STUFF_MARK + b"\xfd" in raw[PKT_LENGTH_L:]:
+        if p.MARK + b"\xfd" in raw[PKT_LENGTH_L:]:
             return self.ph.removeStuffing(list(raw)), rd.COMM_SUCCESS
         return raw, rd.COMM_SUCCESS
-
-    def _parse(self) -> int:
-        """Drop bytes before the first acceptable header; 0 when a whole packet starts the buffer, else how
-        many more bytes are needed at least."""
-        buffer = self.buffer
-        while True:
-            start = buffer.find(_STUFF_MARK)
-            while start >= 0 and start + 3 < len(buffer) and buffer[start + 3] == 0xFD:
-                start = buffer.find(_STUFF_MARK, start + 1)  # FF FF FD FD is stuffing, not a header
-            if start < 0:
-                del buffer[: max(0, len(buffer) - 3)]  # keep what may be the start of a header
-                return 11 - len(buffer)
-            del buffer[:start]
-            if len(buffer) < 11:  # the SDK's minimum status packet
-                return 11 - len(buffer)
-            length = buffer[PKT_LENGTH_L] | buffer[PKT_LENGTH_L + 1] << 8
-            if buffer[3] != 0 or buffer[PKT_ID] > p.MAX_ID or length > RXPACKET_MAX_LEN or buffer[7] != 0x55:
-                del buffer[0]
-                continue
-            return max(0, 7 + length - len(buffer))
 
 
 @dataclass(frozen=True)
@@ -194,14 +185,11 @@ class FaultEvent:
 
 
 def _decode(data: list[int] | bytes, size: int) -> int:
-    value = int.from_bytes(bytes(data[:size]), "little")
-    if size == 4 and value & 0x80000000:
-        value -= 1 << 32
-    return value
+    return p.decode_value(data, size, signed=size == 4)
 
 
 def _encode(value: int, size: int) -> list[int]:
-    return list(int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
+    return list(p.encode(value, size))
 
 
 class Driver:
@@ -284,6 +272,14 @@ class Driver:
             raise ServoError(f"cannot open serial port {self.port_name}: {err}") from None
         self.port = port
         self._writer = None
+
+    def __enter__(self) -> Driver:
+        """``with Driver(config, port) as driver:`` opens the port and always closes it."""
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def close(self) -> None:
         if self.port is not None:
@@ -487,6 +483,21 @@ class Driver:
             return rd.COMM_TX_FAIL
         port.setPacketTimeout((11 + size) * len(ids))
         return rd.COMM_SUCCESS
+
+    # -- the servos' own Bus Watchdog ---------------------------------------------------------------------
+    def tripped_watchdogs(self, ids: Iterable[int] | None = None) -> list[int]:
+        """The servos (of ``ids``, default all) whose Bus Watchdog reads -1: stopped, no instruction came in time."""
+        values = self.sync_read_all(m.BUS_WATCHDOG, self.config.ids if ids is None else ids)
+        return [i for i, value in values.items() if value == m.BUS_WATCHDOG_TRIPPED]
+
+    def set_watchdogs(self, ms: int, ids: Iterable[int] | None = None) -> None:
+        """Arm every servo's Bus Watchdog to stop it ``ms`` after the last instruction (0: off). A servo
+        whose watchdog tripped is cleared first (the e-Manual: -1 is left by writing 0)."""
+        units = watchdog_units(ms)
+        for servo_id in self.config.ids if ids is None else ids:
+            self.write(servo_id, m.BUS_WATCHDOG, 0)
+            if units:
+                self.write(servo_id, m.BUS_WATCHDOG, units)
 
     def read_positions(self, ids: Iterable[int] | None = None) -> dict[int, int]:
         return self.sync_read(m.PRESENT_POSITION, self.config.ids if ids is None else ids)
