@@ -231,7 +231,7 @@ def test_warm_start_at_the_solution_takes_no_step(armadillo: tuple[Rig, mujoco.M
     assert first.converged and first.iterations > 0
     pose = data.qpos.copy()
     again = solver.solve(data, targets)
-    assert again == IKResult(0, again.errors, True) and np.array_equal(data.qpos, pose)
+    assert again == IKResult(0, again.errors, True, again.orientation_errors) and np.array_equal(data.qpos, pose)
 
 
 def test_method_switches_at_run_time(armadillo: tuple[Rig, mujoco.MjModel]) -> None:
@@ -265,7 +265,7 @@ def test_targets_default_to_the_mocap_targets(armadillo: tuple[Rig, mujoco.MjMod
 def test_alpha_is_the_course_tikhonov_constant_in_radians(armadillo: tuple[Rig, mujoco.MjModel]) -> None:
     """With error_damping=0 one step is exactly the course's (JᵀJ + αI)Δθ = JᵀΔb, θ in radians."""
     _, model = armadillo
-    solver = IKSolver(model, alpha=0.05, error_damping=0.0, max_iters=1)
+    solver = IKSolver(model, alpha=0.05, error_damping=0.0, max_iters=1, stiffness=1.0)
     data = mujoco.MjData(model)
     targets = reachable_targets(solver, random_pose(model, np.random.default_rng(12), 10))
     reset_to_rest(model, data)

@@ -8,6 +8,14 @@ random poses within ±25° of rest on every DOF; every solve starts at rest; tol
 bounding-box diagonal. mink: one position-only ``FrameTask`` per handle site, ``solve_ik`` with daqp,
 dt = 1 (a full Gauss–Newton step per iteration), iterated until the same tolerance.
 
+Frames (issue 16): the same poses, each of the 4 handles with its position and its orientation (kinrig:
+orientation weight 1; mink: FrameTask with position and orientation cost 1), tolerance 1e-4 × size and
+1e-4 rad, both in the same run.
+
+Collateral (issue 17): per character (critter, armadillo, hand) each handle's target is dragged by
+(0.05, 0, 0.08) × size from rest with the viewer's settings; the figure is the share of joint motion outside the
+dragged limb, with the default stiffness and with stiffness 1 (see ``collateral``).
+
 Timing: each case is solved ``--repeat`` times and its fastest time kept (noise from other processes on a
 shared machine only ever adds time); ms per solve is the median over cases, µs per iteration is the total
 time over the total number of iterations. ``--json`` prints only the issue's summary object (one per character,
@@ -45,6 +53,7 @@ SPREAD_DEG = 25.0
 MAX_ITERS = 200
 MINK_DAMPING = 1e-4  # mink's Levenberg–Marquardt damping; the fewest iterations among 1e-6 … 1e-2 here
 PLOT_ITERS = 30
+TURN_TOL = 1e-4  # radians: the frames case's orientation tolerance
 LIMIT_SPAN_DEG = 30.0
 
 
@@ -121,6 +130,104 @@ def mink_solver(model: mujoco.MjModel, sites: np.ndarray, tol: float, max_iters:
     return solve
 
 
+def frame_cases(model: mujoco.MjModel, sites: np.ndarray, count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The same seeded poses as :func:`make_cases`: (site positions, site orientations as quaternions w x y z)."""
+    rng = np.random.default_rng(seed)
+    data = mujoco.MjData(model)
+    rest = rest_qpos(model)
+    bodies = model.site_bodyid[sites]
+    cases = []
+    for _ in range(count):
+        data.qpos[:] = rest + np.radians(rng.uniform(-SPREAD_DEG, SPREAD_DEG, model.nv))
+        mujoco.mj_kinematics(model, data)
+        cases.append((data.site_xpos[sites].copy(), data.xquat[bodies].copy()))
+    return cases
+
+
+def frame_solvers(
+    model: mujoco.MjModel, sites: np.ndarray, tol: float, turn_tol: float
+) -> tuple[Callable[[tuple[np.ndarray, np.ndarray]], tuple[int, bool]], Callable | None]:
+    """kinrig (4 handles with position and orientation, default stiffness) and mink (a FrameTask per handle,
+    position and orientation cost 1), both stopping at position ≤ tol and angle ≤ turn_tol."""
+    from kinrig.ik.frames import angle_between
+
+    solver = IKSolver(model, None, tol=tol, orientation_tol=turn_tol, max_iters=MAX_ITERS)
+    solver.orientation_weights = np.ones(solver.count)
+    data = mujoco.MjData(model)
+    rest = rest_qpos(model)
+
+    def solve(case: tuple[np.ndarray, np.ndarray]) -> tuple[int, bool]:
+        data.qpos[:] = rest
+        result = solver.solve(data, case[0], case[1])
+        return result.iterations, result.converged
+
+    try:
+        import mink
+    except ImportError:
+        return solve, None
+    configuration = mink.Configuration(model)
+    tasks = [mink.FrameTask(model.site(s).name, "site", position_cost=1.0, orientation_cost=1.0) for s in sites]
+    bodies = model.site_bodyid[sites]
+    tol2 = tol * tol
+
+    def solve_mink(case: tuple[np.ndarray, np.ndarray]) -> tuple[int, bool]:
+        positions, quats = case
+        configuration.update(rest)
+        for task, point, quat in zip(tasks, positions, quats, strict=True):
+            task.set_target(mink.SE3.from_rotation_and_translation(mink.SO3(quat), point))
+        for iteration in range(MAX_ITERS + 1):
+            error = positions - configuration.data.site_xpos[sites]
+            turned = angle_between(configuration.data.xquat[bodies], quats)
+            if ((error * error).sum(axis=1) <= tol2).all() and (turned <= turn_tol).all():
+                return iteration, True
+            if iteration == MAX_ITERS:
+                break
+            velocity = mink.solve_ik(configuration, tasks, 1.0, "daqp", damping=MINK_DAMPING)
+            configuration.integrate_inplace(velocity, 1.0)
+        return MAX_ITERS, False
+
+    return solve, solve_mink
+
+
+COLLATERAL_CHARACTERS = ("critter", "armadillo", "hand")
+DRAG = np.array([0.05, 0.0, 0.08])  # × the character's size, in the viewer's (upright, z-up) frame
+
+
+def collateral(name: str) -> dict[str, dict[str, object]]:
+    """Per handle of the character: drag its target by DRAG × size from rest (the others held), solve once with
+    the viewer's settings, and give the share of Σ|Δθ| that falls outside the dragged limb (the handle joint and
+    its ancestors below the first one shared with another handle), with the default stiffness and with K = 1;
+    ``own_limb``: the limb alone (everything else pinned) reaches the target."""
+    from kinrig.ik.stiffness import limb
+    from kinrig.pose import reset_to_rest
+    from kinrig.viewer.character import load_character
+    from kinrig.viewer.session import MAX_SUBSTEP, POSTURE
+
+    character = load_character(character_bundle(name), verbose=False)
+    rig, model, index = character.rig, character.model, character.index
+    size, rest = rig.size(), rest_qpos(model)
+    rows: dict[str, dict[str, object]] = {}
+    for k, handle in enumerate(rig.handles):
+        chain = limb(rig.parents, rig.handles, handle)
+        outside = set(range(rig.num_joints)) - set(chain)
+        row: dict[str, object] = {}
+        for label, options in (("default", {}), ("stiffness_1", {"stiffness": 1.0}), ("own_limb", {"pinned": outside})):
+            solver = IKSolver(model, max_substep=MAX_SUBSTEP * size, posture_weight=POSTURE, **options)  # type: ignore[arg-type]
+            data = mujoco.MjData(model)
+            reset_to_rest(model, data)
+            targets = data.mocap_pos[index.mocap].copy()
+            targets[k] += DRAG * size
+            result = solver.solve(data, targets)
+            moved = np.abs(data.qpos - rest)[index.qpos].sum(axis=1)
+            share = float(1.0 - moved[chain].sum() / moved.sum()) if moved.sum() > 0 else 0.0
+            if label == "own_limb":
+                row[label] = bool(result.converged)
+            else:
+                row[label], row[f"{label}_converged"] = round(share, 4), bool(result.converged)
+        rows[str(handle)] = row
+    return rows
+
+
 def error_curves(solve_for: Callable[[int, np.ndarray], float], cases: list[np.ndarray], iters: int) -> np.ndarray:
     """(cases, iters + 1): the largest handle error after i iterations (a solve capped at i steps)."""
     return np.array([[solve_for(i, target) for i in range(iters + 1)] for target in cases])
@@ -168,8 +275,28 @@ def main(argv: list[str]) -> int:
     summaries = {}
     for number, name in enumerate(args.characters.split(",")):
         summaries[name] = bench_character(args, name, plot_default=number == 0)
+    shares = {name: collateral(name) for name in COLLATERAL_CHARACTERS}
+    output = summaries if len(summaries) > 1 else next(iter(summaries.values()))
+    output["collateral"] = {n: {h: row["default"] for h, row in rows.items()} for n, rows in shares.items()}
+    output["collateral_stiffness_1"] = {
+        n: {h: row["stiffness_1"] for h, row in rows.items()} for n, rows in shares.items()
+    }
+    output["collateral_own_limb_reachable"] = {
+        n: [h for h, row in rows.items() if row["own_limb"]] for n, rows in shares.items()
+    }
     if args.json:
-        print(json.dumps(summaries if len(summaries) > 1 else next(iter(summaries.values()))))
+        print(json.dumps(output))
+    else:
+        print(
+            "\ncollateral share (joint motion outside the dragged limb), drag "
+            f"({', '.join(f'{v:g}' for v in DRAG)}) × size, the viewer's settings; * = the limb alone can reach it"
+        )
+        for name, rows in shares.items():
+            cells = "  ".join(
+                f"{h}{'*' if row['own_limb'] else ''} {row['default']:.3f} ({row['stiffness_1']:.3f})"
+                for h, row in rows.items()
+            )
+            print(f"  {name:<10} default stiffness (stiffness 1): {cells}")
     return 0
 
 
@@ -190,6 +317,7 @@ def bench_character(args: argparse.Namespace, character: str, plot_default: bool
     if not args.json:  # the general path: what weights, a posture term and joint ranges cost
         limited = build_model(rig.limited_around_rest(LIMIT_SPAN_DEG))
         for name, on, options in (
+            ("dls, stiffness 1", model, {"stiffness": 1.0}),
             ("dls + weights", model, {"handle_weights": [2.0] + [1.0] * (len(rig.handles) - 1)}),
             ("dls + posture", model, {"posture_weight": 0.05}),
             (f"dls + ranges ±{LIMIT_SPAN_DEG:g}°", limited, {}),
@@ -200,6 +328,10 @@ def bench_character(args: argparse.Namespace, character: str, plot_default: bool
         results["mink"] = time_cases(mink_solver(model, sites, tol), cases, args.repeat)
     except ImportError:
         results["mink"] = None
+    kinrig_frames, mink_frames = frame_solvers(model, sites, tol, TURN_TOL)
+    framed = frame_cases(model, sites, args.cases, args.seed)
+    frames = time_cases(kinrig_frames, framed, args.repeat)  # type: ignore[arg-type]
+    frames_peer = time_cases(mink_frames, framed, args.repeat) if mink_frames else None  # type: ignore[arg-type]
     dls, peer = results["dls"], results["mink"]
     assert dls is not None
     speedup = peer["ms_per_solve"] / dls["ms_per_solve"] if peer else None
@@ -209,6 +341,14 @@ def bench_character(args: argparse.Namespace, character: str, plot_default: bool
         "kinrig": {k: dls[k] for k in ("converged", "ms_per_solve", "us_per_iter")},
         "mink": {k: peer[k] for k in ("converged", "ms_per_solve")} if peer else None,
         "speedup_vs_mink": speedup,
+        "frames": {
+            "cases": args.cases,
+            "converged": frames["converged"],
+            "ms_per_solve": frames["ms_per_solve"],
+            "mink_converged": frames_peer["converged"] if frames_peer else None,
+            "mink_ms_per_solve": frames_peer["ms_per_solve"] if frames_peer else None,
+            "speedup_vs_mink": frames_peer["ms_per_solve"] / frames["ms_per_solve"] if frames_peer else None,
+        },
     }
     if not args.json:
         print(
@@ -230,12 +370,25 @@ def bench_character(args: argparse.Namespace, character: str, plot_default: bool
                 f"{row['ms_per_solve']:>10.3f}{row['us_per_iter']:>9.1f}{ratio:>10}"
             )
 
+    if not args.json:
+        print(f"\nframes: the same cases with each handle's orientation too (angle tolerance {TURN_TOL:g} rad)")
+        for name, row in (("kinrig dls (frames)", frames), ("mink (FrameTask, frames)", frames_peer)):
+            if row is None:
+                print(f"{name:<24}  (not installed)")
+                continue
+            ratio = f"{frames_peer['ms_per_solve'] / row['ms_per_solve']:.1f}x" if frames_peer else "-"
+            print(
+                f"{name:<24}{row['converged']:>7}/{args.cases}{row['median_iters']:>10.1f}{row['max_iters']:>10}"
+                f"{row['ms_per_solve']:>10.3f}{row['us_per_iter']:>9.1f}{ratio:>10}"
+            )
+
     default_plot = None if args.json or args.no_plot or not plot_default else ROOT / "docs" / "ik_convergence.png"
     target_path = (args.plot if plot_default else None) or default_plot
     if target_path is not None:
         curves = {}
         for label, method, options in (
-            ("dls (adaptive λ, default)", "dls", {}),
+            ("dls (adaptive λ, default stiffness)", "dls", {}),
+            ("dls, stiffness 1", "dls", {"stiffness": 1.0}),
             ("dls, fixed α = 0.05 (the course's rule)", "dls", {"error_damping": 0.0, "alpha": 0.05}),
             ("pinv", "pinv", {}),
             ("transpose", "transpose", {}),
