@@ -280,6 +280,15 @@ def _read_handles(path: Path, value: str, line: int, count: int) -> list[int]:
     return handles
 
 
+def _named_file(config_path: Path, config: dict[str, tuple[str, int]], key: str) -> Path:
+    """The file ``*key`` names, beside ``config_path``; a folder (``/``, ``.``) is refused at the config's line."""
+    value, line = config[key]
+    path = config_path.parent / value
+    if path.is_dir():
+        raise BundleError(config_path, f"*{key} names {value!r}, a directory, not a file", line)
+    return path
+
+
 def load_bundle(config_path: str | Path) -> Rig:
     """Load the rig a ``skin.config`` describes (files are resolved beside it)."""
     config_path = Path(config_path)
@@ -287,17 +296,17 @@ def load_bundle(config_path: str | Path) -> Rig:
         config_path = config_path / "skin.config"
     config = read_config(config_path)
     folder = config_path.parent
-    vertices, faces = read_obj(folder / config["meshFilename"][0])
-    parents = read_hierarchy(folder / config["jointHierarchyFilename"][0])
+    vertices, faces = read_obj(_named_file(config_path, config, "meshFilename"))
+    parents = read_hierarchy(_named_file(config_path, config, "jointHierarchyFilename"))
     count = parents.size
     translations, euler, orients, orders = read_rest_transforms(
-        folder / config["jointRestTransformsFilename"][0], count
+        _named_file(config_path, config, "jointRestTransformsFilename"), count
     )
     weights = None
     if "jointWeightsFilename" in config:
         weights_path = folder / config["jointWeightsFilename"][0]
         if weights_path.exists():
-            weights = read_weights(weights_path, vertices.shape[0], count)
+            weights = read_weights(_named_file(config_path, config, "jointWeightsFilename"), vertices.shape[0], count)
         else:
             warnings.warn(
                 f"{weights_path}: weights file not found; loaded without weights (make some with 'kinrig weights')",
@@ -309,7 +318,7 @@ def load_bundle(config_path: str | Path) -> Rig:
         handles = _read_handles(config_path, *config["IKJointIDs"], count)
     info = JointInfo(None, {}, {}, [])
     if "jointInfoFilename" in config:
-        info = read_joint_info(folder / config["jointInfoFilename"][0], count)
+        info = read_joint_info(_named_file(config_path, config, "jointInfoFilename"), count)
     return Rig(
         parents,
         translations,

@@ -113,6 +113,16 @@ def test_missing_mesh_file(bundle: Path) -> None:
     expect_error(bundle, "mesh.obj", None, "mesh file not found")
 
 
+@pytest.mark.parametrize("name", ["/", ".", ".."])
+def test_a_folder_as_mesh_file_names_the_config_line(bundle: Path, name: str) -> None:
+    config = bundle / "skin.config"
+    lines = config.read_text().splitlines()
+    at = lines.index("*meshFilename") + 1
+    lines[at] = name
+    config.write_text("\n".join(lines) + "\n")
+    expect_error(bundle, "skin.config", at + 1, "a directory, not a file")
+
+
 def test_missing_config_key(bundle: Path) -> None:
     config = bundle / "skin.config"
     config.write_text(config.read_text().replace("*jointHierarchyFilename\njointHierarchy.txt\n", ""))
