@@ -28,42 +28,61 @@ class Field:
         return self.address < TORQUE_ENABLE.address
 
 
-# X-series control table (ROBOTIS e-manual; the subset kinrig and its emulator use)
-MODEL_NUMBER = Field(0, 2)
-FIRMWARE_VERSION = Field(6, 1)
-ID = Field(7, 1)
-BAUD_RATE = Field(8, 1)
-RETURN_DELAY_TIME = Field(9, 1)  # units of 2 µs
-DRIVE_MODE = Field(10, 1)
-OPERATING_MODE = Field(11, 1)
-HOMING_OFFSET = Field(20, 4)
-VELOCITY_LIMIT = Field(44, 4)
-MAX_POSITION_LIMIT = Field(48, 4)
-MIN_POSITION_LIMIT = Field(52, 4)
-SECONDARY_ID = Field(12, 1)
-TEMPERATURE_LIMIT = Field(31, 1)
-CURRENT_LIMIT = Field(38, 2)  # current-sensing models only (XM430, XL330)
-SHUTDOWN = Field(63, 1)
-TORQUE_ENABLE = Field(64, 1)
-LED = Field(65, 1)
-STATUS_RETURN_LEVEL = Field(68, 1)
-REGISTERED_INSTRUCTION = Field(69, 1)
-HARDWARE_ERROR_STATUS = Field(70, 1)
-BUS_WATCHDOG = Field(98, 1)  # units of 20 ms; 0 off (and clears a trip), reads −1 (0xFF) once tripped
-GOAL_VELOCITY = Field(104, 4)
-PROFILE_ACCELERATION = Field(108, 4)
-PROFILE_VELOCITY = Field(112, 4)
-GOAL_POSITION = Field(116, 4)
-REALTIME_TICK = Field(120, 2)
-MOVING = Field(122, 1)
-MOVING_STATUS = Field(123, 1)
-PRESENT_PWM = Field(124, 2)
-PRESENT_CURRENT = Field(126, 2)  # Present Load (0.1 % units) on models without current sensing
-PRESENT_VELOCITY = Field(128, 4)
-PRESENT_POSITION = Field(132, 4)
-PRESENT_INPUT_VOLTAGE = Field(144, 2)
-PRESENT_TEMPERATURE = Field(146, 1)
-BACKUP_READY = Field(147, 1)
+def _item(*names: str) -> Field:
+    """The address and size of the item called ``names`` (one name, or one per family) in every family's table.
+
+    The X-series families share their addresses; a table that disagrees is a transcription error, caught here.
+    """
+    found = {
+        (table.by_name[name].address, table.by_name[name].size)
+        for table in ct.TABLES.values()
+        for name in names
+        if name in table.by_name
+    }
+    if len(found) != 1:
+        raise AssertionError(f"control tables disagree on {names}: {sorted(found)}")
+    ((address, size),) = found
+    return Field(address, size)
+
+
+# The X-series items kinrig and its emulator use by name (from the tables in kinrig.servo.control_table)
+MODEL_NUMBER = _item("Model Number")
+FIRMWARE_VERSION = _item("Firmware Version")
+ID = _item("ID")
+BAUD_RATE = _item("Baud Rate")
+RETURN_DELAY_TIME = _item("Return Delay Time")  # units of 2 µs
+DRIVE_MODE = _item("Drive Mode")
+OPERATING_MODE = _item("Operating Mode")
+HOMING_OFFSET = _item("Homing Offset")
+VELOCITY_LIMIT = _item("Velocity Limit")
+MAX_POSITION_LIMIT = _item("Max Position Limit")
+MIN_POSITION_LIMIT = _item("Min Position Limit")
+SECONDARY_ID = _item("Secondary(Shadow) ID")
+TEMPERATURE_LIMIT = _item("Temperature Limit")
+CURRENT_LIMIT = _item("Current Limit")  # current-sensing models only (XM430, XL330)
+SHUTDOWN = _item("Shutdown")
+TORQUE_ENABLE = _item("Torque Enable")
+LED = _item("LED")
+STATUS_RETURN_LEVEL = _item("Status Return Level")
+REGISTERED_INSTRUCTION = _item("Registered Instruction")
+HARDWARE_ERROR_STATUS = _item("Hardware Error Status")
+BUS_WATCHDOG = _item("Bus Watchdog")  # units of 20 ms; 0 off (and clears a trip), reads −1 (0xFF) once tripped
+GOAL_VELOCITY = _item("Goal Velocity")
+PROFILE_ACCELERATION = _item("Profile Acceleration")
+PROFILE_VELOCITY = _item("Profile Velocity")
+GOAL_POSITION = _item("Goal Position")
+REALTIME_TICK = _item("Realtime Tick")
+MOVING = _item("Moving")
+MOVING_STATUS = _item("Moving Status")
+PRESENT_PWM = _item("Present PWM")
+PRESENT_CURRENT = _item(
+    "Present Current", "Present Load"
+)  # Present Load (0.1 % units) on models without current sensing
+PRESENT_VELOCITY = _item("Present Velocity")
+PRESENT_POSITION = _item("Present Position")
+PRESENT_INPUT_VOLTAGE = _item("Present Input Voltage")
+PRESENT_TEMPERATURE = _item("Present Temperature")
+BACKUP_READY = _item("Backup Ready")
 BUS_WATCHDOG_TRIPPED = 0xFF  # Bus Watchdog's byte after a trip (−1)
 
 VELOCITY_MODE = 1  # Operating Mode values
