@@ -236,7 +236,8 @@ def test_render_writes_the_clip_of_its_script_and_renders_it_back(tmp_path: Path
     assert len(scripted) == len(played) == 15
     for a, b in zip(scripted, played, strict=True):
         assert np.abs(a - b).mean() < 1.0  # JPEG noise and the targets (on the target vs on the handle)
-    assert np.abs(played[0] - played[-1]).mean() > 1.0  # and the motion shows
+    # and the motion shows (the arm alone: with the critter's stiff trunk the body stays put)
+    assert np.abs(played[0] - played[-1]).mean() > 0.5
 
 
 def test_render_plays_the_root_travel_and_refuses_long_clips(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -115,10 +115,9 @@ def test_the_default_rule_grows_with_the_handles_a_joint_moves() -> None:
 def test_a_one_limb_drag_moves_that_limb(name: str) -> None:
     """The collateral share (joint motion outside the dragged limb) of a (0.05, 0, 0.08) × size drag with the
     viewer's settings: ≤ 0.15 with the default stiffness wherever the limb alone can reach (K = 1: 0.3–0.6)."""
-    from kinrig.paths import COURSE_DATA, REPO_ROOT
+    from kinrig.paths import character_bundle
 
-    folder = REPO_ROOT / "data" / "critter" if name == "critter" else COURSE_DATA / name
-    character = load_character(folder, verbose=False)
+    character = load_character(character_bundle(name), verbose=False)
     rig, model, index = character.rig, character.model, character.index
     size = rig.size()
     checked = 0

@@ -110,7 +110,9 @@ def solve_frames(
     (a joint turning more than JUMP_DEG): there the pose follows uncapped. With ``turn`` the poses are
     solved with the capture's facing taken out and returned turned (:class:`RootTurn`); the cap is lowered
     by twice the capture's turn in that frame, room for the root angles' share of it."""
-    solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters)
+    # stiffness 1: the capture says how the trunk moves (the default stiffness keeps it still for posing by hand,
+    # and with a few steps a frame the walk's pelvis then lags by up to 5 % of the size)
+    solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters, stiffness=1.0)
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
     data = mujoco.MjData(model)
     reset_to_rest(model, data)
