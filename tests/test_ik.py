@@ -9,6 +9,7 @@ import pytest
 from conftest import load_course
 
 from kinrig.ik import IKResult, IKSolver, VertexHandle
+from kinrig.ik.handles import Handle
 from kinrig.ik.steps import METHODS, make_rule
 from kinrig.mjcf import build_model
 from kinrig.naming import RigIndex
@@ -74,7 +75,7 @@ def test_joint_and_vertex_jacobians_match_finite_differences(name: str) -> None:
     model = build_model(rig)
     rng = np.random.default_rng(3)
     vertices = rng.choice(rig.vertices.shape[0], 3, replace=False)
-    handles = [*rig.handles[:2], *(VertexHandle.from_rig(rig, int(v)) for v in vertices)]
+    handles: list[Handle] = [*rig.handles[:2], *(VertexHandle.from_rig(rig, int(v)) for v in vertices)]
     solver = IKSolver(model, handles)
     data = mujoco.MjData(model)
     data.qpos[:] = random_pose(model, rng, 40)
@@ -206,7 +207,7 @@ def test_transpose_makes_steady_progress(armadillo: tuple[Rig, mujoco.MjModel]) 
 def test_vertex_handles_reach_their_targets_through_the_skin(armadillo: tuple[Rig, mujoco.MjModel]) -> None:
     rig, model = armadillo
     rng = np.random.default_rng(8)
-    handles = [15, VertexHandle.from_rig(rig, 3000), VertexHandle.from_rig(rig, 100)]
+    handles: list[Handle] = [15, VertexHandle.from_rig(rig, 3000), VertexHandle.from_rig(rig, 100)]
     solver = IKSolver(model, handles, max_iters=100)
     index = RigIndex.from_model(model)
     data = mujoco.MjData(model)

@@ -242,6 +242,7 @@ def test_substeps_stop_splitting_once_out_of_reach() -> None:
     solver = IKSolver(model, max_iters=20, max_substep=0.02 * 2.26)
     start = solver.positions(data)
     targets = start + np.array([0.0, 0.0, 4.0])  # out of reach: pieces of 0.045 over 2·L, then the rest
+    assert solver.max_substep is not None
     pieces = piece_count(start, targets, solver.max_substep, 2 * solver.size)
     result = solver.solve(data, targets)
     assert not result.converged and np.isfinite(data.qpos).all()

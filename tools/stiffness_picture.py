@@ -46,14 +46,14 @@ def main(argv: list[str]) -> int:
             targets[args.handle] += np.asarray(args.drag) * character.size()
             data.mocap_pos[character.index.mocap] = targets
             frame = session.step(data, targets)
-            assert frame.positions is not None and frame.normals is not None
+            assert frame.positions is not None
             rig, index = character.rig, character.index
             moved = np.abs(data.qpos - rest_qpos(character.model))[index.qpos].sum(axis=1)
             chain = limb(rig.parents, rig.handles, rig.handles[args.handle])
             share = 1.0 - moved[chain].sum() / moved.sum()
             text = f"{label}: {100 * share:.0f}% outside the arm"
             print(f"{text}; converged {frame.converged}")
-            images.append(renderer.frame(data, [(frame.positions, frame.normals)], [text]))
+            images.append(renderer.frame(data, [frame.positions], [text]))
     finally:
         renderer.close()
     args.output.parent.mkdir(parents=True, exist_ok=True)
