@@ -80,20 +80,27 @@ def _headless(output: Path, seconds: float, show_progress: bool) -> int:
     last_qpos: list[np.ndarray] = []
     movie = output / "demo.mp4" if shutil.which("ffmpeg") else None
 
-    with EmulatedBus.for_config(config, process=True) as bus, Mirror(config, bus.port) as mirror:
-        mirror.bind(character.model)
+    with EmulatedBus.for_config(config, process=True) as bus:
+        mirror = Mirror(config, bus.port).bind(character.model)
 
         def mirror_frame(frame: Frame) -> None:
+            # The mirror starts at the first frame, once the renderer exists: making its GL context holds the
+            # GIL for about half a second, which would starve the bus past the servos' Bus Watchdog.
+            if not last_qpos:
+                mirror.start()
             solve_times.append(frame.ik_seconds + frame.skin_seconds)
             mirror.submit(frame.qpos)
             last_qpos[:] = [frame.qpos]
 
-        summary = render_animation(
-            character, script, output / "frames", mp4=movie, show_progress=show_progress, on_frame=mirror_frame
-        )
-        moving = mirror.stats()
-        settled = mirror.settle(last_qpos[0], timeout=5.0)  # the servos catch up with the last pose
-        stats = mirror.stats()
+        try:
+            summary = render_animation(
+                character, script, output / "frames", mp4=movie, show_progress=show_progress, on_frame=mirror_frame
+            )
+            moving = mirror.stats()
+            settled = mirror.settle(last_qpos[0], timeout=5.0)  # the servos catch up with the last pose
+            stats = mirror.stats()
+        finally:
+            mirror.stop()
     side = render_animation(character, script, output / "side_by_side", side_by_side=True, show_progress=show_progress)
     degrees_per_tick = 360.0 / TICKS_PER_TURN
     name = character.source.parent.name
