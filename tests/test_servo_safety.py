@@ -268,8 +268,12 @@ def test_an_emulated_overheat_is_derated_then_turned_off(tmp_path: Path) -> None
             pose = [0.4, 0.0, 0.4]
             until(_keep_posing(mirror, pose, lambda: 3 in mirror.stats()["derated"]), "servo 3 derated", timeout=30)
             assert emulator.value(3, m.PROFILE_VELOCITY) == full // 2
-            until(_keep_posing(mirror, pose, lambda: 3 in mirror.stats()["inactive"]), "servo 3 off", timeout=30)
-            assert not emulator.torque(3) and emulator.torque(1) and emulator.torque(2)
+
+            def turned_off() -> bool:  # off in the mirror's books first, then on the bus: wait for both
+                return 3 in mirror.stats()["inactive"] and not emulator.torque(3)
+
+            until(_keep_posing(mirror, pose, turned_off), "servo 3 off", timeout=30)
+            assert emulator.torque(1) and emulator.torque(2)
             assert emulator.value(3, m.PRESENT_TEMPERATURE) < limit  # before the servo's own shutdown
             events = [e for e in mirror.stats()["events"] if e.startswith("heat:")]
             assert any("speed derated to 50%" in e for e in events)
