@@ -31,6 +31,7 @@ import numpy as np
 
 from kinrig.arrays import FloatArray, IntArray
 from kinrig.errors import InputError
+from kinrig.textfile import is_number, read_text
 
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
@@ -229,15 +230,7 @@ class _Tokens:
 def read_bvh(path: str | Path) -> Motion:
     """Read a BVH file (module docstring); every defect is one :class:`InputError` with its line."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except FileNotFoundError:
-        raise InputError(path, "BVH file not found") from None
-    except IsADirectoryError:
-        raise InputError(path, "is a directory, not a BVH file") from None
-    except (OSError, ValueError) as err:
-        raise InputError(path, f"cannot read the BVH file: {err}") from None
-    lines = text.splitlines()
+    lines = read_text(path, "BVH file").splitlines()
     motion_line = next((n for n, line in enumerate(lines) if line.split()[:1] == ["MOTION"]), None)
     if motion_line is None:
         raise InputError(path, "no MOTION section (a BVH file has HIERARCHY, then MOTION)", len(lines) or None)
@@ -372,16 +365,8 @@ def _motion(path: Path, lines: list[str], start: int, columns: int) -> tuple[flo
         try:
             values[row] = [float(v) for v in fields]
         except ValueError:
-            bad = next(v for v in fields if not _is_number(v))
+            bad = next(v for v in fields if not is_number(v))
             raise InputError(path, f"frame {row}: {bad!r} is not a number", number) from None
         if not np.isfinite(values[row]).all():
             raise InputError(path, f"frame {row} has a non-finite value", number)
     return frame_time, values
-
-
-def _is_number(token: str) -> bool:
-    try:
-        float(token)
-    except ValueError:
-        return False
-    return True

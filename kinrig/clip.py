@@ -38,7 +38,7 @@ from kinrig.errors import InputError, KinrigError
 from kinrig.naming import RigIndex, dof_hinge, dof_name
 from kinrig.pose import rest_qpos
 from kinrig.rotations import AXES
-from kinrig.textfile import read_text
+from kinrig.textfile import is_number, read_text
 
 FORMAT_LINE = "kinrig clip 1"
 ROOT_COLUMNS = ("root_tx", "root_ty", "root_tz")
@@ -307,7 +307,7 @@ def read_clip(path: str | Path, model: mujoco.MjModel) -> Clip:
         try:
             table[k] = [float(c) for c in cells]
         except ValueError:
-            bad = next(c for c in cells if not _is_number(c))
+            bad = next(c for c in cells if not is_number(c))
             raise InputError(path, f"{bad.strip()!r} is not a number", number) from None
         values = table[k]
         if not np.isfinite(values).all():
@@ -391,14 +391,6 @@ def _index_or_none(model: mujoco.MjModel) -> RigIndex | None:
         return RigIndex.from_model(model)
     except ValueError:
         return None  # not a kinrig model: hinge names only
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 def _checked_metadata(lines: Sequence[str]) -> tuple[str, ...]:

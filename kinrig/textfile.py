@@ -37,3 +37,12 @@ def read_text(path: Path, what: str, error: type[InputError] = InputError) -> st
     except ValueError as err:  # for example a NUL byte in the file name
         raise error(path, f"cannot open {what}: {err}") from None
     return decode_text(data, path, what, error)
+
+
+def is_number(token: str) -> bool:
+    """Whether ``float(token)`` reads it: for naming the first bad cell after a vectorised parse failed."""
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True

@@ -112,3 +112,25 @@ def test_cli_reports_a_non_utf8_targets_file_in_one_line(tmp_path: Path) -> None
     assert result.returncode == 2
     assert result.stderr == f"kinrig: error: {targets}:2: targets file is not UTF-8 text (byte 0xff)\n"
     assert not (tmp_path / "out.txt").exists()
+
+
+def test_bvh_accepts_bom_and_crlf_and_names_a_non_utf8_line(tmp_path: Path) -> None:
+    from conftest import ROOT
+
+    from kinrig.bvh import read_bvh
+
+    source = ROOT.parent / "shared" / "data" / "motion" / "pybvh_example.bvh"
+    if not source.exists():
+        pytest.skip("shared motion data not found")
+    capture = tmp_path / "capture.bvh"
+    shutil.copy(source, capture)
+    plain = read_bvh(capture)
+    windows(capture)
+    again = read_bvh(capture)
+    assert again.names == plain.names and (again.values == plain.values).all()
+    lines = capture.read_bytes().split(b"\r\n")
+    lines[3] += b" \xff"
+    capture.write_bytes(b"\r\n".join(lines))
+    with pytest.raises(InputError, match="not UTF-8") as info:
+        read_bvh(capture)
+    assert info.value.line == 4
