@@ -42,42 +42,38 @@ def test_ping_read_write_through_the_stock_sdk() -> None:
 def test_eeprom_refused_with_torque_on_and_goals_ignored_with_torque_off(tmp_path: Path) -> None:
     config = _config(tmp_path, [1])
     with EmulatedBus([1]) as bus:
-        driver = Driver(config, bus.port)
-        driver.open()
-        driver.write(1, m.MAX_POSITION_LIMIT, 3000)  # torque off: EEPROM writable
-        assert driver.read(1, m.MAX_POSITION_LIMIT) == 3000
-        driver.write(1, m.GOAL_POSITION, 2500)  # torque off: accepted but ignored
-        assert driver.read(1, m.GOAL_POSITION) == 2048
-        driver.write(1, m.TORQUE_ENABLE, 1)
-        with pytest.raises(ServoError, match="refused"):
-            driver.write(1, m.MAX_POSITION_LIMIT, 4000)
-        assert driver.read(1, m.MAX_POSITION_LIMIT) == 3000
-        with pytest.raises(ServoError, match="exceeds the limit"):
-            driver.write(1, m.GOAL_POSITION, 3500)  # beyond Max Position Limit
-        log = bus.emulator.goal_log
-        assert [(tick, outcome) for _, _, tick, outcome in log] == [(2500, "ignored"), (3500, "rejected")]
-        driver.close()
+        with Driver(config, bus.port) as driver:
+            driver.write(1, m.MAX_POSITION_LIMIT, 3000)  # torque off: EEPROM writable
+            assert driver.read(1, m.MAX_POSITION_LIMIT) == 3000
+            driver.write(1, m.GOAL_POSITION, 2500)  # torque off: accepted but ignored
+            assert driver.read(1, m.GOAL_POSITION) == 2048
+            driver.write(1, m.TORQUE_ENABLE, 1)
+            with pytest.raises(ServoError, match="refused"):
+                driver.write(1, m.MAX_POSITION_LIMIT, 4000)
+            assert driver.read(1, m.MAX_POSITION_LIMIT) == 3000
+            with pytest.raises(ServoError, match="exceeds the limit"):
+                driver.write(1, m.GOAL_POSITION, 3500)  # beyond Max Position Limit
+            log = bus.emulator.goal_log
+            assert [(tick, outcome) for _, _, tick, outcome in log] == [(2500, "ignored"), (3500, "rejected")]
 
 
 def test_present_moves_towards_goal_at_profile_velocity(tmp_path: Path) -> None:
     config = _config(tmp_path, [1])
     with EmulatedBus([1]) as bus:
-        driver = Driver(config, bus.port)
-        driver.open()
-        driver.write(1, m.PROFILE_VELOCITY, 100)  # 100 · 0.229 rpm = 1563 ticks/s
-        driver.write(1, m.TORQUE_ENABLE, 1)
-        start = time.monotonic()
-        driver.write(1, m.GOAL_POSITION, 3000)
-        time.sleep(0.2)
-        moved = driver.read(1, m.PRESENT_POSITION) - 2048
-        elapsed = time.monotonic() - start
-        speed = 100 * 0.229 * 4096 / 60
-        assert 0 < moved <= speed * elapsed + 1
-        assert moved >= speed * 0.2 - 2
-        assert driver.read(1, m.MOVING) == 1
-        until(lambda: bus.emulator.value(1, m.MOVING) == 0, "the servo to arrive")
-        assert driver.read(1, m.PRESENT_POSITION) == 3000 and driver.read(1, m.MOVING) == 0
-        driver.close()
+        with Driver(config, bus.port) as driver:
+            driver.write(1, m.PROFILE_VELOCITY, 100)  # 100 · 0.229 rpm = 1563 ticks/s
+            driver.write(1, m.TORQUE_ENABLE, 1)
+            start = time.monotonic()
+            driver.write(1, m.GOAL_POSITION, 3000)
+            time.sleep(0.2)
+            moved = driver.read(1, m.PRESENT_POSITION) - 2048
+            elapsed = time.monotonic() - start
+            speed = 100 * 0.229 * 4096 / 60
+            assert 0 < moved <= speed * elapsed + 1
+            assert moved >= speed * 0.2 - 2
+            assert driver.read(1, m.MOVING) == 1
+            until(lambda: bus.emulator.value(1, m.MOVING) == 0, "the servo to arrive")
+            assert driver.read(1, m.PRESENT_POSITION) == 3000 and driver.read(1, m.MOVING) == 0
 
 
 def test_sdk_stuffing_bug_and_our_fix(tmp_path: Path) -> None:
@@ -93,49 +89,45 @@ def test_sdk_stuffing_bug_and_our_fix(tmp_path: Path) -> None:
         assert result == sdk.COMM_RX_TIMEOUT and emulator.protocol_errors == 1
         assert emulator.value(1, m.HOMING_OFFSET) == 0
         port.closePort()
-        driver = Driver(config, bus.port)
-        driver.open()
-        driver.write(1, m.HOMING_OFFSET, -131073)
-        assert emulator.protocol_errors == 1 and driver.read(1, m.HOMING_OFFSET) == -131073
-        driver.close()
+        with Driver(config, bus.port) as driver:
+            driver.write(1, m.HOMING_OFFSET, -131073)
+            assert emulator.protocol_errors == 1 and driver.read(1, m.HOMING_OFFSET) == -131073
 
 
 def test_sync_read_keeps_per_id_results_and_alert_bits(tmp_path: Path) -> None:
     config = _config(tmp_path, list(range(1, 7)), latency_ms=8.0)
     with EmulatedBus(range(1, 7), Faults(drop=0.3, seed=5)) as bus:
-        driver = Driver(config, bus.port)
-        driver.open()
-        bus.emulator.raise_alert(4, m.HW_OVERHEATING)
-        answered = 0
-        for _ in range(20):
-            values = driver.sync_read(m.PRESENT_POSITION, config.ids)
-            answered += len(values)
-            assert all(v == 2048 for v in values.values())  # those that answered are right
-        dropped = bus.emulator.injected["drop"]
-        timeouts = driver.faults_by_id["timeout"]
-        # every request is accounted for: answered or reported; every drop is reported against its id
-        # (a reply the loaded machine delayed past the timeout is reported too, so ≥ rather than ==)
-        assert answered + sum(timeouts.values()) == 20 * 6
-        assert all(timeouts[i] >= dropped[i] for i in config.ids) and sum(dropped.values()) > 10
-        assert driver.alerts.get(4, 0) & 0x80 and set(driver.alerts) == {4}
-        errors = driver.sync_read_all(m.HARDWARE_ERROR_STATUS)
-        assert errors == {i: (m.HW_OVERHEATING if i == 4 else 0) for i in config.ids}
-        driver.close()
+        with Driver(config, bus.port) as driver:
+            bus.emulator.raise_alert(4, m.HW_OVERHEATING)
+            answered = 0
+            for _ in range(20):
+                values = driver.sync_read(m.PRESENT_POSITION, config.ids)
+                answered += len(values)
+                assert all(v == 2048 for v in values.values())  # those that answered are right
+            dropped = bus.emulator.injected["drop"]
+            timeouts = driver.faults_by_id["timeout"]
+            # every request is accounted for: answered or reported; every drop is reported against its id
+            # (a reply the loaded machine delayed past the timeout is reported too, so ≥ rather than ==)
+            assert answered + sum(timeouts.values()) == 20 * 6
+            assert all(timeouts[i] >= dropped[i] for i in config.ids) and sum(dropped.values()) > 10
+            assert driver.alerts.get(4, 0) & 0x80 and set(driver.alerts) == {4}
+            errors = driver.sync_read_all(m.HARDWARE_ERROR_STATUS)
+            assert errors == {i: (m.HW_OVERHEATING if i == 4 else 0) for i in config.ids}
 
 
 def test_late_replies_do_not_answer_the_next_request(tmp_path: Path) -> None:
     config = _config(tmp_path, [1, 2, 3], retries=8)
     with EmulatedBus([1, 2, 3], Faults(late=0.1, late_ms=8.0, seed=2)) as bus:
-        driver = Driver(config, bus.port, settle_s=0.012)
-        driver.open()
-        for k in range(40):
-            driver.write(1 + k % 3, m.PROFILE_VELOCITY, k)  # each servo gets its own value
-            for servo_id in (1, 2, 3):
-                assert driver.read(servo_id, m.LED) == 0  # a 1-byte answer, never a stray 4-byte one
-        assert bus.emulator.injected["late"] and driver.faults["timeout"] >= sum(bus.emulator.injected["late"].values())
-        last = {1 + k % 3: k for k in range(40)}  # the value each servo was written last
-        assert [driver.read(i, m.PROFILE_VELOCITY) for i in (1, 2, 3)] == [last[1], last[2], last[3]]
-        driver.close()
+        with Driver(config, bus.port, settle_s=0.012) as driver:
+            for k in range(40):
+                driver.write(1 + k % 3, m.PROFILE_VELOCITY, k)  # each servo gets its own value
+                for servo_id in (1, 2, 3):
+                    assert driver.read(servo_id, m.LED) == 0  # a 1-byte answer, never a stray 4-byte one
+            assert bus.emulator.injected["late"] and driver.faults["timeout"] >= sum(
+                bus.emulator.injected["late"].values()
+            )
+            last = {1 + k % 3: k for k in range(40)}  # the value each servo was written last
+            assert [driver.read(i, m.PROFILE_VELOCITY) for i in (1, 2, 3)] == [last[1], last[2], last[3]]
 
 
 def test_scan_lists_ids_and_models(capsys: pytest.CaptureFixture[str]) -> None:
@@ -150,11 +142,9 @@ def test_scan_lists_ids_and_models(capsys: pytest.CaptureFixture[str]) -> None:
 def test_servo_sim_runs_in_its_own_process(tmp_path: Path) -> None:
     config = _config(tmp_path, [1, 2], latency_ms=10.0)  # another process: allow for a busy scheduler
     with EmulatedBus([1, 2], process=True) as bus:
-        driver = Driver(config, bus.port)
-        driver.open()
-        driver.check()
-        assert driver.scan() == {1: 1060, 2: 1060}
-        driver.close()
+        with Driver(config, bus.port) as driver:
+            driver.check()
+            assert driver.scan() == {1: 1060, 2: 1060}
 
 
 def test_emulated_bus_for_a_shipped_config_passes_its_checks() -> None:
@@ -165,11 +155,9 @@ def test_emulated_bus_for_a_shipped_config_passes_its_checks() -> None:
     config = load_puppet_config(puppet_config("critter"))
     assert len({s.model.name for s in config.servos}) > 1  # mixed models
     with EmulatedBus.for_config(config) as bus:
-        driver = Driver(config, bus.port)
-        driver.open()
-        driver.check()
-        assert driver.read_positions() == {s.id: s.zero_offset for s in config.servos}  # at rest
-        driver.close()
+        with Driver(config, bus.port) as driver:
+            driver.check()
+            assert driver.read_positions() == {s.id: s.zero_offset for s in config.servos}  # at rest
     assert parse_models("1-2=XM430-W350,4=XC330-M288") == {1: "XM430-W350", 2: "XM430-W350", 4: "XC330-M288"}
     with pytest.raises(KinrigError, match="unknown servo model"):
         parse_models("XL999")
@@ -183,17 +171,13 @@ def test_check_names_missing_and_wrong_servos(tmp_path: Path) -> None:
 
     config = load_puppet_config(tmp_path / "p.toml")
     with EmulatedBus([1, 2]) as bus:
-        driver = Driver(config, bus.port)
-        driver.open()
-        with pytest.raises(ServoError, match=r"servo 9 \(joint_2_x\) does not answer"):
-            driver.check()
-        driver.close()
+        with Driver(config, bus.port) as driver:
+            with pytest.raises(ServoError, match=r"servo 9 \(joint_2_x\) does not answer"):
+                driver.check()
     with EmulatedBus([1, 9]) as bus:
-        driver = Driver(config, bus.port)
-        driver.open()
-        with pytest.raises(ServoError, match=r"servo 9 \(joint_2_x\) is a XL430-W250 .* says XM430-W350"):
-            driver.check()
-        driver.close()
+        with Driver(config, bus.port) as driver:
+            with pytest.raises(ServoError, match=r"servo 9 \(joint_2_x\) is a XL430-W250 .* says XM430-W350"):
+                driver.check()
     with pytest.raises(ServoError, match="cannot open serial port /nonexistent"):
         Driver(config, "/nonexistent").open()
 
