@@ -28,8 +28,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "skeleton with F10 to pick anywhere on the surface) puts a vertex handle on the nearest vertex: an "
             "orange target, selected at once, that IK moves through the vertex's skin weights; Delete removes "
             "it. With --puppet every pose is mirrored onto the Dynamixel servo puppet; with "
-            "--from-puppet the puppet, posed by hand, drives the character. Needs a display; without one use "
-            "'kinrig render'.",
+            "--from-puppet the puppet, posed by hand, drives the character. --clip plays a clip (from 'kinrig "
+            "retarget', 'kinrig render --clip' or a recording) on a loop; Pause and Keypad -/+ pause and step it. "
+            "Keypad 0 records a clip of the poses shown; --record does from start to exit (with --from-puppet: "
+            "the puppet as a motion-capture device). Keypad / gives the picked handle an orientation target "
+            "(drawn as a small frame; Ctrl+left-drag turns it); Keypad * pins the picked joint (drawn blue; IK "
+            "does not move it). Needs a display; without one use 'kinrig render'.",
             width=100,
         ),
         epilog=f"gestures: {GESTURES}\n\nkeys (ones MuJoCo's viewer leaves free):\n" + keys_help() + "\n\n"
@@ -64,6 +68,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="CONFIG",
         help="pose the character from the servo puppet of CONFIG (torque off, move it by hand) instead of IK",
     )
+    parser.add_argument(
+        "--clip",
+        type=Path,
+        metavar="CLIP",
+        help="play this clip (CSV, the kinrig clip format) on a loop instead of IK (default character: the clip's own)",
+    )
+    parser.add_argument(
+        "--record",
+        type=Path,
+        metavar="OUT.csv",
+        help="record the poses shown into this clip file, from start to exit (e.g. with --from-puppet)",
+    )
     parser.add_argument("--port", help="the puppet's serial port (default: the config's [bus] port)")
     parser.add_argument("--ui", action="store_true", help="show MuJoCo's side panels from the start (Tab toggles)")
     parser.add_argument("--quit-after", type=float, metavar="SECONDS", help=argparse.SUPPRESS)
@@ -81,11 +97,18 @@ def run(args: argparse.Namespace) -> int:
         from kinrig.servo import load_puppet_config
 
         character_path = load_puppet_config(puppet_config).character  # the character the puppet is built for
+    if character_path is None and args.clip is not None:
+        from kinrig.clip import clip_character
+
+        named = clip_character(args.clip)  # the character the clip was made for, if it still exists
+        character_path = Path(named) if named and Path(named).exists() else None
     character = load_character(character_path or default_bundle(), handles=args.handles)
     options = ViewerOptions(
         puppet=args.puppet,
         from_puppet=args.from_puppet,
         port=args.port,
+        clip=args.clip,
+        record=args.record,
         state_file=args.state_file,
         output_dir=args.output_dir,
         ik_method=args.ik,

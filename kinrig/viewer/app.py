@@ -14,6 +14,18 @@ Rates (sliding one-second windows, :mod:`~kinrig.viewer.rates`): ``display`` cou
 viewer a new scene), ``pose`` the worker's solved and skinned poses, ``mesh`` the syncs that carried a new
 skinned pose — distinct poses that reached the screen.
 
+Clips (:mod:`kinrig.clip`). Keypad 0 records the poses shown (each display tick) and writes them, resampled to
+15 fps, to ``kinrig-clip-<time>.csv`` in the output folder; ``End``'s JPEG recording writes ``clip.csv`` (one pose
+per JPEG frame) beside its frames; ``--record OUT.csv`` records from start to exit into OUT.csv (with
+``--from-puppet``: the puppet, posed by hand, as a motion-capture device). ``--clip CLIP`` plays a clip
+(:mod:`~kinrig.viewer.playback`) on the worker as it follows a puppet: no IK, the targets sit on the handles,
+a clip's root travel moves the root body.
+
+Orientation and pins. A handle with orientation on (Keypad /, or the model's ``kinrig_orient``) takes its
+target's ``mocap_quat`` as well as its position; its target starts at the handle's orientation and is drawn with
+a small frame; MuJoCo's Ctrl+left-drag turns it (``sync()`` writes the rotation into ``mocap_quat``).
+Keypad * pins the picked joint (the solver freezes its DOFs); pinned joints are drawn blue.
+
 Servo puppet (:mod:`kinrig.servo`). ``--puppet``: every solved pose is also handed to a
 :class:`~kinrig.servo.Mirror` (its own bus thread; latest pose wins). ``--from-puppet``: a
 :class:`~kinrig.servo.PuppetReader` is the input instead of the targets: the worker poses the character from
@@ -33,7 +45,7 @@ import signal
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -41,14 +53,16 @@ import mujoco
 import numpy as np
 
 from kinrig.atomic import write_text_atomic
+from kinrig.clip import ClipRecorder, read_clip
 from kinrig.errors import KinrigError
 from kinrig.viewer.character import Character
 from kinrig.viewer.keys import GESTURES, KEYS, key_rows, keys_help
 from kinrig.viewer.picking import behind_skin, camera_position, local_point, nearest_vertex, vertex_reach
+from kinrig.viewer.playback import ClipPlayer
 from kinrig.viewer.rates import RateMeter
-from kinrig.viewer.scene import SkeletonStyle, SkinDisplay, copy_camera, default_camera
+from kinrig.viewer.scene import FRAME_LENGTH, SkeletonStyle, SkinDisplay, copy_camera, default_camera, draw_frames
 from kinrig.viewer.session import Frame, Session
-from kinrig.viewer.stage import show_vertex_targets
+from kinrig.viewer.stage import show_vertex_targets, upright_turn
 from kinrig.viewer.threads import OverlayWriter, PoseWorker
 
 MESH_MODES = ("solid", "wireframe", "hidden")
@@ -65,6 +79,8 @@ class ViewerOptions:
     puppet: Path | None = None  # mirror poses onto this puppet config's servos
     from_puppet: Path | None = None  # read poses from this puppet config's servos
     port: str | None = None  # serial port of the puppet (default: the config's [bus] port)
+    clip: Path | None = None  # play this clip on the character
+    record: Path | None = None  # record the poses shown into this clip file, from start to exit
     state_file: Path | None = None
     output_dir: Path = field(default_factory=Path.cwd)
     ik_method: str = "dls"
@@ -109,7 +125,17 @@ class InteractiveViewer:
         self.skeleton = True
         self.mesh_mode = "solid"
         self.mirror, self.reader = self._servo(options)
-        self.worker = PoseWorker(self.session, self.mirror, self.reader)
+        self.up = upright_turn(character.rig.vertices)[0]
+        self.player = self._player(options)
+        self.worker = PoseWorker(self.session, self.mirror, self.reader, self.player)
+        #: display-side copies of the session's orientation handles and pins (the worker changes the session's)
+        self.oriented: set[int] = set(self.session.oriented)
+        self.pinned: set[int] = set()
+        self.aim_targets(self.data, self.oriented)
+        self.shown_root: Any = None  # root translation of the pose shown (a clip with root travel)
+        self.clip_recorder: ClipRecorder | None = None  # Keypad 0 / --record
+        self.clip_path: Path | None = None
+        self.frames_clip: ClipRecorder | None = None  # the clip of End's JPEG frames
         self.keys: queue.SimpleQueue[str] = queue.SimpleQueue()
         self.display_rate = RateMeter()
         self.mesh_rate = RateMeter()
@@ -141,6 +167,28 @@ class InteractiveViewer:
         assert options.from_puppet is not None
         reader = PuppetReader(options.from_puppet, options.port)
         return None, reader.bind(self.model)
+
+    def _player(self, options: ViewerOptions) -> ClipPlayer | None:
+        if options.clip is None:
+            return None
+        if options.from_puppet is not None:
+            raise KinrigError("--clip and --from-puppet exclude each other (one source of poses)")
+        return ClipPlayer(read_clip(options.clip, self.model), self.model, self.up)
+
+    def _recorder(self) -> ClipRecorder:
+        with_root = self.player is not None and self.player.clip.root is not None
+        return ClipRecorder(self.model, with_root=with_root)
+
+    def aim_targets(self, data: mujoco.MjData, joints: Any) -> None:
+        """Turn the targets of joint handles ``joints`` to their handles' orientations in ``data`` (kinematics
+        done), so that turning orientation on moves nothing."""
+        handles = list(self.index.handles)
+        for joint in joints:
+            body = int(self.model.site_bodyid[self.index.site[joint]])
+            data.mocap_quat[self.index.mocap[handles.index(joint)]] = data.xquat[body]
+
+    def _mocap_of(self, joint: int) -> int:
+        return int(self.index.mocap[list(self.index.handles).index(joint)])
 
     # --- keys and signals (called on the viewer's thread / signal handler: only queue work) ---
     def on_key(self, keycode: int) -> None:
@@ -198,6 +246,8 @@ class InteractiveViewer:
             self.worker.start()
             overlay.start()
             print(self.banner(), flush=True)
+            if self.options.record is not None:
+                self.toggle_clip(self.options.record)
             while viewer.is_running() and not self.stop_requested:
                 for thread in (self.worker, overlay):
                     if thread.error is not None:
@@ -215,6 +265,8 @@ class InteractiveViewer:
                     bus.stop()  # the mirror turns torque off
             if self.recording is not None:
                 self.toggle_recording()
+            if self.clip_recorder is not None:
+                self.toggle_clip()
             if self.snapshots is not None:
                 self.snapshots.close()
             viewer.close()
@@ -248,7 +300,12 @@ class InteractiveViewer:
             self.mesh_rate.tick()
         with viewer.lock():  # one short hold a tick: the viewer's thread needs the lock to draw
             mujoco.mj_kinematics(self.model, self.data)  # the dragged targets' frames, for drawing
-            targets = self.data.mocap_pos[self.session.target_mocap].copy()
+            targets = self.session.goal(self.data)
+            oriented = [self._mocap_of(j) for j in sorted(self.oriented)]
+            length = FRAME_LENGTH * self.character.size()
+            draw_frames(viewer.user_scn, self.data.mocap_pos[oriented], self.data.mocap_quat[oriented], length)
+            if self.clip_recorder is not None:
+                self.clip_recorder.append(time.monotonic(), self.data.qpos, self.shown_root)
             perturb = viewer.perturb
             pick = (int(perturb.select), int(perturb.skinselect), tuple(float(x) for x in perturb.localpos))
             viewer.user_scn.flags[mujoco.mjtRndFlag.mjRND_WIREFRAME] = int(self.mesh_mode == "wireframe")
@@ -359,10 +416,12 @@ class InteractiveViewer:
             worker.request(session.next_skinning, self._targets(viewer))
         elif action == "reset":
             rest = session.new_data()
+            self.aim_targets(rest, self.oriented)
             with viewer.lock():
                 self.data.mocap_pos[:] = rest.mocap_pos
+                self.data.mocap_quat[:] = rest.mocap_quat
                 viewer.perturb.active = 0
-            worker.reset(rest.mocap_pos[session.target_mocap])
+            worker.reset(session.goal(rest))
         elif action == "skeleton":
             self.skeleton = not self.skeleton
             with viewer.lock():
@@ -382,16 +441,68 @@ class InteractiveViewer:
             self.toggle_recording()
         elif action == "state":
             self.write_state(viewer)
+        elif action == "clip":
+            self.toggle_clip()
+        elif action in ("play", "previous", "next"):
+            self.play(action)
+        elif action == "orient":
+            self.toggle_orientation(viewer)
+        elif action == "pin":
+            self.toggle_pin(viewer)
+
+    def play(self, action: str) -> None:
+        """Pause / resume the clip, or step it a frame back or on."""
+        player = self.player
+        if player is None:
+            print("kinrig: no clip is playing (kinrig view --clip CLIP)", flush=True)
+            return
+        if action == "play":
+            print(f"clip {'playing' if player.toggle() else 'paused'} at frame {player.frame()}", flush=True)
+        else:
+            frame = player.step(-1 if action == "previous" else 1)
+            print(f"clip frame {frame} (t = {player.clip.times[frame]:.3f} s)", flush=True)
+
+    def toggle_orientation(self, viewer: Any) -> None:
+        """Orientation on / off for the picked joint handle; on, its target starts at the handle's orientation."""
+        joint = self.selected_joint
+        if joint is None or joint not in self.session.joint_handles:
+            print("kinrig: pick a handle first (double-click its target), then Keypad /", flush=True)
+            return
+        on = joint not in self.oriented
+        with viewer.lock():
+            if on:
+                self.aim_targets(self.data, [joint])
+            goal = self.session.goal(self.data)
+        (self.oriented.add if on else self.oriented.discard)(joint)
+        self.worker.request(lambda: self.session.set_oriented(joint, on), goal)
+        state = "on (Ctrl+left-drag turns its target)" if on else "off"
+        print(f"orientation {state} for handle joint {joint} ({self.character.rig.joint_name(joint)})", flush=True)
+
+    def toggle_pin(self, viewer: Any) -> None:
+        """Pin / unpin the picked joint."""
+        joint = self.selected_joint
+        if joint is None:
+            print("kinrig: pick a joint first (double-click a bone or a target), then Keypad *", flush=True)
+            return
+        on = joint not in self.pinned
+        (self.pinned.add if on else self.pinned.discard)(joint)
+        self.worker.request(lambda: self.session.set_pinned(joint, on), self._targets(viewer))
+        with viewer.lock():
+            self.style.pin(self.pinned)
+        print(f"{'pinned' if on else 'unpinned'} joint {joint} ({self.character.rig.joint_name(joint)})", flush=True)
 
     def _targets(self, viewer: Any) -> Any:
         with viewer.lock():
-            return self.data.mocap_pos[self.session.target_mocap].copy()
+            return self.session.goal(self.data)
 
     def show(self, frame: Frame) -> None:
         """Put ``frame``'s pose and mesh into the viewer's data and model (the caller holds the lock)."""
         self.frame = frame
         self.data.qpos[:] = frame.qpos
-        if self.reader is not None:  # the puppet poses the character: targets sit on the handles
+        if self.player is not None and frame.root is not None:
+            self.player.place_root(frame.root)  # the root of this frame (the worker may have moved on)
+        self.shown_root = frame.root
+        if self.worker.follows:  # the puppet or a clip poses the character: targets sit on the handles
             self.data.mocap_pos[self.index.mocap] = frame.targets[: len(self.index.mocap)]
         mujoco.mj_kinematics(self.model, self.data)
         if frame.positions is not None:
@@ -446,10 +557,37 @@ class InteractiveViewer:
             self.recording = self.options.output_dir / time.strftime("kinrig-recording-%Y%m%d-%H%M%S")
             self.recording.mkdir(parents=True, exist_ok=True)
             self.recorded = 0
+            self.frames_clip = self._recorder()
             print(f"recording to {self.recording}/ (End stops)", flush=True)
         else:
             print(f"recorded {self.recorded} frames in {self.recording}/", flush=True)
-            self.recording = None
+            if self.frames_clip is not None and len(self.frames_clip):
+                clip = self.frames_clip.clip(character=self.clip_character())
+                path = self.recording / "clip.csv"
+                replace(clip, fps=float(RECORD_FPS)).write(path)
+                print(f"clip of the frames: {path}", flush=True)
+            self.recording, self.frames_clip = None, None
+
+    def clip_character(self) -> str:
+        return str(Path(self.character.source).resolve())
+
+    def toggle_clip(self, path: Path | None = None) -> None:
+        """Start recording a clip of the poses shown (into ``path``, default a new file in the output folder),
+        or stop and write it (resampled to 15 fps)."""
+        if self.clip_recorder is None:
+            self.clip_path = path or self.options.output_dir / time.strftime("kinrig-clip-%Y%m%d-%H%M%S.csv")
+            self.clip_recorder = self._recorder()
+            print(f"recording a clip to {self.clip_path} (Keypad 0 stops)", flush=True)
+            return
+        recorder, target = self.clip_recorder, self.clip_path
+        self.clip_recorder = None
+        assert target is not None
+        if len(recorder) == 0:
+            print("kinrig: warning: no poses recorded, no clip written", file=sys.stderr)
+            return
+        clip = recorder.clip(fps=RECORD_FPS, character=self.clip_character(), metadata=["made by: kinrig view"])
+        clip.write(target)
+        print(f"clip: {target} ({clip.num_frames} frames, {clip.duration:.2f} s)", flush=True)
 
     def record_frame(self, viewer: Any) -> None:
         assert self.recording is not None
@@ -457,6 +595,9 @@ class InteractiveViewer:
         if not self.snapshot(viewer, self.recording / f"{self.recorded:03d}.jpg"):
             self.toggle_recording()
             return
+        if self.frames_clip is not None:
+            with viewer.lock():
+                self.frames_clip.append(self.recorded / RECORD_FPS, self.data.qpos, self.shown_root)
         self.recorded += 1
         if self.recorded >= RECORD_LIMIT:
             self.toggle_recording()
@@ -489,6 +630,16 @@ class InteractiveViewer:
         if self.recording is not None:
             titles += "\nrecording"
             values += f"\n{self.recorded} frames"
+        if self.clip_recorder is not None:
+            titles += "\nrecording clip"
+            values += f"\n{len(self.clip_recorder)} poses"
+        if self.player is not None:
+            titles += "\nclip"
+            state = "playing" if self.player.playing else "paused"
+            values += f"\nframe {self.player.frame()} / {self.player.clip.num_frames} ({state})"
+        if self.pinned:
+            titles += "\npinned"
+            values += "\n" + ", ".join(str(j) for j in sorted(self.pinned))
         names, texts = zip(*key_rows(), strict=True)
         return [
             (mujoco.mjtFontScale.mjFONTSCALE_150, mujoco.mjtGridPos.mjGRID_TOPLEFT, titles, values),
@@ -515,6 +666,8 @@ class InteractiveViewer:
                 "vertex_handles": list(session.slots),
                 "vertex_targets": vertex_targets,
                 "targets": self.data.mocap_pos[self.index.mocap].tolist(),
+                "target_quats": self.data.mocap_quat[self.index.mocap].tolist(),
+                "handle_quats": self.data.xquat[self.model.site_bodyid[handle_sites]].tolist(),
                 "handle_positions": self.data.site_xpos[handle_sites].tolist(),
                 "joint_positions": self.data.xpos[self.index.body].tolist(),
                 "qpos": self.data.qpos.tolist(),
@@ -553,6 +706,17 @@ class InteractiveViewer:
                 "frames_shown": self.frames_shown,
                 "poses_shown": self.mesh_rate.count,
                 "recording": str(self.recording) if self.recording else None,
+                "recording_clip": str(self.clip_path) if self.clip_recorder is not None else None,
+                "oriented": sorted(self.oriented),
+                "pinned": sorted(self.pinned),
+                "clip": None
+                if self.player is None
+                else {
+                    "frame": self.player.frame(),
+                    "frames": self.player.clip.num_frames,
+                    "time": self.player.time(),
+                    "playing": self.player.playing,
+                },
             }
         )
         return state

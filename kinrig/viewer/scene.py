@@ -11,8 +11,10 @@ and folds that into the pose of the geom that shows it: for a geom of the world 
 (``geom_pos``, ``geom_quat``), a stored vertex is v_mesh = Rᵀ (v − p), so v = R v_mesh + p.
 
 Skeleton. The MJCF draws bones as capsules and joints as spheres (sites), both in geom/site group 1, and the
-IK targets in group 2. :class:`SkeletonStyle` recolours a picked joint and its descendants and makes the skin
-translucent while the skeleton shows (the joints are inside it). Picking through the translucent skin is
+IK targets in group 2. :class:`SkeletonStyle` recolours a picked joint and its descendants (green) and the
+pinned joints (blue, their spheres larger; a pin shows over a pick) and makes the skin translucent while the
+skeleton shows (the joints are inside it). A target with an orientation is drawn with a small frame (x red,
+y green, z blue: :func:`draw_frames`, into the viewer's ``user_scn``). Picking through the translucent skin is
 :mod:`~kinrig.viewer.picking`'s.
 """
 
@@ -33,10 +35,15 @@ MESH_GROUP = 5
 BONE_GROUP = 1
 HIGHLIGHT_RGBA = np.array([0.1, 0.85, 0.3, 1.0])
 HIGHLIGHT_SCALE = 1.4  # stays inside the (larger) target sphere of a handle
+PINNED_RGBA = np.array([0.15, 0.35, 1.0, 1.0])
+PINNED_SCALE = 1.7
+#: An orientation target's frame: axis length and radius, as fractions of the character's size.
+FRAME_LENGTH, FRAME_RADIUS = 0.06, 0.0035
+AXIS_RGBA = np.array([[0.95, 0.15, 0.1, 1.0], [0.1, 0.85, 0.2, 1.0], [0.15, 0.35, 1.0, 1.0]], dtype=np.float32)
 #: Skin opacity while the skeleton is shown (the joints sit inside the mesh).
 TRANSLUCENT_ALPHA = 0.45
 
-__all__ = ["TARGET_GROUP", "SkeletonStyle", "SkinDisplay", "mesh_world_vertices"]
+__all__ = ["TARGET_GROUP", "SkeletonStyle", "SkinDisplay", "draw_frames", "mesh_world_vertices"]
 
 
 def _rotation(quat: FloatArray) -> FloatArray:
@@ -105,6 +112,7 @@ class SkeletonStyle:
         self.site_rgba = model.site_rgba[index.site].copy()
         self.site_size = model.site_size[index.site].copy()
         self.highlighted: list[int] = []
+        self.pinned: list[int] = []
         if mesh_geom >= 0:
             model.geom_group[mesh_geom] = MESH_GROUP
 
@@ -130,12 +138,24 @@ class SkeletonStyle:
     def highlight(self, joints: Iterable[int]) -> None:
         """Colour the bones and joint spheres of ``joints`` (others get their own colours back)."""
         self.highlighted = sorted(set(int(j) for j in joints))
-        chosen = np.isin(self.bone_joint, self.highlighted)
-        self.model.geom_rgba[self.bone_geoms] = np.where(chosen[:, None], HIGHLIGHT_RGBA, self.bone_rgba)
-        sites = np.isin(np.arange(self.index.num_joints), self.highlighted)
-        self.model.site_rgba[self.index.site] = np.where(sites[:, None], HIGHLIGHT_RGBA, self.site_rgba)
+        self._recolour()
+
+    def pin(self, joints: Iterable[int]) -> None:
+        """Colour ``joints`` as pinned (over the highlight), the others as before."""
+        self.pinned = sorted(set(int(j) for j in joints))
+        self._recolour()
+
+    def _recolour(self) -> None:
+        joints = np.arange(self.index.num_joints)
+        bones = [np.isin(self.bone_joint, chosen) for chosen in (self.highlighted, self.pinned)]
+        rgba = np.where(bones[0][:, None], HIGHLIGHT_RGBA, self.bone_rgba)
+        self.model.geom_rgba[self.bone_geoms] = np.where(bones[1][:, None], PINNED_RGBA, rgba)
+        lit, pinned = np.isin(joints, self.highlighted), np.isin(joints, self.pinned)
+        rgba = np.where(lit[:, None], HIGHLIGHT_RGBA, self.site_rgba)
+        self.model.site_rgba[self.index.site] = np.where(pinned[:, None], PINNED_RGBA, rgba)
         # bigger spheres too: a picked leaf (a handle) has no bone to colour and sits inside its target
-        self.model.site_size[self.index.site] = np.where(sites[:, None], HIGHLIGHT_SCALE, 1.0) * self.site_size
+        scale = np.where(pinned, PINNED_SCALE, np.where(lit, HIGHLIGHT_SCALE, 1.0))
+        self.model.site_size[self.index.site] = scale[:, None] * self.site_size
 
     def set_skin(self, option: mujoco.MjvOption, visible: bool, translucent: bool) -> None:
         """Show or hide the skin (in ``option``: a hidden skin is neither drawn nor picked); translucent lets
@@ -152,6 +172,25 @@ class SkeletonStyle:
         option.geomgroup[BONE_GROUP] = int(visible)
         option.sitegroup[BONE_GROUP] = int(visible)
         option.geomgroup[TARGET_GROUP] = 1
+
+
+def draw_frames(scene: mujoco.MjvScene, positions: FloatArray, quats: FloatArray, length: float) -> None:
+    """Replace ``scene``'s geoms by one frame per row of ``positions`` (m, 3) and ``quats`` (m, 4): three
+    capsules of ``length`` along the rotated x, y, z axes (red, green, blue), drawn only (a user scene's geoms
+    are not picked)."""
+    scene.ngeom = 0
+    radius = FRAME_RADIUS / FRAME_LENGTH * length
+    matrix = np.empty(9)
+    for position, quat in zip(np.asarray(positions), np.asarray(quats), strict=True):
+        mujoco.mju_quat2Mat(matrix, np.asarray(quat, dtype=np.float64))
+        axes = matrix.reshape(3, 3).T  # rows: the frame's x, y, z axes in world coordinates
+        for axis, rgba in zip(axes, AXIS_RGBA, strict=True):
+            if scene.ngeom >= scene.maxgeom:
+                return
+            geom = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, position, position + length * axis)
+            scene.ngeom += 1
 
 
 #: The default view: from the front (the course's characters face +z, which the upright turn makes −y),

@@ -51,6 +51,7 @@ class Frame:
     skin_seconds: float
     ik_method: str
     skinning: str
+    root: FloatArray | None = None  # the root's translation (bundle frame) of a clip with root travel
 
 
 class Session:
@@ -69,6 +70,10 @@ class Session:
         )
         #: mesh vertex of each vertex-handle slot (None: free)
         self.slots: list[int | None] = [None] * VERTEX_SLOTS
+        #: joint handles with an orientation target (the model's ``kinrig_orient`` ones to start with) and the
+        #: pinned rig joints: kept when the solver is rebuilt for a vertex handle
+        self.oriented: set[int] = set(self.joint_handles) & set(character.index.orient)
+        self.pinned: set[int] = set()
         for vertex in character.vertex_handles[:VERTEX_SLOTS]:
             self.slots[self.slots.index(None)] = vertex
         self.solver = self._solver(ik_method)
@@ -87,13 +92,33 @@ class Session:
         rig = self.character.rig
         assert rig.weights is not None
         vertex_handles = [VertexHandle.from_mesh(v, self.character.vertices, rig.weights) for v in self.vertices]
+        handles: list[int | VertexHandle] = [*self.joint_handles, *vertex_handles]
         return IKSolver(
             self.model,
-            handles=[*self.joint_handles, *vertex_handles],
+            handles=handles,
             method=method,
             max_substep=MAX_SUBSTEP * rig.size(),
             posture_weight=POSTURE,
+            pinned=self.pinned,
+            orientation_weights=[1.0 if h in self.oriented else 0.0 for h in self.joint_handles]
+            + [0.0] * len(vertex_handles),
         )
+
+    def set_oriented(self, handle: int, on: bool) -> None:
+        """Orientation target on or off for joint handle ``handle`` (a rig joint id); the solver keeps its
+        warm state."""
+        (self.oriented.add if on else self.oriented.discard)(handle)
+        self.solver.set_orientation(self.joint_handles.index(handle), 1.0 if on else 0.0)
+
+    def set_pinned(self, joint: int, on: bool) -> None:
+        """Pin (freeze) or unpin rig joint ``joint``."""
+        (self.pinned.add if on else self.pinned.discard)(joint)
+        self.solver.pin(joint, on)
+
+    def goal(self, data: mujoco.MjData) -> FloatArray:
+        """(k, 7) the targets in ``data``: position, then orientation (w, x, y, z), in handle order."""
+        mocap = self.target_mocap
+        return np.hstack([data.mocap_pos[mocap], data.mocap_quat[mocap]])
 
     @property
     def vertices(self) -> list[int]:
@@ -163,11 +188,19 @@ class Session:
         data = self.new_data()
         return data.mocap_pos[self.target_mocap].copy()
 
-    def step(self, data: mujoco.MjData, targets: FloatArray, skinning: str | None = None, skin: bool = True) -> Frame:
-        """Solve IK for ``targets`` from the pose in ``data`` (in place) and, if ``skin``, skin the result."""
+    def step(
+        self,
+        data: mujoco.MjData,
+        targets: FloatArray,
+        skinning: str | None = None,
+        skin: bool = True,
+        orientations: FloatArray | None = None,
+    ) -> Frame:
+        """Solve IK for ``targets`` (and ``orientations`` (k, 4), for the handles with orientation on; default
+        their rest orientations) from the pose in ``data`` (in place) and, if ``skin``, skin the result."""
         targets = np.asarray(targets, dtype=np.float64).reshape(self.solver.count, 3)
         start = time.perf_counter()
-        result = self.solver.solve(data, targets)
+        result = self.solver.solve(data, targets, orientations)
         solved = time.perf_counter()
         positions = self.skin(data, skinning or self.skinning) if skin else None
         done = time.perf_counter()

@@ -3,6 +3,7 @@
     display loop (main, :mod:`~kinrig.viewer.app`): newest pose → qpos and skin vertices (under the lock)
                           → sync → read the targets (under the lock) → worker.submit, keys, picking
     PoseWorker:           wait for new targets → IK (warm start, sub-steps) → skinning → publish a Frame
+                          (or, following a puppet or a clip: poll its pose → skinning → publish)
     OverlayWriter:        the HUD text a few times a second (``viewer.set_texts`` waits for a drawn frame)
 
 IK runs at the rate the targets change, on the worker's own ``MjData``; every pose it publishes is skinned, so
@@ -31,17 +32,20 @@ REFINE_ROUNDS = 2
 class PoseWorker(threading.Thread):
     """Solves and skins on its own thread and data; :meth:`latest` gives the newest :class:`Frame`.
 
-    Changes of the session (IK method, skinning, vertex handles, reset) are requested with :meth:`request` and
-    made here, between solves, so the solver is never rebuilt under a running solve."""
+    Targets are (k, 7) rows: position (x, y, z), then orientation (w, x, y, z), used for the handles that have
+    orientation on. Changes of the session (IK method, skinning, vertex handles, pins, reset) are requested
+    with :meth:`request` and made here, between solves, so the solver is never rebuilt under a running solve."""
 
-    #: How often the worker polls a puppet reader for a new pose (``--from-puppet``).
+    #: How often the worker polls a puppet reader (``--from-puppet``) or a clip player (``--clip``) for a pose.
     PUPPET_PERIOD = 1.0 / 50.0
 
-    def __init__(self, session: Session, mirror: Any = None, reader: Any = None) -> None:
+    def __init__(self, session: Session, mirror: Any = None, reader: Any = None, player: Any = None) -> None:
         super().__init__(name="kinrig-pose", daemon=True)
         self.session = session
         self.mirror = mirror  # kinrig.servo.Mirror: gets every solved qpos
         self.reader = reader  # kinrig.servo.PuppetReader: replaces the targets as input
+        self.player = player  # kinrig.viewer.playback.ClipPlayer: replaces the targets as input
+        self.follows = reader is not None or player is not None
         self.data = session.new_data()
         self.rate = RateMeter()
         self._cond = threading.Condition()
@@ -91,7 +95,7 @@ class PoseWorker(threading.Thread):
                 self._cond.wait(remaining)
 
     def _pending(self) -> bool:
-        return self.reader is None and self._targets is not None and self._rounds_left > 0
+        return not self.follows and self._targets is not None and self._rounds_left > 0
 
     def latest(self) -> tuple[int, Frame | None]:
         with self._cond:
@@ -106,8 +110,8 @@ class PoseWorker(threading.Thread):
 
     def run(self) -> None:
         try:
-            if self.reader is not None:
-                self._follow_puppet()
+            if self.follows:
+                self._follow()
             else:
                 self._loop()
         except BaseException as err:  # reported by the display loop, which then exits
@@ -133,12 +137,12 @@ class PoseWorker(threading.Thread):
                 self._busy = True
             for action in actions:
                 action()
-            if targets.shape != (self.session.solver.count, 3):
+            if targets.shape != (self.session.solver.count, 7):
                 with self._cond:  # submitted before a vertex handle came or went: the next submission fits
                     self._busy = False
                     self._cond.notify_all()
                 continue
-            frame = self.session.step(self.data, targets)
+            frame = self.session.step(self.data, targets[:, :3], orientations=targets[:, 3:])
             if self.mirror is not None:
                 self.mirror.submit(frame.qpos)
             self._publish(frame)
@@ -146,8 +150,10 @@ class PoseWorker(threading.Thread):
                 if frame.converged and not self._actions:
                     self._rounds_left = 0
 
-    def _follow_puppet(self) -> None:
+    def _follow(self) -> None:
+        """Pose from the puppet reader or the clip player, no IK; publish each new pose, skinned."""
         last: FloatArray | None = None
+        last_root: FloatArray | None = None
         while True:
             with self._cond:
                 if self._stopping:
@@ -155,10 +161,19 @@ class PoseWorker(threading.Thread):
                 actions, self._actions = self._actions, []
             for action in actions:
                 action()
-            self.reader.apply(self.data.qpos)
-            if actions or last is None or not np.array_equal(self.data.qpos, last):
-                last = self.data.qpos.copy()
-                self._publish(self.session.pose_frame(self.data))
+            root = None
+            if self.reader is not None:
+                self.reader.apply(self.data.qpos)
+            else:
+                root = self.player.apply(self.data)
+            moved = root is not None and (last_root is None or not np.array_equal(root, last_root))
+            if actions or moved or last is None or not np.array_equal(self.data.qpos, last):
+                last, last_root = self.data.qpos.copy(), root
+                frame = self.session.pose_frame(self.data)
+                frame.root = root
+                if self.mirror is not None:
+                    self.mirror.submit(frame.qpos)
+                self._publish(frame)
             with self._cond:
                 self._cond.wait(timeout=self.PUPPET_PERIOD)
 

@@ -1,0 +1,130 @@
+"""``kinrig view`` with clips, under Xvfb driven by xdotool (as tests/test_viewer.py): playing a clip with root
+travel (pause, step), recording the poses shown (Keypad 0, End's frames), and the puppet as a motion-capture
+device (``--from-puppet --record``) against the servo emulator."""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+from conftest import course_config
+from test_viewer import App, display  # noqa: F401  (the Xvfb fixture)
+
+from kinrig.clip import clip_from_poses, read_clip, root_body
+from kinrig.viewer.character import load_character
+from kinrig.viewer.stage import upright_turn
+
+
+def _key(app: App, key: str) -> None:
+    app.xdo("key", "--window", app.window, key)
+
+
+def _until(app: App, check, tries: int = 60) -> dict:
+    for _ in range(tries):
+        state = app.state()
+        if check(state):
+            return state
+        time.sleep(0.2)
+    return state
+
+
+def _walk_clip(path: Path) -> tuple[object, object, np.ndarray]:
+    """A 2 s clip on the armadillo at 15 fps: the elbow (joint 14 x) bends 0 → 40° while the root travels
+    0.2 sizes along the bundle's x. (character, clip, up)."""
+    character = load_character(course_config("armadillo"), verbose=False)
+    model = character.model
+    up = upright_turn(character.rig.vertices)[0]
+    rest = model.key_qpos[0].copy()
+    times = np.arange(30) / 15.0
+    qpos = np.tile(rest, (30, 1))
+    qpos[:, character.index.qpos[14, 0]] += np.radians(np.linspace(0.0, 40.0, 30))
+    start = up.T @ model.body_pos[root_body(model)]
+    root = start + np.outer(np.linspace(0.0, 0.2 * character.size(), 30), [1.0, 0.0, 0.0])
+    clip = clip_from_poses(model, times, qpos, root=root, character=character.source, fps=15.0)
+    clip.write(path)
+    return character, read_clip(path, model), up
+
+
+def test_play_a_clip_pause_step_and_record_it(display: str, tmp_path: Path) -> None:  # noqa: F811
+    character, clip, up = _walk_clip(tmp_path / "walk.csv")
+    app = App(display, [str(course_config("armadillo")), "--clip", str(tmp_path / "walk.csv")], tmp_path / "app")
+    start = app.wait_ready()
+    assert start["clip"]["frames"] == 30
+    playing = _until(app, lambda s: s["clip"]["frame"] != start["clip"]["frame"])
+    assert playing["clip"]["playing"] and playing["clip"]["frame"] != start["clip"]["frame"], "the clip does not play"
+
+    _key(app, "Pause")
+    paused = _until(app, lambda s: not s["clip"]["playing"])
+    assert not paused["clip"]["playing"]
+    frame = paused["clip"]["frame"]
+    for key in ("KP_Add", "KP_Add", "KP_Subtract"):  # on two frames, back one
+        _key(app, key)
+    expected = (frame + 1) % 30  # paused on frame f or between f and f + 1: on to f + 2, back to f + 1
+    stepped = _until(app, lambda s: s["clip"]["frame"] == expected and np.allclose(s["qpos"], clip.qpos[expected]))
+    assert stepped["clip"]["frame"] == expected and not stepped["clip"]["playing"]
+    assert np.allclose(stepped["qpos"], clip.qpos[expected], atol=1e-9), "the pose is not the clip's frame"
+    root = up @ clip.root[expected]  # the root body travels with the clip, turned upright as the character is
+    assert np.allclose(stepped["joint_positions"][0], root, atol=1e-9)
+    assert np.allclose(stepped["targets"], stepped["handle_positions"], atol=1e-9)  # targets follow the handles
+
+    # Keypad 0 records a clip of the poses shown while the clip plays again
+    _key(app, "KP_0")
+    _until(app, lambda s: s["recording_clip"] is not None)
+    _key(app, "Pause")
+    time.sleep(2.5)
+    _key(app, "KP_0")
+    recorded = _until(app, lambda s: s["recording_clip"] is None and list(app.output.glob("kinrig-clip-*.csv")))
+    assert recorded["recording_clip"] is None
+    written = read_clip(next(app.output.glob("kinrig-clip-*.csv")), character.model)
+    assert written.fps == 15 and written.num_frames >= 15 and written.root is not None
+    elbow = np.degrees(written.qpos[:, character.index.qpos[14, 0]] - clip.qpos[0, character.index.qpos[14, 0]])
+    assert elbow.max() - elbow.min() > 10.0, "the recorded clip does not move"
+    assert elbow.min() > -1e-6 and elbow.max() < 40.0 + 1e-6
+    assert written.character == str(character.source.resolve())
+
+    # End's JPEG recording writes the clip of its frames beside them
+    _key(app, "End")
+    _until(app, lambda s: len(list(app.output.glob("kinrig-recording-*/*.jpg"))) >= 3)  # the first makes a renderer
+    _key(app, "End")
+    _until(app, lambda s: s["recording"] is None and list(app.output.glob("kinrig-recording-*/clip.csv")))
+    folder = next(app.output.glob("kinrig-recording-*"))
+    frames = sorted(folder.glob("*.jpg"))
+    beside = read_clip(folder / "clip.csv", character.model)
+    assert len(frames) >= 3 and beside.num_frames == len(frames) and beside.fps == 15
+    assert np.allclose(beside.times, np.arange(len(frames)) / 15.0, atol=1e-6)
+    code, out, err = app.quit()
+    assert code == 0 and "Traceback" not in err
+    assert "clip: " in out and "clip of the frames: " in out
+
+
+def test_from_puppet_records_the_hand_posed_puppet(display: str, tmp_path: Path) -> None:  # noqa: F811
+    from kinrig.paths import puppet_config
+    from kinrig.servo import load_puppet_config
+    from kinrig.servo.emulator import EmulatedBus
+
+    character = load_character(course_config("armadillo"), verbose=False)
+    config_path = puppet_config("armadillo_arm")
+    config = load_puppet_config(config_path)
+    elbow = next(s for s in config.servos if s.dof == "joint_14_x")
+    out = tmp_path / "mocap.csv"
+    with EmulatedBus.for_config(config) as bus:
+        args = ["--from-puppet", str(config_path), "--port", bus.port, "--record", str(out)]
+        app = App(display, args, tmp_path / "app")
+        app.wait_ready()
+        time.sleep(0.5)  # some poses at rest
+        bus.emulator.set_position(elbow.id, elbow.zero_offset + 300)  # someone bends the puppet's elbow
+        address = character.index.qpos[14, 0]
+        rest = character.model.key_qpos[0][address]
+        bent = _until(app, lambda s: abs(s["qpos"][address] - rest) > 0.1)
+        assert abs(bent["qpos"][address] - rest) > 0.1
+        time.sleep(0.5)
+        app.process.send_signal(signal.SIGTERM)
+        code, stdout, err = app.finish()
+    assert code == 0 and "Traceback" not in err and f"clip: {out}" in stdout
+    clip = read_clip(out, character.model)
+    angle = clip.qpos[:, address] - rest
+    assert clip.fps == 15 and clip.num_frames >= 10
+    assert abs(angle[0]) < 1e-7, "the recording starts with the puppet at rest (within the 1e-6° of a written clip)"
+    assert np.isclose(abs(angle[-1]), 300 / abs(elbow.ticks_per_rad), rtol=0.02), "it ends bent as the puppet"
