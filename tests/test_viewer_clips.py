@@ -12,8 +12,8 @@ import numpy as np
 from conftest import course_config
 from test_viewer import App, display  # noqa: F401  (the Xvfb fixture)
 
-from kinrig.clip import clip_from_poses, read_clip, root_body
-from kinrig.viewer.character import load_character
+from kinrig.clip import Clip, clip_from_poses, read_clip, root_body
+from kinrig.viewer.character import Character, load_character
 from kinrig.viewer.stage import upright_turn
 
 
@@ -30,7 +30,7 @@ def _until(app: App, check, tries: int = 60) -> dict:
     return state
 
 
-def _walk_clip(path: Path) -> tuple[object, object, np.ndarray]:
+def _walk_clip(path: Path) -> tuple[Character, Clip, np.ndarray]:
     """A 2 s clip on the armadillo at 15 fps: the elbow (joint 14 x) bends 0 → 40° while the root travels
     0.2 sizes along the bundle's x. (character, clip, up)."""
     character = load_character(course_config("armadillo"), verbose=False)
@@ -65,6 +65,7 @@ def test_play_a_clip_pause_step_and_record_it(display: str, tmp_path: Path) -> N
     stepped = _until(app, lambda s: s["clip"]["frame"] == expected and np.allclose(s["qpos"], clip.qpos[expected]))
     assert stepped["clip"]["frame"] == expected and not stepped["clip"]["playing"]
     assert np.allclose(stepped["qpos"], clip.qpos[expected], atol=1e-9), "the pose is not the clip's frame"
+    assert clip.root is not None
     root = up @ clip.root[expected]  # the root body travels with the clip, turned upright as the character is
     assert np.allclose(stepped["joint_positions"][0], root, atol=1e-9)
     assert np.allclose(stepped["targets"], stepped["handle_positions"], atol=1e-9)  # targets follow the handles
