@@ -34,7 +34,14 @@ from kinrig.pose import reset_to_rest
 from kinrig.rig import Rig
 from kinrig.viewer.handles import HandleChoice, parse_handles
 from kinrig.viewer.scene import mesh_world_vertices
-from kinrig.viewer.stage import add_backdrop, add_display_skin, add_vertex_targets, stand_upright, upright_turn
+from kinrig.viewer.stage import (
+    add_backdrop,
+    add_display_skin,
+    add_vertex_targets,
+    centre_targets,
+    stand_upright,
+    upright_turn,
+)
 from kinrig.viewer.weights_cache import bundle_files, cached_weights
 
 #: Radius of a vertex handle's target, as a fraction of the character's size (the joint targets': 0.016).
@@ -96,6 +103,7 @@ def _staged(spec: mujoco.MjSpec, rig: Rig, source: Path, vertex_handles: list[in
     add_backdrop(spec)
     add_display_skin(spec, vertices, rig.faces)
     add_vertex_targets(spec, VERTEX_TARGET_RADIUS * rig.size(), vertices.mean(axis=0))
+    centre_targets(spec)
     model = spec.compile()
     return Character(model, rig, RigIndex.from_model(model), source, vertices, vertex_handles)
 

@@ -38,7 +38,7 @@ HIGHLIGHT_SCALE = 1.4  # stays inside the (larger) target sphere of a handle
 PINNED_RGBA = np.array([0.15, 0.35, 1.0, 1.0])
 PINNED_SCALE = 1.7
 #: An orientation target's frame: axis length and radius, as fractions of the character's size.
-FRAME_LENGTH, FRAME_RADIUS = 0.06, 0.0035
+FRAME_LENGTH, FRAME_RADIUS = 0.08, 0.005
 AXIS_RGBA = np.array([[0.95, 0.15, 0.1, 1.0], [0.1, 0.85, 0.2, 1.0], [0.15, 0.35, 1.0, 1.0]], dtype=np.float32)
 #: Skin opacity while the skeleton is shown (the joints sit inside the mesh).
 TRANSLUCENT_ALPHA = 0.45

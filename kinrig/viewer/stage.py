@@ -17,7 +17,8 @@ vertices; MuJoCo only displays them. The model's mesh geom stays (a MODEL.xml's 
 is never drawn.
 
 Vertex-handle targets. A model has one mocap target per joint handle; vertex handles, added at run time, get
-:data:`VERTEX_SLOTS` spare mocap targets (``vertex_target_<s>``), hidden until used.
+:data:`VERTEX_SLOTS` spare mocap targets (``vertex_target_<s>``), hidden until used. Every target's inertial
+frame is put at its origin (:func:`centre_targets`), about which MuJoCo's rotate gesture turns it.
 """
 
 from __future__ import annotations
@@ -121,6 +122,16 @@ def add_vertex_targets(spec: mujoco.MjSpec, radius: float, centre: FloatArray) -
         mpos = list(key.mpos)
         if mpos:
             key.mpos = mpos + list(np.tile(centre, VERTEX_SLOTS))
+
+
+def centre_targets(spec: mujoco.MjSpec) -> None:
+    """Put each mocap target's inertial frame at its origin. MuJoCo's compiler gives a body of massless geoms
+    ``ipos`` = its ``pos`` (so ``xipos`` lies far off the body), and MuJoCo's rotate gesture (Ctrl+left-drag)
+    turns a mocap body about ``xipos``: without this a turned target swung across the scene."""
+    for body in spec.worldbody.bodies:
+        if body.mocap:
+            body.explicitinertial = True
+            body.ipos = [0.0, 0.0, 0.0]
 
 
 def show_vertex_targets(model: mujoco.MjModel, used: list[bool]) -> None:
