@@ -83,3 +83,41 @@ def test_orientation_key_and_rotate_drag_turn_the_hand(display: str, tmp_path: P
     code, out, err = app.quit()
     assert code == 0 and "Traceback" not in err
     assert "orientation on (Ctrl+left-drag turns its target) for handle joint 15" in out
+
+
+def test_pin_key_freezes_the_picked_joint_during_a_drag(display: str, tmp_path: Path) -> None:  # noqa: F811
+    from kinrig.viewer.character import load_character
+
+    index = load_character(course_config("armadillo"), verbose=False).index
+    app = App(display, [str(course_config("armadillo"))], tmp_path)
+    start = app.wait_ready()
+    joints = start["joint_positions"]
+    before = app.screenshot(tmp_path / "before.png", until=lambda p: p.mean() > 0)
+    for joint, child in ((13, 14), (0, 9)):  # the upper arm of the dragged hand, and the root
+        _pick(app, list(0.5 * (np.array(joints[joint]) + joints[child])), start)
+        picked = _until(app, lambda s, j=joint: s["selected_joint"] == j)
+        assert picked["selected_joint"] == joint
+        app.xdo("key", "--window", app.window, "KP_Multiply")
+        _until(app, lambda s, j=joint: j in s["pinned"])
+    pinned = app.state()
+    assert pinned["pinned"] == [0, 13]
+    x, y = project(joints[13], start["camera"], start["viewport"])
+
+    def bluish(pixels: np.ndarray) -> int:
+        """Pixels within 6 of joint 13's centre tinted blue (seen through the translucent tan skin)."""
+        r, g, b = (pixels[y - 6 : y + 7, x - 6 : x + 7, c] for c in range(3))
+        return int(((b - g > 18) & (b - r > 12) & (r > 115)).sum())
+
+    shot = app.screenshot(tmp_path / "pinned.png", until=lambda p: bluish(p) > 60)
+    assert bluish(shot) > 60, "the pinned joint is not drawn blue"
+    assert bluish(before) < 10, "joint 13 was blue before it was pinned"
+
+    _, moved = drag_target(app, pinned, 0, (5, 3))  # the hand of joint 15, below the pinned 13
+    assert np.linalg.norm(np.array(moved["targets"][0]) - start["targets"][0]) > 0.05
+    qpos, rest = np.array(moved["qpos"]), np.array(start["qpos"])
+    for joint in (0, 13):
+        assert np.abs(qpos[index.qpos[joint]] - rest[index.qpos[joint]]).max() == 0.0, f"pinned {joint} moved"
+    assert np.abs(qpos[index.qpos[14]] - rest[index.qpos[14]]).max() > 0.05, "the free elbow did not bend"
+    code, out, err = app.quit()
+    assert code == 0 and "Traceback" not in err
+    assert "pinned joint 13 (joint_13)" in out and "pinned joint 0 (joint_0)" in out
