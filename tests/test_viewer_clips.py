@@ -8,12 +8,17 @@ import signal
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 from conftest import course_config
+from test_bvh import WALK, needs_motion
 from test_viewer import App, display  # noqa: F401  (the Xvfb fixture)
 
+from kinrig.cli import main
 from kinrig.clip import Clip, clip_from_poses, read_clip, root_body
+from kinrig.paths import default_bundle
 from kinrig.viewer.character import Character, load_character
+from kinrig.viewer.playback import ClipPlayer
 from kinrig.viewer.stage import upright_turn
 
 
@@ -129,3 +134,54 @@ def test_from_puppet_records_the_hand_posed_puppet(display: str, tmp_path: Path)
     assert clip.fps == 15 and clip.num_frames >= 10
     assert abs(angle[0]) < 1e-7, "the recording starts with the puppet at rest (within the 1e-6° of a written clip)"
     assert np.isclose(abs(angle[-1]), 300 / abs(elbow.ticks_per_rad), rtol=0.02), "it ends bent as the puppet"
+
+
+def test_clip_player_loops_pauses_and_steps(tmp_path: Path) -> None:
+    character, clip, up = _walk_clip(tmp_path / "walk.csv")
+    now = [100.0]
+    player = ClipPlayer(clip, character.model, up, clock=lambda: now[0])
+    assert player.playing and player.frame() == 0
+    now[0] += 0.5  # 7.5 frames at 15 fps
+    assert player.frame() == 7 and np.isclose(player.time(), 0.5)
+    now[0] += clip.duration  # one loop on: the same time again
+    assert np.isclose(player.time(), 0.5)
+    assert not player.toggle() and not player.playing
+    now[0] += 10.0  # paused: time stands still
+    assert np.isclose(player.time(), 0.5)
+    assert player.step(1) == 8 and player.step(-1) == 7 and player.step(-1) == 6  # from between 7 and 8: to 8
+    assert player.step(-7) == 29  # back past the start: the last frame
+    assert player.step(1) == 0
+    assert player.toggle() and np.isclose(player.time(), 0.0)  # resumes where it was
+    data = mujoco.MjData(character.model)
+    rest_root = character.model.body_pos[root_body(character.model)].copy()
+    player.step(12)
+    assert clip.root is not None
+    assert np.allclose(player.apply(data), clip.root[12]) and np.allclose(data.qpos, clip.qpos[12])
+    assert np.allclose(character.model.body_pos[root_body(character.model)], up @ clip.root[12])
+    player.place_root(None)
+    assert np.allclose(character.model.body_pos[root_body(character.model)], rest_root)
+
+
+@needs_motion
+def test_a_retargeted_walk_plays_on_its_character(display: str, tmp_path: Path) -> None:  # noqa: F811
+    out = tmp_path / "walk.csv"
+    assert main(["retarget", str(WALK), "-o", str(out), "--frames", ":240", "--fps", "30"]) == 0  # onto the critter
+    character = load_character(default_bundle(), verbose=False)
+    clip = read_clip(out, character.model)
+    assert clip.root is not None and clip.character is not None
+    up = upright_turn(character.rig.vertices)[0]
+    app = App(display, ["--clip", str(out)], tmp_path / "app")  # no character: the clip names its own
+    start = app.wait_ready()
+    assert Path(start["source"]).resolve() == Path(clip.character).resolve()
+    _key(app, "Pause")
+    paused = _until(app, lambda s: not s["clip"]["playing"])
+    k = (paused["clip"]["frame"] + 20) % clip.num_frames
+    for _ in range(20):
+        _key(app, "KP_Add")
+    stepped = _until(app, lambda s: s["clip"]["frame"] == k and np.allclose(s["qpos"], clip.qpos[k], atol=1e-9))
+    assert stepped["clip"]["frame"] == k
+    assert np.allclose(stepped["qpos"], clip.qpos[k], atol=1e-9)
+    assert np.allclose(stepped["joint_positions"][0], up @ clip.root[k], atol=1e-9), "the root does not travel"
+    assert np.linalg.norm(clip.root[k] - clip.root[0]) > 0.01 * character.size()
+    code, _, err = app.quit()
+    assert code == 0 and "Traceback" not in err
