@@ -202,7 +202,9 @@ def test_no_display_is_one_line_pointing_to_render() -> None:
 
 def test_help_lists_the_keys() -> None:
     result = subprocess.run([sys.executable, "-m", "kinrig", "view", "--help"], capture_output=True, text=True)
-    for key in ("F8", "F9", "F10", "F11", "F12", "Home", "End", "Insert", "Ctrl+right-drag", "double-click"):
+    keys = ("F8", "F9", "F10", "F11", "F12", "Home", "End", "Insert", "Ctrl+right-drag", "double-click")
+    more = ("Pause", "Keypad 0", "Keypad -", "Keypad +", "Keypad /", "Keypad *", "Ctrl+left-drag", "--clip", "--record")
+    for key in keys + more:
         assert key in result.stdout
 
 
