@@ -121,3 +121,24 @@ def test_pin_key_freezes_the_picked_joint_during_a_drag(display: str, tmp_path: 
     code, out, err = app.quit()
     assert code == 0 and "Traceback" not in err
     assert "pinned joint 13 (joint_13)" in out and "pinned joint 0 (joint_0)" in out
+
+
+def test_session_keeps_orientations_and_pins_when_a_vertex_handle_rebuilds_the_solver() -> None:
+    from kinrig.viewer.character import load_character
+    from kinrig.viewer.session import Session
+
+    session = Session(load_character(course_config("armadillo"), verbose=False))
+    session.set_oriented(19, True)
+    session.set_pinned(0, True)
+    assert session.solver.orientation_weights.tolist() == [0.0, 1.0, 0.0, 0.0]
+    session.add_vertex(100)  # a new solver with five handles
+    assert session.solver.count == 5 and session.solver.pinned == {0}
+    assert session.solver.orientation_weights.tolist() == [0.0, 1.0, 0.0, 0.0, 0.0]
+    data = session.new_data()
+    targets = session.rest_targets() + [0.05, 0.0, 0.0]
+    before = data.qpos[session.index.qpos[0]].copy()
+    session.step(data, targets)
+    assert np.array_equal(data.qpos[session.index.qpos[0]], before)  # the pinned root did not turn
+    session.set_oriented(19, False)
+    session.set_pinned(0, False)
+    assert not session.solver.orientation_weights.any() and session.solver.pinned == frozenset()

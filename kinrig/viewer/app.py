@@ -505,6 +505,8 @@ class InteractiveViewer:
         if self.worker.follows:  # the puppet or a clip poses the character: targets sit on the handles
             self.data.mocap_pos[self.index.mocap] = frame.targets[: len(self.index.mocap)]
         mujoco.mj_kinematics(self.model, self.data)
+        if self.worker.follows:  # and an oriented target turns with its handle
+            self.aim_targets(self.data, self.oriented)
         if frame.positions is not None:
             self.skin.write(frame.positions)
         self.frames_shown += 1
