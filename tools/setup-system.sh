@@ -13,6 +13,9 @@ if [ "${1:-}" = "--test" ]; then
 fi
 validator() {
   if [ "${1:-}" = "--test" ] && [ ! -d "$here/gltf/node_modules/gltf-validator" ]; then
+    # node trusts only its own CA list; add the system's, as pip and curl use it (a proxy's CA lives there)
+    bundle=/etc/ssl/certs/ca-certificates.crt
+    if [ -z "${NODE_EXTRA_CA_CERTS:-}" ] && [ -f "$bundle" ]; then export NODE_EXTRA_CA_CERTS="$bundle"; fi
     npm ci --prefix "$here/gltf" --no-audit --no-fund --silent
   fi
 }
