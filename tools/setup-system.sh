@@ -16,7 +16,7 @@ validator() {
     # node trusts only its own CA list; add the system's, as pip and curl use it (a proxy's CA lives there)
     bundle=/etc/ssl/certs/ca-certificates.crt
     if [ -z "${NODE_EXTRA_CA_CERTS:-}" ] && [ -f "$bundle" ]; then export NODE_EXTRA_CA_CERTS="$bundle"; fi
-    npm ci --prefix "$here/gltf" --no-audit --no-fund --silent
+    npm ci --prefix "$here/gltf" --no-audit --no-fund --loglevel=error
   fi
 }
 if ! command -v apt-get >/dev/null 2>&1; then
