@@ -122,6 +122,8 @@ BOOST_UP, BOOST_DOWN, MAX_BOOST = 4.0, 1.0 / 3.0, 4.0**10
 RELAX_RATIO = 0.25
 #: held targets: a step must lower the weighted error norm by STALL · tol to be kept (see "Holding still")
 STALL = 0.05
+#: the (0, 4) target quaternions of a solve without orientation targets
+_NO_QUATS = np.zeros((0, 4))
 
 
 @dataclass(slots=True)
@@ -269,6 +271,8 @@ class IKSolver:
         self._position = np.zeros((self.count, 3))
         self._step = np.zeros(cols)
         self._pull = np.zeros(cols)
+        self._fixed = np.zeros(cols)  # the limited path's buffers (see _constrained_step)
+        self._held = np.zeros(cols, dtype=bool)
         self._saved = np.zeros(model.nq)  # the pose with the lowest error so far in a solve
         #: the targets of the last solve and the pose it left (sub-steps continue from those targets)
         self._last_goal, self._last_qpos = b"", b""
@@ -431,6 +435,7 @@ class IKSolver:
             blocks = zip(self._jac_rows, self.handle_set.sites, strict=True)
             self._jac_site_blocks = [(b, jacr.get(h), s) for h, (b, s) in enumerate(blocks)] if only_joints else []
             self._weighted = np.zeros(rows)
+            self._work = np.zeros(rows)
             self._jac_scaled = np.zeros((rows, cols))
             self._orient_bodies = self._frame_bodies[oriented]
             self._goal_conj = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
@@ -491,10 +496,15 @@ class IKSolver:
         self._check_data(data)
         limits = self.limits
         oriented = self._oriented
-        plain = self.max_substep is None and not limits.active
+        plain = self.max_substep is None
         goal = self._targets(data, targets, check_finite=not plain)
-        quats = self.rest_orientations if orientations is None else unit_quaternions(orientations, self.count)
-        goal_quats = quats[oriented]
+        if oriented.size:
+            quats = self.rest_orientations if orientations is None else unit_quaternions(orientations, self.count)
+            goal_quats = quats[oriented]
+        else:  # positions only (the retargeting loop): skip the empty orientation work, ~4 µs a solve
+            if orientations is not None:
+                unit_quaternions(orientations, self.count)  # still checked
+            goal_quats = _NO_QUATS
         if limits.active:
             limits.clip(data.qpos)
         key = goal.tobytes() + goal_quats.tobytes()
@@ -502,7 +512,8 @@ class IKSolver:
         held = data.qpos.tobytes() == self._last_qpos and key == self._last_goal
         stall = STALL * self.tol if held else 0.0
         if self.max_substep is None or held:
-            self._set_goal_quats(goal_quats)
+            if oriented.size:
+                self._set_goal_quats(goal_quats)
             iterations, converged = self._solve_piece(data, goal, stall)
             if plain and iterations == 0 and not converged and not np.isfinite(goal).all():
                 # checked lazily: a non-finite target makes the first error non-finite, and no step is taken
@@ -529,7 +540,8 @@ class IKSolver:
         if self.max_substep is not None:
             self._last_targets = (goal.copy(), goal_quats.copy())
         angles = np.zeros(self.count)
-        angles[oriented] = np.hypot.reduce(self._rot_error, axis=1) / self.orientation_length
+        if oriented.size:
+            angles[oriented] = np.hypot.reduce(self._rot_error, axis=1) / self.orientation_length
         return IKResult(iterations, np.hypot.reduce(self._error, axis=1), converged, angles)
 
     def _substep_start(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
@@ -753,9 +765,10 @@ class IKSolver:
         bad = limits.violations(qpos, step)
         if not bad.size:
             return  # the common case: inside every range
-        fixed = np.zeros_like(step)  # steps of held DOFs (to their bounds)
-        held = np.zeros(step.size, dtype=bool)
-        work = residual.copy()
+        fixed, held, work = self._fixed, self._held, self._work  # preallocated: this runs on most retarget frames
+        fixed.fill(0.0)  # steps of held DOFs (to their bounds)
+        held.fill(False)
+        np.copyto(work, residual)
         for _ in range(HOLD_ROUNDS):
             to_bound = np.clip(qpos[bad] + step[bad], limits.lower[bad], limits.upper[bad]) - qpos[bad]
             fixed[bad] = to_bound
