@@ -345,6 +345,7 @@ class IKSolver:
         self._pinned_dofs = self.index.dof[frozen].reshape(-1)
         scale[self._pinned_dofs] = 0.0
         self._scale[:] = scale
+        self._scale2 = scale * scale  # S² = K⁻¹ (0 where pinned), for the dual dls step
         self._scaled = not bool((scale == 1.0).all())
         self._free = np.where(scale > 0, 1.0, 0.0)  # the relaxed scale: K = 1, pinned DOFs still 0
         self._has_pins = bool(self._pinned_dofs.size)
@@ -714,9 +715,13 @@ class IKSolver:
 
     def _scaled_rule(self, jac: FloatArray, residual: FloatArray, damping: float, out: FloatArray) -> None:
         """The rule on J̃ = J S, then Δθ = S Δφ with S = K^-½ (0 on pinned DOFs; see the module docstring)."""
-        scale = self._active_scale
+        scale, rule = self._active_scale, self._rule
+        if isinstance(rule, DampedLeastSquares) and rule.dual:  # Δθ = S²Jᵀ(JS²Jᵀ + λI)⁻¹r: one product fewer
+            np.multiply(jac, self._free if scale is self._free else self._scale2, out=self._jac_scaled)
+            rule.weighted(self._jac_scaled, jac, residual, damping, out)
+            return
         np.multiply(jac, scale, out=self._jac_scaled)
-        self._rule(self._jac_scaled, residual, damping, out)
+        rule(self._jac_scaled, residual, damping, out)
         out *= scale
 
     def _evaluate(self, data: mujoco.MjData, goal: FloatArray) -> None:

@@ -82,6 +82,22 @@ class DampedLeastSquares(StepRule):
             _, x, info = lapack.dposv(gram, rhs)
             out[:] = x if not info else np.linalg.lstsq(gram, rhs, rcond=None)[0]
 
+    def weighted(
+        self, weighted_jac: FloatArray, jac: FloatArray, error: FloatArray, damping: float, out: FloatArray
+    ) -> None:
+        """The dual step with per-DOF weights w (the solver's stiffness, w = 1/k): with B = J·diag(w) given as
+        ``weighted_jac``, Δθ = Bᵀ(BJᵀ + λI)⁻¹ r — the rule on J·diag(√w), scaled back by √w, one product
+        fewer. Dual form only (rows < cols)."""
+        gram, rhs = self.gram, self.rhs
+        np.dot(weighted_jac, jac.T, out=gram)
+        np.add(self.diagonal, damping, out=self.diagonal)
+        np.copyto(rhs, error)
+        if _dposv(gram.T, rhs, 0, 1, 1)[2]:  # not positive definite: λ ≤ 0 on a singular J
+            np.dot(weighted_jac, jac.T, out=gram)
+            np.add(self.diagonal, damping, out=self.diagonal)
+            rhs[:] = np.linalg.lstsq(gram, error, rcond=None)[0]
+        np.dot(weighted_jac.T, rhs, out=out)
+
 
 class PseudoInverse(StepRule):
     name = "pinv"
