@@ -10,7 +10,12 @@ steps θ ← θ + Δθ by the chosen rule (:mod:`kinrig.ik.steps`) on the weight
 **Orientation targets** add three rows per handle with an orientation weight w_o: ℓ·e with e = log(R_t R_hᵀ)
 the rotation vector still to turn (:mod:`kinrig.ik.frames`), Jacobian ℓ·J_r (``mj_jacSite``'s ``jacr``) and
 weight w_o; ℓ = ``orientation_length`` (default L) makes radians lengths, and such a handle has converged when
-its angle is within ``orientation_tol`` too. Everything below applies to the stacked rows unchanged.
+its angle is within ``orientation_tol`` too. Everything below applies to the stacked rows unchanged, except
+that the error-dependent damping β_e‖r‖² counts the orientation rows at ``ORIENTATION_DAMPING`` (1/16) of
+their share, as if ℓ were L/4 there: with ℓ = L a radian left to turn damped like a whole character's size
+of distance, which held back the first steps of a whole-body frame pose (measured on the benchmark's frame
+cases: the armadillo's 50 take 5.5 iterations on average instead of 6.1, the critter's a median of 7
+instead of 8.5; counted at 0, 5.5 and 7 too).
 
 with the damping (``dls``)
 
@@ -120,6 +125,9 @@ BOOST_UP, BOOST_DOWN, MAX_BOOST = 4.0, 1.0 / 3.0, 4.0**10
 #: a step that keeps more than RELAX_RATIO of the weighted error relaxes the stiffness to 1 for the rest of the
 #: solve (see "Stiffness and pinning")
 RELAX_RATIO = 0.25
+#: the orientation rows' share of the error-dependent damping β_e‖r‖² is counted at this fraction (see
+#: "Orientation targets")
+ORIENTATION_DAMPING = 1.0 / 16.0
 #: held targets: a step must lower the weighted error norm by STALL · tol to be kept (see "Holding still")
 STALL = 0.05
 #: the (0, 4) target quaternions of a solve without orientation targets
@@ -585,6 +593,7 @@ class IKSolver:
         positions = flat[: 3 * self.count]  # the position rows (all of ``flat`` without orientation targets)
         oriented = self._oriented.size > 0
         length = self.orientation_length
+        rot_rows, rot_share = 3 * self.count, 1.0 - ORIENTATION_DAMPING
         qpos, site_coords = data.qpos, data.site_xpos.reshape(-1)
         sites = handle_set.site_coordinates if handle_set.only_joints else None
         goal_flat = goal.reshape(-1)
@@ -683,6 +692,9 @@ class IKSolver:
                 residual = multiply(flat, row_scale, out=weighted)
                 total = float(residual @ residual)
             damping = alpha + beta * total
+            if oriented:  # the orientation rows count ORIENTATION_DAMPING of their share (module docstring)
+                turned = residual[rot_rows:]
+                damping -= beta * rot_share * float(dot(turned, turned))
             if boost > 1.0 and damped:
                 damping = boost * max(damping, floor)
             shrink = 1.0 if damped else 1.0 / boost  # pinv and transpose have no damping: shorter steps instead
