@@ -445,6 +445,7 @@ class IKSolver:
             self._jac_site_blocks = [(b, jacr.get(h), s) for h, (b, s) in enumerate(blocks)] if only_joints else []
             self._weighted = np.zeros(rows)
             self._work = np.zeros(rows)
+            self._left = np.zeros(rows)
             self._jac_scaled = np.zeros((rows, cols))
             self._orient_bodies = self._frame_bodies[oriented]
             self._goal_conj = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
@@ -822,8 +823,12 @@ class IKSolver:
             pull *= self._posture
             if held is not None:
                 pull[held] = 0.0
-            pull[self._pinned_dofs] = 0.0
-            rule(jac, residual - jac @ pull, damping, step)
+            if self._has_pins:
+                pull[self._pinned_dofs] = 0.0
+            left = self._left  # r − J m, in place
+            np.dot(jac, pull, out=left)
+            np.subtract(residual, left, out=left)
+            rule(jac, left, damping, step)
             step += pull
         if shrink < 1.0:
             self._shorten(step, shrink)
