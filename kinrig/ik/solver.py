@@ -10,7 +10,12 @@ steps θ ← θ + Δθ by the chosen rule (:mod:`kinrig.ik.steps`) on the weight
 **Orientation targets** add three rows per handle with an orientation weight w_o: ℓ·e with e = log(R_t R_hᵀ)
 the rotation vector still to turn (:mod:`kinrig.ik.frames`), Jacobian ℓ·J_r (``mj_jacSite``'s ``jacr``) and
 weight w_o; ℓ = ``orientation_length`` (default L) makes radians lengths, and such a handle has converged when
-its angle is within ``orientation_tol`` too. Everything below applies to the stacked rows unchanged.
+its angle is within ``orientation_tol`` too. Everything below applies to the stacked rows unchanged, except
+that the error-dependent damping β_e‖r‖² counts the orientation rows at ``ORIENTATION_DAMPING`` (1/16) of
+their share, as if ℓ were L/4 there: with ℓ = L a radian left to turn damped like a whole character's size
+of distance, which held back the first steps of a whole-body frame pose (measured on the benchmark's frame
+cases: the armadillo's 50 take 5.5 iterations on average instead of 6.1, the critter's a median of 7
+instead of 8.5; counted at 0, 5.5 and 7 too).
 
 with the damping (``dls``)
 
@@ -120,8 +125,13 @@ BOOST_UP, BOOST_DOWN, MAX_BOOST = 4.0, 1.0 / 3.0, 4.0**10
 #: a step that keeps more than RELAX_RATIO of the weighted error relaxes the stiffness to 1 for the rest of the
 #: solve (see "Stiffness and pinning")
 RELAX_RATIO = 0.25
+#: the orientation rows' share of the error-dependent damping β_e‖r‖² is counted at this fraction (see
+#: "Orientation targets")
+ORIENTATION_DAMPING = 1.0 / 16.0
 #: held targets: a step must lower the weighted error norm by STALL · tol to be kept (see "Holding still")
 STALL = 0.05
+#: the (0, 4) target quaternions of a solve without orientation targets
+_NO_QUATS = np.zeros((0, 4))
 
 
 @dataclass(slots=True)
@@ -269,6 +279,8 @@ class IKSolver:
         self._position = np.zeros((self.count, 3))
         self._step = np.zeros(cols)
         self._pull = np.zeros(cols)
+        self._fixed = np.zeros(cols)  # the limited path's buffers (see _constrained_step)
+        self._held = np.zeros(cols, dtype=bool)
         self._saved = np.zeros(model.nq)  # the pose with the lowest error so far in a solve
         #: the targets of the last solve and the pose it left (sub-steps continue from those targets)
         self._last_goal, self._last_qpos = b"", b""
@@ -341,6 +353,7 @@ class IKSolver:
         self._pinned_dofs = self.index.dof[frozen].reshape(-1)
         scale[self._pinned_dofs] = 0.0
         self._scale[:] = scale
+        self._scale2 = scale * scale  # S² = K⁻¹ (0 where pinned), for the dual dls step
         self._scaled = not bool((scale == 1.0).all())
         self._free = np.where(scale > 0, 1.0, 0.0)  # the relaxed scale: K = 1, pinned DOFs still 0
         self._has_pins = bool(self._pinned_dofs.size)
@@ -431,6 +444,8 @@ class IKSolver:
             blocks = zip(self._jac_rows, self.handle_set.sites, strict=True)
             self._jac_site_blocks = [(b, jacr.get(h), s) for h, (b, s) in enumerate(blocks)] if only_joints else []
             self._weighted = np.zeros(rows)
+            self._work = np.zeros(rows)
+            self._left = np.zeros(rows)
             self._jac_scaled = np.zeros((rows, cols))
             self._orient_bodies = self._frame_bodies[oriented]
             self._goal_conj = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
@@ -491,10 +506,15 @@ class IKSolver:
         self._check_data(data)
         limits = self.limits
         oriented = self._oriented
-        plain = self.max_substep is None and not limits.active
+        plain = self.max_substep is None
         goal = self._targets(data, targets, check_finite=not plain)
-        quats = self.rest_orientations if orientations is None else unit_quaternions(orientations, self.count)
-        goal_quats = quats[oriented]
+        if oriented.size:
+            quats = self.rest_orientations if orientations is None else unit_quaternions(orientations, self.count)
+            goal_quats = quats[oriented]
+        else:  # positions only (the retargeting loop): skip the empty orientation work, ~4 µs a solve
+            if orientations is not None:
+                unit_quaternions(orientations, self.count)  # still checked
+            goal_quats = _NO_QUATS
         if limits.active:
             limits.clip(data.qpos)
         key = goal.tobytes() + goal_quats.tobytes()
@@ -502,7 +522,8 @@ class IKSolver:
         held = data.qpos.tobytes() == self._last_qpos and key == self._last_goal
         stall = STALL * self.tol if held else 0.0
         if self.max_substep is None or held:
-            self._set_goal_quats(goal_quats)
+            if oriented.size:
+                self._set_goal_quats(goal_quats)
             iterations, converged = self._solve_piece(data, goal, stall)
             if plain and iterations == 0 and not converged and not np.isfinite(goal).all():
                 # checked lazily: a non-finite target makes the first error non-finite, and no step is taken
@@ -529,7 +550,8 @@ class IKSolver:
         if self.max_substep is not None:
             self._last_targets = (goal.copy(), goal_quats.copy())
         angles = np.zeros(self.count)
-        angles[oriented] = np.hypot.reduce(self._rot_error, axis=1) / self.orientation_length
+        if oriented.size:
+            angles[oriented] = np.hypot.reduce(self._rot_error, axis=1) / self.orientation_length
         return IKResult(iterations, np.hypot.reduce(self._error, axis=1), converged, angles)
 
     def _substep_start(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
@@ -572,6 +594,7 @@ class IKSolver:
         positions = flat[: 3 * self.count]  # the position rows (all of ``flat`` without orientation targets)
         oriented = self._oriented.size > 0
         length = self.orientation_length
+        rot_rows, rot_share = 3 * self.count, 1.0 - ORIENTATION_DAMPING
         qpos, site_coords = data.qpos, data.site_xpos.reshape(-1)
         sites = handle_set.site_coordinates if handle_set.only_joints else None
         goal_flat = goal.reshape(-1)
@@ -670,6 +693,9 @@ class IKSolver:
                 residual = multiply(flat, row_scale, out=weighted)
                 total = float(residual @ residual)
             damping = alpha + beta * total
+            if oriented:  # the orientation rows count ORIENTATION_DAMPING of their share (module docstring)
+                turned = residual[rot_rows:]
+                damping -= beta * rot_share * float(dot(turned, turned))
             if boost > 1.0 and damped:
                 damping = boost * max(damping, floor)
             shrink = 1.0 if damped else 1.0 / boost  # pinv and transpose have no damping: shorter steps instead
@@ -702,9 +728,13 @@ class IKSolver:
 
     def _scaled_rule(self, jac: FloatArray, residual: FloatArray, damping: float, out: FloatArray) -> None:
         """The rule on J̃ = J S, then Δθ = S Δφ with S = K^-½ (0 on pinned DOFs; see the module docstring)."""
-        scale = self._active_scale
+        scale, rule = self._active_scale, self._rule
+        if isinstance(rule, DampedLeastSquares) and rule.dual:  # Δθ = S²Jᵀ(JS²Jᵀ + λI)⁻¹r: one product fewer
+            np.multiply(jac, self._free if scale is self._free else self._scale2, out=self._jac_scaled)
+            rule.weighted(self._jac_scaled, jac, residual, damping, out)
+            return
         np.multiply(jac, scale, out=self._jac_scaled)
-        self._rule(self._jac_scaled, residual, damping, out)
+        rule(self._jac_scaled, residual, damping, out)
         out *= scale
 
     def _evaluate(self, data: mujoco.MjData, goal: FloatArray) -> None:
@@ -753,9 +783,10 @@ class IKSolver:
         bad = limits.violations(qpos, step)
         if not bad.size:
             return  # the common case: inside every range
-        fixed = np.zeros_like(step)  # steps of held DOFs (to their bounds)
-        held = np.zeros(step.size, dtype=bool)
-        work = residual.copy()
+        fixed, held, work = self._fixed, self._held, self._work  # preallocated: this runs on most retarget frames
+        fixed.fill(0.0)  # steps of held DOFs (to their bounds)
+        held.fill(False)
+        np.copyto(work, residual)
         for _ in range(HOLD_ROUNDS):
             to_bound = np.clip(qpos[bad] + step[bad], limits.lower[bad], limits.upper[bad]) - qpos[bad]
             fixed[bad] = to_bound
@@ -792,8 +823,12 @@ class IKSolver:
             pull *= self._posture
             if held is not None:
                 pull[held] = 0.0
-            pull[self._pinned_dofs] = 0.0
-            rule(jac, residual - jac @ pull, damping, step)
+            if self._has_pins:
+                pull[self._pinned_dofs] = 0.0
+            left = self._left  # r − J m, in place
+            np.dot(jac, pull, out=left)
+            np.subtract(residual, left, out=left)
+            rule(jac, left, damping, step)
             step += pull
         if shrink < 1.0:
             self._shorten(step, shrink)
