@@ -78,6 +78,15 @@ class App:
             time.sleep(0.2)
         pytest.fail("no viewer window appeared")
 
+    def state_when(self, check: Callable[[dict], object], tries: int = 60) -> dict:
+        """The state once ``check`` holds for it (asked every 0.2 s, ``tries`` times); the last state if never."""
+        for _ in range(tries):
+            state = self.state()
+            if check(state):
+                return state
+            time.sleep(0.2)
+        return state
+
     def state(self, via_signal: bool = False, timeout: float = 30.0) -> dict:
         """Ask for the state file (Insert, or SIGUSR1) and read it; retried until the app answers."""
         self.state_file.unlink(missing_ok=True)

@@ -26,15 +26,6 @@ def _key(app: App, key: str) -> None:
     app.xdo("key", "--window", app.window, key)
 
 
-def _until(app: App, check, tries: int = 60) -> dict:
-    for _ in range(tries):
-        state = app.state()
-        if check(state):
-            return state
-        time.sleep(0.2)
-    return state
-
-
 def _walk_clip(path: Path) -> tuple[Character, Clip, np.ndarray]:
     """A 2 s clip on the armadillo at 15 fps: the elbow (joint 14 x) bends 0 → 40° while the root travels
     0.2 sizes along the bundle's x. (character, clip, up)."""
@@ -57,17 +48,17 @@ def test_play_a_clip_pause_step_and_record_it(display: str, tmp_path: Path) -> N
     app = App(display, [str(course_config("armadillo")), "--clip", str(tmp_path / "walk.csv")], tmp_path / "app")
     start = app.wait_ready()
     assert start["clip"]["frames"] == 30
-    playing = _until(app, lambda s: s["clip"]["frame"] != start["clip"]["frame"])
+    playing = app.state_when(lambda s: s["clip"]["frame"] != start["clip"]["frame"])
     assert playing["clip"]["playing"] and playing["clip"]["frame"] != start["clip"]["frame"], "the clip does not play"
 
     _key(app, "Pause")
-    paused = _until(app, lambda s: not s["clip"]["playing"])
+    paused = app.state_when(lambda s: not s["clip"]["playing"])
     assert not paused["clip"]["playing"]
     frame = paused["clip"]["frame"]
     for key in ("KP_Add", "KP_Add", "KP_Subtract"):  # on two frames, back one
         _key(app, key)
     expected = (frame + 1) % 30  # paused on frame f or between f and f + 1: on to f + 2, back to f + 1
-    stepped = _until(app, lambda s: s["clip"]["frame"] == expected and np.allclose(s["qpos"], clip.qpos[expected]))
+    stepped = app.state_when(lambda s: s["clip"]["frame"] == expected and np.allclose(s["qpos"], clip.qpos[expected]))
     assert stepped["clip"]["frame"] == expected and not stepped["clip"]["playing"]
     assert np.allclose(stepped["qpos"], clip.qpos[expected], atol=1e-9), "the pose is not the clip's frame"
     assert clip.root is not None
@@ -77,11 +68,11 @@ def test_play_a_clip_pause_step_and_record_it(display: str, tmp_path: Path) -> N
 
     # Keypad 0 records a clip of the poses shown while the clip plays again
     _key(app, "KP_0")
-    _until(app, lambda s: s["recording_clip"] is not None)
+    app.state_when(lambda s: s["recording_clip"] is not None)
     _key(app, "Pause")
     time.sleep(2.5)
     _key(app, "KP_0")
-    recorded = _until(app, lambda s: s["recording_clip"] is None and list(app.output.glob("kinrig-clip-*.csv")))
+    recorded = app.state_when(lambda s: s["recording_clip"] is None and list(app.output.glob("kinrig-clip-*.csv")))
     assert recorded["recording_clip"] is None
     written = read_clip(next(app.output.glob("kinrig-clip-*.csv")), character.model)
     assert written.fps == 15 and written.num_frames >= 15 and written.root is not None
@@ -92,9 +83,9 @@ def test_play_a_clip_pause_step_and_record_it(display: str, tmp_path: Path) -> N
 
     # End's JPEG recording writes the clip of its frames beside them
     _key(app, "End")
-    _until(app, lambda s: len(list(app.output.glob("kinrig-recording-*/*.jpg"))) >= 3)  # the first makes a renderer
+    app.state_when(lambda s: len(list(app.output.glob("kinrig-recording-*/*.jpg"))) >= 3)  # the first makes a renderer
     _key(app, "End")
-    _until(app, lambda s: s["recording"] is None and list(app.output.glob("kinrig-recording-*/clip.csv")))
+    app.state_when(lambda s: s["recording"] is None and list(app.output.glob("kinrig-recording-*/clip.csv")))
     folder = next(app.output.glob("kinrig-recording-*"))
     frames = sorted(folder.glob("*.jpg"))
     beside = read_clip(folder / "clip.csv", character.model)
@@ -123,7 +114,7 @@ def test_from_puppet_records_the_hand_posed_puppet(display: str, tmp_path: Path)
         bus.emulator.set_position(elbow.id, elbow.zero_offset + 300)  # someone bends the puppet's elbow
         address = character.index.qpos[14, 0]
         rest = character.model.key_qpos[0][address]
-        bent = _until(app, lambda s: abs(s["qpos"][address] - rest) > 0.1)
+        bent = app.state_when(lambda s: abs(s["qpos"][address] - rest) > 0.1)
         assert abs(bent["qpos"][address] - rest) > 0.1
         time.sleep(0.5)
         app.process.send_signal(signal.SIGTERM)
@@ -174,11 +165,11 @@ def test_a_retargeted_walk_plays_on_its_character(display: str, tmp_path: Path) 
     start = app.wait_ready()
     assert Path(start["source"]).resolve() == Path(clip.character).resolve()
     _key(app, "Pause")
-    paused = _until(app, lambda s: not s["clip"]["playing"])
+    paused = app.state_when(lambda s: not s["clip"]["playing"])
     k = (paused["clip"]["frame"] + 20) % clip.num_frames
     for _ in range(20):
         _key(app, "KP_Add")
-    stepped = _until(app, lambda s: s["clip"]["frame"] == k and np.allclose(s["qpos"], clip.qpos[k], atol=1e-9))
+    stepped = app.state_when(lambda s: s["clip"]["frame"] == k and np.allclose(s["qpos"], clip.qpos[k], atol=1e-9))
     assert stepped["clip"]["frame"] == k
     assert np.allclose(stepped["qpos"], clip.qpos[k], atol=1e-9)
     assert np.allclose(stepped["joint_positions"][0], up @ clip.root[k], atol=1e-9), "the root does not travel"

@@ -17,15 +17,6 @@ def _angle(a: list[float], b: list[float]) -> float:
     return float(np.degrees(2 * np.arccos(min(1.0, abs(float(np.dot(a, b)))))))
 
 
-def _until(app: App, check, tries: int = 60) -> dict:
-    for _ in range(tries):
-        state = app.state()
-        if check(state):
-            return state
-        time.sleep(0.2)
-    return state
-
-
 def _blue_near(pixels: np.ndarray, centre: tuple[int, int], radius: int = 60) -> int:
     """Saturated blue pixels (a frame's z axis; nothing else on screen is that blue) within ``radius``."""
     x, y = centre
@@ -49,7 +40,7 @@ def test_orientation_key_and_rotate_drag_turn_the_hand(display: str, tmp_path: P
     assert _blue_near(app.screenshot(tmp_path / "before.png"), centre) < 5
     _pick(app, start["targets"][0], start)  # the target of handle joint 15 (a hand)
     app.xdo("key", "--window", app.window, "KP_Divide")
-    on = _until(app, lambda s: s["oriented"] == [15])
+    on = app.state_when(lambda s: s["oriented"] == [15])
     assert on["oriented"] == [15] and on["selected_joint"] == 15
     # the target starts at the hand's orientation: turning orientation on moves nothing
     assert _angle(on["target_quats"][0], on["handle_quats"][0]) < 1e-6
@@ -71,14 +62,14 @@ def test_orientation_key_and_rotate_drag_turn_the_hand(display: str, tmp_path: P
         turned = _angle(s["target_quats"][0], on["target_quats"][0]) > 10.0
         return turned and _angle(s["handle_quats"][0], s["target_quats"][0]) < 1.0
 
-    turned = _until(app, followed)
+    turned = app.state_when(followed)
     assert _angle(turned["target_quats"][0], on["target_quats"][0]) > 10.0, "the drag did not turn the target"
     assert _angle(turned["handle_quats"][0], turned["target_quats"][0]) < 1.0, "the hand did not turn with it"
     assert np.allclose(turned["targets"][0], on["targets"][0], atol=1e-9)  # a turn, not a move
     assert max(turned["errors"]) < 1e-3  # the hand stays on its target's position
 
     app.xdo("key", "--window", app.window, "KP_Divide")  # off again: the target's orientation no longer counts
-    off = _until(app, lambda s: s["oriented"] == [])
+    off = app.state_when(lambda s: s["oriented"] == [])
     assert off["oriented"] == []
     code, out, err = app.quit()
     assert code == 0 and "Traceback" not in err
@@ -95,10 +86,10 @@ def test_pin_key_freezes_the_picked_joint_during_a_drag(display: str, tmp_path: 
     before = app.screenshot(tmp_path / "before.png", until=lambda p: p.mean() > 0)
     for joint, child in ((13, 14), (0, 9)):  # the upper arm of the dragged hand, and the root
         _pick(app, list(0.5 * (np.array(joints[joint]) + joints[child])), start)
-        picked = _until(app, lambda s, j=joint: s["selected_joint"] == j)
+        picked = app.state_when(lambda s: s["selected_joint"] == joint)  # noqa: B023 (used at once, in the loop)
         assert picked["selected_joint"] == joint
         app.xdo("key", "--window", app.window, "KP_Multiply")
-        _until(app, lambda s, j=joint: j in s["pinned"])
+        app.state_when(lambda s: joint in s["pinned"])  # noqa: B023
     pinned = app.state()
     assert pinned["pinned"] == [0, 13]
     x, y = project(joints[13], start["camera"], start["viewport"])

@@ -65,17 +65,10 @@ class DampedLeastSquares(StepRule):
         self.rhs = np.empty(size)
 
     def __call__(self, jac: FloatArray, error: FloatArray, damping: float, out: FloatArray) -> None:
-        gram, rhs = self.gram, self.rhs
         if self.dual:
-            np.dot(jac, jac.T, out=gram)
-            np.add(self.diagonal, damping, out=self.diagonal)
-            np.copyto(rhs, error)
-            if _dposv(gram.T, rhs, 0, 1, 1)[2]:  # not positive definite: λ ≤ 0 on a singular J
-                np.dot(jac, jac.T, out=gram)
-                np.add(self.diagonal, damping, out=self.diagonal)
-                rhs[:] = np.linalg.lstsq(gram, error, rcond=None)[0]
-            np.dot(jac.T, rhs, out=out)
+            self.weighted(jac, jac, error, damping, out)  # w = 1: Δθ = Jᵀ(JJᵀ + λI)⁻¹ r
         else:
+            gram, rhs = self.gram, self.rhs
             np.dot(jac.T, jac, out=gram)
             np.add(self.diagonal, damping, out=self.diagonal)
             np.dot(jac.T, error, out=rhs)
