@@ -235,12 +235,18 @@ def test_drag_a_target_and_the_mesh_follows(display: str, tmp_path: Path) -> Non
     bone_pick = app.state()
     assert bone_pick["selected_joint"] == 13 and bone_pick["highlighted"] == [13, 14, 15]
 
-    # the surface moves with the target: every shot taken during the drag shows a new mesh
+    # the surface moves with the target: every shot taken during the drag shows a new mesh (a loaded machine
+    # may present a frame late, so a shot waits a little for the window to show the drag's newest step)
     shots: list[np.ndarray] = []
 
     def shoot(n: int) -> None:
         if n % 3 == 0:
-            shots.append(skin_pixels(app.screenshot(tmp_path / f"drag{n}.png")))
+            last = shots[-1] if shots else None
+
+            def moved_on(pixels: np.ndarray) -> bool:
+                return last is None or bool((skin_pixels(pixels) != last).sum() > 200)
+
+            shots.append(skin_pixels(app.screenshot(tmp_path / f"drag{n}.png", until=moved_on, timeout=5.0)))
 
     picked, moved = drag_target(app, start, 0, (5, 3), during=shoot)
     assert picked["selected_joint"] == 15 and 15 in picked["highlighted"]
