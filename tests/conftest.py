@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import pytest
 from kinrig.bundle import load_bundle
 from kinrig.mjcf import build_model
 from kinrig.paths import find_course_data
+from kinrig.pose import rest_qpos
 from kinrig.rig import Rig, SkinWeights
 from kinrig.rotations import ROTATE_ORDERS
 
@@ -70,3 +72,15 @@ def synthetic_rig(seed: int = 0) -> Rig:
 def armadillo_skeleton() -> mujoco.MjModel:
     """The course armadillo's model without its mesh (skips when the course's bundles are absent)."""
     return build_model(load_course("armadillo"), mesh=False)
+
+
+def random_poses(model: mujoco.MjModel, count: int, seed: int = 0, spread_deg: float = 30.0) -> np.ndarray:
+    """(count, nq) poses drawn uniformly within the joint ranges (free hinges: ±spread_deg about rest)."""
+    rng = np.random.default_rng(seed)
+    rest = rest_qpos(model)
+    low, high = rest - math.radians(spread_deg), rest + math.radians(spread_deg)
+    for j in range(model.njnt):
+        if model.jnt_limited[j]:
+            a = model.jnt_qposadr[j]
+            low[a], high[a] = max(low[a], model.jnt_range[j, 0]), min(high[a], model.jnt_range[j, 1])
+    return rng.uniform(low, high, (count, model.nq))

@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import ROOT as REPO_ROOT
+from conftest import random_poses
 
 from kinrig.bundle import load_bundle
 from kinrig.clip import ClipRecorder, clip_from_poses, read_clip, rig_dofs, root_body
@@ -24,18 +25,6 @@ HARDWARE = REPO_ROOT / "hardware"
 @pytest.fixture(scope="module")
 def model() -> mujoco.MjModel:
     return build_model(load_bundle(default_bundle()), mesh=False)
-
-
-def random_poses(model: mujoco.MjModel, count: int, seed: int = 0) -> np.ndarray:
-    """Poses within the joint ranges (free hinges: ±30° about rest)."""
-    rng = np.random.default_rng(seed)
-    rest = rest_qpos(model)
-    low, high = rest - math.radians(30), rest + math.radians(30)
-    for j in range(model.njnt):
-        if model.jnt_limited[j]:
-            a = model.jnt_qposadr[j]
-            low[a], high[a] = max(low[a], model.jnt_range[j, 0]), min(high[a], model.jnt_range[j, 1])
-    return rng.uniform(low, high, (count, model.nq))
 
 
 def test_a_written_clip_reads_back_with_its_header_and_root(model: mujoco.MjModel, tmp_path: Path) -> None:

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 import pytest
 from conftest import ROOT as REPO_ROOT
-from conftest import course_config
+from conftest import course_config, random_poses
 
 from kinrig.cli import main
 from kinrig.clip import Clip, clip_from_poses, read_clip
@@ -49,16 +49,9 @@ def character_of(name: str) -> Character:
 
 
 def random_clip_poses(model: mujoco.MjModel, count: int, seed: int) -> np.ndarray:
-    """Poses within the joint ranges (free hinges: ±35° about rest)."""
-    rng = np.random.default_rng(seed)
-    rest = rest_qpos(model)
-    low, high = rest - math.radians(35), rest + math.radians(35)
-    for j in range(model.njnt):
-        if model.jnt_limited[j]:
-            a = model.jnt_qposadr[j]
-            low[a], high[a] = max(low[a], model.jnt_range[j, 0]), min(high[a], model.jnt_range[j, 1])
-    poses = rng.uniform(low, high, (count, model.nq))
-    poses[0] = rest
+    """Poses within the joint ranges (free hinges: ±35° about rest), the first at rest."""
+    poses = random_poses(model, count, seed, spread_deg=35.0)
+    poses[0] = rest_qpos(model)  # the first frame at rest
     return poses
 
 
