@@ -5,6 +5,8 @@ from __future__ import annotations
 import io
 import os
 import pty
+import select
+import time
 
 from kinrig.progress import progress
 
@@ -41,7 +43,11 @@ def test_terminal_redraws_one_line_with_carriage_returns() -> None:
     try:
         with open(follower, "w", closefd=False) as stream:
             list(progress(range(50), 50, "solving", stream=stream))
-        output = os.read(leader, 65536).decode()
+        output = ""
+        deadline = time.monotonic() + 5.0
+        while "\r\n" not in output and time.monotonic() < deadline:  # a pty may hand it over in pieces
+            if select.select([leader], [], [], 0.1)[0]:
+                output += os.read(leader, 65536).decode()
     finally:
         os.close(leader)
         os.close(follower)
