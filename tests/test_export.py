@@ -27,7 +27,8 @@ from kinrig.pose import rest_qpos
 from kinrig.rig import Rig, SkinWeights
 from kinrig.rotations import axis_rotation
 from kinrig.skinning import Skinner
-from kinrig.viewer.character import Character, load_character, upright_turn
+from kinrig.viewer.character import Character, load_character
+from kinrig.viewer.stage import upright_turn
 
 pygltflib = pytest.importorskip("pygltflib")
 VALIDATOR = REPO_ROOT / "tools" / "gltf_validate.mjs"

@@ -55,6 +55,11 @@ def _puppet(*args: str) -> list[str]:
     return [sys.executable, "-m", "kinrig", "puppet", *args]
 
 
+def _run_puppet(*args: str) -> subprocess.CompletedProcess[str]:
+    """``kinrig puppet ARGS`` run to its end, as a user runs it."""
+    return subprocess.run(_puppet(*args), capture_output=True, text=True, timeout=120, env=ENV)
+
+
 def _writes(bus: EmulatedBus) -> int:
     """Instructions that change a servo: writes of any kind, and reboots."""
     counts = bus.emulator.instructions
@@ -156,13 +161,7 @@ def test_sigkill_mid_motion_stops_every_servo_and_the_next_run_refuses_until_res
 
         # the next run reports it before moving anything
         writes, goals = _writes(bus), len(emulator.goal_log)
-        again = subprocess.run(
-            _puppet(str(CRITTER), "--port", bus.port, "--play", str(WAVE)),
-            capture_output=True,
-            text=True,
-            timeout=120,
-            env=ENV,
-        )
+        again = _run_puppet(str(CRITTER), "--port", bus.port, "--play", str(WAVE))
         assert again.returncode == 2, again.stderr
         error = again.stderr.strip()
         assert len(error.splitlines()) == 1 and "12 servo(s) stopped by their Bus Watchdog (-1)" in error
@@ -171,19 +170,11 @@ def test_sigkill_mid_motion_stops_every_servo_and_the_next_run_refuses_until_res
         assert {i: emulator.present(i) for i in config.ids} == held
 
         # reset clears them; then the puppet plays again, and a clean end leaves no watchdog armed
-        reset = subprocess.run(
-            _puppet("reset", str(CRITTER), "--port", bus.port), capture_output=True, text=True, timeout=120, env=ENV
-        )
+        reset = _run_puppet("reset", str(CRITTER), "--port", bus.port)
         assert reset.returncode == 0, reset.stderr
         assert "cleared 12 servo(s)" in reset.stdout and "servo 12 (joint_32_y): Bus Watchdog cleared" in reset.stdout
         assert all(_watchdog(bus, i) == 0 for i in config.ids)
-        played = subprocess.run(
-            _puppet(str(CRITTER), "--port", bus.port, "--play", str(WAVE)),
-            capture_output=True,
-            text=True,
-            timeout=120,
-            env=ENV,
-        )
+        played = _run_puppet(str(CRITTER), "--port", bus.port, "--play", str(WAVE))
         assert played.returncode == 0, played.stderr
         assert len(emulator.goal_log) > goals and all(_watchdog(bus, i) == 0 for i in config.ids)
 

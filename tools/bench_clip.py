@@ -33,9 +33,10 @@ import numpy as np
 from kinrig.clip import Clip, ClipRecorder, read_clip
 from kinrig.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
 from kinrig.paths import default_bundle
-from kinrig.viewer.character import Character, load_character, upright_turn
+from kinrig.viewer.character import Character, load_character
 from kinrig.viewer.render import FrameRenderer
 from kinrig.viewer.session import Session
+from kinrig.viewer.stage import upright_turn
 
 
 def circle(session: Session, rest: np.ndarray, t: float) -> np.ndarray:

@@ -92,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     from kinrig.clip import clip_character, read_clip
     from kinrig.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
     from kinrig.paths import default_bundle
-    from kinrig.viewer.character import load_character, upright_turn
+    from kinrig.viewer.character import load_character
+    from kinrig.viewer.stage import upright_turn
 
     outputs: list[Path] = args.output
     for output in outputs:
