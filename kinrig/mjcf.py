@@ -104,8 +104,11 @@ def mjcf_xml(rig: Rig, *, mesh: bool = True, model_name: str = "kinrig") -> str:
     write_body(rig.root, 0)
     targets = [rest_world[h, :3, 3] for h in rig.handles]
     for k, position in enumerate(targets):
+        # The explicit inertial frame at the body's origin: MuJoCo's compiler would put a massless body's
+        # frame at its pos (far off the body), and its rotate gesture turns a mocap body about that frame.
         lines.append(
             f'    <body name="{target_name(k)}" mocap="true" pos="{_numbers(position)}">'
+            '<inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/>'
             f'<geom class="target" size="{target_radius!r}"/></body>'
         )
     lines.append("  </worldbody>")

@@ -38,6 +38,19 @@ def test_bodies_hinges_sites_and_targets_follow_the_contract() -> None:
     np.testing.assert_allclose(index.euler(data.qpos), np.radians(rig.rest_euler_deg), atol=1e-15)
 
 
+def test_a_turned_target_turns_about_its_own_centre() -> None:
+    """MuJoCo's rotate gesture turns a mocap body about its inertial frame (``xipos``): it must be the target's
+    centre, not the far point the compiler picks for a massless body."""
+    model = build_model(load_course("armadillo"))
+    data = mujoco.MjData(model)
+    reset_to_rest(model, data)
+    data.mocap_quat[:] = [np.cos(0.5), np.sin(0.5), 0.0, 0.0]  # 1 rad about x
+    mujoco.mj_kinematics(model, data)
+    for k in range(model.nmocap):
+        target = model.body(f"target_{k}").id
+        np.testing.assert_allclose(data.xipos[target], data.mocap_pos[k], atol=1e-12)
+
+
 def test_every_geom_is_visual_only_and_bodies_carry_mass() -> None:
     model = build_model(load_course("hand"))
     assert (model.geom_contype == 0).all() and (model.geom_conaffinity == 0).all()
