@@ -9,7 +9,9 @@ from pathlib import Path
 
 import numpy as np
 from conftest import course_config
+from PIL import Image
 from test_viewer import App, display, drag_target, project  # noqa: F401  (display: the Xvfb fixture)
+from waiting import until
 
 
 def _angle(a: list[float], b: list[float]) -> float:
@@ -47,6 +49,12 @@ def test_orientation_key_and_rotate_drag_turn_the_hand(display: str, tmp_path: P
     assert np.allclose(on["qpos"], start["qpos"], atol=1e-6)
     framed = app.screenshot(tmp_path / "framed.png", until=lambda p: _blue_near(p, centre) > 20)
     assert _blue_near(framed, centre) > 20, "the target is not drawn with a frame"
+    # F12's image (rendered offscreen from the same view) has the frame too
+    app.xdo("key", "--window", app.window, "F12")
+    saved = until(lambda: sorted(app.output.glob("*.png")), "the F12 screenshot")[0]
+    shot = np.asarray(Image.open(saved).convert("RGB"), dtype=np.int16)
+    shot_centre = (centre[0] * shot.shape[1] // framed.shape[1], centre[1] * shot.shape[0] // framed.shape[0])
+    assert _blue_near(shot, shot_centre, radius=80) > 20, "the screenshot does not show the target's frame"
 
     x, y = project(on["targets"][0], on["camera"], on["viewport"])
     app.xdo("mousemove", "--window", app.window, x, y)

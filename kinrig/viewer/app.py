@@ -301,9 +301,8 @@ class InteractiveViewer:
         with viewer.lock():  # one short hold a tick: the viewer's thread needs the lock to draw
             mujoco.mj_kinematics(self.model, self.data)  # the dragged targets' frames, for drawing
             targets = self.session.goal(self.data)
-            oriented = [self._mocap_of(j) for j in sorted(self.oriented)]
-            length = FRAME_LENGTH * self.character.size()
-            draw_frames(viewer.user_scn, self.data.mocap_pos[oriented], self.data.mocap_quat[oriented], length)
+            viewer.user_scn.ngeom = 0
+            self.draw_target_frames(viewer.user_scn, self.data)
             if self.clip_recorder is not None:
                 self.clip_recorder.append(time.monotonic(), self.data.qpos, self.shown_root)
             perturb = viewer.perturb
@@ -530,6 +529,12 @@ class InteractiveViewer:
         elif slot is not None and self.session.slots[slot] is not None:
             print(f"picked the target of vertex handle {self.session.slots[slot]}", flush=True)
 
+    def draw_target_frames(self, scene: mujoco.MjvScene, data: mujoco.MjData) -> None:
+        """The frames of the targets with orientation on, as ``data`` has them, added to ``scene``."""
+        oriented = [self._mocap_of(j) for j in sorted(self.oriented)]
+        length = FRAME_LENGTH * self.character.size()
+        draw_frames(scene, data.mocap_pos[oriented], data.mocap_quat[oriented], length)
+
     def snapshot(self, viewer: Any, path: Path) -> bool:
         """Render the current view offscreen (same camera, pose, mesh and style) and save it."""
         from kinrig.viewer.render import FrameRenderer, save_image
@@ -544,11 +549,16 @@ class InteractiveViewer:
                 copy_camera(viewer.cam, renderer.camera)
                 option.skingroup[:] = viewer.opt.skingroup
                 data = mujoco.MjData(self.model)
-                data.qpos[:], data.mocap_pos[:] = self.data.qpos, self.data.mocap_pos
+                data.qpos[:], data.mocap_pos[:], data.mocap_quat[:] = (
+                    self.data.qpos,
+                    self.data.mocap_pos,
+                    self.data.mocap_quat,
+                )
                 mujoco.mj_kinematics(self.model, data)
                 renderer.offscreen.scene.flags[mujoco.mjtRndFlag.mjRND_WIREFRAME] = int(self.mesh_mode == "wireframe")
                 positions = self.skin.world_vertices()
-            save_image(renderer.frame(data, [positions], [""]), path)
+            pixels = renderer.frame(data, [positions], [""], lambda scene: self.draw_target_frames(scene, data))
+            save_image(pixels, path)
             return True
         except KinrigError as err:
             print(f"kinrig: warning: no screenshot: {err}", file=sys.stderr)

@@ -175,10 +175,9 @@ class SkeletonStyle:
 
 
 def draw_frames(scene: mujoco.MjvScene, positions: FloatArray, quats: FloatArray, length: float) -> None:
-    """Replace ``scene``'s geoms by one frame per row of ``positions`` (m, 3) and ``quats`` (m, 4): three
-    capsules of ``length`` along the rotated x, y, z axes (red, green, blue), drawn only (a user scene's geoms
-    are not picked)."""
-    scene.ngeom = 0
+    """Add to ``scene``'s geoms one frame per row of ``positions`` (m, 3) and ``quats`` (m, 4): three capsules of
+    ``length`` along the rotated x, y, z axes (red, green, blue), drawn only (a user scene's geoms are not
+    picked). The viewer draws them into its ``user_scn``, screenshots into the offscreen scene."""
     radius = FRAME_RADIUS / FRAME_LENGTH * length
     matrix = np.empty(9)
     for position, quat in zip(np.asarray(positions), np.asarray(quats), strict=True):
