@@ -1,6 +1,7 @@
 """``kinrig view`` with clips, under Xvfb driven by xdotool (as tests/test_viewer.py): playing a clip with root
 travel (pause, step), recording the poses shown (Keypad 0, End's frames), and the puppet as a motion-capture
-device (``--from-puppet --record``) against the servo emulator."""
+device (``--from-puppet --record``) and as the performer of a played clip (``--clip --puppet``) against the servo
+emulator."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import numpy as np
 from conftest import course_config
 from test_bvh import WALK, needs_motion
 from test_viewer import App, display  # noqa: F401  (the Xvfb fixture)
+from waiting import until
 
 from kinrig.cli import main
 from kinrig.clip import Clip, clip_from_poses, read_clip, root_body
@@ -125,6 +127,37 @@ def test_from_puppet_records_the_hand_posed_puppet(display: str, tmp_path: Path)
     assert clip.fps == 15 and clip.num_frames >= 10
     assert abs(angle[0]) < 1e-7, "the recording starts with the puppet at rest (within the 1e-6° of a written clip)"
     assert np.isclose(abs(angle[-1]), 300 / abs(elbow.ticks_per_rad), rtol=0.02), "it ends bent as the puppet"
+
+
+def test_a_clip_played_in_the_viewer_is_performed_by_the_puppet(display: str, tmp_path: Path) -> None:  # noqa: F811
+    """``kinrig view --clip --puppet``: the servos follow the clip's frames as the viewer shows them, never past
+    the clip's own range of angles."""
+    from kinrig.paths import puppet_config
+    from kinrig.servo import load_puppet_config
+    from kinrig.servo.emulator import EmulatedBus
+
+    character, clip, _ = _walk_clip(tmp_path / "walk.csv")  # the elbow bends 0 → 40° over 2 s, then loops
+    config_path = puppet_config("armadillo_arm")
+    config = load_puppet_config(config_path)
+    elbow = next(s for s in config.servos if s.dof == "joint_14_x")
+    with EmulatedBus.for_config(config) as bus:
+        args = [str(course_config("armadillo")), "--clip", str(tmp_path / "walk.csv")]
+        app = App(display, [*args, "--puppet", str(config_path), "--port", bus.port], tmp_path / "app")
+        app.wait_ready()
+        seen: list[float] = []  # the elbow servo's angle from its zero (rest), radians
+
+        def bent_and_back() -> bool:
+            seen.append((bus.emulator.present(elbow.id) - elbow.zero_offset) / elbow.ticks_per_rad)
+            return max(seen) > np.radians(25.0) and seen[-1] < np.radians(10.0)
+
+        until(bent_and_back, "the elbow servo to bend with the clip and come back as it loops", timeout=30.0)
+        others = {s.id: bus.emulator.present(s.id) - s.zero_offset for s in config.servos if s.id != elbow.id}
+        code, out, err = app.quit()
+        assert not any(bus.emulator.torque(s.id) for s in config.servos)  # torque off on exit
+    assert code == 0 and "Traceback" not in err and "puppet:" in out
+    ticks = 1.0 / abs(elbow.ticks_per_rad)  # one tick of slack either side of the clip's range
+    assert min(seen) > -ticks - 1e-9 and max(seen) < np.radians(40.0) + ticks, "the servo left the clip's range"
+    assert max(abs(v) for v in others.values()) <= 1, f"servos the clip does not move moved: {others}"
 
 
 def test_clip_player_loops_pauses_and_steps(tmp_path: Path) -> None:
