@@ -108,7 +108,10 @@ def test_mutated_bundle_loads_or_raises_bundle_error(template: Path, data: st.Da
             warnings.simplefilter("ignore", BundleWarning)
             rig = load_bundle(folder / "skin.config")
     except BundleError as err:
-        assert str(err).startswith(str(folder)) and "\n" not in str(err)
+        # one line naming the file: one of the bundle's, or another its skin.config names (e.g. by an absolute path)
+        named = [folder / line.strip() for line in (folder / "skin.config").read_text(errors="replace").splitlines()]
+        assert str(err).startswith(str(err.path)) and "\n" not in str(err)
+        assert err.path.parent == folder or err.path in named
         event("refused")
         return
     check_rig(rig)
