@@ -13,6 +13,7 @@ from waiting import until
 from kinrig.servo import EmulatedBus
 from kinrig.servo import control_table as ct
 from kinrig.servo import models as m
+from kinrig.servo import protocol as p
 
 Open = Callable[..., tuple[EmulatedBus, sdk.PortHandler]]
 ph = sdk.PacketHandler(2.0)
@@ -222,6 +223,59 @@ def test_sync_and_bulk_reads_and_writes(bus: Open) -> None:
         assert bulk.getData(2, m.PROFILE_VELOCITY.address, 4) == 77
         assert bulk.getData(3, m.MODEL_NUMBER.address, 2) == 1200
     assert emulated.emulator.instructions.keys() >= {0x82, 0x83, 0x8A, 0x92, 0x93, 0x9A}
+
+
+# The e-Manual's Fast Sync Read example (Protocol 2.0 page): ids 3, 7, 4 at 166, 2,079 and 1,023
+FAST_REQUEST = bytes.fromhex("FFFFFD00FE0A008A8400040003070420F2")
+FAST_REPLY = bytes.fromhex("FFFFFD00FE1900550003A6000000840800071F08000016CA0004FF030000D19E")
+
+
+def test_fast_sync_read_reply_is_the_e_manuals_to_the_byte(bus: Open) -> None:
+    """One status packet from 0xFE, per servo error, id, data and the running CRC (the last one the packet's)."""
+    emulated, port = bus([3, 4, 7], model="XC330-M288")
+    for servo_id, tick in ((3, 166), (7, 2079), (4, 1023)):
+        emulated.emulator.set_position(servo_id, tick)
+    port.clearPort()
+    assert port.writePort(list(FAST_REQUEST)) == len(FAST_REQUEST)
+    reply = bytearray()
+    until(lambda: reply.extend(port.readPort(64)) or len(reply) >= len(FAST_REPLY), "the fast reply")
+    assert bytes(reply) == FAST_REPLY
+
+
+def test_fast_reads_are_not_byte_stuffed(bus: Open) -> None:
+    """The e-Manual: a Fast Sync/Bulk Read status packet does not perform byte stuffing. Present Position
+    −131,073 is FF FF FD FF on the wire: sent as it is, the SDK's fast reads (which do not unstuff) read
+    every servo right, the one after it too; a normal Sync Read reply is stuffed and unstuffed."""
+    ids = [1, 2, 3]
+    emulated, port = bus(ids)
+    assert write(port, 1, m.HOMING_OFFSET, -131_073 - 2048) == OK  # shaft at 2048
+    assert write(port, 2, m.HOMING_OFFSET, 1000) == OK
+    wanted = {1: -131_073, 2: 3048, 3: 2048}
+    assert p.encode(wanted[1], 4) == b"\xff\xff\xfd\xff"
+
+    def signed(value: int) -> int:
+        return value - (1 << 32) if value & 0x80000000 else value
+
+    for fast in (True, False):
+        reader = sdk.GroupSyncRead(port, ph, m.PRESENT_POSITION.address, 4)
+        for servo_id in ids:
+            reader.addParam(servo_id)
+        assert (reader.fastSyncRead() if fast else reader.txRxPacket()) == sdk.COMM_SUCCESS
+        assert {i: signed(reader.getData(i, m.PRESENT_POSITION.address, 4)) for i in ids} == wanted
+        bulk = sdk.GroupBulkRead(port, ph)
+        for servo_id in ids:
+            bulk.addParam(servo_id, m.PRESENT_POSITION.address, 4)
+        assert (bulk.fastBulkRead() if fast else bulk.txRxPacket()) == sdk.COMM_SUCCESS
+        assert {i: signed(bulk.getData(i, m.PRESENT_POSITION.address, 4)) for i in ids} == wanted
+    # on the wire: the fast reply carries the pattern as it is, with no FD added
+    request = p.frame(p.BROADCAST_ID, p.FAST_SYNC_READ, p.u16(132) + p.u16(4) + bytes(ids))
+    port.clearPort()
+    port.writePort(list(request))
+    reply = bytearray()
+    length = 8 + 3 * 8  # header, id, length, instruction; then error, id, 4 bytes and a CRC per servo
+    until(lambda: reply.extend(port.readPort(64)) or len(reply) >= length, "the fast reply")
+    assert len(reply) == length and p.MARK + b"\xff" in reply and p.MARK + b"\xfd" not in reply[:16]
+    assert reply[5] | reply[6] << 8 == length - 7 and emulated.emulator.protocol_errors == 0
 
 
 def test_status_return_level(bus: Open) -> None:

@@ -8,6 +8,7 @@ A packet is ``FF FF FD 00 | ID | LEN_L LEN_H | INST | body… | CRC_L CRC_H`` wh
 instruction byte, the (stuffed) body and the two CRC bytes. A status packet's instruction is 0x55 and its
 body starts with the error byte. Inside the body every ``FF FF FD`` is sent as ``FF FF FD FD`` (byte
 stuffing) so that a header can only appear at a packet's start; the CRC covers the stuffed bytes.
+The one exception: the single status packet of a Fast Sync/Bulk Read is not stuffed (the e-Manual).
 
 CRC-16 (ROBOTIS): polynomial x¹⁶ + x¹⁵ + x² + 1 (0x8005), initial value 0, no reflection, no final xor,
 computed over every byte from the first header byte to the last body byte.

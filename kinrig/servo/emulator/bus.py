@@ -10,7 +10,8 @@ all) and Return Delay Time (each reply waits 2 µs per unit) are honoured; a ser
 line's baud rate (the pty's termios speed; any when it cannot be read) is its Baud Rate, and only to its ID
 (to its Secondary ID it acts without replying). A Fast Sync/Bulk Read reply is one status packet from id
 0xFE: per servo ``error, id, data, CRC`` where that CRC is the running CRC of the packet so far, the
-packet's own CRC last.
+packet's own CRC last, and, as the e-Manual's Protocol 2.0 page says, *not* byte-stuffed (an ``FF FF FD`` in
+the data goes out as it is; the SDK's fast reads do not unstuff either): the e-Manual's example to the byte.
 
 The pty slave stays open and raw (a cooked slave rewrites bytes; a pty whose slave fds are all closed
 reads EIO). ``link`` is a symlink to the current slave, like a udev ``/dev/serial/by-id`` name: unplugging
