@@ -44,7 +44,9 @@ def test_calibrate_writes_the_offsets_read_from_the_bus(tmp_path: Path, capsys: 
         for i, tick in posed.items():
             bus.emulator.set_position(i, tick)
         # one servo still holds torque (its goal = where it is): calibrate turns it off
-        bus.emulator.servos[3].write(m.TORQUE_ENABLE.address, b"\x01", time.monotonic())
+        servo = bus.emulator.servos[3]
+        servo.write(m.GOAL_POSITION.address, posed[3].to_bytes(4, "little"), time.monotonic())
+        servo.write(m.TORQUE_ENABLE.address, b"\x01", time.monotonic())
         assert bus.emulator.torque(3)
         assert main(["puppet", "calibrate", str(path), "--port", bus.port, "--yes"]) == 0
         assert not any(bus.emulator.torque(i) for i in IDS)

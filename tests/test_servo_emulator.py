@@ -39,22 +39,48 @@ def test_ping_read_write_through_the_stock_sdk() -> None:
         port.closePort()
 
 
-def test_eeprom_refused_with_torque_on_and_goals_ignored_with_torque_off(tmp_path: Path) -> None:
+def test_eeprom_refused_with_torque_on_and_goals_kept_with_torque_off(tmp_path: Path) -> None:
+    """The e-Manual: RAM items are written whatever Torque Enable is; a goal written with torque off is kept
+    and the servo turns to it (with its profile) when torque comes on."""
     config = _config(tmp_path, [1])
     with EmulatedBus([1]) as bus:
         with Driver(config, bus.port) as driver:
             driver.write(1, m.MAX_POSITION_LIMIT, 3000)  # torque off: EEPROM writable
             assert driver.read(1, m.MAX_POSITION_LIMIT) == 3000
-            driver.write(1, m.GOAL_POSITION, 2500)  # torque off: accepted but ignored
-            assert driver.read(1, m.GOAL_POSITION) == 2048
+            driver.write(1, m.PROFILE_VELOCITY, 50)
+            driver.write(1, m.GOAL_POSITION, 2500)  # torque off: kept, the shaft stays
+            assert driver.read(1, m.GOAL_POSITION) == 2500 and driver.read(1, m.MOVING) == 0
+            assert driver.read(1, m.PRESENT_POSITION) == 2048
             driver.write(1, m.TORQUE_ENABLE, 1)
+            assert driver.read(1, m.GOAL_POSITION) == 2500
+            until(lambda: driver.read(1, m.PRESENT_VELOCITY) == 50, "the move at Profile Velocity")
+            until(lambda: bus.emulator.value(1, m.MOVING) == 0, "the servo to arrive")
+            assert driver.read(1, m.PRESENT_POSITION) == 2500
             with pytest.raises(ServoError, match="refused"):
                 driver.write(1, m.MAX_POSITION_LIMIT, 4000)
             assert driver.read(1, m.MAX_POSITION_LIMIT) == 3000
             with pytest.raises(ServoError, match="exceeds the limit"):
                 driver.write(1, m.GOAL_POSITION, 3500)  # beyond Max Position Limit
             log = bus.emulator.goal_log
-            assert [(tick, outcome) for _, _, tick, outcome in log] == [(2500, "ignored"), (3500, "rejected")]
+            assert [(tick, outcome) for _, _, tick, outcome in log] == [(2500, "applied"), (3500, "rejected")]
+
+
+def test_torque_on_in_position_mode_brings_present_within_one_turn(tmp_path: Path) -> None:
+    """The e-Manual: Present Position is reset within 1 rev when torque comes on in Position Control Mode,
+    Homing Offset applied after (a user's XC430 with offset −512 at 3,700 read −396 after torque off/on)."""
+    config = _config(tmp_path, [1])
+    with EmulatedBus([1]) as bus:
+        with Driver(config, bus.port) as driver:
+            driver.write(1, m.HOMING_OFFSET, -512)
+            bus.emulator.set_position(1, 3700)  # by hand, torque off: shaft at 4212, past one turn
+            driver.write(1, m.GOAL_POSITION, 3700)
+            assert driver.read(1, m.PRESENT_POSITION) == 3700
+            driver.write(1, m.PROFILE_VELOCITY, 40)  # 625 ticks/s: 6.5 s for the turn
+            driver.write(1, m.TORQUE_ENABLE, 1)
+            assert driver.read(1, m.PRESENT_POSITION) < 700  # from −396 (1.7 s of the turn at most)
+            assert driver.read(1, m.GOAL_POSITION) == 3700  # kept: the servo now turns all the way round to it
+            until(lambda: bus.emulator.value(1, m.MOVING) == 0, "the turn")
+            assert driver.read(1, m.PRESENT_POSITION) == 3700
 
 
 def test_present_moves_towards_goal_at_profile_velocity(tmp_path: Path) -> None:

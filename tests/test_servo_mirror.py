@@ -11,6 +11,7 @@ import threading
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
+import dynamixel_sdk as sdk
 import mujoco
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from waiting import until
 from kinrig.errors import KinrigError
 from kinrig.pose import rest_qpos
 from kinrig.servo import EmulatedBus, Mirror, PuppetConfig
+from kinrig.servo import models as m
 
 IDS = list(range(1, 13))
 
@@ -238,3 +240,42 @@ def test_start_fails_clearly(tmp_path: Path, capsys: pytest.CaptureFixture[str])
         assert not any(bus.emulator.torque(i) for i in IDS[:-1])  # nothing was turned on
     assert main(["puppet", str(tmp_path / "p.toml"), "--port", str(tmp_path / "no-such-port")]) == 2
     assert "kinrig: error: cannot open serial port" in capsys.readouterr().err
+
+
+def test_a_stale_goal_never_moves_a_servo_when_torque_comes_on(tmp_path: Path) -> None:
+    """A servo keeps a Goal Position written with torque off (the e-Manual) and turns to it when torque comes
+    on: the mirror writes the present positions (inside the limits) first, so neither a stale goal beyond the
+    configured limits nor a puppet posed by hand moves anything, and later moves keep to max_speed."""
+    servos = [
+        {"id": i, "dof": f"joint_{i}_x", "min_angle": -45.0, "max_angle": 45.0, "max_speed": 90.0} for i in (1, 2, 3)
+    ]
+    config = write_config(tmp_path / "p.toml", servos)
+    low, high = config.servos[0].tick_limits
+    with EmulatedBus([1, 2, 3]) as bus:
+        emulator = bus.emulator
+        port = sdk.PortHandler(bus.port)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        handler = sdk.PacketHandler(2.0)
+        assert handler.write4ByteTxRx(port, 1, 116, 3900) == (sdk.COMM_SUCCESS, 0)  # an earlier program's goal
+        port.closePort()
+        emulator.set_position(2, 2300)  # posed by hand, torque off: its goal (2048) is stale now
+        mirror = Mirror(config, bus.port)
+        earlier = len(emulator.goal_log)
+        try:
+            mirror.connect()
+            for servo_id, start in ((1, 2048), (2, 2300), (3, 2048)):
+                assert emulator.torque(servo_id) and emulator.value(servo_id, m.MOVING) == 0
+                assert emulator.value(servo_id, m.GOAL_POSITION) == emulator.present(servo_id) == start
+            torque_on = min(t for t, _, on in emulator.torque_log if on)
+            sent = list(emulator.goal_log)[earlier:]
+            assert sent and all(t < torque_on and low <= tick <= high for t, _, tick, _ in sent)
+            mirror.submit_angles([0.5, -0.5, 0.0])  # then a move: at most max_speed · dt a cycle
+            for _ in range(30):
+                mirror.step()
+        finally:
+            mirror.shutdown()
+        step = config.servos[0].step_ticks(mirror.dt)
+        for servo_id in (1, 2, 3):
+            ticks = [tick for _, i, tick, _ in list(emulator.goal_log)[earlier:] if i == servo_id]
+            assert all(low <= t <= high for t in ticks)
+            assert max(abs(b - a) for a, b in zip(ticks, ticks[1:], strict=False)) <= step

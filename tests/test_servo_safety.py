@@ -114,7 +114,9 @@ def test_watchdog_is_armed_before_the_first_goal_and_off_after_a_clean_end(tmp_p
         try:
             mirror.connect()  # connect alone: no cycle has run yet
             assert [_watchdog(bus, i) for i in (1, 2, 3)] == [5, 5, 5]  # 90 ms → 5 × 20 ms
-            assert not bus.emulator.goal_log and all(bus.emulator.torque(i) for i in (1, 2, 3))
+            assert all(bus.emulator.torque(i) for i in (1, 2, 3))
+            # the one goal each before torque on: where it stands (a servo keeps a goal written with torque off)
+            assert [(i, tick) for _, i, tick, _ in bus.emulator.goal_log] == [(1, 2048), (2, 2048), (3, 2048)]
             mirror.submit_angles([0.2, 0.2, 0.2])
             for _ in range(5):
                 mirror.step()

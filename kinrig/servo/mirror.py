@@ -144,6 +144,7 @@ class Mirror(BusWorker):
             self._start_from(present)
             active = [s.id for s, on in zip(self.servos, self.active, strict=True) if on]
             driver.set_watchdogs(self.config.safety.bus_watchdog_ms)  # before the first goal
+            self._hold_where_they_are(active)
             refused = driver.set_torque(True, active)
             for servo_id in refused:
                 self.active[self.ids.index(servo_id)] = False
@@ -182,6 +183,14 @@ class Mirror(BusWorker):
         self.goal = np.clip(ticks, self.low, self.high)
         self.present = dict(present)
 
+    def _hold_where_they_are(self, ids: list[int]) -> None:
+        """Goal := the start goal (present, clamped into the limits) before torque goes on: a servo keeps the
+        Goal Position it was last given while torque was off (the e-Manual), so without this a stale goal
+        from an earlier run, or a puppet posed by hand, would make the shaft turn to it when torque comes on."""
+        assert self.goal is not None
+        if ids:
+            self.driver.write_goals({i: int(self.goal[self.ids.index(i)]) for i in ids})
+
     def _recover(self, servo_id: int, bits: int) -> None:
         """A servo raised a hardware alert: reboot it and take it back from its present position."""
         k = self.ids.index(servo_id)
@@ -205,6 +214,7 @@ class Mirror(BusWorker):
             if self.goal is not None:
                 self.goal[k] = min(max(tick, int(self.low[k])), int(self.high[k]))
             if self.goal is not None:  # running (during connect() torque goes on afterwards, for all)
+                self.driver.write(servo_id, m.GOAL_POSITION, int(self.goal[k]))  # no move when torque comes on
                 self.driver.write(servo_id, m.TORQUE_ENABLE, 1)
             self.active[k] = True
             self.counts["recovered"] += 1

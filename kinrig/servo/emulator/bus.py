@@ -86,7 +86,7 @@ class Emulator:
         self.link = Path(link) if link else None
         self.rng = random.Random(self.faults.seed)
         self.lock = threading.RLock()
-        #: (time, id, tick, outcome) of every Goal Position written ("applied", "ignored", "rejected"),
+        #: (time, id, tick, outcome) of every Goal Position written ("applied" or "rejected"),
         #: the newest ``log_limit`` of them
         self.goal_log: collections.deque[tuple[float, int, int, str]] = collections.deque(maxlen=log_limit)
         #: (time, id, torque on) of every Torque Enable written

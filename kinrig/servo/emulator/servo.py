@@ -6,9 +6,13 @@ items (address < 64) while torque is on, and goal items after a Bus Watchdog tri
 0x07; a value outside its fixed range answers Data Range Error 0x04, outside a range set by another item
 (Goal Position within the position limits, Goal PWM within ±PWM Limit, …) Data Limit Error 0x06; nothing of
 a refused write lands. A read must lie inside the table (Access Error otherwise). Indirect Data N reads and
-writes the byte at Indirect Address N. Goals written with torque off are ignored (the rest of the write
-lands); torque on copies Present into Goal; with a hardware error torque stays off (Result Fail 0x01).
-Present Position = shaft position + Homing Offset (20). In Extended Position (4) and Current-based Position
+writes the byte at Indirect Address N. RAM items, the goals among them, are written whatever Torque
+Enable is (the e-Manual: only EEPROM is locked by torque); a Goal Position written with torque off is kept,
+and when torque comes on the servo turns to it with its profile (nothing copies Present into Goal: a client
+that wants no move writes the present position first). With a hardware error torque stays off (Result Fail
+0x01). Present Position = shaft position + Homing Offset (20); torque on in Position Control Mode (3), and a
+change of Operating Mode to it, bring the shaft back within one turn (0…resolution−1, before the offset: the
+e-Manual's "Present Position is reset within 1 rev"). In Extended Position (4) and Current-based Position
 (5) modes the goal lies within ±1,048,575 and the position limits are not used.
 
 **Motion.** The shaft follows a trapezoidal profile towards the goal: velocity-based (Drive Mode bit 2
@@ -402,7 +406,7 @@ class EmulatedServo:
         return p.ERR_DATA_LIMIT if any(isinstance(b, str) for b in allowed) else p.ERR_DATA_RANGE
 
     def write(self, address: int, data: bytes, now: float) -> tuple[int, str]:
-        """Apply a write; (error number, outcome) with outcome "applied", "ignored" or "rejected"."""
+        """Apply a write; (error number, outcome) with outcome "applied" or "rejected"."""
         self.advance(now)
         table = self.table
         if address == 116 and len(data) == 4 and table[64] and table[98] != 0xFF and table[11] == 3:
@@ -434,19 +438,17 @@ class EmulatedServo:
                 pointer = self.get(self._pointer_of(item))
                 if pointer < len(table) and owner[pointer] is not None and owner[pointer].writable:  # type: ignore[union-attr]
                     staged[pointer] = data[a - address]
-        outcome = "applied"
         self._velocity_profile = None
-        if touches_goal and not torque_was and not staged[64]:
-            staged[116:120] = table[116:120]  # goals are ignored while torque is off (the rest lands)
-            outcome = "ignored"
+        mode_was = table[11]
         table[:] = staged
-        if staged[64] and not torque_was:
-            if not touches_goal:
-                self.put(116, round(self.present_position()))
+        torque_on = staged[64] and not torque_was
+        if staged[11] == m.POSITION_MODE and (torque_on or (address <= 11 < end and mode_was != m.POSITION_MODE)):
+            self.position %= self.model.resolution  # "Present Position is reset within 1 rev"
+        if torque_on:
             self.last_packet = now
-        if touches_goal and outcome == "applied":
+        if touches_goal or torque_on:
             self._start_time_profile()
-        return 0, outcome
+        return 0, "applied"
 
     def clear_multi_turn(self, now: float) -> int:
         """Clear (0x10, option 0x01): Present Position back within one turn; only while stopped."""
