@@ -225,6 +225,18 @@ def test_sync_and_bulk_reads_and_writes(bus: Open) -> None:
     assert emulated.emulator.instructions.keys() >= {0x82, 0x83, 0x8A, 0x92, 0x93, 0x9A}
 
 
+def receive(port: sdk.PortHandler, count: int) -> bytes:
+    """At least ``count`` bytes from ``port`` (waiting for them)."""
+    received = bytearray()
+
+    def enough() -> bool:
+        received.extend(port.readPort(64))
+        return len(received) >= count
+
+    until(enough, f"{count} bytes")
+    return bytes(received)
+
+
 # The e-Manual's Fast Sync Read example (Protocol 2.0 page): ids 3, 7, 4 at 166, 2,079 and 1,023
 FAST_REQUEST = bytes.fromhex("FFFFFD00FE0A008A8400040003070420F2")
 FAST_REPLY = bytes.fromhex("FFFFFD00FE1900550003A6000000840800071F08000016CA0004FF030000D19E")
@@ -237,9 +249,7 @@ def test_fast_sync_read_reply_is_the_e_manuals_to_the_byte(bus: Open) -> None:
         emulated.emulator.set_position(servo_id, tick)
     port.clearPort()
     assert port.writePort(list(FAST_REQUEST)) == len(FAST_REQUEST)
-    reply = bytearray()
-    until(lambda: reply.extend(port.readPort(64)) or len(reply) >= len(FAST_REPLY), "the fast reply")
-    assert bytes(reply) == FAST_REPLY
+    assert receive(port, len(FAST_REPLY)) == FAST_REPLY
 
 
 def test_fast_reads_are_not_byte_stuffed(bus: Open) -> None:
@@ -271,9 +281,8 @@ def test_fast_reads_are_not_byte_stuffed(bus: Open) -> None:
     request = p.frame(p.BROADCAST_ID, p.FAST_SYNC_READ, p.u16(132) + p.u16(4) + bytes(ids))
     port.clearPort()
     port.writePort(list(request))
-    reply = bytearray()
     length = 8 + 3 * 8  # header, id, length, instruction; then error, id, 4 bytes and a CRC per servo
-    until(lambda: reply.extend(port.readPort(64)) or len(reply) >= length, "the fast reply")
+    reply = receive(port, length)
     assert len(reply) == length and p.MARK + b"\xff" in reply and p.MARK + b"\xfd" not in reply[:16]
     assert reply[5] | reply[6] << 8 == length - 7 and emulated.emulator.protocol_errors == 0
 
@@ -339,6 +348,121 @@ def test_homing_offset_and_the_motion_registers(bus: Open) -> None:
     assert write(port, 1, m.GOAL_POSITION, start - 1000) == OK
     until(lambda: emulated.emulator.value(1, m.MOVING) == 0, "the timed move")
     assert read(port, 1, m.PRESENT_POSITION) == start - 1000 and read(port, 1, m.PRESENT_VELOCITY) == 0
+
+
+def signed16(value: int) -> int:
+    return value - 0x10000 if value & 0x8000 else value
+
+
+def sample(port: sdk.PortHandler, servo_id: int) -> tuple[int, int, int, int]:
+    """(Realtime Tick ms, Present Current/Load, Present Velocity, Present Position) read in one go: the
+    servo's own clock stamps the values."""
+    data, result, error = ph.readTxRx(port, servo_id, m.REALTIME_TICK.address, 16)
+    assert (result, error) == OK
+    raw = bytes(data)
+    return (
+        int.from_bytes(raw[0:2], "little"),
+        int.from_bytes(raw[6:8], "little", signed=True),
+        int.from_bytes(raw[8:12], "little", signed=True),
+        int.from_bytes(raw[12:16], "little", signed=True),
+    )
+
+
+def rates(port: sdk.PortHandler, servo_id: int, span_ms: int = 400) -> tuple[float, float]:
+    """(ticks/s, velocity units/s) over at least ``span_ms`` of the servo's Realtime Tick."""
+    first = sample(port, servo_id)
+    later: list[tuple[int, int, int, int]] = []
+
+    def far_enough() -> bool:
+        later[:] = [sample(port, servo_id)]
+        return (later[0][0] - first[0]) % 32768 >= span_ms
+
+    until(far_enough, f"{span_ms} ms of the servo's clock")
+    seconds = ((later[0][0] - first[0]) % 32768) / 1000.0
+    return (later[0][3] - first[3]) / seconds, (later[0][2] - first[2]) / seconds
+
+
+def units_to_ticks(units: float) -> float:
+    return units * 0.229 * 4096 / 60
+
+
+def test_velocity_mode_turns_at_goal_velocity_with_its_acceleration_and_stops_at_zero(bus: Open) -> None:
+    emulated, port = bus([1])  # XL430-W250: Velocity Limit 265
+    assert write(port, 1, m.OPERATING_MODE, m.VELOCITY_MODE) == OK
+    assert write(port, 1, m.PROFILE_ACCELERATION, 2) == OK  # 429 rev/min² = 31.2 velocity units a second
+    assert write(port, 1, m.TORQUE_ENABLE, 1) == OK
+    assert write(port, 1, m.GOAL_VELOCITY, 266) == (sdk.COMM_SUCCESS, 6)  # beyond Velocity Limit: Data Limit
+    assert write(port, 1, m.GOAL_VELOCITY, 100) == OK
+    _, accel = rates(port, 1, 300)
+    assert 0 < accel <= 2 * 214.577 / 60 / 0.229 * 1.05  # never faster than Profile Acceleration
+    until(lambda: read(port, 1, m.PRESENT_VELOCITY) == 100, "Goal Velocity")
+    speed, _ = rates(port, 1)
+    assert speed == pytest.approx(units_to_ticks(100), rel=0.02) and read(port, 1, m.MOVING) == 1
+    assert signed16(read(port, 1, m.PRESENT_CURRENT)) == round(1000 * (0.1 + 0.2 * 100 / (61 / 0.229)))
+    assert write(port, 1, m.GOAL_VELOCITY, -150) == OK  # the other way, past the 4,095 of one turn too
+    until(lambda: read(port, 1, m.PRESENT_VELOCITY) == -150, "the other way")
+    speed, _ = rates(port, 1)
+    assert speed == pytest.approx(units_to_ticks(-150), rel=0.02)
+    assert signed16(read(port, 1, m.PRESENT_CURRENT)) < 0 and signed16(read(port, 1, m.PRESENT_PWM)) < 0
+    assert write(port, 1, m.GOAL_VELOCITY, 0) == OK
+    until(lambda: read(port, 1, m.MOVING) == 0, "the stop")
+    assert read(port, 1, m.PRESENT_VELOCITY) == 0 and rates(port, 1, 100)[0] == 0
+    assert read(port, 1, m.PRESENT_CURRENT) == 0
+
+
+def test_pwm_mode_speed_is_the_duty_share_of_the_no_load_speed(bus: Open) -> None:
+    _, port = bus([1])  # XL430-W250: 61 rev/min without load
+    assert write(port, 1, m.OPERATING_MODE, m.PWM_MODE) == OK
+    assert write(port, 1, m.PWM_LIMIT, 600) == OK
+    assert write(port, 1, m.TORQUE_ENABLE, 1) == OK
+    assert write(port, 1, m.GOAL_PWM, 601) == (sdk.COMM_SUCCESS, 6)  # beyond PWM Limit
+    assert write(port, 1, m.GOAL_PWM, -442) == OK  # 50 %
+    no_load = 61 * 4096 / 60
+    until(lambda: read(port, 1, m.PRESENT_VELOCITY) == round(-442 / 885 * no_load / units_to_ticks(1)), "speed")
+    speed, _ = rates(port, 1)
+    assert speed == pytest.approx(-442 / 885 * no_load, rel=0.02)
+    assert signed16(read(port, 1, m.PRESENT_PWM)) == -442 and signed16(read(port, 1, m.PRESENT_CURRENT)) < 0
+    assert write(port, 1, m.GOAL_PWM, 0) == OK
+    until(lambda: read(port, 1, m.MOVING) == 0, "the stop")
+    assert read(port, 1, m.PRESENT_VELOCITY) == 0 and rates(port, 1, 100)[0] == 0
+
+
+def test_current_modes_follow_the_dc_motor_model(bus: Open) -> None:
+    """Current (0): speed settles where a free shaft takes Goal Current, v = v₀·(g − 0.1)/0.2; below the
+    friction share nothing turns. Current-based Position (5): the position profile, its speed capped so."""
+    emulated, port = bus([1], model="XM430-W350")  # 2.3 A stall, 46 rev/min
+    unit, stall, no_load = 2.69, 2300.0, 46 * 4096 / 60
+    assert write(port, 1, m.OPERATING_MODE, m.CURRENT_MODE) == OK
+    assert write(port, 1, m.TORQUE_ENABLE, 1) == OK
+    assert write(port, 1, m.GOAL_CURRENT, 1194) == (sdk.COMM_SUCCESS, 6)  # beyond Current Limit
+    goal = round(0.2 * stall / unit)  # 20 % of the stall current
+    assert write(port, 1, m.GOAL_CURRENT, goal) == OK
+    share = goal * unit / stall
+    until(lambda: read(port, 1, m.PRESENT_VELOCITY) == round(no_load * (share - 0.1) / 0.2 / units_to_ticks(1)), "v")
+    speed, _ = rates(port, 1)
+    assert speed == pytest.approx(no_load * (share - 0.1) / 0.2, rel=0.02)
+    assert signed16(read(port, 1, m.PRESENT_CURRENT)) == goal
+    assert write(port, 1, m.GOAL_CURRENT, -round(0.05 * stall / unit)) == OK  # below the friction share
+    until(lambda: read(port, 1, m.MOVING) == 0, "the stop")
+    assert signed16(read(port, 1, m.PRESENT_CURRENT)) == -round(0.05 * stall / unit) and rates(port, 1, 100)[0] == 0
+    assert write(port, 1, m.GOAL_CURRENT, 0) == OK and read(port, 1, m.PRESENT_CURRENT) == 0
+    # current-based position: 15 % of the stall current caps the speed at v₀ · 0.25
+    assert write(port, 1, m.TORQUE_ENABLE, 0) == OK
+    assert write(port, 1, m.OPERATING_MODE, m.CURRENT_POSITION_MODE) == OK
+    assert write(port, 1, m.GOAL_CURRENT, round(0.15 * stall / unit)) == OK
+    assert write(port, 1, m.TORQUE_ENABLE, 1) == OK
+    start = read(port, 1, m.PRESENT_POSITION)
+    assert write(port, 1, m.GOAL_POSITION, start + 6000) == OK  # multi-turn, like Extended Position
+    cap = no_load * (round(0.15 * stall / unit) * unit / stall - 0.1) / 0.2
+    speeds: list[float] = []
+
+    def arrived() -> bool:
+        speeds.append(units_to_ticks(read(port, 1, m.PRESENT_VELOCITY)))
+        return not read(port, 1, m.MOVING)
+
+    until(arrived, "the move", timeout=60)
+    assert 0.9 * cap < max(speeds) <= cap + units_to_ticks(1)
+    assert read(port, 1, m.PRESENT_POSITION) == start + 6000
 
 
 def test_indirect_address_maps_an_item(bus: Open) -> None:

@@ -5,7 +5,10 @@ All supported models are ROBOTIS X-series (Protocol 2.0); each belongs to a cont
 row of :data:`MODELS`. Positions are ``resolution`` ticks a turn (0 … resolution−1 in position mode);
 Profile Velocity is in units of ``velocity_unit_rpm`` (0 means "as fast as possible"). ``stall_current_ma``
 and ``no_load_rpm`` are the e-Manual's specifications at the recommended voltage (the emulator's physics
-and the driver's stall guard use them).
+and the driver's stall guard use them). The emulator's motor model (:mod:`kinrig.servo.emulator.servo`) adds
+three constants per model, shares of the stall current: ``friction_share`` (what turning at all takes),
+``viscous_share`` (what more the no-load speed takes) and ``stall_accel_rev_s2`` (the acceleration the
+stall current gives the bare shaft); and ``heat_rise_c``, the steady temperature rise at the stall current.
 """
 
 from __future__ import annotations
@@ -67,6 +70,10 @@ STATUS_RETURN_LEVEL = _item("Status Return Level")
 REGISTERED_INSTRUCTION = _item("Registered Instruction")
 HARDWARE_ERROR_STATUS = _item("Hardware Error Status")
 BUS_WATCHDOG = _item("Bus Watchdog")  # units of 20 ms; 0 off (and clears a trip), reads −1 (0xFF) once tripped
+POSITION_P_GAIN = _item("Position P Gain")
+PWM_LIMIT = _item("PWM Limit")
+GOAL_PWM = _item("Goal PWM")
+GOAL_CURRENT = _item("Goal Current")  # current-sensing models only (XM430, XL330)
 GOAL_VELOCITY = _item("Goal Velocity")
 PROFILE_ACCELERATION = _item("Profile Acceleration")
 PROFILE_VELOCITY = _item("Profile Velocity")
@@ -85,10 +92,12 @@ PRESENT_TEMPERATURE = _item("Present Temperature")
 BACKUP_READY = _item("Backup Ready")
 BUS_WATCHDOG_TRIPPED = 0xFF  # Bus Watchdog's byte after a trip (−1)
 
-VELOCITY_MODE = 1  # Operating Mode values
+CURRENT_MODE = 0  # Operating Mode values (current-sensing models only: 0 and 5)
+VELOCITY_MODE = 1
 POSITION_MODE = 3  # position control within one turn
 EXTENDED_POSITION_MODE = 4  # multi-turn, ±1,048,575 ticks, no position limits
 CURRENT_POSITION_MODE = 5  # current-based position control (multi-turn, like mode 4)
+PWM_MODE = 16  # Goal PWM drives the motor directly (voltage control)
 
 # Hardware Error Status bits (address 70)
 HW_INPUT_VOLTAGE = 0x01
@@ -119,6 +128,10 @@ class ServoModel:
     no_load_rpm: float
     resolution: int = 4096  # ticks a turn
     velocity_unit_rpm: float = 0.229  # one Profile Velocity unit
+    friction_share: float = 0.1  # of the stall current: to turn at all (Coulomb friction)
+    viscous_share: float = 0.2  # … and this much more at the no-load speed (viscous drag, back-EMF)
+    stall_accel_rev_s2: float = 20.0  # the bare shaft's acceleration at the stall current
+    heat_rise_c: float = 80.0  # steady temperature rise at the stall current
 
     @property
     def max_position(self) -> int:

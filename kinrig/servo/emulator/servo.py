@@ -15,22 +15,48 @@ change of Operating Mode to it, bring the shaft back within one turn (0…resolu
 e-Manual's "Present Position is reset within 1 rev"). In Extended Position (4) and Current-based Position
 (5) modes the goal lies within ±1,048,575 and the position limits are not used.
 
-**Motion.** The shaft follows a trapezoidal profile towards the goal: velocity-based (Drive Mode bit 2
-clear) with maximum speed Profile Velocity (0.229 rev/min units; 0: the Velocity Limit) and acceleration
-Profile Acceleration (214.577 rev/min² units; 0: unlimited); time-based (bit 2 set) Profile Velocity is the
-move's time and Profile Acceleration its acceleration time, in ms (at most half the time; 0 time: a step).
-It is integrated in steps of at most 1 ms, and stops where its speed can brake to the goal.
-Present Velocity, Velocity/Position Trajectory, Moving and Moving Status follow from it.
+**Motion** in the position modes (3, 4, 5). The shaft follows a trapezoidal profile towards the goal:
+velocity-based (Drive Mode bit 2 clear) with maximum speed Profile Velocity (0.229 rev/min units; 0: the
+Velocity Limit) and acceleration Profile Acceleration (214.577 rev/min² units; 0: unlimited); time-based
+(bit 2 set) Profile Velocity is the move's time and Profile Acceleration its acceleration time, in ms (at
+most half the time; 0 time: a step). It is integrated in steps of at most 1 ms, and stops where its speed
+can brake to the goal. Present Velocity, Velocity/Position Trajectory, Moving and Moving Status follow.
 
-**Load and heat** (a simple model, documented so tests can rely on it). The load share f ∈ [0, 1] is
-0.1 + 0.2·|v|/v₀ while moving (v₀ the no-load speed) plus |a|/A with A = 20 rev/s², 0 at rest; a blocked
-shaft (fault injection) whose goal is more than 1 tick away draws f = 1. Present Current = f · stall
-current (signed with the motion; Present Load = f · 1000 in 0.1 % on models without current sensing),
-Present PWM = 885 · min(1, |v|/v₀ + f/2). Temperature T follows dT/dt = (80 °C · f² − (T − 30 °C)) / τ
-(τ = 120 s unless set): about 89 s at stall from 30 °C to the XL430's 72 °C limit. At T ≥ Temperature
-Limit (31) the Overheating bit (0x04), after f ≥ 0.99 for ``overload_s`` (2 s) the Overload bit (0x20)
-of Hardware Error Status is set; bits set in Shutdown (63) turn the torque off. A hardware error sets the
-alert bit (0x80) of every status; Reboot clears it.
+**The motor model** (simple, documented so tests can rely on it; its constants are each model's data in
+:class:`~kinrig.servo.models.ServoModel`). A free shaft turning at speed v with acceleration a takes the load
+share f = c_f + c_v·|v|/v₀ + |a|/A of the stall current (v₀ the no-load speed, c_f = 0.1 friction, c_v = 0.2
+drag at v₀, A = 20 rev/s² the bare shaft's acceleration at the stall current), at most 1, and 0 at rest.
+The other modes turn it without a position goal (and without position limits):
+
+- Velocity (1): its speed goes to Goal Velocity (within ±Velocity Limit) at Profile Acceleration (0: at
+  once); held still against an obstacle the velocity loop winds up to f = 1.
+- PWM (16): the duty d = Goal PWM / 885 (885 = 100 %, the top of PWM Limit's range) drives it towards d·v₀
+  at an acceleration of at most |d|·A; it draws at most |d| of the stall current (|d| when stalled); Present
+  PWM = Goal PWM. In this mode and the next, friction brakes a shaft that is to slow down at least at c_f·A.
+- Current (0, current-sensing models): torque ∝ current, so with g = Goal Current / stall current the drive
+  holds f = |g|: the shaft does not turn while |g| ≤ c_f, else accelerates at A·(|g| − c_f) to the speed where
+  a free shaft takes |g|, v = v₀·min(1, (|g| − c_f)/c_v), where Present Current reads Goal Current (at v₀
+  only f(v₀) is drawn).
+- Current-based Position (5): position control as in mode 4 with the current limited to |g|: the profile's
+  speed at most v₀·(|g| − c_f)/c_v and acceleration at most A·(|g| − c_f), f ≤ |g| (against an obstacle too).
+
+Present Current = f · stall current, signed with the motion or the push (Present Load = f · 1000 in 0.1 %
+on models without current sensing); Present PWM = 885 · min(1, |v|/v₀ + f/2) (signed) outside PWM mode.
+
+**Faults** (:mod:`.spec`, or at run time from :class:`~kinrig.servo.emulator.bus.Emulator`): a *blocked*
+shaft cannot move at all and, while its goal is more than 1 tick away, draws f = 1; an *obstacle* at a
+tick stops the shaft there from the side it is on (it hits it at whatever speed it had), and while the
+shaft rests against it and is driven into it, it draws what the position loop's P term asks, f =
+min(1, e / e₁) with e the goal's distance beyond the obstacle and e₁ = 885 · 128 / Position P Gain (84)
+the error of full PWM (the e-Manual's KPP = gain / 128; 177 ticks on an XL430), so pushing on into it
+raises the current towards the stall current; an obstacle may also press back with a share of the stall
+torque (a hand leaning on the limb), which the servo holding there draws whatever its goal.
+
+**Heat.** Temperature T follows dT/dt = (rise · f² − (T − 30 °C)) / τ (rise = 80 °C, τ = 120 s unless set):
+about 89 s at stall from 30 °C to the XL430's 72 °C limit. At T ≥ Temperature Limit (31) the Overheating
+bit (0x04), after f ≥ 0.99 for ``overload_s`` (2 s) the Overload bit (0x20) of Hardware Error Status is
+set; bits set in Shutdown (63) turn the torque off. A hardware error sets the alert bit (0x80) of every
+status; Reboot clears it.
 
 **Bus Watchdog** (98, units of 20 ms). While it is 1…127 and torque is on, an instruction packet must
 reach the servo within that time of the previous one; if none does the servo stops (goal := present, the
@@ -47,12 +73,11 @@ from kinrig.servo import models as m
 from kinrig.servo import protocol as p
 
 AMBIENT_C = 30.0
-HEAT_RISE_C = 80.0  # steady temperature rise at stall current
-ACCEL_AT_STALL = 20.0  # rev/s² that take the stall current
 STEP_S = 0.001
 EXTENDED_LIMIT = 1_048_575
 _GOALS = (100, 102, 104, 116)  # Goal PWM, Goal Current, Goal Velocity, Goal Position
 _MULTI_TURN = (m.EXTENDED_POSITION_MODE, m.CURRENT_POSITION_MODE)
+_DRIVEN = (m.CURRENT_MODE, m.VELOCITY_MODE, m.PWM_MODE)  # the modes without a position goal
 
 
 class EmulatedServo:
@@ -83,13 +108,19 @@ class EmulatedServo:
         self.load = 0.0  # f of the docstring
         self.overloaded_s = 0.0  # time spent at stall current
         self.blocked = False
+        #: (shaft tick, side, press) of an obstacle (fault injection): the shaft cannot pass the tick from
+        #: its side (+1: from below), and while it touches it the obstacle presses with ``press`` of the stall torque
+        self.obstacle: tuple[float, float, float] | None = None
+        self.contact = False  # the shaft rests against the obstacle (or is blocked) while driven into it
+        self.load_sign = 1.0  # the sign of Present Current/Load
         self.stamp = now
         self.last_packet = now
         self.registered: tuple[int, bytes] | None = None  # Reg Write waiting for Action
         self.backup: bytes | None = None
         self._time_profile: tuple[float, float] | None = None  # (vmax, amax) of a time-based move
         self._velocity_profile: tuple[float, float] | None = None  # (vmax, amax) from the table, remembered
-        self._a_stall = ACCEL_AT_STALL * model.resolution
+        self._a_stall = model.stall_accel_rev_s2 * model.resolution
+        self._pwm_full = float(self.spec.by_address[36].range[1])  # type: ignore[index]  # 885 = 100 %
         self._ticks_per_unit = model.velocity_unit_rpm * model.resolution / 60.0  # ticks/s of 0.229 rpm
         self._no_load = model.no_load_rpm * model.resolution / 60.0
         self.factory_reset(0xFF)
@@ -230,65 +261,182 @@ class EmulatedServo:
     def _move(self, dt: float) -> None:
         if dt <= 0:
             return
-        table = self.table  # the target (goal − homing offset) read inline: the bench's hottest lines
+        table = self.table
+        if not table[64]:
+            self.velocity = self.accel = self.load = 0.0
+            self.overloaded_s = 0.0
+            self.contact = False
+            self._heat(dt, 0.0)
+            return
+        mode = table[11]
+        if mode in _DRIVEN:
+            self._drive(dt, mode)
+            return
+        # the target (goal − homing offset) read inline: the bench's hottest lines
         target = float(
             int.from_bytes(table[116:120], "little", signed=True) - int.from_bytes(table[20:24], "little", signed=True)
         )
-        if not self.table[64] or (self.velocity == 0.0 and self.position == target and not self.blocked):
-            self.velocity = self.accel = self.load = 0.0
-            self.overloaded_s = 0.0
+        if self.velocity == 0.0 and self.position == target and not self.blocked and self.obstacle is None:
+            self.accel = self.load = 0.0
             self._heat(dt, 0.0)
             return
         if self.blocked:
             self.velocity = self.accel = 0.0
             self.load = 1.0 if abs(target - self.position) > 1.0 else 0.0
+            if mode == m.CURRENT_POSITION_MODE:
+                self.load = min(self.load, self._current_share())
+            self.load_sign = 1.0 if target >= self.position else -1.0
             self._heat(dt, self.load)
             return
         vmax, amax = self._limits()
+        cap = 1.0
+        if mode == m.CURRENT_POSITION_MODE:  # the current is limited to Goal Current
+            cap = self._current_share()
+            vmax = min(vmax, self._free_speed(cap))
+            amax = min(amax, self._a_stall * max(0.0, cap - self.model.friction_share))
+        low, high = self._bounds()
         if math.isinf(vmax) and math.isinf(amax):
-            self.position, self.velocity, self.accel, self.load = target, 0.0, 0.0, 0.0
-            self._heat(dt, 0.0)
-            return
+            position, velocity, accel, load_sum, steps = min(max(target, low), high), 0.0, 0.0, 0.0, 1
+        else:
+            steps = max(1, math.ceil(dt / STEP_S))
+            h = dt / steps
+            position, velocity, accel = self.position, self.velocity, 0.0
+            limit = amax * h
+            load_sum = 0.0
+            no_load, a_stall = self._no_load, self._a_stall
+            friction, viscous = self.model.friction_share, self.model.viscous_share
+            for _ in range(steps):
+                gap = target - position
+                if gap == 0.0 and velocity == 0.0:
+                    break
+                distance = gap if gap > 0 else -gap
+                speed = distance / h
+                if vmax < speed:
+                    speed = vmax
+                if limit != math.inf:
+                    brake = math.sqrt(2.0 * amax * distance)
+                    if brake < speed:
+                        speed = brake
+                change = (speed if gap > 0 else -speed) - velocity
+                if change > limit:
+                    change = limit
+                elif change < -limit:
+                    change = -limit
+                velocity += change
+                step = velocity * h
+                if (gap > 0 and step >= gap) or (gap < 0 and step <= gap) or distance < 1e-6:
+                    position, velocity = target, 0.0
+                else:
+                    position += step
+                if position > high:  # an obstacle (fault injection) stops the shaft
+                    position, velocity = high, 0.0
+                elif position < low:
+                    position, velocity = low, 0.0
+                accel = change / h
+                if velocity:  # the load share f of the module docstring
+                    f = friction + viscous * (velocity if velocity > 0 else -velocity) / no_load + abs(accel) / a_stall
+                    load_sum += f if f < 1.0 else 1.0
+        self.position, self.velocity, self.accel = position, velocity, accel
+        load = load_sum / steps if velocity else 0.0
+        heat = load_sum / steps
+        self.load_sign = 1.0 if velocity > 0 or (velocity == 0 and target >= position) else -1.0
+        self.contact = False
+        if self.obstacle is not None:
+            wall, side, press = self.obstacle
+            if position == wall:  # pressed against it: the position loop's P term, the obstacle's own push
+                self.contact = True
+                into = max(0.0, side * (target - wall))
+                load = max(load, min(1.0, into / self._full_error()), press)
+                self.load_sign = side
+        load = min(load, cap)
+        self.load = load
+        self._heat(dt, max(heat, load) if self.contact else min(heat, cap))
+
+    def _drive(self, dt: float, mode: int) -> None:
+        """Velocity (1), PWM (16) and Current (0) modes: the shaft's speed follows the goal of the mode (module
+        docstring), no position limits."""
+        model = self.model
+        friction, viscous = model.friction_share, model.viscous_share
+        no_load, a_stall = self._no_load, self._a_stall
+        if mode == m.VELOCITY_MODE:
+            top = self.get(44)
+            want = max(-top, min(top, self.get(104))) * self._ticks_per_unit
+            units = self.get(108)
+            amax = units * 214.577 / 3600.0 * model.resolution if units else math.inf
+            cap, goal = 1.0, want
+        elif mode == m.PWM_MODE:
+            duty = self.get(100) / self._pwm_full
+            want, amax, cap, goal = duty * no_load, a_stall * abs(duty), abs(duty), duty
+        else:
+            share = self._current_share(signed=True)
+            cap, goal = abs(share), share
+            want = math.copysign(self._free_speed(cap), share)
+            amax = a_stall * max(0.0, cap - friction)
+        low, high = self._bounds()
         steps = max(1, math.ceil(dt / STEP_S))
         h = dt / steps
-        position, velocity, accel = self.position, self.velocity, 0.0
+        position, velocity, accel, load_sum = self.position, self.velocity, 0.0, 0.0
         limit = amax * h
-        load_sum = 0.0
-        no_load, a_stall = self._no_load, self._a_stall
+        # slowing down, friction brakes the shaft at least at c_f · A (the velocity loop keeps its profile)
+        brake = limit if mode == m.VELOCITY_MODE else max(amax, a_stall * friction) * h
         for _ in range(steps):
-            gap = target - position
-            if gap == 0.0 and velocity == 0.0:
-                break
-            distance = gap if gap > 0 else -gap
-            speed = distance / h
-            if vmax < speed:
-                speed = vmax
-            if limit != math.inf:
-                brake = math.sqrt(2.0 * amax * distance)
-                if brake < speed:
-                    speed = brake
-            change = (speed if gap > 0 else -speed) - velocity
-            if change > limit:
-                change = limit
-            elif change < -limit:
-                change = -limit
+            slowing = abs(want) < abs(velocity) or want * velocity < 0
+            step_limit = brake if slowing else limit
+            change = max(-step_limit, min(step_limit, want - velocity))
             velocity += change
-            step = velocity * h
-            if (gap > 0 and step >= gap) or (gap < 0 and step <= gap) or distance < 1e-6:
-                position, velocity = target, 0.0
-            else:
-                position += step
+            position += velocity * h
+            if position > high or position < low:
+                position, velocity = min(max(position, low), high), 0.0
             accel = change / h
-            if velocity:  # the load share f of the module docstring
-                f = 0.1 + 0.2 * (velocity if velocity > 0 else -velocity) / no_load + abs(accel) / a_stall
-                load_sum += f if f < 1.0 else 1.0
+            if velocity:
+                f = friction + viscous * abs(velocity) / no_load + abs(accel) / a_stall
+                load_sum += min(f, 1.0)
         self.position, self.velocity, self.accel = position, velocity, accel
-        self.load = load_sum / steps if velocity else 0.0
-        self._heat(dt, load_sum / steps)
+        load = load_sum / steps if velocity else 0.0
+        stopped = velocity == 0.0 and goal != 0.0  # pushing, but the shaft does not turn
+        if mode != m.VELOCITY_MODE:
+            load = cap if stopped or (velocity == 0.0 and mode == m.CURRENT_MODE) else min(load, cap)
+        elif stopped:
+            load = 1.0  # the velocity loop winds up to the stall current
+        self.contact = stopped and (self.blocked or self.obstacle is not None)
+        if self.contact and self.obstacle is not None:
+            load = max(load, min(cap, self.obstacle[2]))
+        self.load = load
+        self.load_sign = 1.0 if (velocity or goal) >= 0 else -1.0
+        self._heat(dt, load)
+
+    def _current_share(self, signed: bool = False) -> float:
+        """Goal Current as a share of the stall current (at most 1), or 1 on a model without it."""
+        unit = self.model.current_unit_ma
+        if unit is None:
+            return 1.0
+        share = self.get(102) * unit / self.model.stall_current_ma
+        share = max(-1.0, min(1.0, share))
+        return share if signed else abs(share)
+
+    def _free_speed(self, share: float) -> float:
+        """The speed (ticks/s) at which a free shaft takes ``share`` of the stall current: f(v) = share."""
+        model = self.model
+        return self._no_load * max(0.0, min(1.0, (share - model.friction_share) / model.viscous_share))
+
+    def _full_error(self) -> float:
+        """The position error (ticks) at which the position loop's P term reaches full PWM: 885 · 128 / KPP
+        (the e-Manual: KPP = Position P Gain / 128); infinite with a zero gain."""
+        gain = self.get(84)
+        return self._pwm_full * 128.0 / gain if gain else math.inf
+
+    def _bounds(self) -> tuple[float, float]:
+        """Where the shaft can go: an obstacle stops it on one side, a blocked shaft on both."""
+        if self.blocked:
+            return self.position, self.position
+        if self.obstacle is None:
+            return -math.inf, math.inf
+        wall, side, _ = self.obstacle
+        return (-math.inf, wall) if side > 0 else (wall, math.inf)
 
     def _heat(self, dt: float, load: float) -> None:
-        """Exact over ``dt`` for a constant load: T → T∞ + (T − T∞)·e^(−dt/τ), T∞ = 30 °C + 80 °C·f²."""
-        steady = AMBIENT_C + HEAT_RISE_C * load * load
+        """Exact over ``dt`` for a constant load: T → T∞ + (T − T∞)·e^(−dt/τ), T∞ = 30 °C + rise·f²."""
+        steady = AMBIENT_C + self.model.heat_rise_c * load * load
         x = dt / self.thermal_s
         decay = 1.0 - x + 0.5 * x * x if x < 1e-3 else math.exp(-x)  # the series is exact to 1e-10 there
         self.temperature = steady + (self.temperature - steady) * decay
@@ -309,18 +457,24 @@ class EmulatedServo:
         self.advance(now)
         table = self.table
         present = round(self.present_position())
-        sign = 1.0 if self.velocity >= 0 else -1.0
+        sign = self.load_sign
         self.put(132, present)
         self.put(140, present)
         velocity_units = round(self.velocity / self._ticks_per_unit)
         self.put(128, velocity_units)
         self.put(136, velocity_units)
         self.put(126, self.model.raw_load(sign * self.load))
-        pwm = min(1.0, abs(self.velocity) / self._no_load + self.load / 2) if table[64] else 0.0
-        self.put(124, round(sign * pwm * 885))
+        if not table[64]:
+            self.put(124, 0)
+        elif table[11] == m.PWM_MODE:
+            self.put(124, self.get(100))
+        else:
+            pwm = min(1.0, abs(self.velocity) / self._no_load + self.load / 2)
+            self.put(124, round(sign * pwm * self._pwm_full))
         self.put(146, min(255, round(self.temperature)))
         self.put(120, int(now * 1000) % 32768)
-        moving = self.velocity != 0.0 or (table[64] and self.position != self._target() and not self.blocked)
+        seeking = table[64] and table[11] not in _DRIVEN and not (self.blocked or self.contact)
+        moving = self.velocity != 0.0 or (seeking and self.position != self._target())
         table[122] = int(bool(moving))
         vmax, amax = self._limits()
         kind = 0 if math.isinf(vmax) else (2 if math.isinf(amax) else 3)
