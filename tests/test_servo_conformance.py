@@ -465,6 +465,33 @@ def test_current_modes_follow_the_dc_motor_model(bus: Open) -> None:
     assert read(port, 1, m.PRESENT_POSITION) == start + 6000
 
 
+def test_an_obstacle_stops_the_shaft_and_the_position_loop_draws_more_the_further_the_goal(bus: Open) -> None:
+    """The obstacle fault: the shaft stops at it; the current is the P term's, e / (885 · 128 / Position P Gain)
+    of the stall current, up to all of it; in Current-based Position mode Goal Current caps it."""
+    emulated, port = bus([1], model="XM430-W350")  # Position P Gain 800: full PWM at 141.6 ticks of error
+    full = 885 * 128 / 800
+    assert write(port, 1, m.PROFILE_VELOCITY, 200) == OK
+    assert write(port, 1, m.TORQUE_ENABLE, 1) == OK
+    emulated.emulator.obstacle(1, 2300)
+    shares = []
+    for goal in (2330, 2380, 2600):
+        assert write(port, 1, m.GOAL_POSITION, goal) == OK
+        until(lambda: read(port, 1, m.PRESENT_VELOCITY) == 0, "the shaft to stop")
+        assert read(port, 1, m.PRESENT_POSITION) == 2300 and read(port, 1, m.MOVING) == 0
+        shares.append(signed16(read(port, 1, m.PRESENT_CURRENT)) * 2.69 / 2300)
+    assert shares == [pytest.approx(min(1.0, (g - 2300) / full), abs=0.01) for g in (2330, 2380, 2600)]
+    assert write(port, 1, m.GOAL_POSITION, 2000) == OK  # away from it: free again
+    until(lambda: read(port, 1, m.PRESENT_POSITION) == 2000, "the way back")
+    assert read(port, 1, m.PRESENT_CURRENT) == 0
+    assert write(port, 1, m.TORQUE_ENABLE, 0) == OK
+    assert write(port, 1, m.OPERATING_MODE, m.CURRENT_POSITION_MODE) == OK
+    assert write(port, 1, m.GOAL_CURRENT, round(0.4 * 2300 / 2.69)) == OK
+    assert write(port, 1, m.TORQUE_ENABLE, 1) == OK
+    assert write(port, 1, m.GOAL_POSITION, 2600) == OK
+    until(lambda: read(port, 1, m.PRESENT_POSITION) == 2300 and read(port, 1, m.PRESENT_VELOCITY) == 0, "the stop")
+    assert signed16(read(port, 1, m.PRESENT_CURRENT)) == round(0.4 * 2300 / 2.69)  # Goal Current caps it
+
+
 def test_indirect_address_maps_an_item(bus: Open) -> None:
     _, port = bus([1])
     assert ph.write2ByteTxRx(port, 1, 168, m.LED.address) == OK  # Indirect Address 1 → LED

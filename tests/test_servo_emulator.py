@@ -216,6 +216,11 @@ def test_fault_and_id_parsing() -> None:
     heat = parse_faults("block=2@1.5+3,block=4@2,temp=5@0.5:75,thermal=2,overload_s=0.5")
     assert heat.blocks == [(1.5, 2, 3.0), (2.0, 4, None)] and heat.temps == [(0.5, 5, 75.0)]
     assert (heat.thermal_s, heat.overload_s) == (2.0, 0.5) and parse_faults(format_faults(heat)) == heat
+    walls = parse_faults("obstacle=3@0:2219,obstacle=2@1.5:-300:0.9")
+    assert walls.obstacles == [(0.0, 3, 2219.0, 0.0), (1.5, 2, -300.0, 0.9)]
+    assert parse_faults(format_faults(walls)) == walls
+    with pytest.raises(KinrigError, match="press"):
+        parse_faults("obstacle=3@0:2219:1.5")
     with pytest.raises(KinrigError, match="cannot read"):
         parse_faults("temp=5@0.5")
     assert parse_ids("1-3,7,9-10") == [1, 2, 3, 7, 9, 10]

@@ -7,6 +7,8 @@ import os
 import signal
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -313,3 +315,67 @@ def test_a_tripped_servo_refuses_the_start_unless_reset_is_asked_for(
         assert [_watchdog(bus, i) for i in (1, 2)] == [0, 0]
         assert main(["puppet", "reset", str(config.path), "--port", bus.port]) == 0
     assert "nothing to clear" in capsys.readouterr().out
+
+
+def _shoulder_clip(path: Path) -> Path:
+    """critter 8 s: the left shoulder (servo 3, joint_12_y, rest 30°) raises 40° in 2 s and stays up; the neck
+    (servo 1) and the right shoulder (servo 6) wave all along."""
+    lines = ["t,joint_12_y,joint_3_x,joint_17_y"]
+    for k in range(17):
+        t = 0.5 * k
+        lines.append(f"{t:.1f},{30 + 40 * min(t / 2, 1):.1f},{23 if k % 2 else 3},{10 if k % 2 else -30}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_an_obstacle_is_frozen_against_then_turned_off_when_it_presses_and_the_rest_plays_on(tmp_path: Path) -> None:
+    """``kinrig puppet critter --play`` against the emulator with an obstacle 15° into servo 3's raise: pushed on
+    into it, its current rises by the emulated physics until the stall guard freezes its goal (the current
+    falls back); when the obstacle then presses (a hand leaning on the arm) the stall persists and its torque
+    goes off, with the guard's message, while the other servos play the clip to its end."""
+    config = load_puppet_config(CRITTER)
+    wall = 2048 + round(15 * 4096 / 360)
+    clip = _shoulder_clip(tmp_path / "raise.csv")
+    with EmulatedBus.for_config(config, f"obstacle=3@0:{wall}") as bus:
+        emulator = bus.emulator
+        child = subprocess.Popen(
+            _puppet(str(CRITTER), "--port", bus.port, "--play", str(clip)),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=ENV,
+        )
+        errors: list[str] = []
+        reader = threading.Thread(target=lambda: errors.extend(child.stderr or []), daemon=True)
+        reader.start()
+        model = config.servo(3).model
+        shares: list[float] = []
+        try:
+
+            def frozen() -> bool:
+                shares.append(model.load_share(emulator.value(3, m.PRESENT_CURRENT)))
+                return any("stall: servo 3: stalled (joint_12_y)" in line for line in errors)
+
+            until(frozen, "servo 3's goal frozen against the obstacle", timeout=60)
+            assert emulator.present(3) == wall  # the obstacle stopped it there
+            assert any(0.2 < share < 0.8 for share in shares) and max(shares) > 0.8  # it rose towards stall
+            until(lambda: model.load_share(emulator.value(3, m.PRESENT_CURRENT)) < 0.1, "it let go")
+            assert emulator.torque(3) and emulator.value(3, m.GOAL_POSITION) == wall
+            emulator.obstacle(3, wall, press=0.9)  # now the obstacle presses: holding there takes 90 %
+            until(lambda: not emulator.torque(3), "servo 3's torque off", timeout=30)
+            off = time.monotonic()
+            out, _ = child.communicate(timeout=60)
+        finally:
+            if child.poll() is None:
+                child.kill()
+                child.communicate()
+        reader.join(timeout=5)
+        assert child.returncode == 0, "".join(errors)
+        assert "played" in out
+        (message,) = [line for line in errors if "still stalled" in line]
+        assert "servo 3: still stalled (joint_12_y): 90% of its stall current 1 s after its goal was frozen" in message
+        assert message.rstrip().endswith("torque off")
+        for servo_id in (1, 6):  # the others played on after servo 3's torque went off
+            later = {tick for t, i, tick, _ in emulator.goal_log if i == servo_id and t > off}
+            assert len(later) > 10
+        assert all(tick <= wall for t, i, tick, _ in emulator.goal_log if i == 3 and t > off - 1.0)

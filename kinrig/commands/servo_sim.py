@@ -16,12 +16,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "X-series answers (ping, read, write, reg write/action, factory reset, reboot, clear, backup, sync and "
         "bulk read/write, fast sync/bulk read), each model's control table from the e-Manual (ranges, "
         "EEPROM lock, error codes 0x04-0x07, indirect area), Status Return Level, Return Delay Time, Bus "
-        "Watchdog, trapezoidal profiles, current/load and temperature. Prints the path to open (the pty, or "
-        "--link) on the first line of stdout and runs until Ctrl-C. "
+        "Watchdog, trapezoidal profiles, every operating mode, current/load and temperature. Prints the path "
+        "to open (the pty, or --link) on the first line of stdout and runs until Ctrl-C. "
         "--faults injects faults: drop=P (replies lost), corrupt=P (bad CRC), late=P and late_ms=MS (late "
         "replies), alert=ID@SECONDS[:BITS] (hardware alert, e.g. 3@2.5:0x20), unplug=AT+FOR (the port "
         "vanishes at AT s for FOR s; use --link for a path that survives), block=ID@SECONDS[+FOR] (shaft "
-        "blocked: stall current, heat, overload), temp=ID@SECONDS:DEG (temperature jump), thermal=SECONDS "
+        "blocked: stall current, heat, overload), obstacle=ID@SECONDS:TICK[:PRESS] (the shaft stops at TICK; "
+        "pushed on into it, the current rises towards the stall current; PRESS 0-1: it presses back), "
+        "temp=ID@SECONDS:DEG (temperature jump), thermal=SECONDS "
         "(thermal time constant, default 120), overload_s=SECONDS (stall time before Overload Error, default "
         "2), seed=N. Example: kinrig servo-sim --ids 1-12 --faults drop=0.1,corrupt=0.05",
     )

@@ -32,6 +32,7 @@ import termios
 import threading
 import time
 import tty
+import typing
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -110,7 +111,8 @@ class Emulator:
         self._pending: list[tuple[float, str, int, object]] = sorted(
             [(t, "alert", i, bits) for t, i, bits in self.faults.alerts]
             + [(t, "block", i, d) for t, i, d in self.faults.blocks]
-            + [(t, "temp", i, deg) for t, i, deg in self.faults.temps],
+            + [(t, "temp", i, deg) for t, i, deg in self.faults.temps]
+            + [(t, "obstacle", i, (tick, press)) for t, i, tick, press in self.faults.obstacles],
             key=lambda event: event[0],
         )
         self._unplug_done = False
@@ -187,6 +189,21 @@ class Emulator:
             if blocked:
                 self.injected["block"][servo_id] += 1
 
+    def obstacle(self, servo_id: int, tick: float | None, press: float = 0.0) -> None:
+        """Put an obstacle at Present Position ``tick`` of a servo (None: take it away): its shaft cannot pass
+        it from the side it is on; pushed into it the servo draws what its position loop asks, and the
+        obstacle presses back with ``press`` of the stall torque while the shaft touches it (the servo's
+        docstring has the model)."""
+        with self.lock:
+            servo = self.servos[servo_id]
+            servo.advance(time.monotonic())
+            if tick is None:
+                servo.obstacle = None
+                return
+            wall = float(tick) - servo.get(m.HOMING_OFFSET)
+            servo.obstacle = (wall, 1.0 if servo.position <= wall else -1.0, float(press))
+            self.injected["obstacle"][servo_id] += 1
+
     def set_temperature(self, servo_id: int, celsius: float) -> None:
         with self.lock:
             servo = self.servos[servo_id]
@@ -258,6 +275,9 @@ class Emulator:
                     self._pending.sort(key=lambda event: event[0])
             elif kind == "unblock":
                 self.block(servo_id, False)
+            elif kind == "obstacle":
+                wall, press = typing.cast(tuple[float, float], value)
+                self.obstacle(servo_id, wall, press)
         if self.faults.unplug_at is not None and not self._unplug_done and elapsed >= self.faults.unplug_at:
             self._unplug_done = True
             self.unplug()
@@ -272,7 +292,7 @@ class Emulator:
             self._scheduled(now)
             with self.lock:
                 for servo in self.servos.values():  # watchdogs trip (and heat builds) without traffic too
-                    if servo.table[98] or servo.blocked:
+                    if servo.table[98] or servo.blocked or servo.obstacle is not None:
                         servo.advance(now)
             fds = [self._wake_r] + ([self._master] if self._master >= 0 else [])
             ready, _, _ = select.select(fds, [], [], 0.005)

@@ -64,7 +64,7 @@ class EmulatedBus:
     """Context manager running an :class:`Emulator`, in a thread (default) or in its own process.
 
     ``.port`` is a stable path (a symlink in a temporary folder) to the bus. In a thread the emulator is
-    ``.emulator`` (state, logs, ``unplug()``/``replug()``/``raise_alert()``/``block()``); a process
+    ``.emulator`` (state, logs, ``unplug()``/``replug()``/``raise_alert()``/``block()``/``obstacle()``); a process
     (``process=True``, used by the benchmark so the emulator does not share our interpreter) offers only
     ``.port`` and ``.pid``. Like the wire time (``wire_baud``), the servos' Return Delay Time is opt-in
     here (``return_delay=True``): tests and benchmarks get replies at once unless they ask for the timing

@@ -11,6 +11,10 @@ Fault keys (comma-separated ``key=value``):
 ``unplug=AT+FOR``         the port vanishes at AT seconds for FOR seconds (default 1)
 ``block=ID@S[+FOR]``      from S seconds (for FOR seconds, default: for good) servo ID's shaft is blocked: it
                           cannot move, and while its goal is away it draws stall current (heat, overload)
+``obstacle=ID@S:TICK[:P]``  from S seconds an obstacle stands at Present Position TICK of servo ID: its shaft
+                          cannot pass it; driven into it, the servo draws what its position loop asks (up to
+                          the stall current); the obstacle presses back with P (0…1, default 0) of the stall
+                          torque while the shaft touches it
 ``temp=ID@S:DEG``         at S seconds servo ID's temperature jumps to DEG °C (then follows the heat model)
 ``thermal=SECONDS``       thermal time constant of every servo (default 120; small values heat fast)
 ``overload_s=SECONDS``    time at stall current before the Overload Error (default 2)
@@ -45,6 +49,7 @@ class Faults:
     unplug_for: float = 1.0
     blocks: list[tuple[float, int, float | None]] = field(default_factory=list)  # (seconds, id, duration)
     temps: list[tuple[float, int, float]] = field(default_factory=list)  # (seconds, id, °C)
+    obstacles: list[tuple[float, int, float, float]] = field(default_factory=list)  # (seconds, id, tick, press)
     thermal_s: float = 120.0
     overload_s: float = 2.0
 
@@ -54,15 +59,18 @@ class Faults:
                 raise KinrigError(f"fault {name}={getattr(self, name)} must be a probability in [0, 1]")
         if self.drop + self.corrupt + self.late > 1.0:
             raise KinrigError("fault probabilities drop + corrupt + late must not exceed 1")
+        if any(not 0.0 <= press <= 1.0 for *_, press in self.obstacles):
+            raise KinrigError("fault obstacle: the press must be a share of the stall torque in [0, 1]")
         if self.thermal_s <= 0 or self.overload_s <= 0:
             raise KinrigError("faults thermal and overload_s must be positive")
 
 
-_KNOWN = "drop, corrupt, late, late_ms, seed, alert, unplug, block, temp, thermal, overload_s"
+_KNOWN = "drop, corrupt, late, late_ms, seed, alert, unplug, block, obstacle, temp, thermal, overload_s"
 
 
 def parse_faults(text: str) -> Faults:
-    """``drop=0.1,corrupt=0.05,alert=3@2.5[:0x20],unplug=5+1,block=2@1+3,temp=4@1:75,…`` → Faults."""
+    """``drop=0.1,corrupt=0.05,alert=3@2.5[:0x20],unplug=5+1,block=2@1+3,obstacle=2@0:2300:0.5,temp=4@1:75,…``
+    → Faults."""
     faults = Faults()
     if not text.strip():
         return faults
@@ -70,6 +78,7 @@ def parse_faults(text: str) -> Faults:
     alerts: list[tuple[float, int, int]] = []
     blocks: list[tuple[float, int, float | None]] = []
     temps: list[tuple[float, int, float]] = []
+    obstacles: list[tuple[float, int, float, float]] = []
     for item in text.split(","):
         key, sep, value = item.strip().partition("=")
         try:
@@ -93,6 +102,12 @@ def parse_faults(text: str) -> Faults:
                     raise ValueError
                 span = float(match.group(3)) if match.group(3) else None
                 blocks.append((float(match.group(2)), int(match.group(1)), span))
+            elif key == "obstacle":
+                match = re.fullmatch(_EVENT + r":(-?[\d.]+)(?::([\d.]+))?", value)
+                if not match:
+                    raise ValueError
+                press = float(match.group(4)) if match.group(4) else 0.0
+                obstacles.append((float(match.group(2)), int(match.group(1)), float(match.group(3)), press))
             elif key == "temp":
                 match = re.fullmatch(_EVENT + r":([\d.]+)", value)
                 if not match:
@@ -108,9 +123,9 @@ def parse_faults(text: str) -> Faults:
         except KeyError:
             raise KinrigError(f"--faults: unknown fault {key!r} (known: {_KNOWN})") from None
         except ValueError:
-            example = "e.g. drop=0.1, alert=3@2.5, unplug=5+1, block=2@1+3, temp=4@1:75"
+            example = "e.g. drop=0.1, alert=3@2.5, unplug=5+1, block=2@1+3, obstacle=2@0:2300, temp=4@1:75"
             raise KinrigError(f"--faults: cannot read {item.strip()!r} ({example})") from None
-    return Faults(alerts=alerts, blocks=blocks, temps=temps, **values)
+    return Faults(alerts=alerts, blocks=blocks, temps=temps, obstacles=obstacles, **values)
 
 
 def format_faults(faults: Faults) -> str:
@@ -121,6 +136,7 @@ def format_faults(faults: Faults) -> str:
     items += [f"alert={i}@{t!r}:{bits:#x}" for t, i, bits in faults.alerts]
     items += [f"block={i}@{t!r}" + (f"+{d!r}" if d is not None else "") for t, i, d in faults.blocks]
     items += [f"temp={i}@{t!r}:{deg!r}" for t, i, deg in faults.temps]
+    items += [f"obstacle={i}@{t!r}:{tick!r}:{press!r}" for t, i, tick, press in faults.obstacles]
     if faults.unplug_at is not None:
         items.append(f"unplug={faults.unplug_at!r}+{faults.unplug_for!r}")
     return ",".join(items)
