@@ -23,15 +23,19 @@ def config_text(
     *,
     name: str = "emulated puppet",
     character: str | None = None,
+    safety: dict[str, Any] | None = None,
 ) -> str:
     """A puppet config: ``servos`` are [[servo]] tables (id, dof, … ; model defaults to XL430-W250 and
-    zero_offset to 2048), ``bus`` the [bus] table (latency_ms defaults to 1: the emulator adds no USB delay)."""
+    zero_offset to 2048), ``bus`` the [bus] table (latency_ms defaults to 1: the emulator adds no USB delay),
+    ``safety`` the [safety] table (if any)."""
     lines = [f"name = {_toml(name)}"]
     if character:
         lines.append(f"character = {_toml(character)}")
     lines += ["", "[bus]"]
     for key, value in {"latency_ms": 1.0, **(bus or {})}.items():
         lines.append(f"{key} = {_toml(value)}")
+    if safety:
+        lines += ["", "[safety]"] + [f"{key} = {_toml(value)}" for key, value in safety.items()]
     for servo in servos:
         lines += ["", "[[servo]]"]
         for key, value in {"model": "XL430-W250", "zero_offset": 2048, **servo}.items():

@@ -152,6 +152,8 @@ def test_late_replies_do_not_answer_the_next_request(tmp_path: Path) -> None:
             assert bus.emulator.injected["late"] and driver.faults["timeout"] >= sum(
                 bus.emulator.injected["late"].values()
             )
+            # the late replies are seen arriving and dropped, each counted against its servo
+            assert driver.faults["late"] >= 1 and set(driver.faults_by_id["late"]) <= {1, 2, 3}
             last = {1 + k % 3: k for k in range(40)}  # the value each servo was written last
             assert [driver.read(i, m.PROFILE_VELOCITY) for i in (1, 2, 3)] == [last[1], last[2], last[3]]
 

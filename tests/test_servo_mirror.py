@@ -95,7 +95,11 @@ def _check_goals(log: Iterable[tuple[float, int, int, str]], config: PuppetConfi
 
 
 def test_limits_and_step_limit_hold_for_wild_input(tmp_path: Path, model: mujoco.MjModel) -> None:
-    config = write_config(tmp_path / "p.toml", _servos(max_speed=90.0))
+    """The mirror's own bounds, whatever the input: every goal within the limits, one step a cycle at most.
+    The feeder below starves this process's other threads; on a loaded machine the mirror thread can then
+    miss the servos' Bus Watchdog (100 ms) and they rightly stop (goals refused, then taken back from where
+    they stand): that second layer has its own tests, so here it is off and only the mirror's bounds count."""
+    config = write_config(tmp_path / "p.toml", _servos(max_speed=90.0), safety={"bus_watchdog_ms": 0})
     rng = np.random.default_rng(1)
     stop = threading.Event()
     with EmulatedBus(IDS) as bus, Mirror(config, bus.port, rate_hz=200.0) as mirror:
@@ -111,7 +115,12 @@ def test_limits_and_step_limit_hold_for_wild_input(tmp_path: Path, model: mujoco
         feeder = threading.Thread(target=feed)
         feeder.start()
         try:
-            until(lambda: mirror.cycles >= 150 and len(bus.emulator.goal_log) >= 12 * 150, "150 mirror cycles")
+
+            def enough() -> bool:  # 150 cycles, and every kind of wild input met (a starved feeder sends few poses)
+                wild = all(mirror.counts[kind] > 0 for kind in ("clamped", "step_limited", "bad_pose"))
+                return wild and mirror.cycles >= 150 and len(bus.emulator.goal_log) >= 12 * 150
+
+            until(enough, "150 mirror cycles that met every kind of wild input", timeout=120)
         finally:
             stop.set()
             feeder.join()

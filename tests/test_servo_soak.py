@@ -8,9 +8,11 @@ from pathlib import Path
 
 import numpy as np
 from servo_testing import write_config
+from waiting import until
 
 from kinrig.servo import EmulatedBus, Faults, Mirror
 from kinrig.servo import models as m
+from kinrig.servo.driver import ServoError
 
 IDS = list(range(1, 13))
 CYCLES = 2000
@@ -27,7 +29,16 @@ def test_two_thousand_cycles_with_faults(tmp_path: Path) -> None:
         emulator = bus.emulator
         mirror = Mirror(config, bus.port, rate_hz=RATE)
         try:
-            mirror.connect()  # the test drives the cycles itself (the code the thread runs), paced at RATE
+
+            def connected() -> bool:  # every try of one read may come late on a loaded machine: try again
+                try:
+                    mirror.connect()
+                except ServoError:
+                    return False
+                return True
+
+            until(connected, "the first connect", timeout=60)  # then the test drives the cycles itself (the
+            # code the thread runs), paced at RATE
             connected_after_replug = None
             schedule = time.monotonic()
             for cycle in range(CYCLES):
@@ -67,8 +78,11 @@ def test_two_thousand_cycles_with_faults(tmp_path: Path) -> None:
     extra = sum(max(0, reported[i] - lost[i]) for i in IDS) + faults.get("stray", 0)
     # On an idle machine both are 0. A loaded one can delay a good reply past its timeout (an extra report);
     # that late reply may then stand in for the next reply of the same servo, hiding that one's fault: so
-    # each unreported fault is paid for by an extra report, and extra reports stay rare.
-    assert unreported <= extra <= 0.05 * stats["reads"] * len(IDS), (unreported, extra)
+    # each unreported fault is paid for by an extra report. The driver sees most late replies arrive (it
+    # counts each it drops as ``late``): those extra reports are the machine's, not the driver's; the
+    # others stay rare.
+    assert unreported <= extra, (unreported, extra)
+    assert extra - faults.get("late", 0) <= 0.05 * stats["reads"] * len(IDS), (extra, faults.get("late", 0))
     assert by_id["hardware_error"] == {5: 1} and stats["recovered"] == 1
     assert faults["disconnect"] == 1 and faults["reconnect"] == 1
     # no command outside the limits, ever; steps within the limit except where a servo was taken back

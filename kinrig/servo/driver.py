@@ -85,6 +85,22 @@ class BusPort(sdk.PortHandler):
         self.latency_ms = latency_ms
         self.wait_s = wait_s
 
+    #: called with the id of every whole status packet that :meth:`clearPort` drops: a reply that came after
+    #: its timeout (the Driver counts a ``late`` fault)
+    on_late: Callable[[int], None] | None = None
+
+    def clearPort(self) -> None:  # the SDK's name
+        """Drop what is waiting (as the SDK does, before each request and after a fault), first telling
+        :attr:`on_late` about each whole status packet in it."""
+        if self.on_late is not None and self.ser is not None and self.ser.in_waiting:
+            pending = bytearray(os.read(self.ser.fd, self.ser.in_waiting))
+            while pending and p.find_packet(pending, status=True) == 0:
+                total = 7 + (pending[p.PKT_LENGTH] | pending[p.PKT_LENGTH + 1] << 8)
+                packet, pending[:total] = pending[:total], b""
+                if p.packet_crc(packet[:-2]) == packet[-2] | packet[-1] << 8:
+                    self.on_late(packet[p.PKT_ID])
+        super().clearPort()
+
     def setPacketTimeout(self, packet_length: int) -> None:  # the SDK's name
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
@@ -175,7 +191,7 @@ class ReplyReader:
 @dataclass(frozen=True)
 class FaultEvent:
     time: float
-    kind: str  # timeout, corrupt, stray, status_error, hardware_error, disconnect, reconnect, tx_fail, ...
+    kind: str  # timeout, corrupt, late, stray, status_error, hardware_error, disconnect, reconnect, tx_fail, …
     id: int | None
     detail: str
 
@@ -264,6 +280,7 @@ class Driver:
         """Open the port at the configured baud rate (ServoError naming the port if it cannot)."""
         self._last_attempt = time.monotonic()
         port = BusPort(self.port_name, self.config.bus.latency_ms, self.wait_s)
+        port.on_late = lambda servo_id: self.fault("late", servo_id, "a reply came after its timeout: dropped")
         try:
             port.openPort()
             if not port.setBaudRate(self.config.bus.baudrate):

@@ -135,7 +135,7 @@ class Mirror(BusWorker):
             driver.configure()
             driver.alerts.clear()
             errors = driver.sync_read_all(m.HARDWARE_ERROR_STATUS)
-            bad = {i: bits for i, bits in errors.items() if bits}
+            bad = {i: bits for i, bits in errors.items() if bits and i in driver.alerts}
             for servo_id, bits in bad.items():
                 self._recover(servo_id, bits)
             limits = driver.sync_read_all(m.TEMPERATURE_LIMIT)
@@ -287,7 +287,10 @@ class Mirror(BusWorker):
                 self._poll_heat_and_watchdog()
             if driver.alerts or self.cycles % bus.error_poll_every == 0:
                 errors = driver.read_hardware_errors()
-                flagged = {i: bits for i, bits in errors.items() if bits}
+                # a hardware error sets the alert bit of every status the servo sends, this one's too: bits
+                # without it are another 1-byte item's late reply, answering by id (Protocol 2.0 has no
+                # sequence numbers), not an error
+                flagged = {i: bits for i, bits in errors.items() if bits and i in driver.alerts}
                 for servo_id in list(driver.alerts):
                     if servo_id not in errors:  # alert bit seen, error status not read this time: ask again
                         bits = driver.read(servo_id, m.HARDWARE_ERROR_STATUS)

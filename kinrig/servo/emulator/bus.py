@@ -287,28 +287,30 @@ class Emulator:
             self.replug()
 
     def _serve(self) -> None:
+        """Serve until stopped: the bytes waiting on the pty first, then the servos' own time (watchdogs trip
+        and heat builds without traffic too). In that order a servo hears every instruction already sent
+        before its watchdog is checked: a thread of this process held up by a loaded machine must not trip
+        a watchdog that a real servo, receiving the bytes as they came, would have kept fed."""
         while not self._stop.is_set():
-            now = time.monotonic()
-            self._scheduled(now)
-            with self.lock:
-                for servo in self.servos.values():  # watchdogs trip (and heat builds) without traffic too
-                    if servo.table[98] or servo.blocked or servo.obstacle is not None:
-                        servo.advance(now)
+            self._scheduled(time.monotonic())
             fds = [self._wake_r] + ([self._master] if self._master >= 0 else [])
             ready, _, _ = select.select(fds, [], [], 0.005)
             if self._wake_r in ready:
                 os.read(self._wake_r, 4096)
             with self.lock:
                 master = self._master
-                if master < 0 or master not in ready:
-                    continue
-                try:
-                    data = os.read(master, 4096)
-                except OSError:
-                    continue
-                for packet in self._parser.feed(data):
-                    self._handle(packet)
-                    self._flush()
+                if master >= 0 and master in ready:
+                    try:
+                        data = os.read(master, 4096)
+                    except OSError:
+                        data = b""
+                    for packet in self._parser.feed(data):
+                        self._handle(packet)
+                        self._flush()
+                now = time.monotonic()
+                for servo in self.servos.values():
+                    if servo.table[98] or servo.blocked or servo.obstacle is not None:
+                        servo.advance(now, watch=True)
 
     def _flush(self) -> None:
         if self._out and self.wire_baud:
@@ -357,10 +359,12 @@ class Emulator:
         self._out.extend(packet)
 
     def _listening(self, now: float) -> list[EmulatedServo]:
-        """The servos that hear the line (their Baud Rate is its speed), moved on to ``now``."""
+        """The servos that hear the line (their Baud Rate is its speed), their Bus Watchdog fed by this
+        instruction (it reached them now, or earlier: see :meth:`_serve`), then moved on to ``now``."""
         line = self.line_baud()
         heard = [s for s in self.servos.values() if line is None or s.baudrate == line]
         for servo in heard:
+            servo.last_packet = now
             servo.advance(now)
         return heard
 
@@ -376,9 +380,7 @@ class Emulator:
         self.instructions[packet.instruction] += 1
         self._wire_bytes += 10 + len(packet.params)
         now = time.monotonic()
-        servos = self._listening(now)
-        for servo in servos:  # every instruction packet feeds the Bus Watchdog
-            servo.last_packet = now
+        servos = self._listening(now)  # every instruction packet feeds the Bus Watchdog
         inst, params, broadcast = packet.instruction, packet.params, packet.id == p.BROADCAST_ID
         if inst in (p.SYNC_READ, p.FAST_SYNC_READ, p.SYNC_WRITE, p.BULK_READ, p.FAST_BULK_READ, p.BULK_WRITE):
             if broadcast:

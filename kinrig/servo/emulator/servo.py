@@ -235,15 +235,17 @@ class EmulatedServo:
         vmax = distance / (total - ramp)
         self._time_profile = (vmax, vmax / ramp if ramp > 0 else math.inf)
 
-    def advance(self, now: float) -> None:
-        """Integrate motion, load and heat from the last update to ``now`` (and trip the watchdog)."""
+    def advance(self, now: float, *, watch: bool = False) -> None:
+        """Integrate motion, load and heat from the last update to ``now``; with ``watch``, trip the Bus
+        Watchdog where it fell due (only the bus's own pass does, once it has read every byte sent: see
+        :meth:`~kinrig.servo.emulator.bus.Emulator._serve`)."""
         dt = now - self.stamp
         if dt <= 0:
             return
         table = self.table
         watchdog = table[98]
-        if watchdog and watchdog != m.BUS_WATCHDOG_TRIPPED and table[64]:
-            due = self.last_packet + watchdog * 0.02
+        if watch and watchdog and watchdog != m.BUS_WATCHDOG_TRIPPED and table[64]:
+            due = max(self.last_packet + watchdog * 0.02, self.stamp)
             if due < now:
                 self._move(due - self.stamp)
                 self.stamp = due
