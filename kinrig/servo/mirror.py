@@ -125,7 +125,8 @@ class Mirror(BusWorker):
 
     # -- the bus (bus thread, or the caller's thread when it drives step() itself) --------------------------
     def connect(self) -> None:
-        """Open, check ids and models, configure limits, torque on, start from the present positions."""
+        """Open, check ids and models, configure limits, arm the Bus Watchdogs, write the present positions
+        as goals, torque on: the mirror starts from where the servos are."""
         driver = self.driver
         if not driver.connected:
             driver.open()
