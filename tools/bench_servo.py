@@ -138,7 +138,7 @@ def main(argv: list[str]) -> int:
         bare: list[float] = []
         faults: dict[str, int] = {}
         with EmulatedBus(ids, process=True) as bus:
-            blocks = 5  # driver and bare SDK take turns, so that drifting machine load hits both alike
+            blocks = 15  # driver and bare SDK take turns, so that drifting machine load hits both alike
             for _ in range(blocks):
                 block, block_faults = driver_cycles(bus.port, config, args.cycles // blocks)
                 times += block

@@ -6,7 +6,8 @@ SDK faults it works around (measured on dynamixel-sdk 4.1.0; docs/notes.md has t
   :class:`StuffedPacketHandler` makes the stuffing land in the packet that is sent.
 - Timeout = wire time + 2·LATENCY_TIMER + 2 ms with a module-wide LATENCY_TIMER: :class:`BusPort` takes
   the latency per port (``[bus] latency_ms``) and waits for bytes in ``select`` (no GIL held, no core
-  burnt) instead of the SDK's spin on ``time.time()``.
+  burnt) instead of the SDK's spin on ``time.time()``; it writes with ``os.write`` (pyserial waits in
+  ``select`` before every packet) and counts each reply it clears for coming late.
 - ``GroupSyncRead`` needs replies in request order and, when one fails, reports every id unavailable and
   drops the status error byte: :meth:`Driver.sync_read` reads each reply itself (:class:`ReplyReader`:
   the SDK ``rxPacket``'s rules, but all expected bytes in one read), keeps per-id results and error
@@ -104,6 +105,19 @@ class BusPort(sdk.PortHandler):
     def setPacketTimeout(self, packet_length: int) -> None:  # the SDK's name
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
+
+    def writePort(self, packet: bytes | bytearray | list[int]) -> int:  # the SDK's name
+        """``os.write`` to the port's fd: pyserial's ``write`` first waits in ``select()`` for room, for every
+        packet (measured: ~20 µs of a 12-servo cycle's ~0.4 ms). A full output buffer still waits for room."""
+        data = memoryview(packet if isinstance(packet, (bytes, bytearray)) else bytes(packet))
+        fd = self.ser.fd
+        written = 0
+        while written < len(data):
+            try:
+                written += os.write(fd, data[written:])
+            except BlockingIOError:
+                select.select([], [fd], [], 0.01)
+        return written
 
     def readPort(self, length: int) -> bytes:  # the SDK's name
         # select() sleeps without the GIL until bytes arrive (or wait_s, or the packet timeout, passes);
@@ -236,8 +250,6 @@ class Driver:
         self.events: collections.deque[FaultEvent] = collections.deque(maxlen=200)
         self.on_fault = on_fault
         self.alerts: dict[int, int] = {}  # id → error byte of the last status that carried the alert bit
-        self._writer: sdk.GroupSyncWrite | None = None
-        self._writer_ids: tuple[int, ...] = ()
         self._requests: dict[tuple[int, int, tuple[int, ...]], bytes] = {}  # sync read requests, built once
         self._last_attempt = -1e9
 
@@ -288,7 +300,6 @@ class Driver:
         except (OSError, termios.error) as err:
             raise ServoError(f"cannot open serial port {self.port_name}: {err}") from None
         self.port = port
-        self._writer = None
 
     def __enter__(self) -> Driver:
         """``with Driver(config, port) as driver:`` opens the port and always closes it."""
@@ -306,7 +317,6 @@ class Driver:
             except (OSError, termios.error):
                 pass
         self.port = None
-        self._writer = None
 
     def lost(self, err: Exception) -> None:
         """Record that the port went away and close it; :meth:`reconnect` brings it back."""
@@ -425,21 +435,23 @@ class Driver:
         return failed
 
     def write_goals(self, goals: dict[int, int]) -> None:
-        """One GroupSyncWrite of 4-byte Goal Positions (no reply)."""
-        ids = tuple(goals)
-        if self._writer is None or ids != self._writer_ids:
-            assert self.port is not None
-            self._writer = sdk.GroupSyncWrite(self.port, self.ph, m.GOAL_POSITION.address, 4)
-            for servo_id in ids:
-                self._writer.addParam(servo_id, _encode(goals[servo_id], 4))
-            self._writer_ids = ids
-        else:
-            for servo_id in ids:
-                self._writer.changeParam(servo_id, _encode(goals[servo_id], 4))
-        writer = self._writer
-        result = self._io(lambda port: writer.txPacket())
+        """One SYNC_WRITE of 4-byte Goal Positions (no reply): the SDK's ``syncWriteTxOnly`` (port busy check,
+        clear, write) with the packet built by :func:`kinrig.servo.protocol.sync_write_packet` (stuffed as it
+        should be; 8 µs a cycle less than the SDK's GroupSyncWrite, measured with 12 servos)."""
+        packet = p.sync_write_packet(m.GOAL_POSITION.address, 4, goals)
+        result = self._io(lambda port: self._tx_only(port, packet))
         if result != rd.COMM_SUCCESS:
             self.fault("tx_fail", None, f"sync write: {self.ph.getTxRxResult(result)}")
+
+    @staticmethod
+    def _tx_only(port: BusPort, packet: bytes) -> int:
+        if port.is_using:
+            return rd.COMM_PORT_BUSY
+        port.is_using = True
+        port.clearPort()
+        written = port.writePort(packet)
+        port.is_using = False
+        return rd.COMM_SUCCESS if written == len(packet) else rd.COMM_TX_FAIL
 
     def sync_read(self, item: m.Field, ids: Iterable[int]) -> dict[int, int]:
         """One SYNC_READ of ``item`` from ``ids``: id → value for each id whose reply arrived intact.

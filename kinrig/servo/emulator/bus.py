@@ -198,7 +198,7 @@ class Emulator:
             servo = self.servos[servo_id]
             servo.advance(time.monotonic())
             if tick is None:
-                servo.obstacle = None
+                servo.obstacle, servo.contact = None, False
                 return
             wall = float(tick) - servo.get(m.HOMING_OFFSET)
             servo.obstacle = (wall, 1.0 if servo.position <= wall else -1.0, float(press))

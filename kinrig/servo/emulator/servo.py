@@ -296,7 +296,8 @@ class EmulatedServo:
             cap = self._current_share()
             vmax = min(vmax, self._free_speed(cap))
             amax = min(amax, self._a_stall * max(0.0, cap - self.model.friction_share))
-        low, high = self._bounds()
+        obstacle = self.obstacle
+        low, high = (-math.inf, math.inf) if obstacle is None else self._bounds()
         if math.isinf(vmax) and math.isinf(amax):
             position, velocity, accel, load_sum, steps = min(max(target, low), high), 0.0, 0.0, 0.0, 1
         else:
@@ -339,20 +340,21 @@ class EmulatedServo:
                     f = friction + viscous * (velocity if velocity > 0 else -velocity) / no_load + abs(accel) / a_stall
                     load_sum += f if f < 1.0 else 1.0
         self.position, self.velocity, self.accel = position, velocity, accel
-        load = load_sum / steps if velocity else 0.0
         heat = load_sum / steps
+        load = heat if velocity else 0.0
         self.load_sign = 1.0 if velocity > 0 or (velocity == 0 and target >= position) else -1.0
-        self.contact = False
-        if self.obstacle is not None:
-            wall, side, press = self.obstacle
-            if position == wall:  # pressed against it: the position loop's P term, the obstacle's own push
-                self.contact = True
-                into = max(0.0, side * (target - wall))
-                load = max(load, min(1.0, into / self._full_error()), press)
-                self.load_sign = side
-        load = min(load, cap)
-        self.load = load
-        self._heat(dt, max(heat, load) if self.contact else min(heat, cap))
+        if obstacle is None:
+            self.load = load if cap == 1.0 else min(load, cap)
+            self._heat(dt, heat if cap == 1.0 else min(heat, cap))
+            return
+        wall, side, press = obstacle
+        self.contact = position == wall
+        if self.contact:  # pressed against it: the position loop's P term, the obstacle's own push
+            into = max(0.0, side * (target - wall))
+            load = max(load, min(1.0, into / self._full_error()), press)
+            self.load_sign = side
+        self.load = min(load, cap)
+        self._heat(dt, max(heat, self.load) if self.contact else min(heat, cap))
 
     def _drive(self, dt: float, mode: int) -> None:
         """Velocity (1), PWM (16) and Current (0) modes: the shaft's speed follows the goal of the mode (module
