@@ -125,7 +125,8 @@ class Mirror(BusWorker):
 
     # -- the bus (bus thread, or the caller's thread when it drives step() itself) --------------------------
     def connect(self) -> None:
-        """Open, check ids and models, configure limits, torque on, start from the present positions."""
+        """Open, check ids and models, configure limits, arm the Bus Watchdogs, write the present positions
+        as goals, torque on: the mirror starts from where the servos are."""
         driver = self.driver
         if not driver.connected:
             driver.open()
@@ -135,7 +136,7 @@ class Mirror(BusWorker):
             driver.configure()
             driver.alerts.clear()
             errors = driver.sync_read_all(m.HARDWARE_ERROR_STATUS)
-            bad = {i: bits for i, bits in errors.items() if bits}
+            bad = {i: bits for i, bits in errors.items() if bits and i in driver.alerts}
             for servo_id, bits in bad.items():
                 self._recover(servo_id, bits)
             limits = driver.sync_read_all(m.TEMPERATURE_LIMIT)
@@ -144,6 +145,7 @@ class Mirror(BusWorker):
             self._start_from(present)
             active = [s.id for s, on in zip(self.servos, self.active, strict=True) if on]
             driver.set_watchdogs(self.config.safety.bus_watchdog_ms)  # before the first goal
+            self._hold_where_they_are(active)
             refused = driver.set_torque(True, active)
             for servo_id in refused:
                 self.active[self.ids.index(servo_id)] = False
@@ -182,6 +184,14 @@ class Mirror(BusWorker):
         self.goal = np.clip(ticks, self.low, self.high)
         self.present = dict(present)
 
+    def _hold_where_they_are(self, ids: list[int]) -> None:
+        """Goal := the start goal (present, clamped into the limits) before torque goes on: a servo keeps the
+        Goal Position it was last given while torque was off (the e-Manual), so without this a stale goal
+        from an earlier run, or a puppet posed by hand, would make the shaft turn to it when torque comes on."""
+        assert self.goal is not None
+        if ids:
+            self.driver.write_goals({i: int(self.goal[self.ids.index(i)]) for i in ids})
+
     def _recover(self, servo_id: int, bits: int) -> None:
         """A servo raised a hardware alert: reboot it and take it back from its present position."""
         k = self.ids.index(servo_id)
@@ -205,6 +215,7 @@ class Mirror(BusWorker):
             if self.goal is not None:
                 self.goal[k] = min(max(tick, int(self.low[k])), int(self.high[k]))
             if self.goal is not None:  # running (during connect() torque goes on afterwards, for all)
+                self.driver.write(servo_id, m.GOAL_POSITION, int(self.goal[k]))  # no move when torque comes on
                 self.driver.write(servo_id, m.TORQUE_ENABLE, 1)
             self.active[k] = True
             self.counts["recovered"] += 1
@@ -277,7 +288,10 @@ class Mirror(BusWorker):
                 self._poll_heat_and_watchdog()
             if driver.alerts or self.cycles % bus.error_poll_every == 0:
                 errors = driver.read_hardware_errors()
-                flagged = {i: bits for i, bits in errors.items() if bits}
+                # a hardware error sets the alert bit of every status the servo sends, this one's too: bits
+                # without it are another 1-byte item's late reply, answering by id (Protocol 2.0 has no
+                # sequence numbers), not an error
+                flagged = {i: bits for i, bits in errors.items() if bits and i in driver.alerts}
                 for servo_id in list(driver.alerts):
                     if servo_id not in errors:  # alert bit seen, error status not read this time: ask again
                         bits = driver.read(servo_id, m.HARDWARE_ERROR_STATUS)

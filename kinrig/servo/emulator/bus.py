@@ -10,7 +10,8 @@ all) and Return Delay Time (each reply waits 2 µs per unit) are honoured; a ser
 line's baud rate (the pty's termios speed; any when it cannot be read) is its Baud Rate, and only to its ID
 (to its Secondary ID it acts without replying). A Fast Sync/Bulk Read reply is one status packet from id
 0xFE: per servo ``error, id, data, CRC`` where that CRC is the running CRC of the packet so far, the
-packet's own CRC last.
+packet's own CRC last, and, as the e-Manual's Protocol 2.0 page says, *not* byte-stuffed (an ``FF FF FD`` in
+the data goes out as it is; the SDK's fast reads do not unstuff either): the e-Manual's example to the byte.
 
 The pty slave stays open and raw (a cooked slave rewrites bytes; a pty whose slave fds are all closed
 reads EIO). ``link`` is a symlink to the current slave, like a udev ``/dev/serial/by-id`` name: unplugging
@@ -31,6 +32,7 @@ import termios
 import threading
 import time
 import tty
+import typing
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -85,7 +87,7 @@ class Emulator:
         self.link = Path(link) if link else None
         self.rng = random.Random(self.faults.seed)
         self.lock = threading.RLock()
-        #: (time, id, tick, outcome) of every Goal Position written ("applied", "ignored", "rejected"),
+        #: (time, id, tick, outcome) of every Goal Position written ("applied" or "rejected"),
         #: the newest ``log_limit`` of them
         self.goal_log: collections.deque[tuple[float, int, int, str]] = collections.deque(maxlen=log_limit)
         #: (time, id, torque on) of every Torque Enable written
@@ -109,7 +111,8 @@ class Emulator:
         self._pending: list[tuple[float, str, int, object]] = sorted(
             [(t, "alert", i, bits) for t, i, bits in self.faults.alerts]
             + [(t, "block", i, d) for t, i, d in self.faults.blocks]
-            + [(t, "temp", i, deg) for t, i, deg in self.faults.temps],
+            + [(t, "temp", i, deg) for t, i, deg in self.faults.temps]
+            + [(t, "obstacle", i, (tick, press)) for t, i, tick, press in self.faults.obstacles],
             key=lambda event: event[0],
         )
         self._unplug_done = False
@@ -186,6 +189,21 @@ class Emulator:
             if blocked:
                 self.injected["block"][servo_id] += 1
 
+    def obstacle(self, servo_id: int, tick: float | None, press: float = 0.0) -> None:
+        """Put an obstacle at Present Position ``tick`` of a servo (None: take it away): its shaft cannot pass
+        it from the side it is on; pushed into it the servo draws what its position loop asks, and the
+        obstacle presses back with ``press`` of the stall torque while the shaft touches it (the servo's
+        docstring has the model)."""
+        with self.lock:
+            servo = self.servos[servo_id]
+            servo.advance(time.monotonic())
+            if tick is None:
+                servo.obstacle, servo.contact = None, False
+                return
+            wall = float(tick) - servo.get(m.HOMING_OFFSET)
+            servo.obstacle = (wall, 1.0 if servo.position <= wall else -1.0, float(press))
+            self.injected["obstacle"][servo_id] += 1
+
     def set_temperature(self, servo_id: int, celsius: float) -> None:
         with self.lock:
             servo = self.servos[servo_id]
@@ -257,6 +275,9 @@ class Emulator:
                     self._pending.sort(key=lambda event: event[0])
             elif kind == "unblock":
                 self.block(servo_id, False)
+            elif kind == "obstacle":
+                wall, press = typing.cast(tuple[float, float], value)
+                self.obstacle(servo_id, wall, press)
         if self.faults.unplug_at is not None and not self._unplug_done and elapsed >= self.faults.unplug_at:
             self._unplug_done = True
             self.unplug()
@@ -266,28 +287,30 @@ class Emulator:
             self.replug()
 
     def _serve(self) -> None:
+        """Serve until stopped: the bytes waiting on the pty first, then the servos' own time (watchdogs trip
+        and heat builds without traffic too). In that order a servo hears every instruction already sent
+        before its watchdog is checked: a thread of this process held up by a loaded machine must not trip
+        a watchdog that a real servo, receiving the bytes as they came, would have kept fed."""
         while not self._stop.is_set():
-            now = time.monotonic()
-            self._scheduled(now)
-            with self.lock:
-                for servo in self.servos.values():  # watchdogs trip (and heat builds) without traffic too
-                    if servo.table[98] or servo.blocked:
-                        servo.advance(now)
+            self._scheduled(time.monotonic())
             fds = [self._wake_r] + ([self._master] if self._master >= 0 else [])
             ready, _, _ = select.select(fds, [], [], 0.005)
             if self._wake_r in ready:
                 os.read(self._wake_r, 4096)
             with self.lock:
                 master = self._master
-                if master < 0 or master not in ready:
-                    continue
-                try:
-                    data = os.read(master, 4096)
-                except OSError:
-                    continue
-                for packet in self._parser.feed(data):
-                    self._handle(packet)
-                    self._flush()
+                if master >= 0 and master in ready:
+                    try:
+                        data = os.read(master, 4096)
+                    except OSError:
+                        data = b""
+                    for packet in self._parser.feed(data):
+                        self._handle(packet)
+                        self._flush()
+                now = time.monotonic()
+                for servo in self.servos.values():
+                    if servo.table[98] or servo.blocked or servo.obstacle is not None:
+                        servo.advance(now, watch=True)
 
     def _flush(self) -> None:
         if self._out and self.wire_baud:
@@ -336,10 +359,12 @@ class Emulator:
         self._out.extend(packet)
 
     def _listening(self, now: float) -> list[EmulatedServo]:
-        """The servos that hear the line (their Baud Rate is its speed), moved on to ``now``."""
+        """The servos that hear the line (their Baud Rate is its speed), their Bus Watchdog fed by this
+        instruction (it reached them now, or earlier: see :meth:`_serve`), then moved on to ``now``."""
         line = self.line_baud()
         heard = [s for s in self.servos.values() if line is None or s.baudrate == line]
         for servo in heard:
+            servo.last_packet = now
             servo.advance(now)
         return heard
 
@@ -355,9 +380,7 @@ class Emulator:
         self.instructions[packet.instruction] += 1
         self._wire_bytes += 10 + len(packet.params)
         now = time.monotonic()
-        servos = self._listening(now)
-        for servo in servos:  # every instruction packet feeds the Bus Watchdog
-            servo.last_packet = now
+        servos = self._listening(now)  # every instruction packet feeds the Bus Watchdog
         inst, params, broadcast = packet.instruction, packet.params, packet.id == p.BROADCAST_ID
         if inst in (p.SYNC_READ, p.FAST_SYNC_READ, p.SYNC_WRITE, p.BULK_READ, p.FAST_BULK_READ, p.BULK_WRITE):
             if broadcast:
