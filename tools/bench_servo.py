@@ -63,10 +63,16 @@ def driver_cycles(port: str, config, cycles: int) -> tuple[list[float], dict[str
 
 
 def bare_sdk_cycles(port: str, ids: list[int], cycles: int) -> list[float]:
-    """The peer: stock PortHandler/GroupSyncWrite/GroupSyncRead (SDK timeout and busy poll)."""
+    """The peer: stock PortHandler/GroupSyncWrite/GroupSyncRead (SDK timeout and busy poll), with torque on as
+    in the driver's cycles (the emulator's work for a goal differs with torque off)."""
     handler = sdk.PacketHandler(2.0)
     port_handler = sdk.PortHandler(port)
     port_handler.openPort()
+    for i in ids:  # the driver left the Bus Watchdog armed; the bare SDK's loop does not keep one fed
+        for item, value in ((m.BUS_WATCHDOG, 0), (m.TORQUE_ENABLE, 1)):
+            result, error = handler.write1ByteTxRx(port_handler, i, item.address, value)
+            if result != sdk.COMM_SUCCESS or error:
+                raise SystemExit(f"bench: servo {i}: writing address {item.address} failed ({result}, error {error})")
     writer = sdk.GroupSyncWrite(port_handler, handler, m.GOAL_POSITION.address, 4)
     reader = sdk.GroupSyncRead(port_handler, handler, m.PRESENT_POSITION.address, 4)
     for i in ids:
@@ -84,6 +90,8 @@ def bare_sdk_cycles(port: str, ids: list[int], cycles: int) -> list[float]:
             port_handler.clearPort()
         elif k >= 100:
             times.append(elapsed)
+    for i in ids:
+        handler.write1ByteTxRx(port_handler, i, m.TORQUE_ENABLE.address, 0)
     port_handler.closePort()
     return times
 
