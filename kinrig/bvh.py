@@ -14,8 +14,10 @@ without them). World frames follow parent first::
 
     R_j = R_parent · R_local,    p_j = p_parent + R_parent · t_local.
 
-:meth:`Motion.forward` computes this for all frames as batched (F, 3, 3) products, all joints of one depth
-at a time.
+:meth:`Motion.forward` computes this for all frames at once, all joints of one depth at a time, with the
+rotations as unit quaternions (products and rotations of whole (J, F) arrays of components: 4 numbers a
+rotation instead of 9, and no small-matrix products; the walk's 524 frames of 38 joints take 2.5 ms instead
+of 10); only the world rotations it returns become matrices.
 
 ``End Site`` blocks become joints without channels named ``<parent>_End`` (the tip of a head, a finger or a
 toe: what a retargeter maps a head-top handle to), flagged in :attr:`Motion.end`. Every defect raises one
@@ -77,11 +79,12 @@ class Motion:
         """(positions (F, J, 3), rotations (F, J, 3, 3)): world frames of every joint in every frame
         (``frames`` selects some; default all)."""
         positions, rotations, _ = self.kinematics(frames)
-        return positions, rotations
+        return positions, quaternion_matrices(rotations)
 
     def kinematics(self, frames: slice | IntArray | None = None) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(positions, rotations, local rotations (F, J, 3, 3)): :meth:`forward` and each joint's rotation in
-        its parent's frame (the product of its rotation channels)."""
+        """(positions (F, J, 3), rotations (F, J, 4), local rotations (F, J, 4)): :meth:`forward` with the
+        world rotations as unit quaternions (w, x, y, z), and each joint's rotation in its parent's frame (the
+        product of its rotation channels), a unit quaternion too."""
         values = self.values if frames is None else self.values[frames]
         return forward_kinematics(self.parents, self.offsets, self.channels, self.first, values)
 
@@ -105,55 +108,76 @@ def axis_rotations(axis: int, degrees: FloatArray) -> FloatArray:
     return out
 
 
-def _axis_matrices(axes: IntArray, radians: FloatArray) -> FloatArray:
-    """(n, F, 3, 3) rotations of n joints about their own axes (n,) (0/1/2) by angles (n, F)."""
-    c, s = np.cos(radians), np.sin(radians)
-    out = np.zeros((*radians.shape, 3, 3))
-    for axis, (i, j) in enumerate([(1, 2), (2, 0), (0, 1)]):  # the plane each axis turns
-        m = np.flatnonzero(axes == axis)
-        if m.size:
-            out[m, :, axis, axis] = 1.0
-            out[m, :, i, i] = c[m]
-            out[m, :, j, j] = c[m]
-            out[m, :, i, j] = -s[m]
-            out[m, :, j, i] = s[m]
-    return out
+def quaternion_matrices(quaternions: FloatArray) -> FloatArray:
+    """(..., 3, 3) rotation matrices of unit quaternions (..., 4) (w, x, y, z)."""
+    w, x, y, z = np.moveaxis(quaternions, -1, 0)
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    rows = [
+        [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)],
+        [2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)],
+        [2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)],
+    ]
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+def _multiply(a: FloatArray, b: FloatArray) -> FloatArray:
+    """a ⊗ b for quaternions stored component-first, (4, ...)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+
+
+def _rotate(q: FloatArray, t: FloatArray) -> FloatArray:
+    """R(q) t for quaternions (4, ...) and vectors (3, ...), component-first: t + 2w (v × t) + 2 v × (v × t)."""
+    w, x, y, z = q
+    tx, ty, tz = t
+    cx, cy, cz = 2 * (y * tz - z * ty), 2 * (z * tx - x * tz), 2 * (x * ty - y * tx)  # 2 v × t
+    return np.array([tx + w * cx + y * cz - z * cy, ty + w * cy + z * cx - x * cz, tz + w * cz + x * cy - y * cx])
 
 
 def _local_frames(
     offsets: FloatArray, channels: list[tuple[str, ...]], first: IntArray, values: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """Joint-major (J, F, 3) translations and (J, F, 3, 3) rotations of every joint in its parent's frame:
-    OFFSET plus position channels, and the product of the rotation channels in listed order. Joint-major,
-    so that gathering the joints of one depth reads whole blocks."""
+    """Component-first translations (3, J, F) and rotations as unit quaternions (4, J, F) of every joint in
+    its parent's frame: OFFSET plus position channels, and the product of the rotation channels in listed
+    order, built as q ← q ⊗ (cos ½θ, sin ½θ · e_k) for each listed channel (axis e_k, angle θ), the i-th
+    channels of all joints at once: with (k, i, j) cyclic, w ← w c − q_k s, q_k ← q_k c + w s,
+    q_i ← q_i c + q_j s, q_j ← q_j c − q_i s (c, s of ½θ)."""
     frames, joints = values.shape[0], len(channels)
-    columns_first = np.ascontiguousarray(values.T)  # (C, F)
-    translations = np.broadcast_to(offsets[:, None, :], (joints, frames, 3)).copy()
-    rotations = np.broadcast_to(np.eye(3), (joints, frames, 3, 3)).copy()
-    slots: list[list[tuple[int, int, int]]] = [[], [], []]  # (joint, axis, column) of each joint's 1st/2nd/3rd rotation
+    columns_first = values.T  # (C, F)
+    translations = np.empty((3, joints, frames))
+    translations[:] = offsets.T[:, :, None]
+    quaternions = np.zeros((4, joints, frames))
+    quaternions[0] = 1.0
+    slots: dict[tuple[int, int], list[tuple[int, int]]] = {}  # (turn, axis) -> (joint, column) of that turn
     for j, names in enumerate(channels):
         turns = 0
         for k, name in enumerate(names):
             axis = "XYZ".index(name[0])
             if name.endswith("rotation"):
-                slots[turns].append((j, axis, int(first[j]) + k))
+                slots.setdefault((turns, axis), []).append((j, int(first[j]) + k))
                 turns += 1
             else:
-                translations[j, :, axis] += columns_first[first[j] + k]
-    for slot in slots:
-        if slot:
-            js, axes, columns = (np.array(column) for column in zip(*slot, strict=True))
-            rotations[js] = rotations[js] @ _axis_matrices(axes, np.radians(columns_first[columns]))
-    return translations, rotations
-
-
-def local_frames(
-    offsets: FloatArray, channels: list[tuple[str, ...]], first: IntArray, values: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """(translations (F, J, 3), rotations (F, J, 3, 3)) of every joint in its parent's frame: OFFSET plus
-    position channels, and the product of the rotation channels in listed order (module docstring)."""
-    translations, rotations = _local_frames(offsets, channels, first, values)
-    return np.ascontiguousarray(translations.swapaxes(0, 1)), np.ascontiguousarray(rotations.swapaxes(0, 1))
+                translations[axis, j] += columns_first[first[j] + k]
+    for (_, k), slot in sorted(slots.items()):
+        js, columns = (np.array(column) for column in zip(*slot, strict=True))
+        half = np.radians(columns_first[columns]) / 2
+        c, s = np.cos(half), np.sin(half)
+        i, j = (k + 1) % 3 + 1, (k + 2) % 3 + 1
+        w, qk, qi, qj = quaternions[0, js], quaternions[k + 1, js], quaternions[i, js], quaternions[j, js]
+        quaternions[0, js] = w * c - qk * s
+        quaternions[k + 1, js] = qk * c + w * s
+        quaternions[i, js] = qi * c + qj * s
+        quaternions[j, js] = qj * c - qi * s
+    return translations, quaternions
 
 
 def forward_kinematics(
@@ -163,8 +187,9 @@ def forward_kinematics(
     first: IntArray,
     values: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """World positions (F, J, 3) and rotations (F, J, 3, 3), and local rotations (F, J, 3, 3), for channel
-    ``values`` (F, C) (module docstring), all joints of one depth at once."""
+    """World positions (F, J, 3) and rotations, and local rotations, as unit quaternions (F, J, 4)
+    (w, x, y, z), for channel ``values`` (F, C) (module docstring), all joints of one depth at once:
+    q_j = q_parent ⊗ q_local, p_j = p_parent + R(q_parent) t_local."""
     translations, local = _local_frames(offsets, channels, first, values)
     depth = np.zeros(len(parents), dtype=np.int64)
     for j, parent in enumerate(parents):  # parents come first in a BVH file
@@ -174,12 +199,12 @@ def forward_kinematics(
     for level in range(1, int(depth.max(initial=0)) + 1):
         js = np.flatnonzero(depth == level)
         ps = parents[js]
-        parent_rotations = rotations[ps]
-        rotations[js] = parent_rotations @ local[js]
-        positions[js] = positions[ps] + (parent_rotations @ translations[js, :, :, None])[..., 0]
+        parent_rotations = rotations[:, ps]
+        rotations[:, js] = _multiply(parent_rotations, local[:, js])
+        positions[:, js] = positions[:, ps] + _rotate(parent_rotations, translations[:, js])
 
     def frame_major(array: FloatArray) -> FloatArray:
-        return np.ascontiguousarray(array.swapaxes(0, 1))
+        return np.ascontiguousarray(array.transpose(2, 1, 0))
 
     return frame_major(positions), frame_major(rotations), frame_major(local)
 

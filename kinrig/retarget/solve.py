@@ -215,12 +215,13 @@ def _nearest_turn(angles: list[float], near: list[float]) -> list[float]:
 
 
 def capture_turns(local: FloatArray) -> FloatArray:
-    """(F − 1,) degrees: the largest turn of any joint's local rotation (F, J, 3, 3) between consecutive
-    frames (the angle of R_local(t)ᵀ R_local(t + 1))."""
+    """(F − 1,) degrees: the largest turn of any joint's local rotation (F, J, 4) (unit quaternions) between
+    consecutive frames: the angle of q(t)⁻¹ ⊗ q(t + 1), 2 arccos |q(t) · q(t + 1)| (either sign of a
+    quaternion is the same rotation)."""
     if len(local) < 2:
         return np.zeros(0)
-    cosine = ((local[:-1] * local[1:]).sum(axis=(2, 3)) - 1) / 2  # trace(AᵀB) = Σ A∘B
-    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))).max(axis=1)
+    cosine = np.abs((local[:-1] * local[1:]).sum(axis=2)).min(axis=1)
+    return np.degrees(2 * np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
 def capture_jumps(source_turns: FloatArray) -> np.ndarray:
