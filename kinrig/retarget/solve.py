@@ -160,8 +160,14 @@ def solve_frames(
 class RootTurn:
     """Turns solved poses by H(t) about the root, through the root joint's Euler angles:
     R_euler' = R_orientᵀ · H · R_orient · R_euler (the root's world rotation is R_orient · R_euler). Of the two
-    Euler solutions of a rotation, (α, β, γ) and (α + π, π − β, γ + π) in rotate order, each frame takes the
-    one nearest (mod 2π) to the previous frame's, so the angles stay continuous through any turn."""
+    Euler solutions of a rotation, a = (α, β, γ) and b = (α + π, π − β, γ + π) in rotate order, each frame takes
+    the one nearest (mod 2π, largest component) to the previous frame's, shifted by whole turns to be nearest
+    to it, so the angles stay continuous through any turn.
+
+    Vectorised over frames: the distances are symmetric, d(b_t, b_t−1) = d(a_t, a_t−1) and d(b_t, a_t−1) =
+    d(a_t, b_t−1), so whether frame t changes solution does not depend on which one frame t − 1 took, and
+    the solution taken is the parity of the changes so far; the whole turns are then a running sum
+    (``np.unwrap``)."""
 
     def __init__(self, rig: Rig, model: mujoco.MjModel, turns: FloatArray) -> None:
         root = rig.root
@@ -188,18 +194,12 @@ class RootTurn:
         second = first.copy()
         second[:, [i, k]] += np.pi
         second[:, j] = np.pi - first[:, j]
-        near = angles[0].tolist()  # plain floats: a Python loop over 3-vectors beats numpy's per-call cost
-        chosen = np.empty_like(angles)
-        for t, (a, b) in enumerate(zip(first.tolist(), second.tolist(), strict=True)):
-            a, b = _nearest_turn(a, near), _nearest_turn(b, near)
-            near = (
-                a
-                if max(abs(x - y) for x, y in zip(a, near, strict=True))
-                <= max(abs(x - y) for x, y in zip(b, near, strict=True))
-                else b
-            )
-            chosen[t] = near
-        out[:, self.address] = chosen
+        # the first frame: the solution nearest to the pose as given; then a change wherever b_t−1 is nearer
+        stay = _turn_distance(first[1:], first[:-1]) <= _turn_distance(first[1:], second[:-1])
+        start = _turn_distance(first[:1], angles[:1]) > _turn_distance(second[:1], angles[:1])
+        chosen = np.where((np.cumsum(np.concatenate([start, ~stay])) % 2 == 1)[:, None], second, first)
+        chosen[0] -= math.tau * np.round((chosen[0] - angles[0]) / math.tau)
+        out[:, self.address] = np.unwrap(chosen, axis=0)
         return out
 
     def heading_change(self) -> FloatArray:
@@ -209,9 +209,9 @@ class RootTurn:
         return np.concatenate([[0.0], angles])
 
 
-def _nearest_turn(angles: list[float], near: list[float]) -> list[float]:
-    """``angles`` shifted by whole turns to be nearest to ``near``."""
-    return [a - math.tau * round((a - n) / math.tau) for a, n in zip(angles, near, strict=True)]
+def _turn_distance(a: FloatArray, b: FloatArray) -> FloatArray:
+    """(T,) the largest difference (mod 2π) between the angles of ``a`` and ``b`` (T, 3)."""
+    return np.asarray(np.abs(np.remainder(a - b + math.pi, math.tau) - math.pi).max(axis=1))
 
 
 def capture_turns(local: FloatArray) -> FloatArray:
