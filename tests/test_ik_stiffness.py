@@ -19,12 +19,14 @@ from kinrig.viewer.session import MAX_SUBSTEP, POSTURE
 
 
 def one_step(model: mujoco.MjModel, handles: list[int], stiffness: np.ndarray, seed: int) -> tuple:
-    """(step taken by the solver, J, r) for one undamped-error dls step from rest towards FK targets."""
+    """(step taken by the solver, J, r) for one undamped-error dls step from rest towards FK targets, the first
+    handle held at rest (with every handle moved, a solve starts relaxed to K = 1: kinrig.ik.solver)."""
     solver = IKSolver(model, handles, alpha=0.05, error_damping=0.0, max_iters=1, stiffness=stiffness)
     data = mujoco.MjData(model)
     data.qpos[:] = rest_qpos(model) + np.radians(np.random.default_rng(seed).uniform(-10, 10, model.nv))
     targets = solver.positions(data)
     reset_to_rest(model, data)
+    targets[0] = solver.positions(data)[0]
     start = data.qpos.copy()
     error = (targets - solver.positions(data)).ravel()
     mujoco.mj_comPos(model, data)
@@ -178,3 +180,24 @@ def test_joint_info_without_stiffness_still_loads(tmp_path: Path) -> None:
     path.write_text("0 stiffness\n")
     with pytest.raises(BundleError, match=r"jointInfo.txt:1:"):
         read_joint_info(path, 3)
+
+
+def test_a_move_of_every_handle_is_solved_with_stiffness_one(armadillo_skeleton: mujoco.MjModel) -> None:
+    """No handle held (every target moved, e.g. a whole-body pose): the solve is the K = 1 solve from its first
+    step; one handle held: the stiffness is in use."""
+    model = armadillo_skeleton
+    data = mujoco.MjData(model)
+    data.qpos[:] = rest_qpos(model) + np.radians(np.random.default_rng(4).uniform(-20, 20, model.nv))
+    moved = IKSolver(model).positions(data)
+    held = moved.copy()
+    reset_to_rest(model, data)
+    held[1] = IKSolver(model).positions(data)[1]
+    for targets, same in ((moved, True), (held, False)):
+        poses = []
+        for stiffness in (None, 1.0):
+            solver = IKSolver(model, stiffness=stiffness)
+            assert solver._scaled == (stiffness is None)
+            reset_to_rest(model, data)
+            assert solver.solve(data, targets).converged
+            poses.append(data.qpos.copy())
+        assert np.array_equal(poses[0], poses[1]) == same

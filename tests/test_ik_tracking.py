@@ -44,8 +44,8 @@ def viewer_solver(rig: Rig, model: mujoco.MjModel, stiffness: float | None = Non
 
 
 #: most iterations per frame on a whole-body path (every DOF moves, the wrist too): K = 1, and the default
-#: stiffness, which first tries the light joints and relaxes when they cannot do it alone (kinrig.ik.solver)
-PATH_ITERATIONS = {1.0: 6, None: 15}
+#: stiffness, which every frame of such a path relaxes from the first step (every handle moves: kinrig.ik.solver)
+PATH_ITERATIONS = {1.0: 6, None: 6}
 
 
 def follow(solver: IKSolver, path: list[np.ndarray]) -> Track:
@@ -72,12 +72,13 @@ def follow(solver: IKSolver, path: list[np.ndarray]) -> Track:
     return Track(np.array(path), *(np.array(v) for v in (errors, poses, iterations, converged, gradient)))
 
 
-def assert_smooth(track: Track, size: float, still: bool = True) -> None:
-    """No frame-to-frame jump beyond what the target motion explains; ``still``: the angles move smoothly too.
+def assert_smooth(track: Track, size: float) -> None:
+    """No frame-to-frame jump beyond what the target motion explains, and the angles move smoothly.
 
-    Known limit: with the default stiffness a whole-hand path (the wrist must turn every frame) switches
-    from frame to frame between light-joint steps and relaxed ones (kinrig.ik.solver, "Stiffness and
-    pinning"), so its angles are less smooth (median second difference ~0.1 rad); the errors stay smooth."""
+    With the default stiffness a whole-hand path (the wrist must turn every frame) used to switch from frame
+    to frame between light-joint steps and relaxed ones (median second difference ~0.16 rad); now every
+    handle moves on every frame, so each frame is solved relaxed (kinrig.ik.solver, "Stiffness and pinning")
+    and the angles are as smooth as with K = 1 (~0.008 rad)."""
     total = np.linalg.norm(track.errors, axis=1)  # ‖r‖ over all handles
     moved = np.linalg.norm((track.targets[1:] - track.targets[:-1]).reshape(len(total) - 1, -1), axis=1)
     # a solve never ends with a larger error than it started with, and it starts at the last frame's pose
@@ -91,9 +92,7 @@ def assert_smooth(track: Track, size: float, still: bool = True) -> None:
     assert jump <= 1e-3 * size, f"a handle's error jumped {jump / size:.3g} L beyond the targets' motion"
     # the pose moves smoothly: median second difference of the angles (the old DLS: ~0.2 rad)
     accel = np.abs(track.poses[2:] - 2 * track.poses[1:-1] + track.poses[:-2]).max(axis=1)
-    assert not still or np.median(accel) <= 0.05, (
-        f"the pose jitters: median second difference {np.median(accel):.3f} rad"
-    )
+    assert np.median(accel) <= 0.05, f"the pose jitters: median second difference {np.median(accel):.3f} rad"
 
 
 def assert_settled(track: Track) -> None:
@@ -156,7 +155,7 @@ def test_a_reachable_smooth_path_converges_every_frame_in_few_iterations(
     track = follow(solver, path)
     assert track.converged.all(), np.flatnonzero(~track.converged)
     assert track.iterations.max() <= PATH_ITERATIONS[stiffness], track.iterations
-    assert_smooth(track, rig.size(), still=stiffness is not None or name != "hand")
+    assert_smooth(track, rig.size())
 
 
 @pytest.mark.parametrize("stiffness", [1.0, None])
@@ -172,7 +171,7 @@ def test_a_target_pushed_out_of_reach_and_back_settles_smoothly(
     assert track.converged[reachable].all(), np.flatnonzero(reachable & ~track.converged)
     back = np.flatnonzero(reachable)[np.flatnonzero(reachable) > FRAMES // 2]
     assert track.iterations[back[1:]].max() <= PATH_ITERATIONS[stiffness]  # back on a reachable path: a few
-    assert_smooth(track, rig.size(), still=stiffness is not None or name != "hand")
+    assert_smooth(track, rig.size())
     assert_settled(track)
 
 

@@ -14,8 +14,8 @@ its angle is within ``orientation_tol`` too. Everything below applies to the sta
 that the error-dependent damping β_e‖r‖² counts the orientation rows at ``ORIENTATION_DAMPING`` (1/16) of
 their share, as if ℓ were L/4 there: with ℓ = L a radian left to turn damped like a whole character's size
 of distance, which held back the first steps of a whole-body frame pose (measured on the benchmark's frame
-cases: the armadillo's 50 take 5.5 iterations on average instead of 6.1, the critter's a median of 7
-instead of 8.5; counted at 0, 5.5 and 7 too).
+cases: the armadillo's 50 take 4.26 iterations on average instead of 4.94, the critter's a median of 5
+instead of 7; counted at 0, 4.24 and 5 too).
 
 with the damping (``dls``)
 
@@ -60,12 +60,17 @@ is ``Δθ = K⁻¹Jᵀ(JK⁻¹Jᵀ + λI)⁻¹ r`` — and ``pinv`` and ``transp
 step of least Σ k_d Δθ_d² that solves JΔθ = r, transpose Δθ = γ K⁻¹Jᵀr. A pinned DOF has s = 0 (k = ∞): its
 column is 0, its step 0, and the posture pull leaves it alone, so it never moves. K = I skips the scaling
 entirely: the solver is then exactly the one without stiffness.
-Stiffness is a preference, not a constraint: when a step with it keeps more than ``RELAX_RATIO`` (¼) of the
-error — the light joints cannot do the move alone, for example every target moved with the whole body —
-the rest of the solve runs with K = I (pins stay). A one-limb drag converges on the first steps and never
-relaxes; the benchmark's random whole-body poses relax after a step or two and take 5 iterations instead of
-4. The switch is per solve, so a whole-body path that needs the stiff joints every frame alternates between
-stiff and relaxed frames, and its angles are less smooth than with K = I (the errors stay smooth).
+Stiffness is a preference, not a constraint. It keeps the joints that carry *held* handles still, so a solve
+in which no handle is held — at least two handles have targets and every one of them starts out of
+tolerance, for example every target moved with the whole body — runs with K = I from its first step (pins
+stay). Otherwise, when a step with it keeps more than ``RELAX_RATIO`` (¼) of the error — the light joints
+cannot do the move alone — the rest of the solve runs with K = I. A one-limb drag (the other handles held)
+converges on the first steps and never relaxes. The benchmark's random whole-body poses, which only
+relaxed after a step or two of the light joints, took 5.06 iterations on average on the armadillo and
+5.78 on the critter that way and take 4.2 and 4.46 relaxed from the start (K = I: 4.2 and 4.46 too).
+The switch is per solve, so a path on which only some handles move but that needs the stiff joints every
+frame alternates between stiff and relaxed frames, and its angles are less smooth than with K = I (the
+errors stay smooth).
 A step that is rejected is retried without the posture pull (a plain descent step, which a large enough
 damping always makes acceptable; the pull alone can raise the error forever when the stiff joints cannot
 undo it).
@@ -85,9 +90,12 @@ gains about the whole remaining error, more than tol. Measured with the viewer's
 hand, dragon and critter, targets held up to 3 sizes out of reach: still (≤ 1e-6 rad per solve) after at
 most 16 solves (tests/test_ik_hold.py: after 30).
 
-**Bounded steps.** The error is shortened to r ← r · min(1, E/‖r‖) (E = ``max_error``, default the model
-size L) — the same stationary points, but a target far out of reach pulls no harder than one at distance
-E — ‖Δθ‖₂ is capped at ``max_step`` radians, and a non-finite step is never applied, so qpos stays finite
+**Bounded steps.** The position rows of the error are shortened to r ← r · min(1, E/‖r‖) (E =
+``max_error``, default the model size L; ‖r‖ weighted) — the same stationary points, but a target far out
+of reach pulls no harder than one at distance E. The orientation rows are bounded by π ℓ each on their own
+and are not shortened: shortened with the positions, a whole-body frame pose (‖ℓe‖ ≈ 2L from its turns
+alone) took 5.16 iterations instead of 4.26 on the armadillo (K = I, the benchmark's frame cases).
+‖Δθ‖₂ is capped at ``max_step`` radians, and a non-finite step is never applied, so qpos stays finite
 for any target. **Joint limits**: see :mod:`kinrig.ik.limits`. **Sub-steps**: see
 :mod:`kinrig.ik.substeps`; the first piece that does not converge ends the sub-stepping (the later pieces
 are out of reach too) and the rest of the move is solved in one piece.
@@ -462,6 +470,8 @@ class IKSolver:
         self._uniform = bool((self._row_scale == 1.0).all())
         self._counted = weights > 0  # handles that must reach their targets to converge
         self._all_counted = bool(self._counted.all())
+        self._targeted = self._counted | (self._orient_weights > 0)  # handles with a target of some kind
+        self._several = int(self._targeted.sum()) > 1
 
     @property
     def posture_weight(self) -> float:
@@ -634,6 +644,10 @@ class IKSolver:
             total = float(dot(flat, flat))
             if total <= quick or ((total <= each or quick < 0) and self._all_within(tol2, turn2)):
                 return iteration, True
+            if stiff and iteration == 0 and self._all_moved(tol2, turn2):
+                stiff = False  # no handle is held: nothing for the stiffness to keep still (module docstring)
+                self._active_scale = self._free
+                scaled = self._has_pins
             if uniform:
                 merit = total
             else:
@@ -672,10 +686,16 @@ class IKSolver:
                 retry = False
             elif boost > 1.0:
                 boost = max(1.0, boost * BOOST_DOWN)
-            span = total if uniform else merit  # the weighted error: zero-weight rows do not count
-            if span > reach2:  # a target far out of reach pulls no harder than one at max_error
-                flat *= math.sqrt(reach2 / span)
-                total *= reach2 / span
+            if not oriented:
+                span = total if uniform else merit  # the weighted error: zero-weight rows do not count
+                if span > reach2:  # a target far out of reach pulls no harder than one at max_error
+                    flat *= math.sqrt(reach2 / span)
+                    total *= reach2 / span
+            else:  # only the position rows are shortened (see "Bounded steps")
+                span = float(dot(positions, positions)) if uniform else self._position_merit()
+                if span > reach2:
+                    positions *= math.sqrt(reach2 / span)
+                    total = float(dot(flat, flat))
             com_pos(model, data)
             if jac_blocks is not None:
                 for block, turning, site in jac_blocks:
@@ -756,6 +776,22 @@ class IKSolver:
         for row, frame, goal in self._orient_rows:
             sub(row, frame, goal)
         self._rot_error *= self.orientation_length
+
+    def _position_merit(self) -> float:
+        """Σ w_h‖t_h − p_h‖², the position rows' part of the weighted error (after ``weighted`` is set)."""
+        rows = self._weighted[: 3 * self.count]
+        return float(rows @ rows)
+
+    def _all_moved(self, tol2: float, turn2: float) -> bool:
+        """Every handle that has a target (a weight, or an orientation weight) is out of tolerance, and there
+        are at least two: no handle is held."""
+        if not self._several:
+            return False
+        out = (self._error * self._error).sum(axis=1) > tol2
+        out &= self._counted
+        if self._oriented.size:
+            out[self._oriented] |= (self._rot_error * self._rot_error).sum(axis=1) > turn2
+        return bool(out[self._targeted].all())
 
     def _all_within(self, tol2: float, turn2: float = math.inf) -> bool:
         per_handle = (self._error * self._error).sum(axis=1)
