@@ -41,11 +41,12 @@ MAX_CHANGE_DEG = 20.0
 #: a capture "jumps" in a frame where one of its joints turns by more than this (degrees)
 JUMP_DEG = 20.0
 #: the first frame (from rest, maybe far away): steps per sub-step, sub-step length in model sizes, and
-#: how often a settled solve is restarted while that still lowers the error. 40 steps: a piece whose target
-#: is out of reach (the CMU walk's first frame is a T-pose, its hands 17 % of the size beyond the armadillo's)
-#: spends all of them creeping along the valley of closest poses; 200 cost 15 ms there (a third of the
-#: armadillo's retarget) for errors within 0.02 % of the size of 40's on every start frame tried
-FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 40, 0.02, 50
+#: how often a settled solve is restarted while that still lowers the error. A piece whose target is out of
+#: reach (the CMU walk's first frame is a T-pose, its hands 17 % of the size beyond the armadillo's) spends
+#: all its steps creeping along the valley of closest poses: 200 steps and 0.02-size pieces cost 15 ms there
+#: (a third of the armadillo's retarget); 20 and 0.1 cost 1.5 ms, for first-frame errors within 0.1 % of the
+#: size of theirs on every start frame tried (walk onto critter and armadillo, pybvh onto critter)
+FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 20, 0.1, 50
 
 
 @dataclass
