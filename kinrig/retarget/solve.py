@@ -127,32 +127,40 @@ def solve_frames(
     capped = np.zeros(frames, dtype=bool)
     cap = math.inf if max_change_deg is None else math.radians(max_change_deg)
     headings = np.zeros(frames) if turn is None else turn.heading_change()
+    limits = (cap - 2.0 * headings).tolist()  # room for the root's share of the capture's own turn
+    free = [True] + ([False] * (frames - 1) if jumps is None else jumps.tolist())  # frames the cap leaves alone
+    # the first frame starts from rest, maybe far away: long, sub-stepped
+    solver.max_iters, solver.max_substep = FIRST_ITERS, FIRST_SUBSTEP * solver.size
+    result = solver.solve(data, targets[0])
+    for _ in range(FIRST_REPEATS):  # a settled solve restarts with fresh damping: repeat while that still helps
+        before = float(result.errors.max())
+        if result.converged:
+            break
+        result = solver.solve(data, targets[0])
+        if float(result.errors.max()) > before * (1 - 1e-6):
+            break
+    solver.max_iters, solver.max_substep = max_iters, None
+    step = np.empty(model.nq)
     for f in range(frames):
-        if f < 2:  # the first frame starts from rest, maybe far away: long, sub-stepped (then back to normal)
-            solver.max_iters = FIRST_ITERS if f == 0 else max_iters
-            solver.max_substep = FIRST_SUBSTEP * solver.size if f == 0 else None
-        result = solver.solve(data, targets[f])
-        if f == 0:  # a settled solve restarts with fresh damping: repeat while that still helps
-            for _ in range(FIRST_REPEATS):
-                before = float(result.errors.max())
-                if result.converged:
-                    break
-                result = solver.solve(data, targets[f])
-                if float(result.errors.max()) > before * (1 - 1e-6):
-                    break
-        qpos[f] = data.qpos
+        if f:
+            result = solver.solve(data, targets[f])
+        pose = qpos[f]
+        pose[:] = data.qpos
         errors[f] = result.errors
         converged[f] = result.converged
-        if f and not (jumps is not None and jumps[f - 1]):
-            step = qpos[f] - qpos[f - 1]
-            largest = float(np.abs(step).max())
-            limit = cap - 2.0 * headings[f]  # room for the root's share of the capture's own turn
-            if largest > limit:
-                qpos[f] = qpos[f - 1] + step * (max(limit, 0.0) / largest)
-                data.qpos[:] = qpos[f]
-                errors[f] = np.linalg.norm(solver.positions(data) - targets[f], axis=1)
-                converged[f] = False
-                capped[f] = True
+        if free[f]:
+            continue
+        np.subtract(pose, qpos[f - 1], out=step)
+        limit = limits[f]
+        if limit >= 0 and float(np.dot(step, step)) <= limit * limit:
+            continue  # max |Δθ| ≤ ‖Δθ‖₂ ≤ the cap: the common case, without the slower max
+        largest = float(np.abs(step).max())
+        if largest > limit:
+            pose[:] = qpos[f - 1] + step * (max(limit, 0.0) / largest)
+            data.qpos[:] = pose
+            errors[f] = np.linalg.norm(solver.positions(data) - targets[f], axis=1)
+            converged[f] = False
+            capped[f] = True
     if turn is not None:
         qpos = turn(qpos)
     return qpos, errors, converged, capped
