@@ -749,9 +749,8 @@ class IKSolver:
     def _scaled_rule(self, jac: FloatArray, residual: FloatArray, damping: float, out: FloatArray) -> None:
         """The rule on J̃ = J S, then Δθ = S Δφ with S = K^-½ (0 on pinned DOFs; see the module docstring)."""
         scale, rule = self._active_scale, self._rule
-        if isinstance(rule, DampedLeastSquares) and rule.dual:  # Δθ = S²Jᵀ(JS²Jᵀ + λI)⁻¹r: one product fewer
-            np.multiply(jac, self._free if scale is self._free else self._scale2, out=self._jac_scaled)
-            rule.weighted(self._jac_scaled, jac, residual, damping, out)
+        if isinstance(rule, DampedLeastSquares) and rule.dual:  # Δθ = S²Jᵀ(JS²Jᵀ + λI)⁻¹r: no J̃ formed
+            rule.weighted(jac, self._free if scale is self._free else self._scale2, residual, damping, out)
             return
         np.multiply(jac, scale, out=self._jac_scaled)
         rule(self._jac_scaled, residual, damping, out)

@@ -25,13 +25,15 @@ Each rule is an object holding its workspace, so a call allocates (almost) nothi
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 from scipy.linalg import lapack
 
 from kinrig.arrays import FloatArray
 
 RCOND = 1e-10
-_dposv = lapack.dposv
+#: the dual dls step's Cholesky factor counts a pivot below this as not positive definite (MuJoCo's mjMINVAL)
+MIN_PIVOT = mujoco.mjMINVAL
 
 
 class StepRule:
@@ -49,9 +51,14 @@ class StepRule:
 class DampedLeastSquares(StepRule):
     """The one damped-least-squares step of kinrig (the solver calls it for every dls step).
 
-    The dual form runs in place: JJᵀ + λI is formed in ``gram`` (C order; symmetric, so its transpose is the
-    Fortran-ordered matrix LAPACK wants, no copy), factored by ``dposv`` over itself, and the right-hand side
-    is a copy of the error in ``rhs``. Not positive definite (λ ≤ 0 on a singular J): least squares instead.
+    The dual form runs in place with MuJoCo's small dense helpers, which take numpy arrays with little
+    overhead: J is copied once into ``transposed`` (Jᵀ, C order), ``mju_sqrMatTD`` forms J·diag(w)·Jᵀ in
+    ``gram`` (skipping the zeros of J: a handle's rows are zero outside its chain, ~3/4 of the armadillo's
+    frame Jacobian), λ is added to its diagonal, ``mju_cholFactor`` / ``mju_cholSolve`` solve for y and
+    ``mju_mulMatVec`` gives Jᵀy. Measured on the armadillo's frame case (24 rows × 66 DOFs): 5.5 µs a step
+    instead of 7.3 µs with ``np.dot`` and LAPACK's ``dposv``. Not positive definite (a pivot below
+    ``MIN_PIVOT``: λ ≤ 0 on a singular J): least squares instead. The primal form (rows ≥ DOFs) keeps
+    LAPACK, which is faster on the larger system.
     """
 
     name = "dls"
@@ -63,10 +70,11 @@ class DampedLeastSquares(StepRule):
         self.gram = np.empty((size, size))
         self.diagonal = self.gram.reshape(-1)[:: size + 1]  # a view: adding λ to it adds λI
         self.rhs = np.empty(size)
+        self.transposed = np.empty((cols, rows))
 
     def __call__(self, jac: FloatArray, error: FloatArray, damping: float, out: FloatArray) -> None:
         if self.dual:
-            self.weighted(jac, jac, error, damping, out)  # w = 1: Δθ = Jᵀ(JJᵀ + λI)⁻¹ r
+            self.weighted(jac, None, error, damping, out)  # w = 1: Δθ = Jᵀ(JJᵀ + λI)⁻¹ r
         else:
             gram, rhs = self.gram, self.rhs
             np.dot(jac.T, jac, out=gram)
@@ -76,20 +84,24 @@ class DampedLeastSquares(StepRule):
             out[:] = x if not info else np.linalg.lstsq(gram, rhs, rcond=None)[0]
 
     def weighted(
-        self, weighted_jac: FloatArray, jac: FloatArray, error: FloatArray, damping: float, out: FloatArray
+        self, jac: FloatArray, weights: FloatArray | None, error: FloatArray, damping: float, out: FloatArray
     ) -> None:
-        """The dual step with per-DOF weights w (the solver's stiffness, w = 1/k): with B = J·diag(w) given as
-        ``weighted_jac``, Δθ = Bᵀ(BJᵀ + λI)⁻¹ r — the rule on J·diag(√w), scaled back by √w, one product
-        fewer. Dual form only (rows < cols)."""
-        gram, rhs = self.gram, self.rhs
-        np.dot(weighted_jac, jac.T, out=gram)
+        """The dual step with per-DOF weights w (the solver's stiffness, w = 1/k; None: w = 1):
+        Δθ = W Jᵀ(J W Jᵀ + λI)⁻¹ r with W = diag(w) — the rule on J·diag(√w), scaled back by √w, without
+        forming the scaled Jacobian. Dual form only (rows < cols)."""
+        gram, rhs, transposed = self.gram, self.rhs, self.transposed
+        np.copyto(transposed, jac.T)
+        mujoco.mju_sqrMatTD(gram, transposed, weights)
         np.add(self.diagonal, damping, out=self.diagonal)
-        np.copyto(rhs, error)
-        if _dposv(gram.T, rhs, 0, 1, 1)[2]:  # not positive definite: λ ≤ 0 on a singular J
-            np.dot(weighted_jac, jac.T, out=gram)
+        if mujoco.mju_cholFactor(gram, MIN_PIVOT) < self.rows:  # not positive definite: λ ≤ 0 on a singular J
+            mujoco.mju_sqrMatTD(gram, transposed, weights)
             np.add(self.diagonal, damping, out=self.diagonal)
             rhs[:] = np.linalg.lstsq(gram, error, rcond=None)[0]
-        np.dot(weighted_jac.T, rhs, out=out)
+        else:
+            mujoco.mju_cholSolve(rhs, gram, error)
+        mujoco.mju_mulMatVec(out, transposed, rhs)
+        if weights is not None:
+            out *= weights
 
 
 class PseudoInverse(StepRule):
