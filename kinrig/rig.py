@@ -166,9 +166,10 @@ class Rig:
         """(n, 3) world positions of the joints at rest."""
         return self.global_transforms()[:, :3, 3].copy()
 
-    def size(self) -> float:
-        """A length scale of the character: the bounding-box diagonal of mesh and joints."""
-        points = np.vstack([self.vertices, self.rest_joint_positions()])
+    def size(self, rest: FloatArray | None = None) -> float:
+        """A length scale of the character: the bounding-box diagonal of mesh and joints (``rest``: the
+        joints' rest positions if the caller has them, :meth:`rest_joint_positions`)."""
+        points = np.vstack([self.vertices, self.rest_joint_positions() if rest is None else rest])
         return float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
 
     def limited_around_rest(self, span_deg: float) -> Rig:

@@ -126,6 +126,8 @@ def sample_positions(positions: FloatArray, fps_in: float, fps_out: float) -> tu
     duration = (frames - 1) / fps_in
     count = int(math.floor(duration * fps_out + 1e-9)) + 1
     times = np.arange(count) / fps_out
+    if fps_out == fps_in:  # every frame as it is (the common case: no copy)
+        return times, positions[:count]
     u = np.clip(times * fps_in, 0, frames - 1)
     k = np.minimum(np.floor(u).astype(np.int64), max(frames - 2, 0))
     w = (u - k)[:, None, None] if frames > 1 else np.zeros((count, 1, 1))
@@ -161,9 +163,9 @@ def retarget(
     source_frames = positions.shape[0]
     times, positions = sample_positions(positions, motion.fps, out_fps)
     nearest = np.minimum(np.round(times * motion.fps).astype(np.int64), source_frames - 1)
-    source_turns = capture_turns(local[nearest])
+    source_turns = capture_turns(local if out_fps == motion.fps else local[nearest])
     rest = rig.rest_joint_positions()
-    size = rig.size()
+    size = rig.size(rest)
     root = rig.root
     bvh_parts = [parse_name(n)[:2] for n in motion.names]
     rig_parts = [parse_name(n)[:2] if rig.names else (None, None) for n in (rig.names or [""] * rig.num_joints)]
