@@ -9,8 +9,10 @@ steps θ ← θ + Δθ by the chosen rule (:mod:`kinrig.ik.steps`) on the weight
 
 **Orientation targets** add three rows per handle with an orientation weight w_o: ℓ·e with e = log(R_t R_hᵀ)
 the rotation vector still to turn (:mod:`kinrig.ik.frames`), Jacobian ℓ·J_r (``mj_jacSite``'s ``jacr``) and
-weight w_o; ℓ = ``orientation_length`` (default L) makes radians lengths, and such a handle has converged when
-its angle is within ``orientation_tol`` too. Everything below applies to the stacked rows unchanged, except
+weight w_o — computed in the target's frame, ℓ R_tᵀe and ℓ R_tᵀJ_r, which is the same system with those rows
+turned (no norm or step changes) and cheaper (see ``_orientation_rows``); ℓ = ``orientation_length``
+(default L) makes radians lengths, and such a handle has converged when its angle is within
+``orientation_tol`` too. Everything below applies to the stacked rows unchanged, except
 that the error-dependent damping β_e‖r‖² counts the orientation rows at ``ORIENTATION_DAMPING`` (1/16) of
 their share, as if ℓ were L/4 there: with ℓ = L a radian left to turn damped like a whole character's size
 of distance, which held back the first steps of a whole-body frame pose (measured on the benchmark's frame
@@ -113,7 +115,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from kinrig.arrays import FloatArray, IntArray
-from kinrig.ik.frames import CONJUGATE, angle_between, slerp, unit_quaternions
+from kinrig.ik.frames import angle_between, slerp, unit_quaternions
 from kinrig.ik.handles import Handle, HandleSet, VertexHandle
 from kinrig.ik.limits import HOLD_ROUNDS, JointLimits
 from kinrig.ik.steps import METHODS, DampedLeastSquares, StepRule, make_rule
@@ -445,7 +447,10 @@ class IKSolver:
             self._rot_error = self._residual[3 * self.count :].reshape(oriented.size, 3)
             self._jac = np.zeros((rows, cols))
             self._jac_rows = self.handle_set.jacobian_rows(self._jac[: 3 * self.count])
-            self._jacr_rows = [self._jac[3 * (self.count + i) : 3 * (self.count + i) + 3] for i in range(oriented.size)]
+            #: J_r of each oriented handle as mj_jacSite gives it (world); its rows are ℓ R_tᵀ J_r (_solve_piece)
+            self._jacr = np.zeros((oriented.size, 3, cols))
+            self._jacr_rows = list(self._jacr)
+            self._jac_turn = self._jac[3 * self.count :].reshape(oriented.size, 3, cols)
             only_joints = self.handle_set.only_joints
             jacr = dict(zip(oriented.tolist(), self._jacr_rows, strict=True))
             #: (position block, orientation block or None, site) for the inlined mj_jacSite calls
@@ -456,10 +461,12 @@ class IKSolver:
             self._left = np.zeros(rows)
             self._jac_scaled = np.zeros((rows, cols))
             self._orient_bodies = self._frame_bodies[oriented]
-            self._goal_conj = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
-            self._frame_conj = np.zeros((oriented.size, 4))
-            #: (residual row, q̄_h, q̄_t) views for the per-handle mju_subQuat calls
-            self._orient_rows = list(zip(self._rot_error, self._frame_conj, self._goal_conj, strict=True))
+            self._goal_quats = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
+            self._goal_matrices = np.zeros((oriented.size, 9))
+            self._goal_frames = np.zeros((oriented.size, 3, 3))  # ℓ R_tᵀ, for the whole piece
+            #: (residual row, q_t, the frame's xquat row) views for the mju_subQuat calls, for ``_rows_data``
+            self._orient_rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+            self._rows_data: mujoco.MjData | None = None
             self._last_qpos = b""
             if hasattr(self, "_rule"):
                 self.method = self._method  # a rule sized for the new rows
@@ -626,7 +633,7 @@ class IKSolver:
         stiff = scaled  # the stiffness is in use (until relaxed; pinned DOFs stay pinned)
         self._active_scale = self._scale
         last = self.max_iters
-        subtract, dot, multiply, copyto = np.subtract, np.dot, np.multiply, np.copyto
+        subtract, dot, multiply, copyto, matmul = np.subtract, np.dot, np.multiply, np.copyto, np.matmul
         saved = self._saved
         best = math.inf  # the weighted error Σ w‖e‖² at ``saved`` (inf: nothing kept yet)
         damped = isinstance(rule, DampedLeastSquares)
@@ -705,8 +712,8 @@ class IKSolver:
                 if oriented:
                     for turning, handle in zip(self._jacr_rows, self._oriented.tolist(), strict=True):
                         jac_site(model, data, None, turning, handle_set.sites[handle_set.joint_rows.index(handle)])
-            if oriented:
-                jac[3 * self.count :] *= length  # rows of ℓ · rotation vector
+            if oriented:  # rows ℓ R_tᵀ J_r, of ℓ · the rotation vector in the target's frame
+                matmul(self._goal_frames, self._jacr, out=self._jac_turn)
             residual = flat
             if not uniform:
                 jac *= row_scale[:, None]
@@ -765,15 +772,31 @@ class IKSolver:
             self._orientation_rows(data)
 
     def _set_goal_quats(self, quats: FloatArray) -> None:
-        np.multiply(quats, CONJUGATE, out=self._goal_conj)  # q̄_t, for the whole piece
+        """The piece's target orientations q_t and ℓ R_tᵀ (the rotation of the orientation rows)."""
+        np.copyto(self._goal_quats, quats)
+        for matrix, quat in zip(self._goal_matrices, self._goal_quats, strict=True):
+            mujoco.mju_quat2Mat(matrix, quat)
+        m = self._oriented.size
+        np.multiply(
+            self._goal_matrices.reshape(m, 3, 3).transpose(0, 2, 1), self.orientation_length, out=self._goal_frames
+        )
 
     def _orientation_rows(self, data: mujoco.MjData) -> None:
-        """ℓ · e for each oriented handle, into the orientation rows of the residual: e = log(q_t ⊗ q̄_h)
-        (kinrig.ik.frames) as MuJoCo's ``mju_subQuat(e, q̄_h, q̄_t)`` (q̄_t ⊗ exp(e) = q̄_h), the shorter way."""
-        np.multiply(data.xquat[self._orient_bodies], CONJUGATE, out=self._frame_conj)
+        """ℓ · v for each oriented handle, into the orientation rows of the residual: v = R_tᵀ e, the rotation
+        vector e = log(q_t ⊗ q̄_h) (kinrig.ik.frames) in the target's frame, which is MuJoCo's
+        ``mju_subQuat(v, q_t, q_h)`` (q_h ⊗ exp(v) = q_t, the shorter way) straight from ``xquat``: q_e = q_h
+        exp(v) q̄_h = q_t exp(v) q̄_t, so e = R_h v = R_t v. The rows' Jacobian is then ℓ R_tᵀ J_r (R_t fixed
+        for the piece); the system is the same up to the rotation of those rows, which changes no norm and no
+        step (JᵀJ, Jᵀr and the dual step are unchanged). Measured: 3.4 µs for four handles instead of 5.7 µs
+        (conjugating xquat each time)."""
+        if data is not self._rows_data:  # views of this data's frame orientations, bound once
+            xquat = data.xquat
+            frames = [xquat[b] for b in self._orient_bodies.tolist()]
+            self._orient_rows = list(zip(self._rot_error, self._goal_quats, frames, strict=True))
+            self._rows_data = data
         sub = mujoco.mju_subQuat
-        for row, frame, goal in self._orient_rows:
-            sub(row, frame, goal)
+        for row, goal, frame in self._orient_rows:
+            sub(row, goal, frame)
         self._rot_error *= self.orientation_length
 
     def _position_merit(self) -> float:
