@@ -18,6 +18,8 @@ the rotation of constant angular speed from q_0 to q_1.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -98,7 +100,9 @@ def unit_quaternions(value: ArrayLike, count: int, name: str = "orientations") -
         raise ValueError(f"{name} must be a ({count}, 4) array of quaternions (w, x, y, z)") from None
     if quats.shape != (count, 4):
         raise ValueError(f"{name} must have shape ({count}, 4) (quaternions w, x, y, z), got {quats.shape}")
-    norms = np.sqrt((quats * quats).sum(axis=1))
-    if not np.isfinite(quats).all() or (norms < 1e-9).any():
+    norms = np.sqrt((quats * quats).sum(axis=1, keepdims=True))
+    # a NaN fails both tests, an infinite component the second (its norm is infinite)
+    if not (norms.min() >= 1e-9 and norms.max() < math.inf):
         raise ValueError(f"{name} must be finite, non-zero quaternions")
-    return np.asarray(quats / norms[:, None], dtype=np.float64)
+    quats /= norms
+    return quats

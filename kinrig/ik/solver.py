@@ -464,6 +464,9 @@ class IKSolver:
             self._goal_quats = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
             self._goal_matrices = np.zeros((oriented.size, 9))
             self._goal_frames = np.zeros((oriented.size, 3, 3))  # ℓ R_tᵀ, for the whole piece
+            self._goal_pairs = list(zip(self._goal_matrices, self._goal_quats, strict=True))  # for mju_quat2Mat
+            self._goal_transposed = self._goal_matrices.reshape(oriented.size, 3, 3).transpose(0, 2, 1)
+            self._angles = np.zeros(self.count)  # the result's angle per handle (0 without orientation)
             #: (residual row, q_t, the frame's xquat row) views for the mju_subQuat calls, for ``_rows_data``
             self._orient_rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []
             self._rows_data: mujoco.MjData | None = None
@@ -566,9 +569,11 @@ class IKSolver:
         self._last_goal, self._last_qpos = key, data.qpos.tobytes()
         if self.max_substep is not None:
             self._last_targets = (goal.copy(), goal_quats.copy())
-        angles = np.zeros(self.count)
         if oriented.size:
+            angles = self._angles.copy()
             angles[oriented] = np.hypot.reduce(self._rot_error, axis=1) / self.orientation_length
+        else:
+            angles = np.zeros(self.count)
         return IKResult(iterations, np.hypot.reduce(self._error, axis=1), converged, angles)
 
     def _substep_start(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
@@ -774,12 +779,10 @@ class IKSolver:
     def _set_goal_quats(self, quats: FloatArray) -> None:
         """The piece's target orientations q_t and ℓ R_tᵀ (the rotation of the orientation rows)."""
         np.copyto(self._goal_quats, quats)
-        for matrix, quat in zip(self._goal_matrices, self._goal_quats, strict=True):
-            mujoco.mju_quat2Mat(matrix, quat)
-        m = self._oriented.size
-        np.multiply(
-            self._goal_matrices.reshape(m, 3, 3).transpose(0, 2, 1), self.orientation_length, out=self._goal_frames
-        )
+        to_matrix = mujoco.mju_quat2Mat
+        for matrix, quat in self._goal_pairs:
+            to_matrix(matrix, quat)
+        np.multiply(self._goal_transposed, self.orientation_length, out=self._goal_frames)
 
     def _orientation_rows(self, data: mujoco.MjData) -> None:
         """ℓ · v for each oriented handle, into the orientation rows of the residual: v = R_tᵀ e, the rotation
