@@ -167,10 +167,14 @@ def _local_frames(
                 turns += 1
             else:
                 translations[axis, j] += columns_first[first[j] + k]
-    for (_, k), slot in sorted(slots.items()):
+    for (turn, k), slot in sorted(slots.items()):
         js, columns = (np.array(column) for column in zip(*slot, strict=True))
         half = np.radians(columns_first[columns]) / 2
         c, s = np.cos(half), np.sin(half)
+        if turn == 0:  # q is still 1: the product is the channel's own quaternion
+            quaternions[0, js] = c
+            quaternions[k + 1, js] = s
+            continue
         i, j = (k + 1) % 3 + 1, (k + 2) % 3 + 1
         w, qk, qi, qj = quaternions[0, js], quaternions[k + 1, js], quaternions[i, js], quaternions[j, js]
         quaternions[0, js] = w * c - qk * s
