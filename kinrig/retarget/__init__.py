@@ -50,8 +50,8 @@ __all__ = ["Retargeted", "SourceSkeleton", "frame_range", "ik_model", "retarget"
 class Retargeted:
     """A retargeted clip: ``qpos`` (T, nq) at ``times`` (T,) seconds, the root's translation ``root`` (T, 3)
     (its rest position plus the capture's scaled travel; None with ``in_place``), the handles' ``targets``
-    (T, k, 3) and ``errors`` (T, k), the capture's joints in the character's frame ``source`` (T, J, 3)
-    (its root where the character's root is, for drawing beside it), and the ``quality`` report."""
+    (T, k, 3) and ``errors`` (T, k), the capture's joints ``capture`` (T, J, 3) (BVH frame and units, at
+    ``times``) and in the character's frame :attr:`source`, and the ``quality`` report."""
 
     motion: Motion
     handles: HandleMap
@@ -62,11 +62,19 @@ class Retargeted:
     root: FloatArray | None
     targets: FloatArray
     errors: FloatArray
-    source: FloatArray
+    capture: FloatArray
     quality: Quality
     mapping: list[str]  # 'hand_L (14) <- LeftHand' for each handle
     frames: slice  # the BVH frames used
     origin: FloatArray  # the character's root at rest
+
+    @property
+    def source(self) -> FloatArray:
+        """(T, J, 3) the capture's joints in the character's frame, its root where the character's root is
+        (for drawing beside it): computed when asked for."""
+        base = self.origin if self.root is None else self.root
+        a = self.alignment
+        return np.asarray(base[..., None, :] + a.scale * (self.capture - self.capture[:, :1]) @ a.rotation.T)
 
     def clip(self, model: mujoco.MjModel, character: str | None = None) -> Clip:
         """The result in kinrig's clip format, with the quality report in its header."""
@@ -191,8 +199,6 @@ def retarget(
     )
     targets = rest[root] + np.einsum("fij,fkj->fki", turns, targets - rest[root])  # world targets
     travel = None if in_place else rest[root] + root_path(positions, alignment)
-    base = rest[root] if travel is None else travel
-    source = base[..., None, :] + alignment.scale * (positions - positions[:, :1]) @ alignment.rotation.T
     labels = [handle_label(rig, j) for j in handle_map.joints]
     dof_names = [""] * model.nq
     for j in range(model.njnt):
@@ -210,7 +216,7 @@ def retarget(
         travel,
         targets,
         errors,
-        source,
+        positions,
         report,
         handle_map.describe(rig, motion),
         frames,
