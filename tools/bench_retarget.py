@@ -7,7 +7,9 @@ alignment, IK of every frame warm-started, the quality report), fastest of ``--r
 second = frames / that time. mink: one position-only ``FrameTask`` per handle site, ``solve_ik`` with daqp
 (its default configuration limits: the model's joint ranges), dt = 1, on exactly the targets kinrig's IK
 solved (the capture's facing taken out), warm-started from the previous frame's pose, iterated each frame
-until every handle is within the same tolerance or the same iteration cap; only this loop is timed.
+until every handle is within the same tolerance or the same iteration cap; only this loop is timed, fastest
+of ``--repeat`` runs too (fewer where they pass 2 s: the critter's mink run takes ~3 s), so that a busy
+machine slows both sides' best alike.
 
 ``--json`` prints ``{"critter": {"frames_per_s", "mink_frames_per_s", "speedup_vs_mink", "ik_frames_per_s",
 "ik_speedup_vs_mink"}, "armadillo": {…}}``: the last two time kinrig's per-frame IK loop alone on the same
@@ -48,6 +50,7 @@ COURSE = find_course_data()
 WALK = (COURSE.parent if COURSE else ROOT.parent / "shared" / "data") / "motion" / "cmu_12_01_walk.bvh"
 ARMADILLO_MAP = "15=LeftHand,19=RightHand,4=LeftFoot,8=RightFoot"
 MINK_DAMPING = 1e-4  # as in tools/bench_ik.py
+MINK_BUDGET = 2.0  # seconds of mink runs per character, at most (at least one run)
 
 
 def characters() -> list[tuple[str, Rig, str | None]]:
@@ -99,8 +102,21 @@ def time_kinrig_ik(model: mujoco.MjModel, result: Retargeted, targets: np.ndarra
     return float(best)
 
 
-def time_mink(model: mujoco.MjModel, joints: list[int], targets: np.ndarray, tol: float) -> tuple[float, np.ndarray]:
-    """(seconds, handle errors (F, k)) of mink following ``targets`` frame by frame, warm-started."""
+def time_mink(
+    model: mujoco.MjModel, joints: list[int], targets: np.ndarray, tol: float, repeat: int
+) -> tuple[float, np.ndarray]:
+    """(seconds, handle errors (F, k)) of mink following ``targets`` frame by frame, warm-started: the fastest of
+    ``repeat`` runs, fewer once MINK_BUDGET seconds are spent (the critter's run alone takes ~3 s)."""
+    best, errors, spent = np.inf, np.empty(0), 0.0
+    for _ in range(repeat):
+        seconds, errors = _mink_run(model, joints, targets, tol)
+        best, spent = min(best, seconds), spent + seconds
+        if spent > MINK_BUDGET:
+            break
+    return float(best), errors
+
+
+def _mink_run(model: mujoco.MjModel, joints: list[int], targets: np.ndarray, tol: float) -> tuple[float, np.ndarray]:
     import mink
 
     index = RigIndex.from_model(model)
@@ -132,7 +148,7 @@ def time_mink(model: mujoco.MjModel, joints: list[int], targets: np.ndarray, tol
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="tools/bench.py retarget", description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", action="store_true", help="print only the summary object")
-    parser.add_argument("--repeat", type=int, default=3, help="kinrig runs per character; the fastest is kept")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per character and solver; the fastest is kept")
     parser.add_argument("--no-mink", action="store_true", help="skip the mink peer")
     parser.add_argument("--limbs", action="store_true", help="also measure elbow/knee handles on the critter")
     parser.add_argument("--bvh", type=Path, default=WALK)
@@ -153,7 +169,9 @@ def main(argv: list[str]) -> int:
         entry["ik_frames_per_s"] = round(frames / ik_seconds, 1)
         if not args.no_mink:
             try:
-                mink_seconds, mink_errors = time_mink(model, result.handles.joints, targets, TOL_SCALE * size)
+                mink_seconds, mink_errors = time_mink(
+                    model, result.handles.joints, targets, TOL_SCALE * size, args.repeat
+                )
             except ImportError:
                 mink_seconds = None
             if mink_seconds is not None:
