@@ -616,7 +616,7 @@ class IKSolver:
         positions = flat[: 3 * self.count]  # the position rows (all of ``flat`` without orientation targets)
         oriented = self._oriented.size > 0
         length = self.orientation_length
-        rot_rows, rot_share = 3 * self.count, 1.0 - ORIENTATION_DAMPING
+        rot_share = 1.0 - ORIENTATION_DAMPING
         qpos, site_coords = data.qpos, data.site_xpos.reshape(-1)
         sites = handle_set.site_coordinates if handle_set.only_joints else None
         goal_flat = goal.reshape(-1)
@@ -708,6 +708,7 @@ class IKSolver:
                 if span > reach2:
                     positions *= math.sqrt(reach2 / span)
                     total = float(dot(flat, flat))
+                    span = reach2  # the (weighted) position rows' part of ``total`` from here on
             com_pos(model, data)
             if jac_blocks is not None:
                 for block, turning, site in jac_blocks:
@@ -726,8 +727,7 @@ class IKSolver:
                 total = float(residual @ residual)
             damping = alpha + beta * total
             if oriented:  # the orientation rows count ORIENTATION_DAMPING of their share (module docstring)
-                turned = residual[rot_rows:]
-                damping -= beta * rot_share * float(dot(turned, turned))
+                damping -= beta * rot_share * (total - span)
             if boost > 1.0 and damped:
                 damping = boost * max(damping, floor)
             shrink = 1.0 if damped else 1.0 / boost  # pinv and transpose have no damping: shorter steps instead
@@ -813,6 +813,8 @@ class IKSolver:
         if not self._several:
             return False
         out = (self._error * self._error).sum(axis=1) > tol2
+        if self._all_counted and out.all():
+            return True  # the common case: every position out of tolerance
         out &= self._counted
         if self._oriented.size:
             out[self._oriented] |= (self._rot_error * self._rot_error).sum(axis=1) > turn2
