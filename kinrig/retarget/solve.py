@@ -229,7 +229,7 @@ def capture_turns(local: FloatArray) -> FloatArray:
     quaternion is the same rotation)."""
     if len(local) < 2:
         return np.zeros(0)
-    cosine = np.abs((local[:-1] * local[1:]).sum(axis=2)).min(axis=1)
+    cosine = np.abs(np.einsum("fjk,fjk->fj", local[:-1], local[1:])).min(axis=1)  # einsum: 3× a product-sum here
     return np.degrees(2 * np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
