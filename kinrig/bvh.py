@@ -16,8 +16,9 @@ without them). World frames follow parent first::
 
 :meth:`Motion.forward` computes this for all frames at once, all joints of one depth at a time, with the
 rotations as unit quaternions (products and rotations of whole (J, F) arrays of components: 4 numbers a
-rotation instead of 9, and no small-matrix products; the walk's 524 frames of 38 joints take 2.5 ms instead
-of 10); only the world rotations it returns become matrices.
+rotation instead of 9, and no small-matrix products; the walk's 524 frames of 38 joints take ~3 ms of CPU
+instead of ~10 with (F, 3, 3) matrix products); only the world rotations :meth:`Motion.forward` returns become
+matrices.
 
 ``End Site`` blocks become joints without channels named ``<parent>_End`` (the tip of a head, a finger or a
 toe: what a retargeter maps a head-top handle to), flagged in :attr:`Motion.end`. Every defect raises one
