@@ -38,6 +38,7 @@ class JointLimits:
         self._after = np.zeros(model.nv)
         self._below = np.zeros(model.nv, dtype=bool)
         self._above = np.zeros(model.nv, dtype=bool)
+        self._marked = np.zeros(model.nv, dtype=bool)
 
     def clip(self, position: FloatArray) -> None:
         """Clip ``position`` (nv,) into the ranges, in place (free DOFs have ±inf bounds)."""
@@ -51,6 +52,21 @@ class JointLimits:
         above = np.greater(after, self.upper, out=self._above)
         np.logical_or(below, above, out=below)
         return np.flatnonzero(below) if below.any() else _NONE
+
+    def mask(self, dofs: NDArray[np.int64]) -> NDArray[np.bool_]:
+        """(nv,) True at ``dofs``, in a preallocated buffer."""
+        self._marked.fill(False)
+        self._marked[dofs] = True
+        return self._marked
+
+    def outside(self, position: FloatArray, step: FloatArray, where: NDArray[np.bool_]) -> bool:
+        """Whether θ + Δθ leaves the range on a DOF where ``where`` is True; ``where`` becomes those DOFs."""
+        after = np.add(position, step, out=self._after)
+        below = np.less(after, self.lower, out=self._below)
+        above = np.greater(after, self.upper, out=self._above)
+        np.logical_or(below, above, out=below)
+        np.logical_and(below, where, out=where)
+        return bool(where.any())
 
     def clip_step(self, position: FloatArray, step: FloatArray) -> None:
         """Shorten ``step`` in place so that θ + Δθ stays in range."""

@@ -291,6 +291,10 @@ class IKSolver:
         self._pull = np.zeros(cols)
         self._fixed = np.zeros(cols)  # the limited path's buffers (see _constrained_step)
         self._held = np.zeros(cols, dtype=bool)
+        self._newly = np.zeros(cols, dtype=bool)
+        self._keep = np.ones(cols)
+        self._bounded = np.zeros(cols)
+        self._to_bound = np.zeros(cols)
         self._saved = np.zeros(model.nq)  # the pose with the lowest error so far in a solve
         #: the targets of the last solve and the pose it left (sub-steps continue from those targets)
         self._last_goal, self._last_qpos = b"", b""
@@ -847,21 +851,27 @@ class IKSolver:
         if not bad.size:
             return  # the common case: inside every range
         fixed, held, work = self._fixed, self._held, self._work  # preallocated: this runs on most retarget frames
+        newly, keep, bounded, to_bound = self._newly, self._keep, self._bounded, self._to_bound
+        # whole-vector operations with masks (no fancy indexing: cheaper on these small arrays)
         fixed.fill(0.0)  # steps of held DOFs (to their bounds)
         held.fill(False)
         np.copyto(work, residual)
+        np.copyto(newly, limits.mask(bad))
         for _ in range(HOLD_ROUNDS):
-            to_bound = np.clip(qpos[bad] + step[bad], limits.lower[bad], limits.upper[bad]) - qpos[bad]
-            fixed[bad] = to_bound
-            held[bad] = True
-            work -= jac[:, bad] @ to_bound  # the held DOFs' share of the motion
-            jac[:, bad] = 0.0
+            np.add(qpos, step, out=bounded)
+            limits.clip(bounded)
+            np.subtract(bounded, qpos, out=to_bound)  # each DOF's step to its bound (its step if inside)
+            to_bound *= newly
+            fixed += to_bound
+            held |= newly
+            work -= jac @ to_bound  # the newly held DOFs' share of the motion
+            np.logical_not(held, out=newly)
+            np.copyto(keep, newly)
+            jac *= keep  # held DOFs' columns 0
             self._posture_step(qpos, jac, work, damping, held, shrink)
-            step[held] = 0.0
+            step *= keep
             step += fixed
-            bad = limits.violations(qpos, step)
-            bad = bad[~held[bad]]
-            if not bad.size:
+            if not limits.outside(qpos, step, newly):  # newly: the free DOFs that now leave their range
                 break
         limits.clip_step(qpos, step)
 
