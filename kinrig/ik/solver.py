@@ -216,9 +216,10 @@ class IKSolver:
     ``handle_weights`` (k,): relative importance of each handle (0 ignores one). ``posture_weight`` in
     [0, 1]: fraction of the distance to the rest pose removed per step, in the handles' null space.
     ``error_damping``: β_e of the adaptive damping λ = α + β_e‖r‖² (0: the course's fixed α).
-    ``max_step``: cap on ‖Δθ‖₂ per step, radians. ``max_error``: the stacked error is shortened to this
-    length (model units, default L) before a step, so a target thrown far out of reach pulls as hard as one
-    at distance L — with the adaptive damping it would otherwise pull ever more weakly.
+    ``max_step``: cap on ‖Δθ‖₂ per step, radians. ``max_error``: the stacked position error is shortened to
+    this length (model units, default L) before a step (orientation rows are not), so a target thrown far
+    out of reach pulls as hard as one at distance L — with the adaptive damping it would otherwise pull ever
+    more weakly.
 
     A step is kept only if it lowers the weighted handle error; otherwise it is undone and retried with more
     damping (Levenberg–Marquardt, see the module docstring), so a solve never ends with a larger error than

@@ -13,8 +13,9 @@ entries), where it is > 0; else the default rule
 with h_j the number of the solver's handles that joint j moves (a joint handle is moved by its strict
 ancestors, a vertex handle by its skinning joints and their ancestors). A limb's own joints (h ≤ 1) keep
 k = 1; a spine carrying both arms is 100 times stiffer, a pelvis carrying five handles 10⁶. The solver
-relaxes the stiffness to 1 within a solve when the light joints cannot make the move (see
-:mod:`kinrig.ik.solver`), so even that pelvis still turns when every target moves with the whole body.
+relaxes the stiffness to 1 for a solve in which no handle is held, and within a solve when the light joints
+cannot make the move (see :mod:`kinrig.ik.solver`), so even that pelvis still turns when every target moves
+with the whole body.
 
 Why this rule: measured on the critter and the armadillo (``tools/bench.py ik``, ``collateral``): dragging
 one hand or foot by (0.05, 0, 0.08) × size with the viewer's settings, the joints outside that limb made
