@@ -9,13 +9,15 @@ steps θ ← θ + Δθ by the chosen rule (:mod:`kinrig.ik.steps`) on the weight
 
 **Orientation targets** add three rows per handle with an orientation weight w_o: ℓ·e with e = log(R_t R_hᵀ)
 the rotation vector still to turn (:mod:`kinrig.ik.frames`), Jacobian ℓ·J_r (``mj_jacSite``'s ``jacr``) and
-weight w_o; ℓ = ``orientation_length`` (default L) makes radians lengths, and such a handle has converged when
-its angle is within ``orientation_tol`` too. Everything below applies to the stacked rows unchanged, except
+weight w_o — computed in the target's frame, ℓ R_tᵀe and ℓ R_tᵀJ_r, which is the same system with those rows
+turned (no norm or step changes) and cheaper (see ``_orientation_rows``); ℓ = ``orientation_length``
+(default L) makes radians lengths, and such a handle has converged when its angle is within
+``orientation_tol`` too. Everything below applies to the stacked rows unchanged, except
 that the error-dependent damping β_e‖r‖² counts the orientation rows at ``ORIENTATION_DAMPING`` (1/16) of
 their share, as if ℓ were L/4 there: with ℓ = L a radian left to turn damped like a whole character's size
 of distance, which held back the first steps of a whole-body frame pose (measured on the benchmark's frame
-cases: the armadillo's 50 take 5.5 iterations on average instead of 6.1, the critter's a median of 7
-instead of 8.5; counted at 0, 5.5 and 7 too).
+cases: the armadillo's 50 take 4.26 iterations on average instead of 4.94, the critter's a median of 5
+instead of 7; counted at 0, 4.24 and 5 too).
 
 with the damping (``dls``)
 
@@ -60,12 +62,17 @@ is ``Δθ = K⁻¹Jᵀ(JK⁻¹Jᵀ + λI)⁻¹ r`` — and ``pinv`` and ``transp
 step of least Σ k_d Δθ_d² that solves JΔθ = r, transpose Δθ = γ K⁻¹Jᵀr. A pinned DOF has s = 0 (k = ∞): its
 column is 0, its step 0, and the posture pull leaves it alone, so it never moves. K = I skips the scaling
 entirely: the solver is then exactly the one without stiffness.
-Stiffness is a preference, not a constraint: when a step with it keeps more than ``RELAX_RATIO`` (¼) of the
-error — the light joints cannot do the move alone, for example every target moved with the whole body —
-the rest of the solve runs with K = I (pins stay). A one-limb drag converges on the first steps and never
-relaxes; the benchmark's random whole-body poses relax after a step or two and take 5 iterations instead of
-4. The switch is per solve, so a whole-body path that needs the stiff joints every frame alternates between
-stiff and relaxed frames, and its angles are less smooth than with K = I (the errors stay smooth).
+Stiffness is a preference, not a constraint. It keeps the joints that carry *held* handles still, so a solve
+in which no handle is held — at least two handles have targets and every one of them starts out of
+tolerance, for example every target moved with the whole body — runs with K = I from its first step (pins
+stay). Otherwise, when a step with it keeps more than ``RELAX_RATIO`` (¼) of the error — the light joints
+cannot do the move alone — the rest of the solve runs with K = I. A one-limb drag (the other handles held)
+converges on the first steps and never relaxes. The benchmark's random whole-body poses, which only
+relaxed after a step or two of the light joints, took 5.06 iterations on average on the armadillo and
+5.78 on the critter that way and take 4.2 and 4.46 relaxed from the start (K = I: 4.2 and 4.46 too).
+The switch is per solve, so a path on which only some handles move but that needs the stiff joints every
+frame alternates between stiff and relaxed frames, and its angles are less smooth than with K = I (the
+errors stay smooth).
 A step that is rejected is retried without the posture pull (a plain descent step, which a large enough
 damping always makes acceptable; the pull alone can raise the error forever when the stiff joints cannot
 undo it).
@@ -85,9 +92,12 @@ gains about the whole remaining error, more than tol. Measured with the viewer's
 hand, dragon and critter, targets held up to 3 sizes out of reach: still (≤ 1e-6 rad per solve) after at
 most 16 solves (tests/test_ik_hold.py: after 30).
 
-**Bounded steps.** The error is shortened to r ← r · min(1, E/‖r‖) (E = ``max_error``, default the model
-size L) — the same stationary points, but a target far out of reach pulls no harder than one at distance
-E — ‖Δθ‖₂ is capped at ``max_step`` radians, and a non-finite step is never applied, so qpos stays finite
+**Bounded steps.** The position rows of the error are shortened to r ← r · min(1, E/‖r‖) (E =
+``max_error``, default the model size L; ‖r‖ weighted) — the same stationary points, but a target far out
+of reach pulls no harder than one at distance E. The orientation rows are bounded by π ℓ each on their own
+and are not shortened: shortened with the positions, a whole-body frame pose (‖ℓe‖ ≈ 2L from its turns
+alone) took 5.16 iterations instead of 4.26 on the armadillo (K = I, the benchmark's frame cases).
+‖Δθ‖₂ is capped at ``max_step`` radians, and a non-finite step is never applied, so qpos stays finite
 for any target. **Joint limits**: see :mod:`kinrig.ik.limits`. **Sub-steps**: see
 :mod:`kinrig.ik.substeps`; the first piece that does not converge ends the sub-stepping (the later pieces
 are out of reach too) and the rest of the move is solved in one piece.
@@ -105,7 +115,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from kinrig.arrays import FloatArray, IntArray
-from kinrig.ik.frames import CONJUGATE, angle_between, slerp, unit_quaternions
+from kinrig.ik.frames import angle_between, slerp, unit_quaternions
 from kinrig.ik.handles import Handle, HandleSet, VertexHandle
 from kinrig.ik.limits import HOLD_ROUNDS, JointLimits
 from kinrig.ik.steps import METHODS, DampedLeastSquares, StepRule, make_rule
@@ -206,9 +216,10 @@ class IKSolver:
     ``handle_weights`` (k,): relative importance of each handle (0 ignores one). ``posture_weight`` in
     [0, 1]: fraction of the distance to the rest pose removed per step, in the handles' null space.
     ``error_damping``: β_e of the adaptive damping λ = α + β_e‖r‖² (0: the course's fixed α).
-    ``max_step``: cap on ‖Δθ‖₂ per step, radians. ``max_error``: the stacked error is shortened to this
-    length (model units, default L) before a step, so a target thrown far out of reach pulls as hard as one
-    at distance L — with the adaptive damping it would otherwise pull ever more weakly.
+    ``max_step``: cap on ‖Δθ‖₂ per step, radians. ``max_error``: the stacked position error is shortened to
+    this length (model units, default L) before a step (orientation rows are not), so a target thrown far
+    out of reach pulls as hard as one at distance L — with the adaptive damping it would otherwise pull ever
+    more weakly.
 
     A step is kept only if it lowers the weighted handle error; otherwise it is undone and retried with more
     damping (Levenberg–Marquardt, see the module docstring), so a solve never ends with a larger error than
@@ -281,6 +292,10 @@ class IKSolver:
         self._pull = np.zeros(cols)
         self._fixed = np.zeros(cols)  # the limited path's buffers (see _constrained_step)
         self._held = np.zeros(cols, dtype=bool)
+        self._newly = np.zeros(cols, dtype=bool)
+        self._keep = np.ones(cols)
+        self._bounded = np.zeros(cols)
+        self._to_bound = np.zeros(cols)
         self._saved = np.zeros(model.nq)  # the pose with the lowest error so far in a solve
         #: the targets of the last solve and the pose it left (sub-steps continue from those targets)
         self._last_goal, self._last_qpos = b"", b""
@@ -437,7 +452,10 @@ class IKSolver:
             self._rot_error = self._residual[3 * self.count :].reshape(oriented.size, 3)
             self._jac = np.zeros((rows, cols))
             self._jac_rows = self.handle_set.jacobian_rows(self._jac[: 3 * self.count])
-            self._jacr_rows = [self._jac[3 * (self.count + i) : 3 * (self.count + i) + 3] for i in range(oriented.size)]
+            #: J_r of each oriented handle as mj_jacSite gives it (world); its rows are ℓ R_tᵀ J_r (_solve_piece)
+            self._jacr = np.zeros((oriented.size, 3, cols))
+            self._jacr_rows = list(self._jacr)
+            self._jac_turn = self._jac[3 * self.count :].reshape(oriented.size, 3, cols)
             only_joints = self.handle_set.only_joints
             jacr = dict(zip(oriented.tolist(), self._jacr_rows, strict=True))
             #: (position block, orientation block or None, site) for the inlined mj_jacSite calls
@@ -448,10 +466,15 @@ class IKSolver:
             self._left = np.zeros(rows)
             self._jac_scaled = np.zeros((rows, cols))
             self._orient_bodies = self._frame_bodies[oriented]
-            self._goal_conj = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
-            self._frame_conj = np.zeros((oriented.size, 4))
-            #: (residual row, q̄_h, q̄_t) views for the per-handle mju_subQuat calls
-            self._orient_rows = list(zip(self._rot_error, self._frame_conj, self._goal_conj, strict=True))
+            self._goal_quats = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
+            self._goal_matrices = np.zeros((oriented.size, 9))
+            self._goal_frames = np.zeros((oriented.size, 3, 3))  # ℓ R_tᵀ, for the whole piece
+            self._goal_pairs = list(zip(self._goal_matrices, self._goal_quats, strict=True))  # for mju_quat2Mat
+            self._goal_transposed = self._goal_matrices.reshape(oriented.size, 3, 3).transpose(0, 2, 1)
+            self._angles = np.zeros(self.count)  # the result's angle per handle (0 without orientation)
+            #: (residual row, q_t, the frame's xquat row) views for the mju_subQuat calls, for ``_rows_data``
+            self._orient_rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+            self._rows_data: mujoco.MjData | None = None
             self._last_qpos = b""
             if hasattr(self, "_rule"):
                 self.method = self._method  # a rule sized for the new rows
@@ -462,6 +485,8 @@ class IKSolver:
         self._uniform = bool((self._row_scale == 1.0).all())
         self._counted = weights > 0  # handles that must reach their targets to converge
         self._all_counted = bool(self._counted.all())
+        self._targeted = self._counted | (self._orient_weights > 0)  # handles with a target of some kind
+        self._several = int(self._targeted.sum()) > 1
 
     @property
     def posture_weight(self) -> float:
@@ -549,9 +574,11 @@ class IKSolver:
         self._last_goal, self._last_qpos = key, data.qpos.tobytes()
         if self.max_substep is not None:
             self._last_targets = (goal.copy(), goal_quats.copy())
-        angles = np.zeros(self.count)
         if oriented.size:
+            angles = self._angles.copy()
             angles[oriented] = np.hypot.reduce(self._rot_error, axis=1) / self.orientation_length
+        else:
+            angles = np.zeros(self.count)
         return IKResult(iterations, np.hypot.reduce(self._error, axis=1), converged, angles)
 
     def _substep_start(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
@@ -594,7 +621,7 @@ class IKSolver:
         positions = flat[: 3 * self.count]  # the position rows (all of ``flat`` without orientation targets)
         oriented = self._oriented.size > 0
         length = self.orientation_length
-        rot_rows, rot_share = 3 * self.count, 1.0 - ORIENTATION_DAMPING
+        rot_share = 1.0 - ORIENTATION_DAMPING
         qpos, site_coords = data.qpos, data.site_xpos.reshape(-1)
         sites = handle_set.site_coordinates if handle_set.only_joints else None
         goal_flat = goal.reshape(-1)
@@ -616,7 +643,7 @@ class IKSolver:
         stiff = scaled  # the stiffness is in use (until relaxed; pinned DOFs stay pinned)
         self._active_scale = self._scale
         last = self.max_iters
-        subtract, dot, multiply, copyto = np.subtract, np.dot, np.multiply, np.copyto
+        subtract, dot, multiply, copyto, matmul = np.subtract, np.dot, np.multiply, np.copyto, np.matmul
         saved = self._saved
         best = math.inf  # the weighted error Σ w‖e‖² at ``saved`` (inf: nothing kept yet)
         damped = isinstance(rule, DampedLeastSquares)
@@ -634,6 +661,10 @@ class IKSolver:
             total = float(dot(flat, flat))
             if total <= quick or ((total <= each or quick < 0) and self._all_within(tol2, turn2)):
                 return iteration, True
+            if stiff and iteration == 0 and self._all_moved(tol2, turn2):
+                stiff = False  # no handle is held: nothing for the stiffness to keep still (module docstring)
+                self._active_scale = self._free
+                scaled = self._has_pins
             if uniform:
                 merit = total
             else:
@@ -672,10 +703,17 @@ class IKSolver:
                 retry = False
             elif boost > 1.0:
                 boost = max(1.0, boost * BOOST_DOWN)
-            span = total if uniform else merit  # the weighted error: zero-weight rows do not count
-            if span > reach2:  # a target far out of reach pulls no harder than one at max_error
-                flat *= math.sqrt(reach2 / span)
-                total *= reach2 / span
+            if not oriented:
+                span = total if uniform else merit  # the weighted error: zero-weight rows do not count
+                if span > reach2:  # a target far out of reach pulls no harder than one at max_error
+                    flat *= math.sqrt(reach2 / span)
+                    total *= reach2 / span
+            else:  # only the position rows are shortened (see "Bounded steps")
+                span = float(dot(positions, positions)) if uniform else self._position_merit()
+                if span > reach2:
+                    positions *= math.sqrt(reach2 / span)
+                    total = float(dot(flat, flat))
+                    span = reach2  # the (weighted) position rows' part of ``total`` from here on
             com_pos(model, data)
             if jac_blocks is not None:
                 for block, turning, site in jac_blocks:
@@ -685,8 +723,8 @@ class IKSolver:
                 if oriented:
                     for turning, handle in zip(self._jacr_rows, self._oriented.tolist(), strict=True):
                         jac_site(model, data, None, turning, handle_set.sites[handle_set.joint_rows.index(handle)])
-            if oriented:
-                jac[3 * self.count :] *= length  # rows of ℓ · rotation vector
+            if oriented:  # rows ℓ R_tᵀ J_r, of ℓ · the rotation vector in the target's frame
+                matmul(self._goal_frames, self._jacr, out=self._jac_turn)
             residual = flat
             if not uniform:
                 jac *= row_scale[:, None]
@@ -694,8 +732,7 @@ class IKSolver:
                 total = float(residual @ residual)
             damping = alpha + beta * total
             if oriented:  # the orientation rows count ORIENTATION_DAMPING of their share (module docstring)
-                turned = residual[rot_rows:]
-                damping -= beta * rot_share * float(dot(turned, turned))
+                damping -= beta * rot_share * (total - span)
             if boost > 1.0 and damped:
                 damping = boost * max(damping, floor)
             shrink = 1.0 if damped else 1.0 / boost  # pinv and transpose have no damping: shorter steps instead
@@ -729,9 +766,8 @@ class IKSolver:
     def _scaled_rule(self, jac: FloatArray, residual: FloatArray, damping: float, out: FloatArray) -> None:
         """The rule on J̃ = J S, then Δθ = S Δφ with S = K^-½ (0 on pinned DOFs; see the module docstring)."""
         scale, rule = self._active_scale, self._rule
-        if isinstance(rule, DampedLeastSquares) and rule.dual:  # Δθ = S²Jᵀ(JS²Jᵀ + λI)⁻¹r: one product fewer
-            np.multiply(jac, self._free if scale is self._free else self._scale2, out=self._jac_scaled)
-            rule.weighted(self._jac_scaled, jac, residual, damping, out)
+        if isinstance(rule, DampedLeastSquares) and rule.dual:  # Δθ = S²Jᵀ(JS²Jᵀ + λI)⁻¹r: no J̃ formed
+            rule.weighted(jac, self._free if scale is self._free else self._scale2, residual, damping, out)
             return
         np.multiply(jac, scale, out=self._jac_scaled)
         rule(self._jac_scaled, residual, damping, out)
@@ -746,16 +782,48 @@ class IKSolver:
             self._orientation_rows(data)
 
     def _set_goal_quats(self, quats: FloatArray) -> None:
-        np.multiply(quats, CONJUGATE, out=self._goal_conj)  # q̄_t, for the whole piece
+        """The piece's target orientations q_t and ℓ R_tᵀ (the rotation of the orientation rows)."""
+        np.copyto(self._goal_quats, quats)
+        to_matrix = mujoco.mju_quat2Mat
+        for matrix, quat in self._goal_pairs:
+            to_matrix(matrix, quat)
+        np.multiply(self._goal_transposed, self.orientation_length, out=self._goal_frames)
 
     def _orientation_rows(self, data: mujoco.MjData) -> None:
-        """ℓ · e for each oriented handle, into the orientation rows of the residual: e = log(q_t ⊗ q̄_h)
-        (kinrig.ik.frames) as MuJoCo's ``mju_subQuat(e, q̄_h, q̄_t)`` (q̄_t ⊗ exp(e) = q̄_h), the shorter way."""
-        np.multiply(data.xquat[self._orient_bodies], CONJUGATE, out=self._frame_conj)
+        """ℓ · v for each oriented handle, into the orientation rows of the residual: v = R_tᵀ e, the rotation
+        vector e = log(q_t ⊗ q̄_h) (kinrig.ik.frames) in the target's frame, which is MuJoCo's
+        ``mju_subQuat(v, q_t, q_h)`` (q_h ⊗ exp(v) = q_t, the shorter way) straight from ``xquat``: q_e = q_h
+        exp(v) q̄_h = q_t exp(v) q̄_t, so e = R_h v = R_t v. The rows' Jacobian is then ℓ R_tᵀ J_r (R_t fixed
+        for the piece); the system is the same up to the rotation of those rows, which changes no norm and no
+        step (JᵀJ, Jᵀr and the dual step are unchanged). Measured: 3.4 µs for four handles instead of 5.7 µs
+        (conjugating xquat each time)."""
+        if data is not self._rows_data:  # views of this data's frame orientations, bound once
+            xquat = data.xquat
+            frames = [xquat[b] for b in self._orient_bodies.tolist()]
+            self._orient_rows = list(zip(self._rot_error, self._goal_quats, frames, strict=True))
+            self._rows_data = data
         sub = mujoco.mju_subQuat
-        for row, frame, goal in self._orient_rows:
-            sub(row, frame, goal)
+        for row, goal, frame in self._orient_rows:
+            sub(row, goal, frame)
         self._rot_error *= self.orientation_length
+
+    def _position_merit(self) -> float:
+        """Σ w_h‖t_h − p_h‖², the position rows' part of the weighted error (after ``weighted`` is set)."""
+        rows = self._weighted[: 3 * self.count]
+        return float(rows @ rows)
+
+    def _all_moved(self, tol2: float, turn2: float) -> bool:
+        """Every handle that has a target (a weight, or an orientation weight) is out of tolerance, and there
+        are at least two: no handle is held."""
+        if not self._several:
+            return False
+        out = (self._error * self._error).sum(axis=1) > tol2
+        if self._all_counted and out.all():
+            return True  # the common case: every position out of tolerance
+        out &= self._counted
+        if self._oriented.size:
+            out[self._oriented] |= (self._rot_error * self._rot_error).sum(axis=1) > turn2
+        return bool(out[self._targeted].all())
 
     def _all_within(self, tol2: float, turn2: float = math.inf) -> bool:
         per_handle = (self._error * self._error).sum(axis=1)
@@ -784,21 +852,27 @@ class IKSolver:
         if not bad.size:
             return  # the common case: inside every range
         fixed, held, work = self._fixed, self._held, self._work  # preallocated: this runs on most retarget frames
+        newly, keep, bounded, to_bound = self._newly, self._keep, self._bounded, self._to_bound
+        # whole-vector operations with masks (no fancy indexing: cheaper on these small arrays)
         fixed.fill(0.0)  # steps of held DOFs (to their bounds)
         held.fill(False)
         np.copyto(work, residual)
+        np.copyto(newly, limits.mask(bad))
         for _ in range(HOLD_ROUNDS):
-            to_bound = np.clip(qpos[bad] + step[bad], limits.lower[bad], limits.upper[bad]) - qpos[bad]
-            fixed[bad] = to_bound
-            held[bad] = True
-            work -= jac[:, bad] @ to_bound  # the held DOFs' share of the motion
-            jac[:, bad] = 0.0
+            np.add(qpos, step, out=bounded)
+            limits.clip(bounded)
+            np.subtract(bounded, qpos, out=to_bound)  # each DOF's step to its bound (its step if inside)
+            to_bound *= newly
+            fixed += to_bound
+            held |= newly
+            work -= jac @ to_bound  # the newly held DOFs' share of the motion
+            np.logical_not(held, out=newly)
+            np.copyto(keep, newly)
+            jac *= keep  # held DOFs' columns 0
             self._posture_step(qpos, jac, work, damping, held, shrink)
-            step[held] = 0.0
+            step *= keep
             step += fixed
-            bad = limits.violations(qpos, step)
-            bad = bad[~held[bad]]
-            if not bad.size:
+            if not limits.outside(qpos, step, newly):  # newly: the free DOFs that now leave their range
                 break
         limits.clip_step(qpos, step)
 

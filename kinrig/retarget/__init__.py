@@ -50,8 +50,8 @@ __all__ = ["Retargeted", "SourceSkeleton", "frame_range", "ik_model", "retarget"
 class Retargeted:
     """A retargeted clip: ``qpos`` (T, nq) at ``times`` (T,) seconds, the root's translation ``root`` (T, 3)
     (its rest position plus the capture's scaled travel; None with ``in_place``), the handles' ``targets``
-    (T, k, 3) and ``errors`` (T, k), the capture's joints in the character's frame ``source`` (T, J, 3)
-    (its root where the character's root is, for drawing beside it), and the ``quality`` report."""
+    (T, k, 3) and ``errors`` (T, k), the capture's joints ``capture`` (T, J, 3) (BVH frame and units, at
+    ``times``) and in the character's frame :attr:`source`, and the ``quality`` report."""
 
     motion: Motion
     handles: HandleMap
@@ -62,11 +62,19 @@ class Retargeted:
     root: FloatArray | None
     targets: FloatArray
     errors: FloatArray
-    source: FloatArray
+    capture: FloatArray
     quality: Quality
     mapping: list[str]  # 'hand_L (14) <- LeftHand' for each handle
     frames: slice  # the BVH frames used
     origin: FloatArray  # the character's root at rest
+
+    @property
+    def source(self) -> FloatArray:
+        """(T, J, 3) the capture's joints in the character's frame, its root where the character's root is
+        (for drawing beside it): computed when asked for."""
+        base = self.origin if self.root is None else self.root
+        a = self.alignment
+        return np.asarray(base[..., None, :] + a.scale * (self.capture - self.capture[:, :1]) @ a.rotation.T)
 
     def clip(self, model: mujoco.MjModel, character: str | None = None) -> Clip:
         """The result in kinrig's clip format, with the quality report in its header."""
@@ -126,6 +134,8 @@ def sample_positions(positions: FloatArray, fps_in: float, fps_out: float) -> tu
     duration = (frames - 1) / fps_in
     count = int(math.floor(duration * fps_out + 1e-9)) + 1
     times = np.arange(count) / fps_out
+    if fps_out == fps_in:  # every frame as it is (the common case: no copy)
+        return times, positions[:count]
     u = np.clip(times * fps_in, 0, frames - 1)
     k = np.minimum(np.floor(u).astype(np.int64), max(frames - 2, 0))
     w = (u - k)[:, None, None] if frames > 1 else np.zeros((count, 1, 1))
@@ -161,9 +171,9 @@ def retarget(
     source_frames = positions.shape[0]
     times, positions = sample_positions(positions, motion.fps, out_fps)
     nearest = np.minimum(np.round(times * motion.fps).astype(np.int64), source_frames - 1)
-    source_turns = capture_turns(local[nearest])
+    source_turns = capture_turns(local if out_fps == motion.fps else local[nearest])
     rest = rig.rest_joint_positions()
-    size = rig.size()
+    size = rig.size(rest)
     root = rig.root
     bvh_parts = [parse_name(n)[:2] for n in motion.names]
     rig_parts = [parse_name(n)[:2] if rig.names else (None, None) for n in (rig.names or [""] * rig.num_joints)]
@@ -189,8 +199,6 @@ def retarget(
     )
     targets = rest[root] + np.einsum("fij,fkj->fki", turns, targets - rest[root])  # world targets
     travel = None if in_place else rest[root] + root_path(positions, alignment)
-    base = rest[root] if travel is None else travel
-    source = base[..., None, :] + alignment.scale * (positions - positions[:, :1]) @ alignment.rotation.T
     labels = [handle_label(rig, j) for j in handle_map.joints]
     dof_names = [""] * model.nq
     for j in range(model.njnt):
@@ -208,7 +216,7 @@ def retarget(
         travel,
         targets,
         errors,
-        source,
+        positions,
         report,
         handle_map.describe(rig, motion),
         frames,

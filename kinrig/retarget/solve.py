@@ -41,8 +41,12 @@ MAX_CHANGE_DEG = 20.0
 #: a capture "jumps" in a frame where one of its joints turns by more than this (degrees)
 JUMP_DEG = 20.0
 #: the first frame (from rest, maybe far away): steps per sub-step, sub-step length in model sizes, and
-#: how often a settled solve is restarted while that still lowers the error
-FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 200, 0.02, 50
+#: how often a settled solve is restarted while that still lowers the error. A piece whose target is out of
+#: reach (the CMU walk's first frame is a T-pose, its hands 17 % of the size beyond the armadillo's) spends
+#: all its steps creeping along the valley of closest poses: 200 steps and 0.02-size pieces cost 15 ms there
+#: (a third of the armadillo's retarget); 20 and 0.1 cost 1.5 ms, for first-frame errors within 0.1 % of the
+#: size of theirs on every start frame tried (walk onto critter and armadillo, pybvh onto critter)
+FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 20, 0.1, 50
 
 
 @dataclass
@@ -123,32 +127,40 @@ def solve_frames(
     capped = np.zeros(frames, dtype=bool)
     cap = math.inf if max_change_deg is None else math.radians(max_change_deg)
     headings = np.zeros(frames) if turn is None else turn.heading_change()
+    limits = (cap - 2.0 * headings).tolist()  # room for the root's share of the capture's own turn
+    free = [True] + ([False] * (frames - 1) if jumps is None else jumps.tolist())  # frames the cap leaves alone
+    # the first frame starts from rest, maybe far away: long, sub-stepped
+    solver.max_iters, solver.max_substep = FIRST_ITERS, FIRST_SUBSTEP * solver.size
+    result = solver.solve(data, targets[0])
+    for _ in range(FIRST_REPEATS):  # a settled solve restarts with fresh damping: repeat while that still helps
+        before = float(result.errors.max())
+        if result.converged:
+            break
+        result = solver.solve(data, targets[0])
+        if float(result.errors.max()) > before * (1 - 1e-6):
+            break
+    solver.max_iters, solver.max_substep = max_iters, None
+    step = np.empty(model.nq)
     for f in range(frames):
-        if f < 2:  # the first frame starts from rest, maybe far away: long, sub-stepped (then back to normal)
-            solver.max_iters = FIRST_ITERS if f == 0 else max_iters
-            solver.max_substep = FIRST_SUBSTEP * solver.size if f == 0 else None
-        result = solver.solve(data, targets[f])
-        if f == 0:  # a settled solve restarts with fresh damping: repeat while that still helps
-            for _ in range(FIRST_REPEATS):
-                before = float(result.errors.max())
-                if result.converged:
-                    break
-                result = solver.solve(data, targets[f])
-                if float(result.errors.max()) > before * (1 - 1e-6):
-                    break
-        qpos[f] = data.qpos
+        if f:
+            result = solver.solve(data, targets[f])
+        pose = qpos[f]
+        pose[:] = data.qpos
         errors[f] = result.errors
         converged[f] = result.converged
-        if f and not (jumps is not None and jumps[f - 1]):
-            step = qpos[f] - qpos[f - 1]
-            largest = float(np.abs(step).max())
-            limit = cap - 2.0 * headings[f]  # room for the root's share of the capture's own turn
-            if largest > limit:
-                qpos[f] = qpos[f - 1] + step * (max(limit, 0.0) / largest)
-                data.qpos[:] = qpos[f]
-                errors[f] = np.linalg.norm(solver.positions(data) - targets[f], axis=1)
-                converged[f] = False
-                capped[f] = True
+        if free[f]:
+            continue
+        np.subtract(pose, qpos[f - 1], out=step)
+        limit = limits[f]
+        if limit >= 0 and float(np.dot(step, step)) <= limit * limit:
+            continue  # max |Δθ| ≤ ‖Δθ‖₂ ≤ the cap: the common case, without the slower max
+        largest = float(np.abs(step).max())
+        if largest > limit:
+            pose[:] = qpos[f - 1] + step * (max(limit, 0.0) / largest)
+            data.qpos[:] = pose
+            errors[f] = np.linalg.norm(solver.positions(data) - targets[f], axis=1)
+            converged[f] = False
+            capped[f] = True
     if turn is not None:
         qpos = turn(qpos)
     return qpos, errors, converged, capped
@@ -157,8 +169,14 @@ def solve_frames(
 class RootTurn:
     """Turns solved poses by H(t) about the root, through the root joint's Euler angles:
     R_euler' = R_orientᵀ · H · R_orient · R_euler (the root's world rotation is R_orient · R_euler). Of the two
-    Euler solutions of a rotation, (α, β, γ) and (α + π, π − β, γ + π) in rotate order, each frame takes the
-    one nearest (mod 2π) to the previous frame's, so the angles stay continuous through any turn."""
+    Euler solutions of a rotation, a = (α, β, γ) and b = (α + π, π − β, γ + π) in rotate order, each frame takes
+    the one nearest (mod 2π, largest component) to the previous frame's, shifted by whole turns to be nearest
+    to it, so the angles stay continuous through any turn.
+
+    Vectorised over frames: the distances are symmetric, d(b_t, b_t−1) = d(a_t, a_t−1) and d(b_t, a_t−1) =
+    d(a_t, b_t−1), so whether frame t changes solution does not depend on which one frame t − 1 took, and
+    the solution taken is the parity of the changes so far; the whole turns are then a running sum
+    (``np.unwrap``)."""
 
     def __init__(self, rig: Rig, model: mujoco.MjModel, turns: FloatArray) -> None:
         root = rig.root
@@ -185,18 +203,12 @@ class RootTurn:
         second = first.copy()
         second[:, [i, k]] += np.pi
         second[:, j] = np.pi - first[:, j]
-        near = angles[0].tolist()  # plain floats: a Python loop over 3-vectors beats numpy's per-call cost
-        chosen = np.empty_like(angles)
-        for t, (a, b) in enumerate(zip(first.tolist(), second.tolist(), strict=True)):
-            a, b = _nearest_turn(a, near), _nearest_turn(b, near)
-            near = (
-                a
-                if max(abs(x - y) for x, y in zip(a, near, strict=True))
-                <= max(abs(x - y) for x, y in zip(b, near, strict=True))
-                else b
-            )
-            chosen[t] = near
-        out[:, self.address] = chosen
+        # the first frame: the solution nearest to the pose as given; then a change wherever b_t−1 is nearer
+        stay = _turn_distance(first[1:], first[:-1]) <= _turn_distance(first[1:], second[:-1])
+        start = _turn_distance(first[:1], angles[:1]) > _turn_distance(second[:1], angles[:1])
+        chosen = np.where((np.cumsum(np.concatenate([start, ~stay])) % 2 == 1)[:, None], second, first)
+        chosen[0] -= math.tau * np.round((chosen[0] - angles[0]) / math.tau)
+        out[:, self.address] = np.unwrap(chosen, axis=0)
         return out
 
     def heading_change(self) -> FloatArray:
@@ -206,18 +218,19 @@ class RootTurn:
         return np.concatenate([[0.0], angles])
 
 
-def _nearest_turn(angles: list[float], near: list[float]) -> list[float]:
-    """``angles`` shifted by whole turns to be nearest to ``near``."""
-    return [a - math.tau * round((a - n) / math.tau) for a, n in zip(angles, near, strict=True)]
+def _turn_distance(a: FloatArray, b: FloatArray) -> FloatArray:
+    """(T,) the largest difference (mod 2π) between the angles of ``a`` and ``b`` (T, 3)."""
+    return np.asarray(np.abs(np.remainder(a - b + math.pi, math.tau) - math.pi).max(axis=1))
 
 
 def capture_turns(local: FloatArray) -> FloatArray:
-    """(F − 1,) degrees: the largest turn of any joint's local rotation (F, J, 3, 3) between consecutive
-    frames (the angle of R_local(t)ᵀ R_local(t + 1))."""
+    """(F − 1,) degrees: the largest turn of any joint's local rotation (F, J, 4) (unit quaternions) between
+    consecutive frames: the angle of q(t)⁻¹ ⊗ q(t + 1), 2 arccos |q(t) · q(t + 1)| (either sign of a
+    quaternion is the same rotation)."""
     if len(local) < 2:
         return np.zeros(0)
-    cosine = ((local[:-1] * local[1:]).sum(axis=(2, 3)) - 1) / 2  # trace(AᵀB) = Σ A∘B
-    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))).max(axis=1)
+    cosine = np.abs(np.einsum("fjk,fjk->fj", local[:-1], local[1:])).min(axis=1)  # einsum: 3× a product-sum here
+    return np.degrees(2 * np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
 def capture_jumps(source_turns: FloatArray) -> np.ndarray:
