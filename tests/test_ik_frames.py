@@ -137,6 +137,36 @@ def test_one_step_is_dls_on_the_stacked_rows(armadillo_skeleton: mujoco.MjModel)
     np.testing.assert_allclose(data.qpos - start, expected, atol=1e-10)
 
 
+def test_only_the_position_rows_are_shortened_to_max_error(armadillo_skeleton: mujoco.MjModel) -> None:
+    """Targets 3 L away and turned: one step is the dls step on [E · (t − p)/‖t − p‖; ℓ e] (E = max_error =
+    L), the orientation rows at their full length."""
+    model = armadillo_skeleton
+    solver = IKSolver(
+        model, HANDLES, alpha=0.05, error_damping=0.0, max_iters=1, max_step=10.0, orientation_weights=[1.0] * 4
+    )
+    solver.stiffness = 1.0
+    _, orientations = frame_targets(solver, 6, spread=20.0)
+    data = mujoco.MjData(model)
+    reset_to_rest(model, data)
+    start, now, turned = data.qpos.copy(), solver.positions(data), solver.orientations(data)
+    positions = now + np.array([3.0, 0.0, 0.0]) * solver.size / 2.0  # ‖t − p‖ = 3 L over the four handles
+    mujoco.mj_comPos(model, data)
+    rows, turns = [], []
+    for site in solver.handle_set.sites:
+        jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        mujoco.mj_jacSite(model, data, jacp, jacr, site)
+        rows.append(jacp)
+        turns.append(solver.orientation_length * jacr)
+    moved = (positions - now).ravel()
+    error = rotation_error(orientations, turned, np.empty((4, 3))).ravel() * solver.orientation_length
+    residual = np.concatenate([moved * solver.size / np.linalg.norm(moved), error])
+    jac = np.vstack(rows + turns)
+    solver.solve(data, positions, orientations)
+    expected = jac.T @ np.linalg.solve(jac @ jac.T + 0.05 * np.eye(24), residual)
+    assert np.linalg.norm(expected) < solver.max_step  # not capped by max_step either
+    np.testing.assert_allclose(data.qpos - start, expected, atol=1e-10)
+
+
 def test_orientation_only_handles(armadillo_skeleton: mujoco.MjModel) -> None:
     model = armadillo_skeleton
     solver = IKSolver(model, HANDLES, handle_weights=[0.0] * 4, orientation_weights=[1.0] * 4, max_iters=200)

@@ -201,3 +201,13 @@ def test_a_move_of_every_handle_is_solved_with_stiffness_one(armadillo_skeleton:
             assert solver.solve(data, targets).converged
             poses.append(data.qpos.copy())
         assert np.array_equal(poses[0], poses[1]) == same
+    # a single handle is never "every handle moved": a stiff root stays stiff
+    stiff_root = np.ones(len(IKSolver(model).index.names))
+    stiff_root[0] = 100.0
+    poses = []
+    for stiffness in (stiff_root, 1.0):
+        solver = IKSolver(model, [15], stiffness=stiffness)
+        reset_to_rest(model, data)
+        assert solver.solve(data, moved[:1]).converged
+        poses.append(data.qpos.copy())
+    assert not np.allclose(poses[0], poses[1])
