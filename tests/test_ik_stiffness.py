@@ -205,8 +205,8 @@ def test_a_move_of_every_handle_is_solved_with_stiffness_one(armadillo_skeleton:
     stiff_root = np.ones(len(IKSolver(model).index.names))
     stiff_root[0] = 100.0
     poses = []
-    for stiffness in (stiff_root, 1.0):
-        solver = IKSolver(model, [15], stiffness=stiffness)
+    for given in (stiff_root, 1.0):
+        solver = IKSolver(model, [15], stiffness=given)
         reset_to_rest(model, data)
         assert solver.solve(data, moved[:1]).converged
         poses.append(data.qpos.copy())
