@@ -100,9 +100,9 @@ def unit_quaternions(value: ArrayLike, count: int, name: str = "orientations") -
         raise ValueError(f"{name} must be a ({count}, 4) array of quaternions (w, x, y, z)") from None
     if quats.shape != (count, 4):
         raise ValueError(f"{name} must have shape ({count}, 4) (quaternions w, x, y, z), got {quats.shape}")
-    norms = np.sqrt((quats * quats).sum(axis=1, keepdims=True))
-    # a NaN fails both tests, an infinite component the second (its norm is infinite)
-    if not (norms.min() >= 1e-9 and norms.max() < math.inf):
+    squares = (quats * quats).sum(axis=1, keepdims=True)
+    # a NaN fails the test, an infinite component too (its norm is infinite)
+    if not all(1e-18 <= value < math.inf for value in squares.ravel().tolist()):
         raise ValueError(f"{name} must be finite, non-zero quaternions")
-    quats /= norms
+    quats /= np.sqrt(squares)
     return quats

@@ -105,6 +105,7 @@ are out of reach too) and the rest of the move is solved in one piece.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -155,6 +156,14 @@ class IKResult:
     errors: FloatArray
     converged: bool
     orientation_errors: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+
+@functools.cache
+def _ball_joints(count: int) -> mujoco.MjModel:
+    """A model of ``count`` bodies on ball joints: its ``mj_differentiatePos(v, 1, q₁, q₂)`` is
+    ``mju_subQuat(v_i, q₂_i, q₁_i)`` for every joint i (q₁_i ⊗ exp(v_i) = q₂_i; both normalised first)."""
+    body = '<body><joint type="ball"/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/></body>'
+    return mujoco.MjModel.from_xml_string(f"<mujoco><worldbody>{body * count}</worldbody></mujoco>")
 
 
 def model_size(model: mujoco.MjModel) -> float:
@@ -472,9 +481,10 @@ class IKSolver:
             self._goal_pairs = list(zip(self._goal_matrices, self._goal_quats, strict=True))  # for mju_quat2Mat
             self._goal_transposed = self._goal_matrices.reshape(oriented.size, 3, 3).transpose(0, 2, 1)
             self._angles = np.zeros(self.count)  # the result's angle per handle (0 without orientation)
-            #: (residual row, q_t, the frame's xquat row) views for the mju_subQuat calls, for ``_rows_data``
-            self._orient_rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []
-            self._rows_data: mujoco.MjData | None = None
+            self._frame_quats = np.zeros((oriented.size, 4))  # the handles' frames q_h, gathered from xquat
+            self._frame_flat, self._goal_flat = self._frame_quats.reshape(-1), self._goal_quats.reshape(-1)
+            self._turns = _ball_joints(oriented.size)
+            self._turn_rows = self._rot_error.reshape(-1)  # a view: the orientation rows, flat
             self._last_qpos = b""
             if hasattr(self, "_rule"):
                 self.method = self._method  # a rule sized for the new rows
@@ -485,6 +495,7 @@ class IKSolver:
         self._uniform = bool((self._row_scale == 1.0).all())
         self._counted = weights > 0  # handles that must reach their targets to converge
         self._all_counted = bool(self._counted.all())
+        self._all_oriented = oriented.size == self.count
         self._targeted = self._counted | (self._orient_weights > 0)  # handles with a target of some kind
         self._several = int(self._targeted.sum()) > 1
 
@@ -535,7 +546,7 @@ class IKSolver:
         goal = self._targets(data, targets, check_finite=not plain)
         if oriented.size:
             quats = self.rest_orientations if orientations is None else unit_quaternions(orientations, self.count)
-            goal_quats = quats[oriented]
+            goal_quats = quats if self._all_oriented else quats[oriented]
         else:  # positions only (the retargeting loop): skip the empty orientation work, ~4 µs a solve
             if orientations is not None:
                 unit_quaternions(orientations, self.count)  # still checked
@@ -795,16 +806,11 @@ class IKSolver:
         ``mju_subQuat(v, q_t, q_h)`` (q_h ⊗ exp(v) = q_t, the shorter way) straight from ``xquat``: q_e = q_h
         exp(v) q̄_h = q_t exp(v) q̄_t, so e = R_h v = R_t v. The rows' Jacobian is then ℓ R_tᵀ J_r (R_t fixed
         for the piece); the system is the same up to the rotation of those rows, which changes no norm and no
-        step (JᵀJ, Jᵀr and the dual step are unchanged). Measured: 3.4 µs for four handles instead of 5.7 µs
-        (conjugating xquat each time)."""
-        if data is not self._rows_data:  # views of this data's frame orientations, bound once
-            xquat = data.xquat
-            frames = [xquat[b] for b in self._orient_bodies.tolist()]
-            self._orient_rows = list(zip(self._rot_error, self._goal_quats, frames, strict=True))
-            self._rows_data = data
-        sub = mujoco.mju_subQuat
-        for row, goal, frame in self._orient_rows:
-            sub(row, goal, frame)
+        step (JᵀJ, Jᵀr and the dual step are unchanged). All handles in one call: ``mj_differentiatePos`` on a
+        model of one ball joint per handle (:func:`_ball_joints`) is ``mju_subQuat`` for each. Measured: 2.2 µs
+        for four handles, 3.4 µs with a ``mju_subQuat`` call each, 5.7 µs conjugating ``xquat`` first."""
+        np.take(data.xquat, self._orient_bodies, axis=0, out=self._frame_quats)
+        mujoco.mj_differentiatePos(self._turns, self._turn_rows, 1.0, self._frame_flat, self._goal_flat)
         self._rot_error *= self.orientation_length
 
     def _position_merit(self) -> float:
