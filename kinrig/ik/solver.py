@@ -807,11 +807,14 @@ class IKSolver:
         exp(v) q̄_h = q_t exp(v) q̄_t, so e = R_h v = R_t v. The rows' Jacobian is then ℓ R_tᵀ J_r (R_t fixed
         for the piece); the system is the same up to the rotation of those rows, which changes no norm and no
         step (JᵀJ, Jᵀr and the dual step are unchanged). All handles in one call: ``mj_differentiatePos`` on a
-        model of one ball joint per handle (:func:`_ball_joints`) is ``mju_subQuat`` for each. Measured: 2.2 µs
-        for four handles, 3.4 µs with a ``mju_subQuat`` call each, 5.7 µs conjugating ``xquat`` first."""
-        np.take(data.xquat, self._orient_bodies, axis=0, out=self._frame_quats)
-        mujoco.mj_differentiatePos(self._turns, self._turn_rows, 1.0, self._frame_flat, self._goal_flat)
-        self._rot_error *= self.orientation_length
+        model of one ball joint per handle (:func:`_ball_joints`) is ``mju_subQuat`` for each, divided by its
+        time step (1/ℓ here). Measured: ~1.5 µs for four handles, 3.4 µs with a ``mju_subQuat`` call each and
+        a scaling, 5.7 µs conjugating ``xquat`` first."""
+        data.xquat.take(self._orient_bodies, axis=0, out=self._frame_quats)
+        # ℓ · v: the "time step" 1/ℓ of the difference (v / dt) does the scaling
+        mujoco.mj_differentiatePos(
+            self._turns, self._turn_rows, 1.0 / self.orientation_length, self._frame_flat, self._goal_flat
+        )
 
     def _position_merit(self) -> float:
         """Σ w_h‖t_h − p_h‖², the position rows' part of the weighted error (after ``weighted`` is set)."""
