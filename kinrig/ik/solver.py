@@ -475,15 +475,14 @@ class IKSolver:
             self._left = np.zeros(rows)
             self._jac_scaled = np.zeros((rows, cols))
             self._orient_bodies = self._frame_bodies[oriented]
-            self._goal_quats = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
-            self._goal_matrices = np.zeros((oriented.size, 9))
+            self._turns = _ball_joints(oriented.size)
+            #: the target orientations q_t are the ball joints' qpos, so mj_kinematics gives R_t (the bodies' xmat)
+            self._turn_data = mujoco.MjData(self._turns)
+            self._goal_quats = self._turn_data.qpos.reshape(oriented.size, 4)
+            self._goal_transposed = self._turn_data.xmat[1:].reshape(oriented.size, 3, 3).transpose(0, 2, 1)
             self._goal_frames = np.zeros((oriented.size, 3, 3))  # ℓ R_tᵀ, for the whole piece
-            self._goal_pairs = list(zip(self._goal_matrices, self._goal_quats, strict=True))  # for mju_quat2Mat
-            self._goal_transposed = self._goal_matrices.reshape(oriented.size, 3, 3).transpose(0, 2, 1)
-            self._angles = np.zeros(self.count)  # the result's angle per handle (0 without orientation)
             self._frame_quats = np.zeros((oriented.size, 4))  # the handles' frames q_h, gathered from xquat
             self._frame_flat, self._goal_flat = self._frame_quats.reshape(-1), self._goal_quats.reshape(-1)
-            self._turns = _ball_joints(oriented.size)
             self._turn_rows = self._rot_error.reshape(-1)  # a view: the orientation rows, flat
             self._last_qpos = b""
             if hasattr(self, "_rule"):
@@ -585,12 +584,15 @@ class IKSolver:
         self._last_goal, self._last_qpos = key, data.qpos.tobytes()
         if self.max_substep is not None:
             self._last_targets = (goal.copy(), goal_quats.copy())
-        if oriented.size:
-            angles = self._angles.copy()
-            angles[oriented] = np.hypot.reduce(self._rot_error, axis=1) / self.orientation_length
+        norms = np.hypot.reduce(self._residual.reshape(-1, 3), axis=1)  # each row triple's length, one call
+        errors = norms[: self.count]
+        if self._all_oriented:
+            angles = norms[self.count :]
+            angles /= self.orientation_length
         else:
             angles = np.zeros(self.count)
-        return IKResult(iterations, np.hypot.reduce(self._error, axis=1), converged, angles)
+            angles[oriented] = norms[self.count :] / self.orientation_length
+        return IKResult(iterations, errors, converged, angles)
 
     def _substep_start(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
         """Where sub-steps start: the last solve's targets when ``data`` holds the pose that solve left
@@ -652,7 +654,8 @@ class IKSolver:
         constrained = self._posture > 0 or limited
         scaled, bound2 = self._scaled, self._bound2
         stiff = scaled  # the stiffness is in use (until relaxed; pinned DOFs stay pinned)
-        self._active_scale = self._scale
+        if self._active_scale is not self._scale:
+            self._active_scale = self._scale
         last = self.max_iters
         subtract, dot, multiply, copyto, matmul = np.subtract, np.dot, np.multiply, np.copyto, np.matmul
         saved = self._saved
@@ -795,9 +798,7 @@ class IKSolver:
     def _set_goal_quats(self, quats: FloatArray) -> None:
         """The piece's target orientations q_t and ℓ R_tᵀ (the rotation of the orientation rows)."""
         np.copyto(self._goal_quats, quats)
-        to_matrix = mujoco.mju_quat2Mat
-        for matrix, quat in self._goal_pairs:
-            to_matrix(matrix, quat)
+        mujoco.mj_kinematics(self._turns, self._turn_data)  # R_t of every target in one call
         np.multiply(self._goal_transposed, self.orientation_length, out=self._goal_frames)
 
     def _orientation_rows(self, data: mujoco.MjData) -> None:
