@@ -141,6 +141,8 @@ RELAX_RATIO = 0.25
 ORIENTATION_DAMPING = 1.0 / 16.0
 #: held targets: a step must lower the weighted error norm by STALL · tol to be kept (see "Holding still")
 STALL = 0.05
+#: assignment of internal state without IKSolver.__setattr__'s Python-level call (hot paths)
+_set = object.__setattr__
 #: the (0, 4) target quaternions of a solve without orientation targets
 _NO_QUATS = np.zeros((0, 4))
 
@@ -581,7 +583,8 @@ class IKSolver:
                     used, converged = self._solve_piece(data, goal)
                     iterations += used
                     break
-        self._last_goal, self._last_qpos = key, data.qpos.tobytes()
+        _set(self, "_last_goal", key)  # (object.__setattr__: no settings check for internal state)
+        _set(self, "_last_qpos", data.qpos.tobytes())
         if self.max_substep is not None:
             self._last_targets = (goal.copy(), goal_quats.copy())
         norms = np.hypot.reduce(self._residual.reshape(-1, 3), axis=1)  # each row triple's length, one call
@@ -655,12 +658,13 @@ class IKSolver:
         scaled, bound2 = self._scaled, self._bound2
         stiff = scaled  # the stiffness is in use (until relaxed; pinned DOFs stay pinned)
         if self._active_scale is not self._scale:
-            self._active_scale = self._scale
+            _set(self, "_active_scale", self._scale)
         last = self.max_iters
         subtract, dot, multiply, copyto, matmul = np.subtract, np.dot, np.multiply, np.copyto, np.matmul
         saved = self._saved
         best = math.inf  # the weighted error Σ w‖e‖² at ``saved`` (inf: nothing kept yet)
         damped = isinstance(rule, DampedLeastSquares)
+        dual = damped and rule.dual  # type: ignore[attr-defined]
         floor = ALPHA_SCALE * self.size * self.size
         boost, retry = 1.0, False  # μ (see the module docstring); retry: this pass re-evaluates the kept pose
         for iteration in range(last + 1):
@@ -677,7 +681,7 @@ class IKSolver:
                 return iteration, True
             if stiff and iteration == 0 and self._all_moved(tol2, turn2):
                 stiff = False  # no handle is held: nothing for the stiffness to keep still (module docstring)
-                self._active_scale = self._free
+                _set(self, "_active_scale", self._free)
                 scaled = self._has_pins
             if uniform:
                 merit = total
@@ -703,13 +707,13 @@ class IKSolver:
                     self._evaluate(data, goal)
                     return iteration, False
                 stiff = False  # ... unless the stiff joints, relaxed, can make it worth it
-                self._active_scale = self._free
+                _set(self, "_active_scale", self._free)
                 scaled = self._has_pins  # relaxed without pins: the plain rule
                 best, retry = math.inf, True
                 continue
             if stiff and not retry and merit > RELAX_RATIO * best:
                 stiff = False  # the light joints alone are not getting there: let the stiff ones help
-                self._active_scale = self._free
+                _set(self, "_active_scale", self._free)
                 scaled = self._has_pins  # relaxed without pins: the plain rule
             best = merit
             copyto(saved, qpos)
@@ -757,6 +761,8 @@ class IKSolver:
             else:
                 if scaled:
                     self._scaled_rule(jac, residual, damping, step)
+                elif dual:
+                    rule.weighted(jac, None, residual, damping, step)  # type: ignore[attr-defined]
                 else:
                     rule(jac, residual, damping, step)
                 if shrink < 1.0:
@@ -827,9 +833,10 @@ class IKSolver:
         are at least two: no handle is held."""
         if not self._several:
             return False
-        out = (self._error * self._error).sum(axis=1) > tol2
-        if self._all_counted and out.all():
+        lengths = np.hypot.reduce(self._error, axis=1)
+        if self._all_counted and float(np.minimum.reduce(lengths)) ** 2 > tol2:
             return True  # the common case: every position out of tolerance
+        out = lengths * lengths > tol2
         out &= self._counted
         if self._oriented.size:
             out[self._oriented] |= (self._rot_error * self._rot_error).sum(axis=1) > turn2
