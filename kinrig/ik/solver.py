@@ -105,6 +105,7 @@ are out of reach too) and the rest of the move is solved in one piece.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -140,6 +141,8 @@ RELAX_RATIO = 0.25
 ORIENTATION_DAMPING = 1.0 / 16.0
 #: held targets: a step must lower the weighted error norm by STALL · tol to be kept (see "Holding still")
 STALL = 0.05
+#: assignment of internal state without IKSolver.__setattr__'s Python-level call (hot paths)
+_set = object.__setattr__
 #: the (0, 4) target quaternions of a solve without orientation targets
 _NO_QUATS = np.zeros((0, 4))
 
@@ -155,6 +158,14 @@ class IKResult:
     errors: FloatArray
     converged: bool
     orientation_errors: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+
+@functools.cache
+def _ball_joints(count: int) -> mujoco.MjModel:
+    """A model of ``count`` bodies on ball joints: its ``mj_differentiatePos(v, 1, q₁, q₂)`` is
+    ``mju_subQuat(v_i, q₂_i, q₁_i)`` for every joint i (q₁_i ⊗ exp(v_i) = q₂_i; both normalised first)."""
+    body = '<body><joint type="ball"/><inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/></body>'
+    return mujoco.MjModel.from_xml_string(f"<mujoco><worldbody>{body * count}</worldbody></mujoco>")
 
 
 def model_size(model: mujoco.MjModel) -> float:
@@ -466,15 +477,15 @@ class IKSolver:
             self._left = np.zeros(rows)
             self._jac_scaled = np.zeros((rows, cols))
             self._orient_bodies = self._frame_bodies[oriented]
-            self._goal_quats = np.tile([1.0, 0.0, 0.0, 0.0], (oriented.size, 1))
-            self._goal_matrices = np.zeros((oriented.size, 9))
+            self._turns = _ball_joints(oriented.size)
+            #: the target orientations q_t are the ball joints' qpos, so mj_kinematics gives R_t (the bodies' xmat)
+            self._turn_data = mujoco.MjData(self._turns)
+            self._goal_quats = self._turn_data.qpos.reshape(oriented.size, 4)
+            self._goal_transposed = self._turn_data.xmat[1:].reshape(oriented.size, 3, 3).transpose(0, 2, 1)
             self._goal_frames = np.zeros((oriented.size, 3, 3))  # ℓ R_tᵀ, for the whole piece
-            self._goal_pairs = list(zip(self._goal_matrices, self._goal_quats, strict=True))  # for mju_quat2Mat
-            self._goal_transposed = self._goal_matrices.reshape(oriented.size, 3, 3).transpose(0, 2, 1)
-            self._angles = np.zeros(self.count)  # the result's angle per handle (0 without orientation)
-            #: (residual row, q_t, the frame's xquat row) views for the mju_subQuat calls, for ``_rows_data``
-            self._orient_rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []
-            self._rows_data: mujoco.MjData | None = None
+            self._frame_quats = np.zeros((oriented.size, 4))  # the handles' frames q_h, gathered from xquat
+            self._frame_flat, self._goal_flat = self._frame_quats.reshape(-1), self._goal_quats.reshape(-1)
+            self._turn_rows = self._rot_error.reshape(-1)  # a view: the orientation rows, flat
             self._last_qpos = b""
             if hasattr(self, "_rule"):
                 self.method = self._method  # a rule sized for the new rows
@@ -485,6 +496,7 @@ class IKSolver:
         self._uniform = bool((self._row_scale == 1.0).all())
         self._counted = weights > 0  # handles that must reach their targets to converge
         self._all_counted = bool(self._counted.all())
+        self._all_oriented = oriented.size == self.count
         self._targeted = self._counted | (self._orient_weights > 0)  # handles with a target of some kind
         self._several = int(self._targeted.sum()) > 1
 
@@ -535,7 +547,7 @@ class IKSolver:
         goal = self._targets(data, targets, check_finite=not plain)
         if oriented.size:
             quats = self.rest_orientations if orientations is None else unit_quaternions(orientations, self.count)
-            goal_quats = quats[oriented]
+            goal_quats = quats if self._all_oriented else quats[oriented]
         else:  # positions only (the retargeting loop): skip the empty orientation work, ~4 µs a solve
             if orientations is not None:
                 unit_quaternions(orientations, self.count)  # still checked
@@ -571,15 +583,19 @@ class IKSolver:
                     used, converged = self._solve_piece(data, goal)
                     iterations += used
                     break
-        self._last_goal, self._last_qpos = key, data.qpos.tobytes()
+        _set(self, "_last_goal", key)  # (object.__setattr__: no settings check for internal state)
+        _set(self, "_last_qpos", data.qpos.tobytes())
         if self.max_substep is not None:
             self._last_targets = (goal.copy(), goal_quats.copy())
-        if oriented.size:
-            angles = self._angles.copy()
-            angles[oriented] = np.hypot.reduce(self._rot_error, axis=1) / self.orientation_length
+        norms = np.hypot.reduce(self._residual.reshape(-1, 3), axis=1)  # each row triple's length, one call
+        errors = norms[: self.count]
+        if self._all_oriented:
+            angles = norms[self.count :]
+            angles /= self.orientation_length
         else:
             angles = np.zeros(self.count)
-        return IKResult(iterations, np.hypot.reduce(self._error, axis=1), converged, angles)
+            angles[oriented] = norms[self.count :] / self.orientation_length
+        return IKResult(iterations, errors, converged, angles)
 
     def _substep_start(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
         """Where sub-steps start: the last solve's targets when ``data`` holds the pose that solve left
@@ -641,12 +657,14 @@ class IKSolver:
         constrained = self._posture > 0 or limited
         scaled, bound2 = self._scaled, self._bound2
         stiff = scaled  # the stiffness is in use (until relaxed; pinned DOFs stay pinned)
-        self._active_scale = self._scale
+        if self._active_scale is not self._scale:
+            _set(self, "_active_scale", self._scale)
         last = self.max_iters
         subtract, dot, multiply, copyto, matmul = np.subtract, np.dot, np.multiply, np.copyto, np.matmul
         saved = self._saved
         best = math.inf  # the weighted error Σ w‖e‖² at ``saved`` (inf: nothing kept yet)
         damped = isinstance(rule, DampedLeastSquares)
+        dual = damped and rule.dual  # type: ignore[attr-defined]
         floor = ALPHA_SCALE * self.size * self.size
         boost, retry = 1.0, False  # μ (see the module docstring); retry: this pass re-evaluates the kept pose
         for iteration in range(last + 1):
@@ -663,7 +681,7 @@ class IKSolver:
                 return iteration, True
             if stiff and iteration == 0 and self._all_moved(tol2, turn2):
                 stiff = False  # no handle is held: nothing for the stiffness to keep still (module docstring)
-                self._active_scale = self._free
+                _set(self, "_active_scale", self._free)
                 scaled = self._has_pins
             if uniform:
                 merit = total
@@ -689,13 +707,13 @@ class IKSolver:
                     self._evaluate(data, goal)
                     return iteration, False
                 stiff = False  # ... unless the stiff joints, relaxed, can make it worth it
-                self._active_scale = self._free
+                _set(self, "_active_scale", self._free)
                 scaled = self._has_pins  # relaxed without pins: the plain rule
                 best, retry = math.inf, True
                 continue
             if stiff and not retry and merit > RELAX_RATIO * best:
                 stiff = False  # the light joints alone are not getting there: let the stiff ones help
-                self._active_scale = self._free
+                _set(self, "_active_scale", self._free)
                 scaled = self._has_pins  # relaxed without pins: the plain rule
             best = merit
             copyto(saved, qpos)
@@ -743,6 +761,8 @@ class IKSolver:
             else:
                 if scaled:
                     self._scaled_rule(jac, residual, damping, step)
+                elif dual:
+                    rule.weighted(jac, None, residual, damping, step)  # type: ignore[attr-defined]
                 else:
                     rule(jac, residual, damping, step)
                 if shrink < 1.0:
@@ -784,9 +804,7 @@ class IKSolver:
     def _set_goal_quats(self, quats: FloatArray) -> None:
         """The piece's target orientations q_t and ℓ R_tᵀ (the rotation of the orientation rows)."""
         np.copyto(self._goal_quats, quats)
-        to_matrix = mujoco.mju_quat2Mat
-        for matrix, quat in self._goal_pairs:
-            to_matrix(matrix, quat)
+        mujoco.mj_kinematics(self._turns, self._turn_data)  # R_t of every target in one call
         np.multiply(self._goal_transposed, self.orientation_length, out=self._goal_frames)
 
     def _orientation_rows(self, data: mujoco.MjData) -> None:
@@ -795,17 +813,15 @@ class IKSolver:
         ``mju_subQuat(v, q_t, q_h)`` (q_h ⊗ exp(v) = q_t, the shorter way) straight from ``xquat``: q_e = q_h
         exp(v) q̄_h = q_t exp(v) q̄_t, so e = R_h v = R_t v. The rows' Jacobian is then ℓ R_tᵀ J_r (R_t fixed
         for the piece); the system is the same up to the rotation of those rows, which changes no norm and no
-        step (JᵀJ, Jᵀr and the dual step are unchanged). Measured: 3.4 µs for four handles instead of 5.7 µs
-        (conjugating xquat each time)."""
-        if data is not self._rows_data:  # views of this data's frame orientations, bound once
-            xquat = data.xquat
-            frames = [xquat[b] for b in self._orient_bodies.tolist()]
-            self._orient_rows = list(zip(self._rot_error, self._goal_quats, frames, strict=True))
-            self._rows_data = data
-        sub = mujoco.mju_subQuat
-        for row, goal, frame in self._orient_rows:
-            sub(row, goal, frame)
-        self._rot_error *= self.orientation_length
+        step (JᵀJ, Jᵀr and the dual step are unchanged). All handles in one call: ``mj_differentiatePos`` on a
+        model of one ball joint per handle (:func:`_ball_joints`) is ``mju_subQuat`` for each, divided by its
+        time step (1/ℓ here). Measured: ~1.5 µs for four handles, 3.4 µs with a ``mju_subQuat`` call each and
+        a scaling, 5.7 µs conjugating ``xquat`` first."""
+        data.xquat.take(self._orient_bodies, axis=0, out=self._frame_quats)
+        # ℓ · v: the "time step" 1/ℓ of the difference (v / dt) does the scaling
+        mujoco.mj_differentiatePos(
+            self._turns, self._turn_rows, 1.0 / self.orientation_length, self._frame_flat, self._goal_flat
+        )
 
     def _position_merit(self) -> float:
         """Σ w_h‖t_h − p_h‖², the position rows' part of the weighted error (after ``weighted`` is set)."""
@@ -817,9 +833,10 @@ class IKSolver:
         are at least two: no handle is held."""
         if not self._several:
             return False
-        out = (self._error * self._error).sum(axis=1) > tol2
-        if self._all_counted and out.all():
+        lengths = np.hypot.reduce(self._error, axis=1)
+        if self._all_counted and float(np.minimum.reduce(lengths)) ** 2 > tol2:
             return True  # the common case: every position out of tolerance
+        out = lengths * lengths > tol2
         out &= self._counted
         if self._oriented.size:
             out[self._oriented] |= (self._rot_error * self._rot_error).sum(axis=1) > turn2
