@@ -114,6 +114,7 @@ def _headless(output: Path, seconds: float, show_progress: bool) -> int:
         "render_frames_per_s": summary.frames / max(summary.seconds, 1e-9),
         "servo_cycles": stats["cycles"],
         "servo_faults": int(sum(stats["faults"].values())),
+        "servo_faults_by_kind": {kind: int(count) for kind, count in stats["faults"].items() if count},
         "servo_tracking_error_deg_during": float(moving["max_tracking_error_ticks"]) * degrees_per_tick,
         "servo_tracking_error_deg_settled": float(stats["tracking_error_ticks"]) * degrees_per_tick,
         "servo_settled": bool(settled),
@@ -127,7 +128,9 @@ def _headless(output: Path, seconds: float, show_progress: bool) -> int:
         f"kinrig demo: {report['frames']} frames {summary.size[0]}x{summary.size[1]} of {name}; "
         f"IK error ≤ {report['ik_max_error_relative']:.1e} of its size; IK+skinning {report['pipeline_hz']:.0f} "
         f"poses/s, rendering {report['render_frames_per_s']:.1f} frames/s\n"
-        f"  puppet: 12 emulated servos, {report['servo_cycles']} bus cycles, {report['servo_faults']} faults, "
+        f"  puppet: 12 emulated servos, {report['servo_cycles']} bus cycles, {report['servo_faults']} faults"
+        + "".join(f" ({kind}: {count})" for kind, count in report["servo_faults_by_kind"].items())
+        + ", "
         f"tracking error {report['servo_tracking_error_deg_during']:.2f}° while moving, "
         f"{report['servo_tracking_error_deg_settled']:.2f}° settled\n"
         f"  files: {summary.directory}/ (animation), {side.directory}/ (LBS | DQS)"
