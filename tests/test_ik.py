@@ -235,6 +235,53 @@ def test_warm_start_at_the_solution_takes_no_step(armadillo: tuple[Rig, mujoco.M
     assert again == IKResult(0, again.errors, True, again.orientation_errors) and np.array_equal(data.qpos, pose)
 
 
+def test_a_warm_start_reuses_kinematics_only_while_data_still_holds_them(
+    armadillo: tuple[Rig, mujoco.MjModel],
+) -> None:
+    """The solve after another one from the pose it left skips the first mj_kinematics; another pose's
+    kinematics in the data (its qpos put back), another data or moved mocap targets are not mistaken for it."""
+    _, model = armadillo
+    solver = IKSolver(model, max_iters=3)
+    rng = np.random.default_rng(16)
+    first, second = (reachable_targets(solver, random_pose(model, rng)) for _ in range(2))
+    data = mujoco.MjData(model)
+    reset_to_rest(model, data)
+    solver.solve(data, first)
+    left = data.qpos.copy()
+    # the same second solve from a fresh data at that pose: the reference
+    fresh = mujoco.MjData(model)
+    fresh.qpos[:] = left
+    expected = solver.solve(fresh, second)
+    expected_pose = fresh.qpos.copy()
+    for disturb in ("none", "other pose", "other data"):
+        reset_to_rest(model, data)
+        solver.solve(data, first)
+        assert np.array_equal(data.qpos, left)
+        solver_data = data
+        if disturb == "other pose":  # another pose's kinematics in the data, its own qpos put back
+            data.qpos[:] = random_pose(model, rng)
+            mujoco.mj_kinematics(model, data)
+            data.qpos[:] = left
+        elif disturb == "other data":  # the same qpos in a data whose kinematics were never run
+            solver_data = mujoco.MjData(model)
+            solver_data.qpos[:] = left
+        result = solver.solve(solver_data, second)
+        assert np.array_equal(solver_data.qpos, expected_pose), disturb
+        assert np.array_equal(result.errors, expected.errors), disturb
+        check = mujoco.MjData(model)
+        check.qpos[:] = solver_data.qpos
+        mujoco.mj_kinematics(model, check)
+        assert np.array_equal(solver_data.xpos[1:], check.xpos[1:]), disturb  # kinematics of the final pose
+    # a warm solve that takes no step still brings moved mocap targets up to date
+    reset_to_rest(model, data)
+    solver.solve(data, first)
+    here = data.site_xpos[solver.index.site[solver.handles]].copy()  # where the handles are: no step needed
+    data.mocap_pos[solver.index.mocap] += 0.5
+    assert solver.solve(data, here).iterations == 0
+    mocap_bodies = np.flatnonzero(model.body_mocapid >= 0)
+    assert np.allclose(data.xpos[mocap_bodies], data.mocap_pos[model.body_mocapid[mocap_bodies]])
+
+
 def test_method_switches_at_run_time(armadillo: tuple[Rig, mujoco.MjModel]) -> None:
     _, model = armadillo
     solver = IKSolver(model, max_iters=100)

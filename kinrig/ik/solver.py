@@ -92,6 +92,13 @@ gains about the whole remaining error, more than tol. Measured with the viewer's
 hand, dragon and critter, targets held up to 3 sizes out of reach: still (≤ 1e-6 rad per solve) after at
 most 16 solves (tests/test_ik_hold.py: after 30).
 
+**Warm starts.** A solve that starts from the pose the last solve left, in the same ``MjData``, with its
+bodies' ``xpos`` and ``xquat`` still as that solve left them, skips the clip into the joint ranges (that pose
+is inside them) and the first ``mj_kinematics`` (the data holds that pose's kinematics: ``mj_kinematics`` reads
+nothing but qpos and the mocap targets, and its other outputs follow from the bodies' frames); if such a solve
+ends without a step, ``mj_kinematics`` runs once at its end, so moved mocap targets are drawn where they are.
+This saves ~2.5 µs of a retargeting frame's ~40 µs of IK (one step a frame on the armadillo).
+
 **Bounded steps.** The position rows of the error are shortened to r ← r · min(1, E/‖r‖) (E =
 ``max_error``, default the model size L; ‖r‖ weighted) — the same stationary points, but a target far out
 of reach pulls no harder than one at distance E. The orientation rows are bounded by π ℓ each on their own
@@ -310,6 +317,9 @@ class IKSolver:
         self._saved = np.zeros(model.nq)  # the pose with the lowest error so far in a solve
         #: the targets of the last solve and the pose it left (sub-steps continue from those targets)
         self._last_goal, self._last_qpos = b"", b""
+        #: the data the last solve ran on, and its bodies' xpos and xquat as that solve left them
+        self._last_data: mujoco.MjData | None = None
+        self._last_frames = (b"", b"")
         self._scale = np.ones(cols)  # s = K^-½ per DOF, 0 where pinned (see "Stiffness and pinning")
         self._active_scale = self._scale
         self._pulling = True  # the posture pull is on (off while a rejected step is retried)
@@ -552,16 +562,25 @@ class IKSolver:
             if orientations is not None:
                 unit_quaternions(orientations, self.count)  # still checked
             goal_quats = _NO_QUATS
-        if limits.active:
+        start_pose = data.qpos.tobytes()
+        # warm: data still holds the pose the last solve left, and its kinematics (see "Warm starts")
+        warm = (
+            start_pose == self._last_qpos
+            and data is self._last_data
+            and data.xpos.tobytes() == self._last_frames[0]
+            and data.xquat.tobytes() == self._last_frames[1]
+        )
+        if limits.active and not warm:  # (a pose a solve left is inside the ranges)
             limits.clip(data.qpos)
+            start_pose = data.qpos.tobytes()
         key = goal.tobytes() + goal_quats.tobytes()
         # held: the same targets again, from the pose the last solve left (see "Holding still")
-        held = data.qpos.tobytes() == self._last_qpos and key == self._last_goal
+        held = start_pose == self._last_qpos and key == self._last_goal
         stall = STALL * self.tol if held else 0.0
         if self.max_substep is None or held:
             if oriented.size:
                 self._set_goal_quats(goal_quats)
-            iterations, converged = self._solve_piece(data, goal, stall)
+            iterations, converged = self._solve_piece(data, goal, stall, warm)
             if plain and iterations == 0 and not converged and not np.isfinite(goal).all():
                 # checked lazily: a non-finite target makes the first error non-finite, and no step is taken
                 raise ValueError("targets must be finite (got NaN or inf)")
@@ -575,16 +594,22 @@ class IKSolver:
             for fraction in fractions:
                 last = fraction == 1.0
                 self._set_goal_quats(goal_quats if last else slerp(start_quats, goal_quats, fraction))
-                used, converged = self._solve_piece(data, goal if last else start + (goal - start) * fraction)
+                piece = goal if last else start + (goal - start) * fraction
+                used, converged = self._solve_piece(data, piece, 0.0, warm)
+                warm = True  # a piece ends with the kinematics of its pose
                 iterations += used
                 if not converged and not last:
                     # this piece is already out of reach, so the rest are too: head straight for the target
                     self._set_goal_quats(goal_quats)
-                    used, converged = self._solve_piece(data, goal)
+                    used, converged = self._solve_piece(data, goal, 0.0, True)
                     iterations += used
                     break
+        if warm and iterations == 0 and self.model.nmocap:
+            mujoco.mj_kinematics(self.model, data)  # no kinematics ran: bring the mocap bodies up to date
         _set(self, "_last_goal", key)  # (object.__setattr__: no settings check for internal state)
         _set(self, "_last_qpos", data.qpos.tobytes())
+        _set(self, "_last_data", data)
+        _set(self, "_last_frames", (data.xpos.tobytes(), data.xquat.tobytes()))
         if self.max_substep is not None:
             self._last_targets = (goal.copy(), goal_quats.copy())
         norms = np.hypot.reduce(self._residual.reshape(-1, 3), axis=1)  # each row triple's length, one call
@@ -625,9 +650,13 @@ class IKSolver:
             raise ValueError("targets must be finite (got NaN or inf)")
         return goal
 
-    def _solve_piece(self, data: mujoco.MjData, goal: FloatArray, stall: float = 0.0) -> tuple[int, bool]:
+    def _solve_piece(
+        self, data: mujoco.MjData, goal: FloatArray, stall: float = 0.0, warm: bool = False
+    ) -> tuple[int, bool]:
         """Iterate towards ``goal``; (steps taken, converged). Hot loop: locals only, no allocation; the step
         itself is the rule's (:mod:`kinrig.ik.steps`), with posture and limits around it when they are on.
+        ``warm``: ``data`` holds the kinematics of its pose (the first ``mj_kinematics`` is skipped). Every
+        return leaves ``data`` with the kinematics of its final pose.
 
         A step that does not lower the weighted error is undone and retried with the damping boosted ×4
         (see the module docstring); a rejected step counts as an iteration."""
@@ -644,8 +673,9 @@ class IKSolver:
         jac_blocks = self._jac_site_blocks if handle_set.only_joints else None
         tol2 = self.tol * self.tol
         turn2 = (length * self.orientation_tol) ** 2  # an orientation row's tolerance, ℓ · orientation_tol
-        # Σ‖e‖² ≤ min(tol², turn2) ⇒ every handle is within tol; Σ‖e‖² > each ⇒ some handle is not
-        quick = min(tol2, turn2) if self._all_counted else -1.0
+        # Σ‖e‖² ≤ min(tol², turn2) (tol² without orientation rows) ⇒ every handle is within tol; Σ‖e‖² > each
+        # ⇒ some handle is not
+        quick = (min(tol2, turn2) if oriented else tol2) if self._all_counted else -1.0
         each = self.count * tol2 + self._oriented.size * turn2
         alpha, beta, max_step = self.alpha, self.error_damping, self.max_step
         reach2 = self.max_error * self.max_error
@@ -668,7 +698,8 @@ class IKSolver:
         floor = ALPHA_SCALE * self.size * self.size
         boost, retry = 1.0, False  # μ (see the module docstring); retry: this pass re-evaluates the kept pose
         for iteration in range(last + 1):
-            kinematics(model, data)
+            if iteration or not warm:
+                kinematics(model, data)
             if sites is not None:
                 subtract(goal_flat, site_coords[sites], out=positions)
             else:
