@@ -235,6 +235,18 @@ def test_warm_start_at_the_solution_takes_no_step(armadillo: tuple[Rig, mujoco.M
     assert again == IKResult(0, again.errors, True, again.orientation_errors) and np.array_equal(data.qpos, pose)
 
 
+def test_new_data_is_at_rest_with_its_kinematics(armadillo: tuple[Rig, mujoco.MjModel]) -> None:
+    _, model = armadillo
+    solver = IKSolver(model)
+    first, second = solver.new_data(), solver.new_data()  # the set-up's own, then a new one
+    assert first is not second
+    reference = mujoco.MjData(model)
+    reset_to_rest(model, reference)
+    for data in (first, second):
+        assert np.array_equal(data.qpos, rest_qpos(model))
+        assert np.array_equal(data.site_xpos, reference.site_xpos) and np.array_equal(data.xquat, reference.xquat)
+
+
 def test_a_warm_start_reuses_kinematics_only_while_data_still_holds_them(
     armadillo: tuple[Rig, mujoco.MjModel],
 ) -> None:

@@ -175,10 +175,14 @@ def _ball_joints(count: int) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(f"<mujoco><worldbody>{body * count}</worldbody></mujoco>")
 
 
-def model_size(model: mujoco.MjModel) -> float:
-    """Bounding-box diagonal of the rest pose: joint bodies, sites and (if any) the skin mesh's vertices."""
-    data = mujoco.MjData(model)
-    reset_to_rest(model, data)
+def model_size(model: mujoco.MjModel, rest_data: mujoco.MjData | None = None) -> float:
+    """Bounding-box diagonal of the rest pose: joint bodies, sites and (if any) the skin mesh's vertices.
+    ``rest_data``: an ``MjData`` of ``model`` in the rest pose with its kinematics run, if the caller has one
+    (else one is made: ~0.4 ms)."""
+    data = rest_data
+    if data is None:
+        data = mujoco.MjData(model)
+        reset_to_rest(model, data)
     points = [data.xpos[1:], data.site_xpos]
     for geom in range(model.ngeom):
         mesh = model.geom_dataid[geom]
@@ -279,7 +283,9 @@ class IKSolver:
         self.handle_set = HandleSet(model, self.index, list(handles))
         self.handles = self.handle_set.handles
         self.count = self.handle_set.count
-        self.size = model_size(model)
+        rest_data = mujoco.MjData(model)  # the one MjData of the set-up (each costs ~0.4 ms); see new_data
+        reset_to_rest(model, rest_data)
+        self.size = model_size(model, rest_data)
         self.alpha: float = ALPHA_SCALE * self.size**2 if alpha is None else alpha
         self.tol: float = TOL_SCALE * self.size if tol is None else tol
         self.max_iters: int = max_iters
@@ -296,12 +302,11 @@ class IKSolver:
             [-1 if isinstance(h, VertexHandle) else int(model.site_bodyid[self.index.site[h]]) for h in self.handles],
             dtype=np.int64,
         )
-        rest_data = mujoco.MjData(model)
-        reset_to_rest(model, rest_data)
         #: (k, 4) each handle's world orientation at rest (identity for vertex handles)
         self.rest_orientations = np.where(
             self._frame_bodies[:, None] >= 0, rest_data.xquat[np.maximum(self._frame_bodies, 0)], [1.0, 0, 0, 0]
         )
+        self._rest_data: mujoco.MjData | None = rest_data  # handed out by the first new_data()
 
         cols = model.nv
         self._rules: dict[tuple[str, int], StepRule] = {}
@@ -488,10 +493,14 @@ class IKSolver:
             self._jac_scaled = np.zeros((rows, cols))
             self._orient_bodies = self._frame_bodies[oriented]
             self._turns = _ball_joints(oriented.size)
-            #: the target orientations q_t are the ball joints' qpos, so mj_kinematics gives R_t (the bodies' xmat)
-            self._turn_data = mujoco.MjData(self._turns)
-            self._goal_quats = self._turn_data.qpos.reshape(oriented.size, 4)
-            self._goal_transposed = self._turn_data.xmat[1:].reshape(oriented.size, 3, 3).transpose(0, 2, 1)
+            #: the target orientations q_t are the ball joints' qpos, so mj_kinematics gives R_t (the bodies' xmat);
+            #: none without orientation rows (an MjData costs ~0.4 ms, a tenth of a retargeting set-up)
+            self._turn_data = mujoco.MjData(self._turns) if oriented.size else None
+            if self._turn_data is not None:
+                self._goal_quats = self._turn_data.qpos.reshape(oriented.size, 4)
+                self._goal_transposed = self._turn_data.xmat[1:].reshape(oriented.size, 3, 3).transpose(0, 2, 1)
+            else:
+                self._goal_quats, self._goal_transposed = np.zeros((0, 4)), np.zeros((0, 3, 3))
             self._goal_frames = np.zeros((oriented.size, 3, 3))  # ℓ R_tᵀ, for the whole piece
             self._frame_quats = np.zeros((oriented.size, 4))  # the handles' frames q_h, gathered from xquat
             self._frame_flat, self._goal_flat = self._frame_quats.reshape(-1), self._goal_quats.reshape(-1)
@@ -522,6 +531,17 @@ class IKSolver:
         self._posture = weight
 
     # -- solving -----------------------------------------------------------------------------------------
+
+    def new_data(self) -> mujoco.MjData:
+        """An ``MjData`` of the model in the rest pose, kinematics run. The first call hands over the one the
+        solver made for its set-up (building one costs ~0.4 ms: a tenth of a retargeting run's set-up)."""
+        data = self._rest_data
+        if data is None:
+            data = mujoco.MjData(self.model)
+            reset_to_rest(self.model, data)
+        else:
+            self._rest_data = None
+        return data
 
     def positions(self, data: mujoco.MjData) -> FloatArray:
         """(k, 3) world positions of the handles at ``data``'s pose (runs ``mj_kinematics``)."""
@@ -566,9 +586,9 @@ class IKSolver:
         # warm: data still holds the pose the last solve left, and its kinematics (see "Warm starts")
         warm = (
             start_pose == self._last_qpos
-            and data is self._last_data
             and data.xpos.tobytes() == self._last_frames[0]
             and data.xquat.tobytes() == self._last_frames[1]
+            and data is self._last_data
         )
         if limits.active and not warm:  # (a pose a solve left is inside the ranges)
             limits.clip(data.qpos)
@@ -834,6 +854,8 @@ class IKSolver:
 
     def _set_goal_quats(self, quats: FloatArray) -> None:
         """The piece's target orientations q_t and ℓ R_tᵀ (the rotation of the orientation rows)."""
+        if self._turn_data is None:
+            return  # no orientation rows
         np.copyto(self._goal_quats, quats)
         mujoco.mj_kinematics(self._turns, self._turn_data)  # R_t of every target in one call
         np.multiply(self._goal_transposed, self.orientation_length, out=self._goal_frames)

@@ -26,7 +26,6 @@ from kinrig.arrays import FloatArray
 from kinrig.bvh import axis_rotations
 from kinrig.ik import IKSolver
 from kinrig.naming import RigIndex
-from kinrig.pose import reset_to_rest
 from kinrig.rig import Rig
 from kinrig.rotations import euler_matrix
 
@@ -118,8 +117,7 @@ def solve_frames(
     # and with a few steps a frame the walk's pelvis then lags by up to 5 % of the size)
     solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters, stiffness=1.0)
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
-    data = mujoco.MjData(model)
-    reset_to_rest(model, data)
+    data = solver.new_data()  # at rest
     frames = targets.shape[0]
     qpos = np.empty((frames, model.nq))
     errors = np.empty((frames, len(joints)))
