@@ -327,7 +327,8 @@ class IKSolver:
         self._last_frames = (b"", b"")
         self._scale = np.ones(cols)  # s = K^-½ per DOF, 0 where pinned (see "Stiffness and pinning")
         self._active_scale = self._scale
-        self._pulling = True  # the posture pull is on (off while a rejected step is retried)
+        self._plan: tuple[Any, ...] | None = None  # see _make_plan
+        self._views: tuple[Any, ...] = (None,)  # (data, its qpos, its site_xpos flat) of the last piece
         self._pinned: frozenset[int] = frozenset()
         self._rows: int = 0  # set by _update_rows
         self._oriented: IntArray = np.zeros(0, dtype=np.int64)
@@ -350,6 +351,7 @@ class IKSolver:
         check = _SETTINGS.get(name)
         object.__setattr__(self, name, value if check is None else check(name, value))
         object.__setattr__(self, "_last_qpos", b"")  # a changed setting: the next solve is not a held one
+        object.__setattr__(self, "_plan", None)  # ... and its constants are gathered again
 
     @property
     def stiffness(self) -> FloatArray:
@@ -398,7 +400,6 @@ class IKSolver:
         self._scaled = not bool((scale == 1.0).all())
         self._free = np.where(scale > 0, 1.0, 0.0)  # the relaxed scale: K = 1, pinned DOFs still 0
         self._has_pins = bool(self._pinned_dofs.size)
-        self._scaling = self._scaled  # the step in progress uses the scaled rule
         #: ‖Δθ‖ ≤ √bound2 · ‖r‖ / (2√λ) for dls, stiff or relaxed
         self._bound2 = max(1.0, float((scale * scale).max()))
 
@@ -680,42 +681,22 @@ class IKSolver:
 
         A step that does not lower the weighted error is undone and retried with the damping boosted ×4
         (see the module docstring); a rejected step counts as an iteration."""
-        model, handle_set, rule = self.model, self.handle_set, self._rule
+        (model, handle_set, rule, error, flat, jac, step, positions, oriented, sites, jac_blocks, tol2, turn2, quick,
+         each, alpha, beta, max_step, reach2, cap2, uniform, row_scale, weighted, limits, limited, constrained,
+         scaled, bound2, damped, dual, floor, last, saved) = self._plan or self._make_plan()  # fmt: skip
         kinematics, com_pos, jac_site = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite
-        error, flat, jac, step = self._error, self._error_flat, self._jac, self._step
-        positions = flat[: 3 * self.count]  # the position rows (all of ``flat`` without orientation targets)
-        oriented = self._oriented.size > 0
-        length = self.orientation_length
+        subtract, dot, multiply, copyto, matmul = np.subtract, np.dot, np.multiply, np.copyto, np.matmul
         rot_share = 1.0 - ORIENTATION_DAMPING
-        qpos, site_coords = data.qpos, data.site_xpos.reshape(-1)
-        sites = handle_set.site_coordinates if handle_set.only_joints else None
+        views = self._views
+        if views[0] is not data:
+            views = (data, data.qpos, data.site_xpos.reshape(-1))
+            _set(self, "_views", views)
+        qpos, site_coords = views[1], views[2]
         goal_flat = goal.reshape(-1)
-        jac_blocks = self._jac_site_blocks if handle_set.only_joints else None
-        tol2 = self.tol * self.tol
-        turn2 = (length * self.orientation_tol) ** 2  # an orientation row's tolerance, ℓ · orientation_tol
-        # Σ‖e‖² ≤ min(tol², turn2) (tol² without orientation rows) ⇒ every handle is within tol; Σ‖e‖² > each
-        # ⇒ some handle is not
-        quick = (min(tol2, turn2) if oriented else tol2) if self._all_counted else -1.0
-        each = self.count * tol2 + self._oriented.size * turn2
-        alpha, beta, max_step = self.alpha, self.error_damping, self.max_step
-        reach2 = self.max_error * self.max_error
-        cap2 = max_step * max_step
-        uniform = self._uniform
-        row_scale, weighted = self._row_scale, self._weighted
-        limits = self.limits
-        limited = limits.active
-        constrained = self._posture > 0 or limited
-        scaled, bound2 = self._scaled, self._bound2
         stiff = scaled  # the stiffness is in use (until relaxed; pinned DOFs stay pinned)
         if self._active_scale is not self._scale:
             _set(self, "_active_scale", self._scale)
-        last = self.max_iters
-        subtract, dot, multiply, copyto, matmul = np.subtract, np.dot, np.multiply, np.copyto, np.matmul
-        saved = self._saved
         best = math.inf  # the weighted error Σ w‖e‖² at ``saved`` (inf: nothing kept yet)
-        damped = isinstance(rule, DampedLeastSquares)
-        dual = damped and rule.dual  # type: ignore[attr-defined]
-        floor = ALPHA_SCALE * self.size * self.size
         boost, retry = 1.0, False  # μ (see the module docstring); retry: this pass re-evaluates the kept pose
         for iteration in range(last + 1):
             if iteration or not warm:
@@ -767,7 +748,7 @@ class IKSolver:
                 _set(self, "_active_scale", self._free)
                 scaled = self._has_pins  # relaxed without pins: the plain rule
             best = merit
-            copyto(saved, qpos)
+            saved[:] = qpos  # (slice assignment: half the time of np.copyto here)
             if retry:
                 retry = False
             elif boost > 1.0:
@@ -805,10 +786,9 @@ class IKSolver:
             if boost > 1.0 and damped:
                 damping = boost * max(damping, floor)
             shrink = 1.0 if damped else 1.0 / boost  # pinv and transpose have no damping: shorter steps instead
-            if constrained:
-                self._scaling = scaled
-                self._pulling = boost == 1.0  # a retried step is a plain descent step: no posture pull
-                self._constrained_step(qpos, jac, residual, damping, shrink)
+            inside = False  # θ + Δθ is known to be inside every range (no clip needed after the step)
+            if constrained:  # a retried step (boost > 1) is a plain descent step: no posture pull
+                inside = self._constrained_step(qpos, jac, residual, damping, shrink, scaled, boost == 1.0)
             else:
                 if scaled:
                     self._scaled_rule(jac, residual, damping, step)
@@ -823,16 +803,71 @@ class IKSolver:
                     # σ/(σ² + λ) ≤ 1/(2√λ)): within max_step, so no check is needed (finite r, λ > 0 ⇒ finite)
                     qpos += step
                     continue
-            length2 = float(step @ step)
+            length2 = float(dot(step, step))
             if not length2 <= cap2:
                 if not math.isfinite(length2):
                     self._evaluate(data, goal)  # never write a non-finite step into qpos
                     return iteration, False
                 step *= max_step / math.sqrt(length2)
             qpos += step
-            if limited:
-                limits.clip(qpos)  # θ + (clip(θ + Δθ) − θ) can round past a bound by an ulp
+            if limited and not inside:
+                # θ + (clip(θ + Δθ) − θ) can round past a bound by an ulp. Inside: θ + Δθ was in range as
+                # computed, and θ + sΔθ (s < 1, the cap) lies between θ and it (rounding is monotone)
+                limits.clip(qpos)
         return last, False
+
+    def _make_plan(self) -> tuple[Any, ...]:
+        """What :meth:`_solve_piece` needs that depends only on the settings, as one tuple: unpacked in one
+        step (~40 attribute look-ups and some arithmetic less per piece). Rebuilt after a setting changes
+        (``__setattr__`` drops it; every setting, also the properties, is assigned through it)."""
+        handle_set, rule = self.handle_set, self._rule
+        joints_only = handle_set.only_joints
+        oriented = self._oriented.size > 0
+        tol2 = self.tol * self.tol
+        turn2 = (self.orientation_length * self.orientation_tol) ** 2  # an orientation row's tolerance, ℓ · tol_o
+        # Σ‖e‖² ≤ min(tol², turn2) (tol² without orientation rows) ⇒ every handle is within tol; Σ‖e‖² > each
+        # ⇒ some handle is not
+        quick = (min(tol2, turn2) if oriented else tol2) if self._all_counted else -1.0
+        each = self.count * tol2 + self._oriented.size * turn2
+        damped = isinstance(rule, DampedLeastSquares)
+        limits = self.limits
+        plan = (
+            self.model,
+            handle_set,
+            rule,
+            self._error,
+            self._error_flat,
+            self._jac,
+            self._step,
+            self._error_flat[: 3 * self.count],  # the position rows (all of them without orientation targets)
+            oriented,
+            handle_set.site_coordinates if joints_only else None,
+            self._jac_site_blocks if joints_only else None,
+            tol2,
+            turn2,
+            quick,
+            each,
+            self.alpha,
+            self.error_damping,
+            self.max_step,
+            self.max_error * self.max_error,
+            self.max_step * self.max_step,
+            self._uniform,
+            self._row_scale,
+            self._weighted,
+            limits,
+            limits.active,
+            self._posture > 0 or limits.active,
+            self._scaled,
+            self._bound2,
+            damped,
+            damped and rule.dual,  # type: ignore[attr-defined]
+            ALPHA_SCALE * self.size * self.size,
+            self.max_iters,
+            self._saved,
+        )
+        _set(self, "_plan", plan)
+        return plan
 
     def _scaled_rule(self, jac: FloatArray, residual: FloatArray, damping: float, out: FloatArray) -> None:
         """The rule on J̃ = J S, then Δθ = S Δφ with S = K^-½ (0 on pinned DOFs; see the module docstring)."""
@@ -910,17 +945,25 @@ class IKSolver:
         step *= shrink
 
     def _constrained_step(
-        self, qpos: FloatArray, jac: FloatArray, residual: FloatArray, damping: float, shrink: float = 1.0
-    ) -> None:
+        self,
+        qpos: FloatArray,
+        jac: FloatArray,
+        residual: FloatArray,
+        damping: float,
+        shrink: float,
+        scaling: bool,
+        pulling: bool,
+    ) -> bool:
         """Step with the posture term and/or joint limits (DOFs that would leave their range are moved to the
-        bound and held, the rest re-solved), written into ``self._step``."""
+        bound and held, the rest re-solved), written into ``self._step``; ``scaling``: with the stiffness
+        scaling, ``pulling``: with the posture pull. True if θ + Δθ is inside every range as computed."""
         limits, step = self.limits, self._step
-        self._posture_step(qpos, jac, residual, damping, None, shrink)
+        self._posture_step(qpos, jac, residual, damping, None, shrink, scaling, pulling)
         if not limits.active:
-            return
+            return False
         bad = limits.violations(qpos, step)
         if not bad.size:
-            return  # the common case: inside every range
+            return True  # the common case: inside every range
         fixed, held, work = self._fixed, self._held, self._work  # preallocated: this runs on most retarget frames
         newly, keep, bounded, to_bound = self._newly, self._keep, self._bounded, self._to_bound
         # whole-vector operations with masks (no fancy indexing: cheaper on these small arrays)
@@ -939,12 +982,13 @@ class IKSolver:
             np.logical_not(held, out=newly)
             np.copyto(keep, newly)
             jac *= keep  # held DOFs' columns 0
-            self._posture_step(qpos, jac, work, damping, held, shrink)
+            self._posture_step(qpos, jac, work, damping, held, shrink, scaling, pulling)
             step *= keep
             step += fixed
             if not limits.outside(qpos, step, newly):  # newly: the free DOFs that now leave their range
                 break
         limits.clip_step(qpos, step)
+        return False
 
     def _posture_step(
         self,
@@ -953,13 +997,16 @@ class IKSolver:
         residual: FloatArray,
         damping: float,
         held: NDArray[np.bool_] | None,
-        shrink: float = 1.0,
+        shrink: float,
+        scaling: bool,
+        pulling: bool,
     ) -> None:
-        """``self._step`` = m + rule(J, r − J m) with m = β_p (θ_r − θ) (0 on held DOFs), or rule(J, r);
-        then capped and shortened by ``shrink`` (< 1 only for the undamped rules, see :meth:`_shorten`)."""
-        rule = self._scaled_rule if self._scaling else self._rule
+        """``self._step`` = m + rule(J, r − J m) with m = β_p (θ_r − θ) (0 on held DOFs), or rule(J, r) (not
+        ``pulling``); the rule on J S if ``scaling`` (the stiffness); then capped and shortened by ``shrink``
+        (< 1 only for the undamped rules, see :meth:`_shorten`)."""
+        rule = self._scaled_rule if scaling else self._rule
         step = self._step
-        if not (self._posture and self._pulling):
+        if not (self._posture and pulling):
             rule(jac, residual, damping, step)
         else:
             pull = self._pull
