@@ -323,8 +323,9 @@ class IKSolver:
         #: the targets of the last solve and the pose it left (sub-steps continue from those targets)
         self._last_goal, self._last_qpos = b"", b""
         #: the data the last solve ran on, and its bodies' xpos and xquat as that solve left them
-        self._last_data: mujoco.MjData | None = None
-        self._last_frames = (b"", b"")
+        self._last_frames: tuple[Any, bytes, bytes] = (None, b"", b"")
+        self._qpos_shape = (model.nq,)
+        self._mocap = model.nmocap > 0
         self._scale = np.ones(cols)  # s = K^-½ per DOF, 0 where pinned (see "Stiffness and pinning")
         self._active_scale = self._scale
         self._plan: tuple[Any, ...] | None = None  # see _make_plan
@@ -476,6 +477,7 @@ class IKSolver:
             self._residual = np.zeros(rows)
             self._error_flat = self._residual  # every row: position (length) and ℓ · rotation vector
             self._error = self._residual[: 3 * self.count].reshape(self.count, 3)
+            self._triples = self._residual.reshape(-1, 3)  # (position, then orientation) row triples
             self._rot_error = self._residual[3 * self.count :].reshape(oriented.size, 3)
             self._jac = np.zeros((rows, cols))
             self._jac_rows = self.handle_set.jacobian_rows(self._jac[: 3 * self.count])
@@ -571,30 +573,33 @@ class IKSolver:
         rest orientation (:attr:`rest_orientations`). On return ``data`` holds the final pose with
         ``mj_kinematics`` run on it.
         """
-        self._check_data(data)
-        limits = self.limits
+        qpos = data.qpos
+        if qpos.shape != self._qpos_shape:
+            self._check_data(data)  # raises
         oriented = self._oriented
         plain = self.max_substep is None
         goal = self._targets(data, targets, check_finite=not plain)
         if oriented.size:
             quats = self.rest_orientations if orientations is None else unit_quaternions(orientations, self.count)
             goal_quats = quats if self._all_oriented else quats[oriented]
+            key = goal.tobytes() + goal_quats.tobytes()
         else:  # positions only (the retargeting loop): skip the empty orientation work, ~4 µs a solve
             if orientations is not None:
                 unit_quaternions(orientations, self.count)  # still checked
             goal_quats = _NO_QUATS
-        start_pose = data.qpos.tobytes()
+            key = goal.tobytes()
+        start_pose = qpos.tobytes()
         # warm: data still holds the pose the last solve left, and its kinematics (see "Warm starts")
+        last_data, last_xpos, last_xquat = self._last_frames
         warm = (
             start_pose == self._last_qpos
-            and data.xpos.tobytes() == self._last_frames[0]
-            and data.xquat.tobytes() == self._last_frames[1]
-            and data is self._last_data
+            and data is last_data
+            and data.xpos.tobytes() == last_xpos
+            and data.xquat.tobytes() == last_xquat
         )
-        if limits.active and not warm:  # (a pose a solve left is inside the ranges)
-            limits.clip(data.qpos)
-            start_pose = data.qpos.tobytes()
-        key = goal.tobytes() + goal_quats.tobytes()
+        if not warm and self.limits.active:  # (a pose a solve left is inside the ranges)
+            self.limits.clip(qpos)
+            start_pose = qpos.tobytes()
         # held: the same targets again, from the pose the last solve left (see "Holding still")
         held = start_pose == self._last_qpos and key == self._last_goal
         stall = STALL * self.tol if held else 0.0
@@ -625,15 +630,16 @@ class IKSolver:
                     used, converged = self._solve_piece(data, goal, 0.0, True)
                     iterations += used
                     break
-        if warm and iterations == 0 and self.model.nmocap:
+        if warm and iterations == 0 and self._mocap:
             mujoco.mj_kinematics(self.model, data)  # no kinematics ran: bring the mocap bodies up to date
         _set(self, "_last_goal", key)  # (object.__setattr__: no settings check for internal state)
-        _set(self, "_last_qpos", data.qpos.tobytes())
-        _set(self, "_last_data", data)
-        _set(self, "_last_frames", (data.xpos.tobytes(), data.xquat.tobytes()))
-        if self.max_substep is not None:
+        _set(self, "_last_qpos", qpos.tobytes())
+        _set(self, "_last_frames", (data, data.xpos.tobytes(), data.xquat.tobytes()))
+        if not plain:
             self._last_targets = (goal.copy(), goal_quats.copy())
-        norms = np.hypot.reduce(self._residual.reshape(-1, 3), axis=1)  # each row triple's length, one call
+        norms = np.hypot.reduce(self._triples, axis=1)  # each row triple's length, one call
+        if not oriented.size:
+            return IKResult(iterations, norms, converged, np.zeros(self.count))
         errors = norms[: self.count]
         if self._all_oriented:
             angles = norms[self.count :]

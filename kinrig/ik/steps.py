@@ -90,9 +90,9 @@ class DampedLeastSquares(StepRule):
         Δθ = W Jᵀ(J W Jᵀ + λI)⁻¹ r with W = diag(w) — the rule on J·diag(√w), scaled back by √w, without
         forming the scaled Jacobian. Dual form only (rows < cols)."""
         gram, rhs, transposed = self.gram, self.rhs, self.transposed
-        np.copyto(transposed, jac.T)
+        transposed[...] = jac.T  # (slice assignment: less call overhead than np.copyto)
         mujoco.mju_sqrMatTD(gram, transposed, weights)
-        np.add(self.diagonal, damping, out=self.diagonal)
+        self.diagonal += damping
         if mujoco.mju_cholFactor(gram, MIN_PIVOT) < self.rows:  # not positive definite: λ ≤ 0 on a singular J
             mujoco.mju_sqrMatTD(gram, transposed, weights)
             np.add(self.diagonal, damping, out=self.diagonal)
