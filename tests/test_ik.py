@@ -287,7 +287,7 @@ def test_a_warm_start_reuses_kinematics_only_while_data_still_holds_them(
     # a warm solve that takes no step still brings moved mocap targets up to date
     reset_to_rest(model, data)
     solver.solve(data, first)
-    here = data.site_xpos[solver.index.site[solver.handles]].copy()  # where the handles are: no step needed
+    here = data.site_xpos[solver.handle_set.sites].copy()  # where the handles are: no step needed
     data.mocap_pos[solver.index.mocap] += 0.5
     assert solver.solve(data, here).iterations == 0
     mocap_bodies = np.flatnonzero(model.body_mocapid >= 0)
