@@ -120,8 +120,6 @@ def solve_frames(
     data = solver.new_data()  # at rest
     frames = targets.shape[0]
     qpos = np.empty((frames, model.nq))
-    errors = np.empty((frames, len(joints)))
-    converged = np.empty(frames, dtype=bool)
     capped = np.zeros(frames, dtype=bool)
     cap = math.inf if max_change_deg is None else math.radians(max_change_deg)
     headings = np.zeros(frames) if turn is None else turn.heading_change()
@@ -139,26 +137,32 @@ def solve_frames(
             break
     solver.max_iters, solver.max_substep = max_iters, None
     step = np.empty(model.nq)
+    current, poses, goals = data.qpos, list(qpos), list(targets)  # row views: cheaper than indexing each frame
+    rows: list[FloatArray] = [result.errors] * frames  # each frame's handle errors (a fresh array per solve)
+    done = [True] * frames
+    subtract, dot = np.subtract, np.dot
     for f in range(frames):
         if f:
-            result = solver.solve(data, targets[f])
-        pose = qpos[f]
-        pose[:] = data.qpos
-        errors[f] = result.errors
-        converged[f] = result.converged
+            result = solver.solve(data, goals[f])
+        pose = poses[f]
+        pose[:] = current
+        rows[f] = result.errors
+        done[f] = result.converged
         if free[f]:
             continue
-        np.subtract(pose, qpos[f - 1], out=step)
+        subtract(pose, poses[f - 1], out=step)
         limit = limits[f]
-        if limit >= 0 and float(np.dot(step, step)) <= limit * limit:
+        if limit >= 0 and float(dot(step, step)) <= limit * limit:
             continue  # max |Δθ| ≤ ‖Δθ‖₂ ≤ the cap: the common case, without the slower max
         largest = float(np.abs(step).max())
         if largest > limit:
-            pose[:] = qpos[f - 1] + step * (max(limit, 0.0) / largest)
-            data.qpos[:] = pose
-            errors[f] = np.linalg.norm(solver.positions(data) - targets[f], axis=1)
-            converged[f] = False
+            pose[:] = poses[f - 1] + step * (max(limit, 0.0) / largest)
+            current[:] = pose
+            rows[f] = np.linalg.norm(solver.positions(data) - goals[f], axis=1)
+            done[f] = False
             capped[f] = True
+    errors = np.array(rows).reshape(frames, len(joints))
+    converged = np.array(done, dtype=bool)
     if turn is not None:
         qpos = turn(qpos)
     return qpos, errors, converged, capped
