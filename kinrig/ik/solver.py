@@ -92,6 +92,13 @@ gains about the whole remaining error, more than tol. Measured with the viewer's
 hand, dragon and critter, targets held up to 3 sizes out of reach: still (≤ 1e-6 rad per solve) after at
 most 16 solves (tests/test_ik_hold.py: after 30).
 
+**Warm starts.** A solve that starts from the pose the last solve left, in the same ``MjData``, with its
+bodies' ``xpos`` and ``xquat`` still as that solve left them, skips the clip into the joint ranges (that pose
+is inside them) and the first ``mj_kinematics`` (the data holds that pose's kinematics: ``mj_kinematics`` reads
+nothing but qpos and the mocap targets, and its other outputs follow from the bodies' frames); if such a solve
+ends without a step, ``mj_kinematics`` runs once at its end, so moved mocap targets are drawn where they are.
+This saves ~2.5 µs of a retargeting frame's ~40 µs of IK (one step a frame on the armadillo).
+
 **Bounded steps.** The position rows of the error are shortened to r ← r · min(1, E/‖r‖) (E =
 ``max_error``, default the model size L; ‖r‖ weighted) — the same stationary points, but a target far out
 of reach pulls no harder than one at distance E. The orientation rows are bounded by π ℓ each on their own
@@ -168,10 +175,14 @@ def _ball_joints(count: int) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(f"<mujoco><worldbody>{body * count}</worldbody></mujoco>")
 
 
-def model_size(model: mujoco.MjModel) -> float:
-    """Bounding-box diagonal of the rest pose: joint bodies, sites and (if any) the skin mesh's vertices."""
-    data = mujoco.MjData(model)
-    reset_to_rest(model, data)
+def model_size(model: mujoco.MjModel, rest_data: mujoco.MjData | None = None) -> float:
+    """Bounding-box diagonal of the rest pose: joint bodies, sites and (if any) the skin mesh's vertices.
+    ``rest_data``: an ``MjData`` of ``model`` in the rest pose with its kinematics run, if the caller has one
+    (else one is made: ~0.4 ms)."""
+    data = rest_data
+    if data is None:
+        data = mujoco.MjData(model)
+        reset_to_rest(model, data)
     points = [data.xpos[1:], data.site_xpos]
     for geom in range(model.ngeom):
         mesh = model.geom_dataid[geom]
@@ -272,7 +283,9 @@ class IKSolver:
         self.handle_set = HandleSet(model, self.index, list(handles))
         self.handles = self.handle_set.handles
         self.count = self.handle_set.count
-        self.size = model_size(model)
+        rest_data = mujoco.MjData(model)  # the one MjData of the set-up (each costs ~0.4 ms); see new_data
+        reset_to_rest(model, rest_data)
+        self.size = model_size(model, rest_data)
         self.alpha: float = ALPHA_SCALE * self.size**2 if alpha is None else alpha
         self.tol: float = TOL_SCALE * self.size if tol is None else tol
         self.max_iters: int = max_iters
@@ -289,12 +302,11 @@ class IKSolver:
             [-1 if isinstance(h, VertexHandle) else int(model.site_bodyid[self.index.site[h]]) for h in self.handles],
             dtype=np.int64,
         )
-        rest_data = mujoco.MjData(model)
-        reset_to_rest(model, rest_data)
         #: (k, 4) each handle's world orientation at rest (identity for vertex handles)
         self.rest_orientations = np.where(
             self._frame_bodies[:, None] >= 0, rest_data.xquat[np.maximum(self._frame_bodies, 0)], [1.0, 0, 0, 0]
         )
+        self._rest_data: mujoco.MjData | None = rest_data  # handed out by the first new_data()
 
         cols = model.nv
         self._rules: dict[tuple[str, int], StepRule] = {}
@@ -310,9 +322,14 @@ class IKSolver:
         self._saved = np.zeros(model.nq)  # the pose with the lowest error so far in a solve
         #: the targets of the last solve and the pose it left (sub-steps continue from those targets)
         self._last_goal, self._last_qpos = b"", b""
+        #: the data the last solve ran on, and its bodies' xpos and xquat as that solve left them
+        self._last_frames: tuple[Any, bytes, bytes] = (None, b"", b"")
+        self._qpos_shape = (model.nq,)
+        self._mocap = model.nmocap > 0
         self._scale = np.ones(cols)  # s = K^-½ per DOF, 0 where pinned (see "Stiffness and pinning")
         self._active_scale = self._scale
-        self._pulling = True  # the posture pull is on (off while a rejected step is retried)
+        self._plan: tuple[Any, ...] | None = None  # see _make_plan
+        self._views: tuple[Any, ...] = (None,)  # (data, its qpos, its site_xpos flat) of the last piece
         self._pinned: frozenset[int] = frozenset()
         self._rows: int = 0  # set by _update_rows
         self._oriented: IntArray = np.zeros(0, dtype=np.int64)
@@ -335,6 +352,7 @@ class IKSolver:
         check = _SETTINGS.get(name)
         object.__setattr__(self, name, value if check is None else check(name, value))
         object.__setattr__(self, "_last_qpos", b"")  # a changed setting: the next solve is not a held one
+        object.__setattr__(self, "_plan", None)  # ... and its constants are gathered again
 
     @property
     def stiffness(self) -> FloatArray:
@@ -383,7 +401,6 @@ class IKSolver:
         self._scaled = not bool((scale == 1.0).all())
         self._free = np.where(scale > 0, 1.0, 0.0)  # the relaxed scale: K = 1, pinned DOFs still 0
         self._has_pins = bool(self._pinned_dofs.size)
-        self._scaling = self._scaled  # the step in progress uses the scaled rule
         #: ‖Δθ‖ ≤ √bound2 · ‖r‖ / (2√λ) for dls, stiff or relaxed
         self._bound2 = max(1.0, float((scale * scale).max()))
 
@@ -460,6 +477,7 @@ class IKSolver:
             self._residual = np.zeros(rows)
             self._error_flat = self._residual  # every row: position (length) and ℓ · rotation vector
             self._error = self._residual[: 3 * self.count].reshape(self.count, 3)
+            self._triples = self._residual.reshape(-1, 3)  # (position, then orientation) row triples
             self._rot_error = self._residual[3 * self.count :].reshape(oriented.size, 3)
             self._jac = np.zeros((rows, cols))
             self._jac_rows = self.handle_set.jacobian_rows(self._jac[: 3 * self.count])
@@ -478,10 +496,14 @@ class IKSolver:
             self._jac_scaled = np.zeros((rows, cols))
             self._orient_bodies = self._frame_bodies[oriented]
             self._turns = _ball_joints(oriented.size)
-            #: the target orientations q_t are the ball joints' qpos, so mj_kinematics gives R_t (the bodies' xmat)
-            self._turn_data = mujoco.MjData(self._turns)
-            self._goal_quats = self._turn_data.qpos.reshape(oriented.size, 4)
-            self._goal_transposed = self._turn_data.xmat[1:].reshape(oriented.size, 3, 3).transpose(0, 2, 1)
+            #: the target orientations q_t are the ball joints' qpos, so mj_kinematics gives R_t (the bodies' xmat);
+            #: none without orientation rows (an MjData costs ~0.4 ms, a tenth of a retargeting set-up)
+            self._turn_data = mujoco.MjData(self._turns) if oriented.size else None
+            if self._turn_data is not None:
+                self._goal_quats = self._turn_data.qpos.reshape(oriented.size, 4)
+                self._goal_transposed = self._turn_data.xmat[1:].reshape(oriented.size, 3, 3).transpose(0, 2, 1)
+            else:
+                self._goal_quats, self._goal_transposed = np.zeros((0, 4)), np.zeros((0, 3, 3))
             self._goal_frames = np.zeros((oriented.size, 3, 3))  # ℓ R_tᵀ, for the whole piece
             self._frame_quats = np.zeros((oriented.size, 4))  # the handles' frames q_h, gathered from xquat
             self._frame_flat, self._goal_flat = self._frame_quats.reshape(-1), self._goal_quats.reshape(-1)
@@ -513,6 +535,17 @@ class IKSolver:
 
     # -- solving -----------------------------------------------------------------------------------------
 
+    def new_data(self) -> mujoco.MjData:
+        """An ``MjData`` of the model in the rest pose, kinematics run. The first call hands over the one the
+        solver made for its set-up (building one costs ~0.4 ms: a tenth of a retargeting run's set-up)."""
+        data = self._rest_data
+        if data is None:
+            data = mujoco.MjData(self.model)
+            reset_to_rest(self.model, data)
+        else:
+            self._rest_data = None
+        return data
+
     def positions(self, data: mujoco.MjData) -> FloatArray:
         """(k, 3) world positions of the handles at ``data``'s pose (runs ``mj_kinematics``)."""
         self._check_data(data)
@@ -540,28 +573,40 @@ class IKSolver:
         rest orientation (:attr:`rest_orientations`). On return ``data`` holds the final pose with
         ``mj_kinematics`` run on it.
         """
-        self._check_data(data)
-        limits = self.limits
+        qpos = data.qpos
+        if qpos.shape != self._qpos_shape:
+            self._check_data(data)  # raises
         oriented = self._oriented
         plain = self.max_substep is None
         goal = self._targets(data, targets, check_finite=not plain)
         if oriented.size:
             quats = self.rest_orientations if orientations is None else unit_quaternions(orientations, self.count)
             goal_quats = quats if self._all_oriented else quats[oriented]
+            key = goal.tobytes() + goal_quats.tobytes()
         else:  # positions only (the retargeting loop): skip the empty orientation work, ~4 µs a solve
             if orientations is not None:
                 unit_quaternions(orientations, self.count)  # still checked
             goal_quats = _NO_QUATS
-        if limits.active:
-            limits.clip(data.qpos)
-        key = goal.tobytes() + goal_quats.tobytes()
+            key = goal.tobytes()
+        start_pose = qpos.tobytes()
+        # warm: data still holds the pose the last solve left, and its kinematics (see "Warm starts")
+        last_data, last_xpos, last_xquat = self._last_frames
+        warm = (
+            start_pose == self._last_qpos
+            and data is last_data
+            and data.xpos.tobytes() == last_xpos
+            and data.xquat.tobytes() == last_xquat
+        )
+        if not warm and self.limits.active:  # (a pose a solve left is inside the ranges)
+            self.limits.clip(qpos)
+            start_pose = qpos.tobytes()
         # held: the same targets again, from the pose the last solve left (see "Holding still")
-        held = data.qpos.tobytes() == self._last_qpos and key == self._last_goal
+        held = start_pose == self._last_qpos and key == self._last_goal
         stall = STALL * self.tol if held else 0.0
         if self.max_substep is None or held:
             if oriented.size:
                 self._set_goal_quats(goal_quats)
-            iterations, converged = self._solve_piece(data, goal, stall)
+            iterations, converged = self._solve_piece(data, goal, stall, warm)
             if plain and iterations == 0 and not converged and not np.isfinite(goal).all():
                 # checked lazily: a non-finite target makes the first error non-finite, and no step is taken
                 raise ValueError("targets must be finite (got NaN or inf)")
@@ -575,19 +620,26 @@ class IKSolver:
             for fraction in fractions:
                 last = fraction == 1.0
                 self._set_goal_quats(goal_quats if last else slerp(start_quats, goal_quats, fraction))
-                used, converged = self._solve_piece(data, goal if last else start + (goal - start) * fraction)
+                piece = goal if last else start + (goal - start) * fraction
+                used, converged = self._solve_piece(data, piece, 0.0, warm)
+                warm = True  # a piece ends with the kinematics of its pose
                 iterations += used
                 if not converged and not last:
                     # this piece is already out of reach, so the rest are too: head straight for the target
                     self._set_goal_quats(goal_quats)
-                    used, converged = self._solve_piece(data, goal)
+                    used, converged = self._solve_piece(data, goal, 0.0, True)
                     iterations += used
                     break
+        if warm and iterations == 0 and self._mocap:
+            mujoco.mj_kinematics(self.model, data)  # no kinematics ran: bring the mocap bodies up to date
         _set(self, "_last_goal", key)  # (object.__setattr__: no settings check for internal state)
-        _set(self, "_last_qpos", data.qpos.tobytes())
-        if self.max_substep is not None:
+        _set(self, "_last_qpos", qpos.tobytes())
+        _set(self, "_last_frames", (data, data.xpos.tobytes(), data.xquat.tobytes()))
+        if not plain:
             self._last_targets = (goal.copy(), goal_quats.copy())
-        norms = np.hypot.reduce(self._residual.reshape(-1, 3), axis=1)  # each row triple's length, one call
+        norms = np.hypot.reduce(self._triples, axis=1)  # each row triple's length, one call
+        if not oriented.size:
+            return IKResult(iterations, norms, converged, np.zeros(self.count))
         errors = norms[: self.count]
         if self._all_oriented:
             angles = norms[self.count :]
@@ -625,50 +677,36 @@ class IKSolver:
             raise ValueError("targets must be finite (got NaN or inf)")
         return goal
 
-    def _solve_piece(self, data: mujoco.MjData, goal: FloatArray, stall: float = 0.0) -> tuple[int, bool]:
+    def _solve_piece(
+        self, data: mujoco.MjData, goal: FloatArray, stall: float = 0.0, warm: bool = False
+    ) -> tuple[int, bool]:
         """Iterate towards ``goal``; (steps taken, converged). Hot loop: locals only, no allocation; the step
         itself is the rule's (:mod:`kinrig.ik.steps`), with posture and limits around it when they are on.
+        ``warm``: ``data`` holds the kinematics of its pose (the first ``mj_kinematics`` is skipped). Every
+        return leaves ``data`` with the kinematics of its final pose.
 
         A step that does not lower the weighted error is undone and retried with the damping boosted ×4
         (see the module docstring); a rejected step counts as an iteration."""
-        model, handle_set, rule = self.model, self.handle_set, self._rule
+        (model, handle_set, rule, error, flat, jac, step, positions, oriented, sites, jac_blocks, tol2, turn2, quick,
+         each, alpha, beta, max_step, reach2, cap2, uniform, row_scale, weighted, limits, limited, constrained,
+         scaled, bound2, damped, dual, floor, last, saved) = self._plan or self._make_plan()  # fmt: skip
         kinematics, com_pos, jac_site = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite
-        error, flat, jac, step = self._error, self._error_flat, self._jac, self._step
-        positions = flat[: 3 * self.count]  # the position rows (all of ``flat`` without orientation targets)
-        oriented = self._oriented.size > 0
-        length = self.orientation_length
+        subtract, dot, multiply, copyto, matmul = np.subtract, np.dot, np.multiply, np.copyto, np.matmul
         rot_share = 1.0 - ORIENTATION_DAMPING
-        qpos, site_coords = data.qpos, data.site_xpos.reshape(-1)
-        sites = handle_set.site_coordinates if handle_set.only_joints else None
+        views = self._views
+        if views[0] is not data:
+            views = (data, data.qpos, data.site_xpos.reshape(-1))
+            _set(self, "_views", views)
+        qpos, site_coords = views[1], views[2]
         goal_flat = goal.reshape(-1)
-        jac_blocks = self._jac_site_blocks if handle_set.only_joints else None
-        tol2 = self.tol * self.tol
-        turn2 = (length * self.orientation_tol) ** 2  # an orientation row's tolerance, ℓ · orientation_tol
-        # Σ‖e‖² ≤ min(tol², turn2) ⇒ every handle is within tol; Σ‖e‖² > each ⇒ some handle is not
-        quick = min(tol2, turn2) if self._all_counted else -1.0
-        each = self.count * tol2 + self._oriented.size * turn2
-        alpha, beta, max_step = self.alpha, self.error_damping, self.max_step
-        reach2 = self.max_error * self.max_error
-        cap2 = max_step * max_step
-        uniform = self._uniform
-        row_scale, weighted = self._row_scale, self._weighted
-        limits = self.limits
-        limited = limits.active
-        constrained = self._posture > 0 or limited
-        scaled, bound2 = self._scaled, self._bound2
         stiff = scaled  # the stiffness is in use (until relaxed; pinned DOFs stay pinned)
         if self._active_scale is not self._scale:
             _set(self, "_active_scale", self._scale)
-        last = self.max_iters
-        subtract, dot, multiply, copyto, matmul = np.subtract, np.dot, np.multiply, np.copyto, np.matmul
-        saved = self._saved
         best = math.inf  # the weighted error Σ w‖e‖² at ``saved`` (inf: nothing kept yet)
-        damped = isinstance(rule, DampedLeastSquares)
-        dual = damped and rule.dual  # type: ignore[attr-defined]
-        floor = ALPHA_SCALE * self.size * self.size
         boost, retry = 1.0, False  # μ (see the module docstring); retry: this pass re-evaluates the kept pose
         for iteration in range(last + 1):
-            kinematics(model, data)
+            if iteration or not warm:
+                kinematics(model, data)
             if sites is not None:
                 subtract(goal_flat, site_coords[sites], out=positions)
             else:
@@ -716,7 +754,7 @@ class IKSolver:
                 _set(self, "_active_scale", self._free)
                 scaled = self._has_pins  # relaxed without pins: the plain rule
             best = merit
-            copyto(saved, qpos)
+            saved[:] = qpos  # (slice assignment: half the time of np.copyto here)
             if retry:
                 retry = False
             elif boost > 1.0:
@@ -754,10 +792,9 @@ class IKSolver:
             if boost > 1.0 and damped:
                 damping = boost * max(damping, floor)
             shrink = 1.0 if damped else 1.0 / boost  # pinv and transpose have no damping: shorter steps instead
-            if constrained:
-                self._scaling = scaled
-                self._pulling = boost == 1.0  # a retried step is a plain descent step: no posture pull
-                self._constrained_step(qpos, jac, residual, damping, shrink)
+            inside = False  # θ + Δθ is known to be inside every range (no clip needed after the step)
+            if constrained:  # a retried step (boost > 1) is a plain descent step: no posture pull
+                inside = self._constrained_step(qpos, jac, residual, damping, shrink, scaled, boost == 1.0)
             else:
                 if scaled:
                     self._scaled_rule(jac, residual, damping, step)
@@ -772,16 +809,71 @@ class IKSolver:
                     # σ/(σ² + λ) ≤ 1/(2√λ)): within max_step, so no check is needed (finite r, λ > 0 ⇒ finite)
                     qpos += step
                     continue
-            length2 = float(step @ step)
+            length2 = float(dot(step, step))
             if not length2 <= cap2:
                 if not math.isfinite(length2):
                     self._evaluate(data, goal)  # never write a non-finite step into qpos
                     return iteration, False
                 step *= max_step / math.sqrt(length2)
             qpos += step
-            if limited:
-                limits.clip(qpos)  # θ + (clip(θ + Δθ) − θ) can round past a bound by an ulp
+            if limited and not inside:
+                # θ + (clip(θ + Δθ) − θ) can round past a bound by an ulp. Inside: θ + Δθ was in range as
+                # computed, and θ + sΔθ (s < 1, the cap) lies between θ and it (rounding is monotone)
+                limits.clip(qpos)
         return last, False
+
+    def _make_plan(self) -> tuple[Any, ...]:
+        """What :meth:`_solve_piece` needs that depends only on the settings, as one tuple: unpacked in one
+        step (~40 attribute look-ups and some arithmetic less per piece). Rebuilt after a setting changes
+        (``__setattr__`` drops it; every setting, also the properties, is assigned through it)."""
+        handle_set, rule = self.handle_set, self._rule
+        joints_only = handle_set.only_joints
+        oriented = self._oriented.size > 0
+        tol2 = self.tol * self.tol
+        turn2 = (self.orientation_length * self.orientation_tol) ** 2  # an orientation row's tolerance, ℓ · tol_o
+        # Σ‖e‖² ≤ min(tol², turn2) (tol² without orientation rows) ⇒ every handle is within tol; Σ‖e‖² > each
+        # ⇒ some handle is not
+        quick = (min(tol2, turn2) if oriented else tol2) if self._all_counted else -1.0
+        each = self.count * tol2 + self._oriented.size * turn2
+        damped = isinstance(rule, DampedLeastSquares)
+        limits = self.limits
+        plan = (
+            self.model,
+            handle_set,
+            rule,
+            self._error,
+            self._error_flat,
+            self._jac,
+            self._step,
+            self._error_flat[: 3 * self.count],  # the position rows (all of them without orientation targets)
+            oriented,
+            handle_set.site_coordinates if joints_only else None,
+            self._jac_site_blocks if joints_only else None,
+            tol2,
+            turn2,
+            quick,
+            each,
+            self.alpha,
+            self.error_damping,
+            self.max_step,
+            self.max_error * self.max_error,
+            self.max_step * self.max_step,
+            self._uniform,
+            self._row_scale,
+            self._weighted,
+            limits,
+            limits.active,
+            self._posture > 0 or limits.active,
+            self._scaled,
+            self._bound2,
+            damped,
+            damped and rule.dual,  # type: ignore[attr-defined]
+            ALPHA_SCALE * self.size * self.size,
+            self.max_iters,
+            self._saved,
+        )
+        _set(self, "_plan", plan)
+        return plan
 
     def _scaled_rule(self, jac: FloatArray, residual: FloatArray, damping: float, out: FloatArray) -> None:
         """The rule on J̃ = J S, then Δθ = S Δφ with S = K^-½ (0 on pinned DOFs; see the module docstring)."""
@@ -803,6 +895,8 @@ class IKSolver:
 
     def _set_goal_quats(self, quats: FloatArray) -> None:
         """The piece's target orientations q_t and ℓ R_tᵀ (the rotation of the orientation rows)."""
+        if self._turn_data is None:
+            return  # no orientation rows
         np.copyto(self._goal_quats, quats)
         mujoco.mj_kinematics(self._turns, self._turn_data)  # R_t of every target in one call
         np.multiply(self._goal_transposed, self.orientation_length, out=self._goal_frames)
@@ -857,17 +951,25 @@ class IKSolver:
         step *= shrink
 
     def _constrained_step(
-        self, qpos: FloatArray, jac: FloatArray, residual: FloatArray, damping: float, shrink: float = 1.0
-    ) -> None:
+        self,
+        qpos: FloatArray,
+        jac: FloatArray,
+        residual: FloatArray,
+        damping: float,
+        shrink: float,
+        scaling: bool,
+        pulling: bool,
+    ) -> bool:
         """Step with the posture term and/or joint limits (DOFs that would leave their range are moved to the
-        bound and held, the rest re-solved), written into ``self._step``."""
+        bound and held, the rest re-solved), written into ``self._step``; ``scaling``: with the stiffness
+        scaling, ``pulling``: with the posture pull. True if θ + Δθ is inside every range as computed."""
         limits, step = self.limits, self._step
-        self._posture_step(qpos, jac, residual, damping, None, shrink)
+        self._posture_step(qpos, jac, residual, damping, None, shrink, scaling, pulling)
         if not limits.active:
-            return
+            return False
         bad = limits.violations(qpos, step)
         if not bad.size:
-            return  # the common case: inside every range
+            return True  # the common case: inside every range
         fixed, held, work = self._fixed, self._held, self._work  # preallocated: this runs on most retarget frames
         newly, keep, bounded, to_bound = self._newly, self._keep, self._bounded, self._to_bound
         # whole-vector operations with masks (no fancy indexing: cheaper on these small arrays)
@@ -886,12 +988,13 @@ class IKSolver:
             np.logical_not(held, out=newly)
             np.copyto(keep, newly)
             jac *= keep  # held DOFs' columns 0
-            self._posture_step(qpos, jac, work, damping, held, shrink)
+            self._posture_step(qpos, jac, work, damping, held, shrink, scaling, pulling)
             step *= keep
             step += fixed
             if not limits.outside(qpos, step, newly):  # newly: the free DOFs that now leave their range
                 break
         limits.clip_step(qpos, step)
+        return False
 
     def _posture_step(
         self,
@@ -900,13 +1003,16 @@ class IKSolver:
         residual: FloatArray,
         damping: float,
         held: NDArray[np.bool_] | None,
-        shrink: float = 1.0,
+        shrink: float,
+        scaling: bool,
+        pulling: bool,
     ) -> None:
-        """``self._step`` = m + rule(J, r − J m) with m = β_p (θ_r − θ) (0 on held DOFs), or rule(J, r);
-        then capped and shortened by ``shrink`` (< 1 only for the undamped rules, see :meth:`_shorten`)."""
-        rule = self._scaled_rule if self._scaling else self._rule
+        """``self._step`` = m + rule(J, r − J m) with m = β_p (θ_r − θ) (0 on held DOFs), or rule(J, r) (not
+        ``pulling``); the rule on J S if ``scaling`` (the stiffness); then capped and shortened by ``shrink``
+        (< 1 only for the undamped rules, see :meth:`_shorten`)."""
+        rule = self._scaled_rule if scaling else self._rule
         step = self._step
-        if not (self._posture and self._pulling):
+        if not (self._posture and pulling):
             rule(jac, residual, damping, step)
         else:
             pull = self._pull
