@@ -16,9 +16,12 @@ without them). World frames follow parent first::
 
 :meth:`Motion.forward` computes this for all frames at once, all joints of one depth at a time, with the
 rotations as unit quaternions (products and rotations of whole (J, F) arrays of components: 4 numbers a
-rotation instead of 9, and no small-matrix products; the walk's 524 frames of 38 joints take ~3 ms of CPU
-instead of ~10 with (F, 3, 3) matrix products); only the world rotations :meth:`Motion.forward` returns become
-matrices.
+rotation instead of 9, and no small-matrix products); only the world rotations :meth:`Motion.forward` returns
+become matrices. The joints are put in depth order once per skeleton, so one depth's joints are a slice of
+the component arrays (views, not gathers and scatters), and the local rotations of all joints with the same
+channel axes are built together. Large temporaries are what costs here (each fresh page of a large array is
+a page fault), so there are few: the walk's 524 frames of 38 joints take ~3 ms on a busy machine, against
+~4 ms of the per-joint-scatter version before it and ~10 with (F, 3, 3) matrix products.
 
 ``End Site`` blocks become joints without channels named ``<parent>_End`` (the tip of a head, a finger or a
 toe: what a retargeter maps a head-top handle to), flagged in :attr:`Motion.end`. Every defect raises one
@@ -27,7 +30,9 @@ toe: what a retargeter maps a head-top handle to), flagged in :attr:`Motion.end`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -122,67 +127,79 @@ def quaternion_matrices(quaternions: FloatArray) -> FloatArray:
     return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
 
 
-def _multiply(a: FloatArray, b: FloatArray) -> FloatArray:
-    """a ⊗ b for quaternions stored component-first, (4, ...)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
+@dataclass(frozen=True)
+class _Plan:
+    """How the FK of one skeleton runs: its joints in depth order (the joints of one depth are a slice),
+    the joints with rotation channels grouped by their axis sequence, the position channels."""
+
+    order: IntArray  # (J,) depth-order slot -> file joint
+    roots: int  # slots 0 .. roots - 1 hold the joints of depth 0
+    levels: list[tuple[int, int, IntArray]]  # (first slot, end slot, parents' slots) of each depth >= 1
+    groups: list[tuple[tuple[int, ...], IntArray, IntArray]]  # (axes, slots, columns (turns, joints))
+    fixed: IntArray  # slots of the joints without rotation channels
+    positions: list[tuple[int, int, int]]  # (axis, slot, column) of each position channel
 
 
-def _rotate(q: FloatArray, t: FloatArray) -> FloatArray:
-    """R(q) t for quaternions (4, ...) and vectors (3, ...), component-first: t + 2w (v × t) + 2 v × (v × t)."""
-    w, x, y, z = q
-    tx, ty, tz = t
-    cx, cy, cz = 2 * (y * tz - z * ty), 2 * (z * tx - x * tz), 2 * (x * ty - y * tx)  # 2 v × t
-    return np.array([tx + w * cx + y * cz - z * cy, ty + w * cy + z * cx - x * cz, tz + w * cz + x * cy - y * cx])
-
-
-def _local_frames(
-    offsets: FloatArray, channels: list[tuple[str, ...]], first: IntArray, values: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Component-first translations (3, J, F) and rotations as unit quaternions (4, J, F) of every joint in
-    its parent's frame: OFFSET plus position channels, and the product of the rotation channels in listed
-    order, built as q ← q ⊗ (cos ½θ, sin ½θ · e_k) for each listed channel (axis e_k, angle θ), the i-th
-    channels of all joints at once: with (k, i, j) cyclic, w ← w c − q_k s, q_k ← q_k c + w s,
-    q_i ← q_i c + q_j s, q_j ← q_j c − q_i s (c, s of ½θ)."""
-    frames, joints = values.shape[0], len(channels)
-    columns_first = values.T  # (C, F)
-    translations = np.empty((3, joints, frames))
-    translations[:] = offsets.T[:, :, None]
-    quaternions = np.zeros((4, joints, frames))
-    quaternions[0] = 1.0
-    slots: dict[tuple[int, int], list[tuple[int, int]]] = {}  # (turn, axis) -> (joint, column) of that turn
-    for j, names in enumerate(channels):
-        turns = 0
-        for k, name in enumerate(names):
-            axis = "XYZ".index(name[0])
+@lru_cache(maxsize=16)
+def _plan(parents: tuple[int, ...], channels: tuple[tuple[str, ...], ...], first: tuple[int, ...]) -> _Plan:
+    depth = [0] * len(parents)
+    for j, parent in enumerate(parents):  # parents come first in a BVH file
+        depth[j] = depth[parent] + 1 if parent >= 0 else 0
+    order = np.argsort(np.array(depth, dtype=np.int64), kind="stable")
+    inverse = np.empty_like(order)
+    inverse[order] = np.arange(order.size)
+    sorted_depth = np.array(depth, dtype=np.int64)[order]
+    levels = []
+    for level in range(1, max(depth, default=0) + 1):
+        slots = np.flatnonzero(sorted_depth == level)
+        levels.append((int(slots[0]), int(slots[-1]) + 1, inverse[np.array(parents)[order[slots]]]))
+    members: dict[tuple[int, ...], list[tuple[int, list[int]]]] = {}  # axes -> (slot, their columns)
+    positions, fixed = [], []
+    for slot, j in enumerate(order.tolist()):
+        axes, columns = [], []
+        for k, name in enumerate(channels[j]):
             if name.endswith("rotation"):
-                slots.setdefault((turns, axis), []).append((j, int(first[j]) + k))
-                turns += 1
+                axes.append("XYZ".index(name[0]))
+                columns.append(first[j] + k)
             else:
-                translations[axis, j] += columns_first[first[j] + k]
-    for (turn, k), slot in sorted(slots.items()):
-        js, columns = (np.array(column) for column in zip(*slot, strict=True))
-        half = np.radians(columns_first[columns]) / 2
-        c, s = np.cos(half), np.sin(half)
-        if turn == 0:  # q is still 1: the product is the channel's own quaternion
-            quaternions[0, js] = c
-            quaternions[k + 1, js] = s
-            continue
-        i, j = (k + 1) % 3 + 1, (k + 2) % 3 + 1
-        w, qk, qi, qj = quaternions[0, js], quaternions[k + 1, js], quaternions[i, js], quaternions[j, js]
-        quaternions[0, js] = w * c - qk * s
-        quaternions[k + 1, js] = qk * c + w * s
-        quaternions[i, js] = qi * c + qj * s
-        quaternions[j, js] = qj * c - qi * s
-    return translations, quaternions
+                positions.append(("XYZ".index(name[0]), slot, first[j] + k))
+        if axes:
+            members.setdefault(tuple(axes), []).append((slot, columns))
+        else:
+            fixed.append(slot)
+    groups = [
+        (axes, np.array([slot for slot, _ in group]), np.array([columns for _, columns in group]).T)
+        for axes, group in members.items()
+    ]
+    roots = levels[0][0] if levels else len(parents)
+    return _Plan(order, roots, levels, groups, np.array(fixed, dtype=np.int64), positions)
+
+
+def _local_rotations(plan: _Plan, values: FloatArray) -> FloatArray:
+    """(4, J, F) each joint's rotation (in depth order) in its parent's frame as unit quaternions: the
+    product of its rotation channels in listed order, built as q ← q ⊗ (cos ½θ, sin ½θ · e_k) for each
+    listed channel (axis e_k, angle θ), for all joints with the same channel axes at once: with (k, i, j)
+    cyclic, w ← w c − q_k s, q_k ← q_k c + w s, q_i ← q_i c + q_j s, q_j ← q_j c − q_i s (c, s of ½θ)."""
+    frames = values.shape[0]
+    local = np.empty((4, plan.order.size, frames))
+    local[:, plan.fixed] = 0.0
+    local[0, plan.fixed] = 1.0
+    scale = math.radians(1.0) / 2  # ½θ = radians(θ) / 2, exactly
+    for axes, slots, columns in plan.groups:
+        q: list[FloatArray | float] = [0.0] * 4
+        for turn, k in enumerate(axes):
+            half = np.multiply(values.T[columns[turn]], scale)
+            c = np.cos(half)
+            s = np.sin(half, out=half)
+            i, j = (k + 1) % 3 + 1, (k + 2) % 3 + 1
+            if turn == 0:  # q is 1: the product is the channel's own quaternion
+                q[0], q[k + 1], q[i], q[j] = c, s, np.zeros_like(c), np.zeros_like(c)
+                continue
+            w, qk, qi, qj = q[0], q[k + 1], q[i], q[j]
+            q[0], q[k + 1], q[i], q[j] = w * c - qk * s, qk * c + w * s, qi * c + qj * s, qj * c - qi * s
+        for row in range(4):
+            local[row, slots] = q[row]
+    return local
 
 
 def forward_kinematics(
@@ -194,24 +211,43 @@ def forward_kinematics(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """World positions (F, J, 3) and rotations, and local rotations, as unit quaternions (F, J, 4)
     (w, x, y, z), for channel ``values`` (F, C) (module docstring), all joints of one depth at once:
-    q_j = q_parent ⊗ q_local, p_j = p_parent + R(q_parent) t_local."""
-    translations, local = _local_frames(offsets, channels, first, values)
-    depth = np.zeros(len(parents), dtype=np.int64)
-    for j, parent in enumerate(parents):  # parents come first in a BVH file
-        depth[j] = depth[parent] + 1 if parent >= 0 else 0
-    positions = translations.copy()
-    rotations = local.copy()
-    for level in range(1, int(depth.max(initial=0)) + 1):
-        js = np.flatnonzero(depth == level)
-        ps = parents[js]
-        parent_rotations = rotations[:, ps]
-        rotations[:, js] = _multiply(parent_rotations, local[:, js])
-        positions[:, js] = positions[:, ps] + _rotate(parent_rotations, translations[:, js])
+    q_j = q_parent ⊗ q_local, p_j = p_parent + R(q_parent) t_local, t_local the OFFSET plus the position
+    channels. The joints are put in depth order once, so that each depth's joints are a slice."""
+    plan = _plan(tuple(parents.tolist()), tuple(channels), tuple(first.tolist()))
+    frames, joints, roots = values.shape[0], plan.order.size, plan.roots
+    local = _local_rotations(plan, values)
+    rest = offsets[plan.order].T[:, :, None]  # (3, J, 1)
+    moving = any(slot >= roots for _, slot, _ in plan.positions)
+    translations = np.repeat(rest, frames, axis=2) if moving else rest  # (3, J, F or 1)
+    positions = np.empty((3, joints, frames))
+    positions[:, :roots] = rest[:, :roots]
+    for axis, slot, column in plan.positions:
+        (positions if slot < roots else translations)[axis, slot] += values[:, column]
+    world = np.empty((4, joints, frames))
+    world[:, :roots] = local[:, :roots]
+    for start, stop, parent_slots in plan.levels:
+        aw, ax, ay, az = np.take(world, parent_slots, axis=1)
+        bw, bx, by, bz = local[:, start:stop]
+        qw, qx, qy, qz = world[:, start:stop]
+        np.subtract(aw * bw - ax * bx - ay * by, az * bz, out=qw)
+        np.subtract(aw * bx + ax * bw + ay * bz, az * by, out=qx)
+        np.add(aw * by - ax * bz + ay * bw, az * bx, out=qy)
+        np.add(aw * bz + ax * by - ay * bx, az * bw, out=qz)
+        # R(a) t = t + w c + v × c with c = 2 v × t
+        tx, ty, tz = translations[:, start:stop]
+        cx, cy, cz = 2 * (ay * tz - az * ty), 2 * (az * tx - ax * tz), 2 * (ax * ty - ay * tx)
+        px, py, pz = np.take(positions, parent_slots, axis=1)
+        ox, oy, oz = positions[:, start:stop]
+        np.add(px, tx + aw * cx + ay * cz - az * cy, out=ox)
+        np.add(py, ty + aw * cy + az * cx - ax * cz, out=oy)
+        np.add(pz, tz + aw * cz + ax * cy - ay * cx, out=oz)
 
     def frame_major(array: FloatArray) -> FloatArray:
-        return np.ascontiguousarray(array.transpose(2, 1, 0))
+        out = np.empty((frames, joints, array.shape[0]))
+        out.transpose(2, 1, 0)[:, plan.order] = array  # back to file order: a scatter, no temporary
+        return out
 
-    return frame_major(positions), frame_major(rotations), frame_major(local)
+    return frame_major(positions), frame_major(world), frame_major(local)
 
 
 class _Tokens:
