@@ -127,6 +127,16 @@ def quaternion_matrices(quaternions: FloatArray) -> FloatArray:
     return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
 
 
+#: q = a ⊗ b component by component, each a sum of terms (index into a, index into b, sign) in the order of
+#: w = a_w b_w − a_x b_x − a_y b_y − a_z b_z (and x, y, z as in quaternion algebra), so that it rounds as written
+_PRODUCT = (
+    ((0, 0, 1), (1, 1, -1), (2, 2, -1), (3, 3, -1)),
+    ((0, 1, 1), (1, 0, 1), (2, 3, 1), (3, 2, -1)),
+    ((0, 2, 1), (1, 3, -1), (2, 0, 1), (3, 1, 1)),
+    ((0, 3, 1), (1, 2, 1), (2, 1, -1), (3, 0, 1)),
+)
+
+
 @dataclass(frozen=True)
 class _Plan:
     """How the FK of one skeleton runs: its joints in depth order (the joints of one depth are a slice),
@@ -134,7 +144,9 @@ class _Plan:
 
     order: IntArray  # (J,) depth-order slot -> file joint
     roots: int  # slots 0 .. roots - 1 hold the joints of depth 0
-    levels: list[tuple[int, int, IntArray]]  # (first slot, end slot, parents' slots) of each depth >= 1
+    #: each depth >= 1: (first slot, end slot, its joints' parents: a slice of slots where they are
+    #: consecutive, else their slots, and whether no joint of it has rotation channels)
+    levels: list[tuple[int, int, slice | IntArray, bool]]
     groups: list[tuple[tuple[int, ...], IntArray, IntArray]]  # (axes, slots, columns (turns, joints))
     fixed: IntArray  # slots of the joints without rotation channels
     positions: list[tuple[int, int, int]]  # (axis, slot, column) of each position channel
@@ -149,10 +161,16 @@ def _plan(parents: tuple[int, ...], channels: tuple[tuple[str, ...], ...], first
     inverse = np.empty_like(order)
     inverse[order] = np.arange(order.size)
     sorted_depth = np.array(depth, dtype=np.int64)[order]
-    levels = []
+    rotating = [any(name.endswith("rotation") for name in channels[j]) for j in order.tolist()]
+    levels: list[tuple[int, int, slice | IntArray, bool]] = []
     for level in range(1, max(depth, default=0) + 1):
         slots = np.flatnonzero(sorted_depth == level)
-        levels.append((int(slots[0]), int(slots[-1]) + 1, inverse[np.array(parents)[order[slots]]]))
+        start, stop = int(slots[0]), int(slots[-1]) + 1
+        parent_slots = inverse[np.array(parents)[order[slots]]]
+        low = int(parent_slots[0])
+        consecutive = np.array_equal(parent_slots, np.arange(low, low + slots.size))
+        parents_at = slice(low, low + slots.size) if consecutive else parent_slots  # a slice: views, no gathers
+        levels.append((start, stop, parents_at, not any(rotating[start:stop])))
     members: dict[tuple[int, ...], list[tuple[int, list[int]]]] = {}  # axes -> (slot, their columns)
     positions, fixed = [], []
     for slot, j in enumerate(order.tolist()):
@@ -186,19 +204,33 @@ def _local_rotations(plan: _Plan, values: FloatArray) -> FloatArray:
     local[0, plan.fixed] = 1.0
     scale = math.radians(1.0) / 2  # ½θ = radians(θ) / 2, exactly
     for axes, slots, columns in plan.groups:
-        q: list[FloatArray | float] = [0.0] * 4
+        q = np.empty((4, slots.size, frames))
+        c, t1, t2 = np.empty((3, slots.size, frames))
         for turn, k in enumerate(axes):
             half = np.multiply(values.T[columns[turn]], scale)
-            c = np.cos(half)
-            s = np.sin(half, out=half)
             i, j = (k + 1) % 3 + 1, (k + 2) % 3 + 1
-            if turn == 0:  # q is 1: the product is the channel's own quaternion
-                q[0], q[k + 1], q[i], q[j] = c, s, np.zeros_like(c), np.zeros_like(c)
-                continue
             w, qk, qi, qj = q[0], q[k + 1], q[i], q[j]
-            q[0], q[k + 1], q[i], q[j] = w * c - qk * s, qk * c + w * s, qi * c + qj * s, qj * c - qi * s
-        for row in range(4):
-            local[row, slots] = q[row]
+            if turn == 0:  # q is 1: the product is the channel's own quaternion
+                np.cos(half, out=w)
+                np.sin(half, out=qk)
+                qi[:] = 0.0
+                qj[:] = 0.0
+                continue
+            np.cos(half, out=c)
+            s = np.sin(half, out=half)
+            np.multiply(w, s, out=t1)
+            np.multiply(qk, s, out=t2)
+            w *= c
+            w -= t2  # w c − q_k s
+            qk *= c
+            qk += t1  # q_k c + w s
+            np.multiply(qi, s, out=t1)
+            np.multiply(qj, s, out=t2)
+            qi *= c
+            qi += t2  # q_i c + q_j s
+            qj *= c
+            qj -= t1  # q_j c − q_i s
+        local[:, slots] = q
     return local
 
 
@@ -225,22 +257,42 @@ def forward_kinematics(
         (positions if slot < roots else translations)[axis, slot] += values[:, column]
     world = np.empty((4, joints, frames))
     world[:, :roots] = local[:, :roots]
-    for start, stop, parent_slots in plan.levels:
-        aw, ax, ay, az = np.take(world, parent_slots, axis=1)
-        bw, bx, by, bz = local[:, start:stop]
-        qw, qx, qy, qz = world[:, start:stop]
-        np.subtract(aw * bw - ax * bx - ay * by, az * bz, out=qw)
-        np.subtract(aw * bx + ax * bw + ay * bz, az * by, out=qx)
-        np.add(aw * by - ax * bz + ay * bw, az * bx, out=qy)
-        np.add(aw * bz + ax * by - ay * bx, az * bw, out=qz)
+    doubled = 2 * translations  # c = 2 v × t = v × 2t, exactly
+    width = max((stop - start for start, stop, _, _ in plan.levels), default=0)
+    scratch, cross = np.empty((width, frames)), np.empty((3, width, frames))
+    for start, stop, parent_slots, fixed in plan.levels:
+        n = stop - start
+        a, p = world[:, parent_slots], positions[:, parent_slots]  # views where the parents are consecutive
+        aw, ax, ay, az = a
+        q = world[:, start:stop]
+        if fixed:  # no rotation channels: q = a ⊗ 1 = a
+            q[...] = a
+        else:
+            tmp = scratch[:n]
+            for row, terms in enumerate(_PRODUCT):
+                out = q[row]
+                (i, j, _), *others = terms
+                np.multiply(a[i], local[j, start:stop], out=out)
+                for i, j, sign in others:
+                    np.multiply(a[i], local[j, start:stop], out=tmp)
+                    (np.add if sign > 0 else np.subtract)(out, tmp, out=out)
         # R(a) t = t + w c + v × c with c = 2 v × t
+        tmp = scratch[:n]
         tx, ty, tz = translations[:, start:stop]
-        cx, cy, cz = 2 * (ay * tz - az * ty), 2 * (az * tx - ax * tz), 2 * (ax * ty - ay * tx)
-        px, py, pz = np.take(positions, parent_slots, axis=1)
-        ox, oy, oz = positions[:, start:stop]
-        np.add(px, tx + aw * cx + ay * cz - az * cy, out=ox)
-        np.add(py, ty + aw * cy + az * cx - ax * cz, out=oy)
-        np.add(pz, tz + aw * cz + ax * cy - ay * cx, out=oz)
+        sx, sy, sz = doubled[:, start:stop]
+        cx, cy, cz = cross[:, :n]
+        np.subtract(np.multiply(ay, sz, out=cx), np.multiply(az, sy, out=tmp), out=cx)
+        np.subtract(np.multiply(az, sx, out=cy), np.multiply(ax, sz, out=tmp), out=cy)
+        np.subtract(np.multiply(ax, sy, out=cz), np.multiply(ay, sx, out=tmp), out=cz)
+        for out, t, parent, c0, c1, v1, c2, v2 in (
+            (positions[0, start:stop], tx, p[0], cx, cz, ay, cy, az),
+            (positions[1, start:stop], ty, p[1], cy, cx, az, cz, ax),
+            (positions[2, start:stop], tz, p[2], cz, cy, ax, cx, ay),
+        ):
+            np.add(t, np.multiply(aw, c0, out=tmp), out=out)
+            np.add(out, np.multiply(v1, c1, out=tmp), out=out)
+            np.subtract(out, np.multiply(v2, c2, out=tmp), out=out)
+            np.add(parent, out, out=out)
 
     def frame_major(array: FloatArray) -> FloatArray:
         out = np.empty((frames, joints, array.shape[0]))
