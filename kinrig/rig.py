@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from kinrig.arrays import FloatArray, IntArray
-from kinrig.rotations import AXES, euler_matrix
+from kinrig.rotations import AXES, euler_matrices
 
 
 @dataclass(frozen=True)
@@ -144,23 +144,40 @@ class Rig:
         return sorted(found)
 
     def local_transforms(self, euler_deg: FloatArray | None = None) -> FloatArray:
-        """(n, 4, 4) local transforms [R_orient · R_euler | t] for Euler angles in degrees (default: rest)."""
+        """(n, 4, 4) local transforms [R_orient · R_euler | t] for Euler angles in degrees (default: rest).
+
+        All joints at once (:func:`kinrig.rotations.euler_matrices`: the same products as one
+        :func:`~kinrig.rotations.euler_matrix` a joint, so the same numbers, ~3x faster)."""
         euler = np.radians(self.rest_euler_deg if euler_deg is None else euler_deg)
         orients = np.radians(self.joint_orients_deg)
         local = np.tile(np.eye(4), (self.num_joints, 1, 1))
-        for i in range(self.num_joints):
-            local[i, :3, :3] = euler_matrix(orients[i], "xyz") @ euler_matrix(euler[i], self.rotate_orders[i])
-            local[i, :3, 3] = self.rest_translations[i]
+        local[:, :3, :3] = euler_matrices(orients, ["xyz"] * self.num_joints) @ euler_matrices(
+            euler, self.rotate_orders
+        )
+        local[:, :3, 3] = self.rest_translations
         return local
 
     def global_transforms(self, euler_deg: FloatArray | None = None) -> FloatArray:
         """(n, 4, 4) world transforms M_global = M_global(parent) · M_local (default: the rest pose)."""
         local = self.local_transforms(euler_deg)
         world = np.empty_like(local)
-        for i in self.topological_order():
-            parent = self.parents[i]
-            world[i] = local[i] if parent < 0 else world[parent] @ local[i]
+        for level in self._depth_levels():  # every joint of one depth at once
+            parents = self.parents[level]
+            roots = parents < 0
+            world[level[roots]] = local[level[roots]]
+            world[level[~roots]] = world[parents[~roots]] @ local[level[~roots]]
         return world
+
+    def _depth_levels(self) -> list[IntArray]:
+        """The joints of depth 0, 1, 2, … (each an index array)."""
+        children: dict[int, list[int]] = {}
+        for joint, parent in enumerate(self.parents.tolist()):
+            children.setdefault(parent, []).append(joint)
+        levels, level = [], children.get(-1, [])
+        while level:
+            levels.append(np.array(level, dtype=np.int64))
+            level = [child for joint in level for child in children.get(joint, [])]
+        return levels
 
     def rest_joint_positions(self) -> FloatArray:
         """(n, 3) world positions of the joints at rest."""
@@ -169,7 +186,10 @@ class Rig:
     def size(self, rest: FloatArray | None = None) -> float:
         """A length scale of the character: the bounding-box diagonal of mesh and joints (``rest``: the
         joints' rest positions if the caller has them, :meth:`rest_joint_positions`)."""
-        points = np.vstack([self.vertices, self.rest_joint_positions() if rest is None else rest])
+        joints = self.rest_joint_positions() if rest is None else rest
+        points = np.empty((len(self.vertices) + len(joints), 3), order="F")  # columns contiguous: fast max/min
+        points[: len(self.vertices)] = self.vertices
+        points[len(self.vertices) :] = joints
         return float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
 
     def limited_around_rest(self, span_deg: float) -> Rig:

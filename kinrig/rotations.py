@@ -39,6 +39,30 @@ def euler_matrix(angles: NDArray[np.float64] | list[float], order: str = "xyz") 
     return rotation
 
 
+def euler_matrices(angles: NDArray[np.float64], orders: list[str]) -> NDArray[np.float64]:
+    """(n, 3, 3): :func:`euler_matrix` of each row of ``angles`` (n, 3) in its own rotate order, for all rows
+    at once (stacks of axis rotations, R ← R_axis · R from the identity: the same products, the same numbers)."""
+    unknown = sorted(set(orders) - set(ROTATE_ORDERS))
+    if unknown:
+        raise ValueError(f"unknown rotate order {unknown[0]!r}; expected one of {', '.join(ROTATE_ORDERS)}")
+    count = len(orders)
+    c, s = np.cos(angles), np.sin(angles)
+    turns = np.zeros((3, count, 3, 3))  # every row's rotations about x, y and z (as axis_rotation builds them)
+    for axis in range(3):
+        i, j = [(1, 2), (2, 0), (0, 1)][axis]  # the plane the rotation turns: (y, z), (z, x), (x, y)
+        turn = turns[axis]
+        turn[:, axis, axis] = 1.0
+        turn[:, i, i] = turn[:, j, j] = c[:, axis]
+        turn[:, i, j] = -s[:, axis]
+        turn[:, j, i] = s[:, axis]
+    rows = np.arange(count)
+    rotation: NDArray[np.float64] = np.broadcast_to(np.eye(3), (count, 3, 3))
+    for position in range(3):
+        axes = np.array([AXES.index(order[position]) for order in orders], dtype=np.int64)
+        rotation = turns[axes, rows] @ rotation
+    return rotation
+
+
 def hinge_axis_sequence(order: str) -> str:
     """The axes of a body's three hinges in MJCF listing order for a rotate order.
 
