@@ -201,8 +201,8 @@ def retarget(
     travel = None if in_place else rest[root] + root_path(positions, alignment)
     labels = [handle_label(rig, j) for j in handle_map.joints]
     dof_names = [""] * model.nq
-    for j in range(model.njnt):
-        dof_names[model.jnt_qposadr[j]] = model.joint(j).name
+    for j, address in enumerate(model.jnt_qposadr.tolist()):
+        dof_names[address] = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
     report = quality(
         rig, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, size, source_turns, capped, rest
     )

@@ -22,6 +22,7 @@ so ``Head_End`` is the head's top.
 from __future__ import annotations
 
 import re
+from functools import lru_cache
 
 #: part → base names (lower case, no separators) with a side, best first.
 SIDED: dict[str, tuple[str, ...]] = {
@@ -90,9 +91,11 @@ def base_name(text: str) -> str:
     return re.sub(r"[^a-z0-9]", "", text.lower())
 
 
+@lru_cache(maxsize=4096)
 def parse_name(name: str) -> tuple[str | None, str | None, int]:
     """(part, side, rank) of a joint name: part None when the table does not know it; rank orders
-    synonyms (0 = the best name for its part)."""
+    synonyms (0 = the best name for its part). Cached: a retarget reads every BVH and rig name, and
+    mapping reads the BVH's names once a handle (five regular expressions a name)."""
     rest, side = split_side(name)
     base = base_name(rest)
     if side is not None:
