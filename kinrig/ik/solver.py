@@ -167,6 +167,20 @@ class IKResult:
     orientation_errors: FloatArray = field(default_factory=lambda: np.zeros(0))
 
 
+@dataclass(slots=True)
+class Track:
+    """What :meth:`IKSolver.follow` did, per frame: the poses (F, nq), each handle's distance to its target
+    (F, k) in model units, whether every handle ended within tolerance (F,), whether the frame was capped by
+    ``max_change`` (F,), the steps taken (F,) and the angle to each orientation target (F, k) in radians."""
+
+    poses: FloatArray
+    errors: FloatArray
+    converged: NDArray[np.bool_]
+    capped: NDArray[np.bool_]
+    iterations: IntArray
+    orientation_errors: FloatArray
+
+
 @functools.cache
 def _ball_joints(count: int) -> mujoco.MjModel:
     """A model of ``count`` bodies on ball joints: its ``mj_differentiatePos(v, 1, q₁, q₂)`` is
@@ -648,6 +662,103 @@ class IKSolver:
             angles = np.zeros(self.count)
             angles[oriented] = norms[self.count :] / self.orientation_length
         return IKResult(iterations, errors, converged, angles)
+
+    def follow(
+        self,
+        data: mujoco.MjData,
+        targets: ArrayLike,
+        orientations: ArrayLike | None = None,
+        max_change: ArrayLike | float | None = None,
+    ) -> Track:
+        """Solve a sequence of targets (F, k, 3) frame by frame, each frame warm-started from the last: the
+        poses of ``for t in targets: solve(data, t)`` with ``max_substep`` None (a frame's solve takes no
+        sub-steps), without a solve's per-call checks and bookkeeping (~5 µs of a retargeting frame's ~30).
+        ``orientations`` (F, k, 4): per-frame target orientations (default: the rest orientations).
+
+        ``max_change`` (radians; a number or (F,) per frame; None or inf: no cap): no DOF moves further than
+        that from the previous frame's pose (``data``'s pose on entry for the first frame). A frame whose solve
+        would move one further is moved only part of the way, θ ← θ_prev + (c / max|Δθ|)·Δθ (a pose between
+        two poses inside the joint ranges, so inside them too; c < 0 counts as 0), and is marked capped and not
+        converged; the next frames go on from there. On return ``data`` holds the last frame's pose with its
+        kinematics run, and the next :meth:`solve` is warm-started from it."""
+        goals = np.asarray(targets, dtype=np.float64)
+        frames = goals.shape[0] if goals.ndim == 3 else 0
+        if goals.shape != (frames, self.count, 3):
+            raise ValueError(f"targets must have shape (F, {self.count}, 3), got {goals.shape}")
+        if not np.isfinite(goals).all():
+            raise ValueError("targets must be finite (got NaN or inf)")
+        caps = np.broadcast_to(np.inf if max_change is None else np.asarray(max_change, dtype=np.float64), (frames,))
+        if np.isnan(caps).any():
+            raise ValueError("max_change must be numbers (radians) or inf, got NaN")
+        limits = caps.tolist()
+        self._check_data(data)
+        oriented = self._oriented
+        quats, suffix = None, b""  # suffix: the fixed target orientations' part of a frame's key (as in solve)
+        if orientations is not None:
+            quats = np.asarray(orientations, dtype=np.float64)
+            if quats.shape != (frames, self.count, 4):
+                raise ValueError(f"orientations must have shape (F, {self.count}, 4), got {quats.shape}")
+            quats = np.array([unit_quaternions(q, self.count)[oriented] for q in quats]).reshape(frames, -1, 4)
+        elif oriented.size:
+            rest_quats = self.rest_orientations[oriented]
+            self._set_goal_quats(rest_quats)
+            suffix = rest_quats.tobytes()
+        qpos = data.qpos
+        last_data, last_xpos, last_xquat = self._last_frames
+        warm = (
+            qpos.tobytes() == self._last_qpos
+            and data is last_data
+            and data.xpos.tobytes() == last_xpos
+            and data.xquat.tobytes() == last_xquat
+        )
+        if not warm and self.limits.active:
+            self.limits.clip(qpos)
+        poses = np.empty((frames, self.model.nq))
+        rows = np.empty((frames, *self._triples.shape))
+        iterations = np.zeros(frames, dtype=np.int64)
+        converged = np.zeros(frames, dtype=bool)
+        capped = np.zeros(frames, dtype=bool)
+        piece, handle_set, error, position = self._solve_piece, self.handle_set, self._error, self._position
+        pose_rows, row_rows, goal_rows = list(poses), list(rows), list(goals)  # row views: cheap per frame
+        step, subtract, dot = np.empty(self.model.nv), np.subtract, np.dot
+        stall = STALL * self.tol
+        previous_pose = qpos.copy()
+        previous_goal = self._last_goal if warm else b""  # held: the same targets again (see "Holding still")
+        for f, (goal, pose, row, limit) in enumerate(zip(goal_rows, pose_rows, row_rows, limits, strict=True)):
+            key = goal.tobytes() + suffix
+            if quats is not None:
+                self._set_goal_quats(quats[f])
+                key += quats[f].tobytes()
+            used, done = piece(data, goal, stall if key == previous_goal else 0.0, warm)
+            warm, previous_goal = True, key
+            pose[:] = qpos
+            if limit != math.inf:
+                subtract(pose, previous_pose, out=step)
+                if not (limit >= 0 and float(dot(step, step)) <= limit * limit):  # max|Δθ| ≤ ‖Δθ‖₂ ≤ c: common
+                    largest = float(np.abs(step).max())
+                    if largest > limit:
+                        pose[:] = previous_pose + step * (max(limit, 0.0) / largest)
+                        qpos[:] = pose
+                        mujoco.mj_kinematics(self.model, data)
+                        handle_set.positions(data, position)
+                        subtract(goal, position, out=error)
+                        if oriented.size:
+                            self._orientation_rows(data)
+                        done, previous_goal = False, b""  # (not the pose the solve left: no held next frame)
+                        capped[f] = True
+            row[:] = self._triples
+            iterations[f], converged[f] = used, done
+            previous_pose = pose
+        _set(self, "_last_goal", previous_goal)
+        if frames:  # where sub-steps of a following solve start (see _substep_start)
+            last_quats = quats[-1] if quats is not None else self.rest_orientations[oriented]
+            self._last_targets = (goals[-1].copy(), last_quats.copy())
+        _set(self, "_last_qpos", qpos.tobytes())
+        _set(self, "_last_frames", (data, data.xpos.tobytes(), data.xquat.tobytes()))
+        norms = np.sqrt(np.einsum("fri,fri->fr", rows, rows))
+        angles = np.zeros((frames, self.count))
+        angles[:, oriented] = norms[:, self.count :] / self.orientation_length
+        return Track(poses, norms[:, : self.count], converged, capped, iterations, angles)
 
     def _substep_start(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
         """Where sub-steps start: the last solve's targets when ``data`` holds the pose that solve left

@@ -118,13 +118,6 @@ def solve_frames(
     solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters, stiffness=1.0)
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
     data = solver.new_data()  # at rest
-    frames = targets.shape[0]
-    qpos = np.empty((frames, model.nq))
-    capped = np.zeros(frames, dtype=bool)
-    cap = math.inf if max_change_deg is None else math.radians(max_change_deg)
-    headings = np.zeros(frames) if turn is None else turn.heading_change()
-    limits = (cap - 2.0 * headings).tolist()  # room for the root's share of the capture's own turn
-    free = [True] + ([False] * (frames - 1) if jumps is None else jumps.tolist())  # frames the cap leaves alone
     # the first frame starts from rest, maybe far away: long, sub-stepped
     solver.max_iters, solver.max_substep = FIRST_ITERS, FIRST_SUBSTEP * solver.size
     result = solver.solve(data, targets[0])
@@ -136,33 +129,19 @@ def solve_frames(
         if float(result.errors.max()) > before * (1 - 1e-6):
             break
     solver.max_iters, solver.max_substep = max_iters, None
-    step = np.empty(model.nq)
-    current, poses, goals = data.qpos, list(qpos), list(targets)  # row views: cheaper than indexing each frame
-    rows: list[FloatArray] = [result.errors] * frames  # each frame's handle errors (a fresh array per solve)
-    done = [True] * frames
-    subtract, dot = np.subtract, np.dot
-    for f in range(frames):
-        if f:
-            result = solver.solve(data, goals[f])
-        pose = poses[f]
-        pose[:] = current
-        rows[f] = result.errors
-        done[f] = result.converged
-        if free[f]:
-            continue
-        subtract(pose, poses[f - 1], out=step)
-        limit = limits[f]
-        if limit >= 0 and float(dot(step, step)) <= limit * limit:
-            continue  # max |Δθ| ≤ ‖Δθ‖₂ ≤ the cap: the common case, without the slower max
-        largest = float(np.abs(step).max())
-        if largest > limit:
-            pose[:] = poses[f - 1] + step * (max(limit, 0.0) / largest)
-            current[:] = pose
-            rows[f] = np.linalg.norm(solver.positions(data) - goals[f], axis=1)
-            done[f] = False
-            capped[f] = True
-    errors = np.array(rows).reshape(frames, len(joints))
-    converged = np.array(done, dtype=bool)
+    cap = math.inf if max_change_deg is None else math.radians(max_change_deg)
+    headings = np.zeros(len(targets)) if turn is None else turn.heading_change()
+    limits = cap - 2.0 * headings[1:]  # room for the root's share of the capture's own turn
+    if jumps is not None:
+        limits[jumps] = math.inf  # where the capture jumps, the pose follows uncapped
+    frames = len(targets)
+    qpos = np.empty((frames, model.nq))
+    qpos[0] = data.qpos
+    track = solver.follow(data, targets[1:], max_change=limits)
+    qpos[1:] = track.poses
+    errors = np.concatenate([result.errors[None], track.errors])
+    converged = np.concatenate([[result.converged], track.converged])
+    capped = np.concatenate([[False], track.capped])
     if turn is not None:
         qpos = turn(qpos)
     return qpos, errors, converged, capped
