@@ -24,7 +24,7 @@ from kinrig.bvh import Motion
 from kinrig.clip import Clip, clip_from_poses
 from kinrig.errors import KinrigError
 from kinrig.mjcf import build_model
-from kinrig.retarget.align import Alignment, align, handle_targets, root_path
+from kinrig.retarget.align import Alignment, align, handle_targets, root_path, turn_points
 from kinrig.retarget.mapping import HandleMap, handle_label, map_handles
 from kinrig.retarget.names import parse_name
 from kinrig.retarget.solve import (
@@ -197,7 +197,7 @@ def retarget(
         jumps=capture_jumps(source_turns),
         turn=RootTurn(rig, model, turns),
     )
-    targets = rest[root] + np.einsum("fij,fkj->fki", turns, targets - rest[root])  # world targets
+    targets = rest[root] + turn_points(turns, targets - rest[root])  # world targets
     travel = None if in_place else rest[root] + root_path(positions, alignment)
     labels = [handle_label(rig, j) for j in handle_map.joints]
     dof_names = [""] * model.nq
