@@ -92,12 +92,23 @@ class Motion:
         world rotations as unit quaternions (w, x, y, z), and each joint's rotation in its parent's frame (the
         product of its rotation channels), a unit quaternion too."""
         values = self.values if frames is None else self.values[frames]
-        return forward_kinematics(self.parents, self.offsets, self.channels, self.first, values)
+        positions, rotations, local = forward_kinematics(self.parents, self.offsets, self.channels, self.first, values)
+        assert rotations is not None
+        return positions, rotations, local
+
+    def positions_and_local(self, frames: slice | IntArray | None = None) -> tuple[FloatArray, FloatArray]:
+        """(positions (F, J, 3), local rotations (F, J, 4)): :meth:`kinematics` without the world rotations
+        (what retargeting reads; putting them into frame-major file order is a tenth of the FK's time)."""
+        values = self.values if frames is None else self.values[frames]
+        positions, _, local = forward_kinematics(
+            self.parents, self.offsets, self.channels, self.first, values, world=False
+        )
+        return positions, local
 
     def rest(self) -> FloatArray:
         """(J, 3) joint positions with every channel zero (the skeleton as its OFFSETs draw it)."""
         zero = np.zeros((1, self.values.shape[1]))
-        return forward_kinematics(self.parents, self.offsets, self.channels, self.first, zero)[0][0]
+        return forward_kinematics(self.parents, self.offsets, self.channels, self.first, zero, world=False)[0][0]
 
 
 def axis_rotations(axis: int, degrees: FloatArray) -> FloatArray:
@@ -240,9 +251,11 @@ def forward_kinematics(
     channels: list[tuple[str, ...]],
     first: IntArray,
     values: FloatArray,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """World positions (F, J, 3) and rotations, and local rotations, as unit quaternions (F, J, 4)
-    (w, x, y, z), for channel ``values`` (F, C) (module docstring), all joints of one depth at once:
+    world: bool = True,
+) -> tuple[FloatArray, FloatArray | None, FloatArray]:
+    """World positions (F, J, 3) and rotations (None unless ``world``), and local rotations, as unit
+    quaternions (F, J, 4) (w, x, y, z), for channel ``values`` (F, C) (module docstring), all joints of one
+    depth at once:
     q_j = q_parent ⊗ q_local, p_j = p_parent + R(q_parent) t_local, t_local the OFFSET plus the position
     channels. The joints are put in depth order once, so that each depth's joints are a slice."""
     plan = _plan(tuple(parents.tolist()), tuple(channels), tuple(first.tolist()))
@@ -255,16 +268,16 @@ def forward_kinematics(
     positions[:, :roots] = rest[:, :roots]
     for axis, slot, column in plan.positions:
         (positions if slot < roots else translations)[axis, slot] += values[:, column]
-    world = np.empty((4, joints, frames))
-    world[:, :roots] = local[:, :roots]
+    rotations = np.empty((4, joints, frames))  # world rotations
+    rotations[:, :roots] = local[:, :roots]
     doubled = 2 * translations  # c = 2 v × t = v × 2t, exactly
     width = max((stop - start for start, stop, _, _ in plan.levels), default=0)
     scratch, cross = np.empty((width, frames)), np.empty((3, width, frames))
     for start, stop, parent_slots, fixed in plan.levels:
         n = stop - start
-        a, p = world[:, parent_slots], positions[:, parent_slots]  # views where the parents are consecutive
+        a, p = rotations[:, parent_slots], positions[:, parent_slots]  # views where the parents are consecutive
         aw, ax, ay, az = a
-        q = world[:, start:stop]
+        q = rotations[:, start:stop]
         if fixed:  # no rotation channels: q = a ⊗ 1 = a
             q[...] = a
         else:
@@ -299,7 +312,7 @@ def forward_kinematics(
         out.transpose(2, 1, 0)[:, plan.order] = array  # back to file order: a scatter, no temporary
         return out
 
-    return frame_major(positions), frame_major(world), frame_major(local)
+    return frame_major(positions), frame_major(rotations) if world else None, frame_major(local)
 
 
 class _Tokens:

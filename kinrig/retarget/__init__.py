@@ -164,7 +164,7 @@ def retarget(
     """Retarget ``motion`` onto ``rig`` (see the package and module docstrings). ``model``: the IK model,
     default :func:`ik_model` (``rig`` with the root held within ``root_span`` degrees of rest)."""
     handle_map = map_handles(rig, motion, mapping, limb_weight, handles)
-    positions, _, local = motion.kinematics(frames)
+    positions, local = motion.positions_and_local(frames)
     out_fps = motion.fps if fps is None else float(fps)
     if not (math.isfinite(out_fps) and out_fps > 0):
         raise KinrigError(f"--fps must be a positive number, got {fps}")
