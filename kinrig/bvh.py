@@ -150,12 +150,13 @@ _PRODUCT = (
 
 @dataclass(frozen=True)
 class _Plan:
-    """How the FK of one skeleton runs: its joints in depth order (the joints of one depth are a slice),
-    the joints with rotation channels grouped by their axis sequence, the position channels."""
+    """How the FK of one skeleton runs. Slots: the joints in depth order (the joints of one depth are a
+    slice), then the leaves without rotation channels (End Sites: their frames follow from their parents'
+    once the rest is known, all in one step); the joints with rotation channels grouped by their axes."""
 
-    order: IntArray  # (J,) depth-order slot -> file joint
+    order: IntArray  # (J,) slot -> file joint
     roots: int  # slots 0 .. roots - 1 hold the joints of depth 0
-    #: each depth >= 1: (first slot, end slot, its joints' parents: a slice of slots where they are
+    #: each step after the roots: (first slot, end slot, its joints' parents: a slice of slots where they are
     #: consecutive, else their slots, and whether no joint of it has rotation channels)
     levels: list[tuple[int, int, slice | IntArray, bool]]
     groups: list[tuple[tuple[int, ...], IntArray, IntArray]]  # (axes, slots, columns (turns, joints))
@@ -165,23 +166,34 @@ class _Plan:
 
 @lru_cache(maxsize=16)
 def _plan(parents: tuple[int, ...], channels: tuple[tuple[str, ...], ...], first: tuple[int, ...]) -> _Plan:
-    depth = [0] * len(parents)
+    count = len(parents)
+    depth = [0] * count
     for j, parent in enumerate(parents):  # parents come first in a BVH file
         depth[j] = depth[parent] + 1 if parent >= 0 else 0
-    order = np.argsort(np.array(depth, dtype=np.int64), kind="stable")
+    rotating = [any(name.endswith("rotation") for name in names) for names in channels]
+    parent_of_some = {parent for parent in parents if parent >= 0}
+    tail = [j for j in range(count) if depth[j] > 0 and not rotating[j] and j not in parent_of_some]
+    chain = sorted(set(range(count)) - set(tail), key=lambda j: (depth[j], j))
+    order = np.array(chain + tail, dtype=np.int64)
     inverse = np.empty_like(order)
-    inverse[order] = np.arange(order.size)
-    sorted_depth = np.array(depth, dtype=np.int64)[order]
-    rotating = [any(name.endswith("rotation") for name in channels[j]) for j in order.tolist()]
-    levels: list[tuple[int, int, slice | IntArray, bool]] = []
-    for level in range(1, max(depth, default=0) + 1):
-        slots = np.flatnonzero(sorted_depth == level)
-        start, stop = int(slots[0]), int(slots[-1]) + 1
-        parent_slots = inverse[np.array(parents)[order[slots]]]
+    inverse[order] = np.arange(count)
+    parent_array = np.array(parents, dtype=np.int64)
+
+    def step(start: int, stop: int) -> tuple[int, int, slice | IntArray, bool]:
+        parent_slots = inverse[parent_array[order[start:stop]]]
         low = int(parent_slots[0])
-        consecutive = np.array_equal(parent_slots, np.arange(low, low + slots.size))
-        parents_at = slice(low, low + slots.size) if consecutive else parent_slots  # a slice: views, no gathers
-        levels.append((start, stop, parents_at, not any(rotating[start:stop])))
+        consecutive = np.array_equal(parent_slots, np.arange(low, low + stop - start))
+        parents_at = slice(low, low + stop - start) if consecutive else parent_slots  # a slice: views, no gathers
+        return start, stop, parents_at, not any(rotating[j] for j in order[start:stop].tolist())
+
+    chain_depth = [depth[j] for j in chain]
+    roots = chain_depth.count(0)
+    levels = [
+        step(chain_depth.index(level), len(chain_depth) - chain_depth[::-1].index(level))
+        for level in range(1, max(chain_depth, default=0) + 1)
+    ]
+    if tail:
+        levels.append(step(len(chain), count))
     members: dict[tuple[int, ...], list[tuple[int, list[int]]]] = {}  # axes -> (slot, their columns)
     positions, fixed = [], []
     for slot, j in enumerate(order.tolist()):
@@ -200,7 +212,6 @@ def _plan(parents: tuple[int, ...], channels: tuple[tuple[str, ...], ...], first
         (axes, np.array([slot for slot, _ in group]), np.array([columns for _, columns in group]).T)
         for axes, group in members.items()
     ]
-    roots = levels[0][0] if levels else len(parents)
     return _Plan(order, roots, levels, groups, np.array(fixed, dtype=np.int64), positions)
 
 
@@ -215,7 +226,9 @@ def _local_rotations(plan: _Plan, values: FloatArray) -> FloatArray:
     local[0, plan.fixed] = 1.0
     scale = math.radians(1.0) / 2  # ½θ = radians(θ) / 2, exactly
     for axes, slots, columns in plan.groups:
-        q = np.empty((4, slots.size, frames))
+        low = int(slots[0])
+        in_place = np.array_equal(slots, np.arange(low, low + slots.size))  # the usual case: one group
+        q = local[:, low : low + slots.size] if in_place else np.empty((4, slots.size, frames))
         c, t1, t2 = np.empty((3, slots.size, frames))
         for turn, k in enumerate(axes):
             half = np.multiply(values.T[columns[turn]], scale)
@@ -241,7 +254,8 @@ def _local_rotations(plan: _Plan, values: FloatArray) -> FloatArray:
             qi += t2  # q_i c + q_j s
             qj *= c
             qj -= t1  # q_j c − q_i s
-        local[:, slots] = q
+        if not in_place:
+            local[:, slots] = q
     return local
 
 

@@ -96,6 +96,78 @@ def test_every_channel_order_matches_scipy(tmp_path: Path) -> None:
     np.testing.assert_allclose(some, positions[[4, 1]])
 
 
+BRANCHED = """HIERARCHY
+ROOT root
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Yrotation Xrotation Zrotation
+  JOINT still
+  {
+    OFFSET 1 0 0
+    CHANNELS 0
+    JOINT arm
+    {
+      OFFSET 0 2 0
+      CHANNELS 3 Zrotation Yrotation Xrotation
+      End Site
+      {
+        OFFSET 0 0 1
+      }
+    }
+  }
+  JOINT slider
+  {
+    OFFSET -1 0 0
+    CHANNELS 3 Xposition Yposition Zposition
+    JOINT tip
+    {
+      OFFSET 0 -1 0.5
+      CHANNELS 3 Xrotation Zrotation Yrotation
+    }
+  }
+  JOINT leaf
+  {
+    OFFSET 0 0 3
+    CHANNELS 0
+  }
+}
+MOTION
+"""
+
+
+def test_branched_skeleton_matches_joint_by_joint_fk(tmp_path: Path) -> None:
+    """Depth order, channel-less joints inside the tree and at its leaves, position-only joints, several
+    channel orders: the vectorised FK against a joint-by-joint one (scipy rotations, parents first)."""
+    rng = np.random.default_rng(3)
+    table = rng.uniform(-180, 180, (5, 15)).round(4)
+    path = tmp_path / "branched.bvh"
+    rows = "\n".join(" ".join(f"{v:.4f}" for v in row) for row in table)
+    path.write_text(BRANCHED + f"Frames: 5\nFrame Time: 0.1\n{rows}\n")
+    motion = read_bvh(path)
+    assert motion.names == ["root", "still", "arm", "arm_End", "slider", "tip", "leaf"]
+    positions, rotations = motion.forward()
+    for frame in range(5):
+        world_r: list[Rotation] = []
+        world_p: list[np.ndarray] = []
+        for j, names in enumerate(motion.channels):
+            values = dict(zip(names, table[frame, motion.first[j] : motion.first[j] + len(names)], strict=True))
+            order = "".join(name[0] for name in names if name.endswith("rotation"))
+            local = (
+                Rotation.from_euler(order, [values[f"{a}rotation"] for a in order], degrees=True)
+                if order
+                else Rotation.identity()
+            )
+            t = motion.offsets[j] + np.array([values.get(f"{a}position", 0.0) for a in "XYZ"])
+            parent = motion.parents[j]
+            world_p.append(t if parent < 0 else world_p[parent] + world_r[parent].apply(t))
+            world_r.append(local if parent < 0 else world_r[parent] * local)
+        np.testing.assert_allclose(positions[frame], world_p, atol=1e-9)
+        np.testing.assert_allclose(rotations[frame], [r.as_matrix() for r in world_r], atol=1e-12)
+    kept, local = motion.positions_and_local()
+    np.testing.assert_array_equal(kept, positions)
+    np.testing.assert_array_equal(local, motion.kinematics()[2])
+
+
 @needs_motion
 @pytest.mark.parametrize(
     ("path", "frames", "joints", "frame_time", "first"),
