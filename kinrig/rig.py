@@ -161,15 +161,14 @@ class Rig:
         """(n, 4, 4) world transforms M_global = M_global(parent) · M_local (default: the rest pose)."""
         local = self.local_transforms(euler_deg)
         world = np.empty_like(local)
-        for level in self._depth_levels():  # every joint of one depth at once
-            parents = self.parents[level]
-            roots = parents < 0
-            world[level[roots]] = local[level[roots]]
-            world[level[~roots]] = world[parents[~roots]] @ local[level[~roots]]
+        roots, *levels = self._depth_levels()
+        world[roots] = local[roots]
+        for level in levels:  # every joint of one depth at once
+            world[level] = world[self.parents[level]] @ local[level]
         return world
 
     def _depth_levels(self) -> list[IntArray]:
-        """The joints of depth 0, 1, 2, … (each an index array)."""
+        """The joints of depth 0 (the roots), 1, 2, … (each an index array)."""
         children: dict[int, list[int]] = {}
         for joint, parent in enumerate(self.parents.tolist()):
             children.setdefault(parent, []).append(joint)
