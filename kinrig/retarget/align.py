@@ -59,13 +59,6 @@ def up_axis(positions: FloatArray, parts: Parts) -> FloatArray | None:
     return snap_axis(positions[upper].mean(axis=0) - positions[lower].mean(axis=0))
 
 
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """a × b over the last axis (3), as :func:`numpy.cross` computes it, without its overhead on small arrays."""
-    a0, a1, a2 = np.moveaxis(a, -1, 0)
-    b0, b1, b2 = np.moveaxis(b, -1, 0)
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
 def left_vectors(positions: FloatArray, parts: Parts) -> FloatArray | None:
     """Left − right of the first part named on both sides: (..., 3) for positions (..., J, 3)."""
     for pair_part in PAIR_PARTS:
@@ -87,7 +80,7 @@ def _horizontal(vectors: FloatArray, up: FloatArray) -> FloatArray:
 def frame_of(up: FloatArray, left: FloatArray) -> FloatArray:
     """The 3×3 matrix with columns (forward, left, up) for up and a left vector (made horizontal)."""
     side = _horizontal(left, up)
-    return np.column_stack([_cross(side, up), side, up])
+    return np.column_stack([np.cross(side, up), side, up])
 
 
 @dataclass
@@ -133,11 +126,11 @@ def align(
         which = "BVH" if bvh_left is None else "character"
         raise KinrigError(f"cannot tell left from right on the {which}: map a left and a right hand or foot (--map)")
     character = frame_of(up, rig_left)
-    forwards = _cross(_horizontal(bvh_left, bvh_up), bvh_up)  # (F, 3)
+    forwards = np.cross(_horizontal(bvh_left, bvh_up), bvh_up)  # (F, 3)
     mean = forwards.mean(axis=0)
     if np.linalg.norm(mean) < 1e-9:
         mean = forwards[0]
-    reference = frame_of(bvh_up, _cross(bvh_up, mean))
+    reference = frame_of(bvh_up, np.cross(bvh_up, mean))
     rotation = character @ reference.T
     turned = forwards @ rotation.T
     heading = np.unwrap(np.arctan2(turned @ character[:, 1], turned @ character[:, 0]))
