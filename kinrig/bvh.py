@@ -19,9 +19,14 @@ rotations as unit quaternions (products and rotations of whole (J, F) arrays of 
 rotation instead of 9, and no small-matrix products); only the world rotations :meth:`Motion.forward` returns
 become matrices. The joints are put in depth order once per skeleton, so one depth's joints are a slice of
 the component arrays (views, not gathers and scatters), and the local rotations of all joints with the same
-channel axes are built together. Large temporaries are what costs here (each fresh page of a large array is
-a page fault), so there are few: the walk's 524 frames of 38 joints take ~3 ms on a busy machine, against
-~4 ms of the per-joint-scatter version before it and ~10 with (F, 3, 3) matrix products.
+channel axes are built together (in place where they fill consecutive slots, the usual case); End Sites
+come last, all in one step. Products are written in place (``out=``) and there are few large temporaries
+(a fresh page of a large array is a page fault, ~a third of the time here). The walk's 524 frames of 38
+joints: :meth:`Motion.kinematics` ~2.7 ms and :meth:`Motion.positions_and_local` (no world rotations put
+into file order) ~2.4 ms, against ~4.4 ms of the per-depth gather-and-scatter version before it (best of
+100, interleaved in one process, on this shared 2-core machine; 1.8 ms against 2.8 ms where malloc keeps
+its pages) and ~10 ms with (F, 3, 3) matrix products. Of that, cos and sin of the 47,000 half angles are
+~0.35 ms, and each depth's ~60 small array operations (~2,000 numbers each) most of the rest.
 
 ``End Site`` blocks become joints without channels named ``<parent>_End`` (the tip of a head, a finger or a
 toe: what a retargeter maps a head-top handle to), flagged in :attr:`Motion.end`. Every defect raises one
