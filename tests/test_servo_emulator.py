@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -173,6 +177,47 @@ def test_servo_sim_runs_in_its_own_process(tmp_path: Path) -> None:
         with Driver(config, bus.port) as driver:
             driver.check()
             assert driver.scan() == {1: 1060, 2: 1060}
+
+
+# A child serving the bus as `python -m kinrig.servo.emulator` does, that reports on SIGUSR1 what the cyclic
+# garbage collector has to walk in a full collection (tracked objects) and what it may not (frozen ones).
+_GC_REPORTING_SERVER = """
+import gc, signal, sys
+from kinrig.servo.emulator import Emulator
+from kinrig.servo.emulator.process import serve
+def report(signum, frame):
+    print(len(gc.get_objects()), gc.get_freeze_count(), file=sys.stderr, flush=True)
+signal.signal(signal.SIGUSR1, report)
+serve(Emulator(range(1, 13), return_delay=False))
+"""
+
+
+def test_emulator_process_leaves_its_imports_out_of_full_collections(tmp_path: Path) -> None:
+    # kinrig demo under MUJOCO_GL=egl lost one sync read of all 12 servos a run: a full collection in the
+    # emulator process walked its ~52,000 import-time objects (mujoco, and PyOpenGL's EGL platform) for
+    # 40-80 ms while the demo rendered, past the driver's 36 ms reply timeout. serve() freezes them.
+    config = _config(tmp_path, list(range(1, 13)), latency_ms=10.0)
+    env = dict(os.environ, MUJOCO_GL="egl")
+    child = subprocess.Popen(
+        [sys.executable, "-c", _GC_REPORTING_SERVER], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+    )
+    assert child.stdout is not None and child.stderr is not None
+    try:
+        port = child.stdout.readline().strip()
+        assert port, child.stderr.read()
+        with Driver(config, port) as driver:
+            driver.check()
+            for _ in range(50):  # traffic: what serving allocates stays with the collector
+                driver.write_goals({i: 2048 for i in config.ids})
+                driver.sync_read_all(m.PRESENT_POSITION)
+        child.send_signal(signal.SIGUSR1)
+        tracked, frozen = (int(word) for word in child.stderr.readline().split())
+    finally:
+        child.terminate()
+        child.wait(timeout=10)
+        child.stdout.close()
+        child.stderr.close()
+    assert frozen > 10 * tracked, (tracked, frozen)
 
 
 def test_emulated_bus_for_a_shipped_config_passes_its_checks() -> None:

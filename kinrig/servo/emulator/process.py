@@ -8,6 +8,7 @@ open on the first line of stdout once the pty is up. ``kinrig servo-sim`` and :c
 
 from __future__ import annotations
 
+import gc
 import json
 import signal
 import subprocess
@@ -27,13 +28,16 @@ from kinrig.servo.emulator.spec import DEFAULT_MODEL, Faults, format_faults, par
 
 
 def serve(emulator: Emulator, *, banner: str | None = None) -> int:
-    """Start ``emulator``, print its path (and ``banner`` on stderr), serve until SIGTERM or Ctrl-C."""
+    """Start ``emulator``, print its path (and ``banner`` on stderr), serve until SIGTERM or Ctrl-C.
+
+    The process's heap as it stands (the imports) is frozen first (:func:`freeze_import_heap`)."""
     done = threading.Event()
 
     def finish(signum: int, frame: types.FrameType | None) -> None:
         done.set()
 
     previous = signal.signal(signal.SIGTERM, finish)
+    freeze_import_heap()
     emulator.start()
     try:
         print(emulator.port, flush=True)
@@ -47,6 +51,23 @@ def serve(emulator: Emulator, *, banner: str | None = None) -> int:
         emulator.stop()
         signal.signal(signal.SIGTERM, previous)
     return 0
+
+
+def freeze_import_heap() -> None:
+    """Move every object this process has made so far out of reach of the cyclic garbage collector.
+
+    A servo answers within its Return Delay Time (0 to 508 µs) and the driver gives up on a reply after
+    wire time + 2 · latency_ms + 2 ms (36 ms for 12 servos at 1 Mbaud and the FTDI default latency of 16 ms).
+    CPython's full collection (generation 2) walks every tracked object holding the GIL, in whichever thread
+    happened to allocate, and an emulator process holds some 45,000 of them from the imports alone (``kinrig/__init__``
+    brings in mujoco and numpy; with ``MUJOCO_GL=egl`` importing mujoco also loads PyOpenGL's EGL platform,
+    7,000 more) of which it uses none. One such pass took 40–80 ms of the serving thread on a 2-core machine
+    rendering at the same time: every servo's reply missed its timeout, and came in late. ``gc.freeze()``
+    after one last collection leaves the collector the objects made while serving (a few hundred), so a
+    full pass costs well under a millisecond; the frozen imports are never freed, as they would not be anyway.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 def main(argv: list[str]) -> int:
