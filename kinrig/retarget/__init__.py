@@ -24,7 +24,7 @@ from kinrig.bvh import Motion
 from kinrig.clip import Clip, clip_from_poses
 from kinrig.errors import KinrigError
 from kinrig.mjcf import build_model
-from kinrig.retarget.align import Alignment, align, handle_targets, root_path
+from kinrig.retarget.align import Alignment, align, handle_targets, root_path, turn_points
 from kinrig.retarget.mapping import HandleMap, handle_label, map_handles
 from kinrig.retarget.names import parse_name
 from kinrig.retarget.solve import (
@@ -164,7 +164,7 @@ def retarget(
     """Retarget ``motion`` onto ``rig`` (see the package and module docstrings). ``model``: the IK model,
     default :func:`ik_model` (``rig`` with the root held within ``root_span`` degrees of rest)."""
     handle_map = map_handles(rig, motion, mapping, limb_weight, handles)
-    positions, _, local = motion.kinematics(frames)
+    positions, local = motion.positions_and_local(frames)
     out_fps = motion.fps if fps is None else float(fps)
     if not (math.isfinite(out_fps) and out_fps > 0):
         raise KinrigError(f"--fps must be a positive number, got {fps}")
@@ -197,12 +197,12 @@ def retarget(
         jumps=capture_jumps(source_turns),
         turn=RootTurn(rig, model, turns),
     )
-    targets = rest[root] + np.einsum("fij,fkj->fki", turns, targets - rest[root])  # world targets
+    targets = rest[root] + turn_points(turns, targets - rest[root])  # world targets
     travel = None if in_place else rest[root] + root_path(positions, alignment)
     labels = [handle_label(rig, j) for j in handle_map.joints]
     dof_names = [""] * model.nq
-    for j in range(model.njnt):
-        dof_names[model.jnt_qposadr[j]] = model.joint(j).name
+    for j, address in enumerate(model.jnt_qposadr.tolist()):
+        dof_names[address] = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
     report = quality(
         rig, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, size, source_turns, capped, rest
     )

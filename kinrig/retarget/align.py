@@ -177,9 +177,20 @@ def handle_targets(
     solved poses' root."""
     relative = bvh_positions[:, sources] - bvh_positions[:, :1]  # (F, k, 3)
     scaled = alignment.scale * relative @ alignment.rotation.T
-    local = np.einsum("fji,fkj->fki", alignment.turns(), scaled)  # Hᵀ e
+    local = turn_points(alignment.turns(), scaled, inverse=True)  # Hᵀ e
     offsets = rest[joints] - rest[root] - np.median(local, axis=0)
     return rest[root] + local + offsets
+
+
+def turn_points(turns: FloatArray, points: FloatArray, inverse: bool = False) -> FloatArray:
+    """(F, k, 3): H(t) p (Hᵀ p with ``inverse``) for each frame's turn ``turns`` (F, 3, 3) and its points
+    ``points`` (F, k, 3), as three products and two sums a coordinate (``einsum`` costs ~4x that here)."""
+    rows = turns.transpose(0, 2, 1) if inverse else turns
+    out = np.empty(points.shape)
+    x, y, z = points[..., 0], points[..., 1], points[..., 2]
+    for i in range(3):
+        out[..., i] = rows[:, None, i, 0] * x + rows[:, None, i, 1] * y + rows[:, None, i, 2] * z
+    return out
 
 
 def root_path(bvh_positions: FloatArray, alignment: Alignment) -> FloatArray:
