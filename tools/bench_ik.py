@@ -47,6 +47,7 @@ from kinrig.mjcf import build_model  # noqa: E402
 from kinrig.naming import RigIndex  # noqa: E402
 from kinrig.paths import character_bundle  # noqa: E402
 from kinrig.pose import rest_qpos  # noqa: E402
+from kinrig.viewer.character import Character, load_character  # noqa: E402
 
 CHARACTERS = "armadillo,critter"
 SPREAD_DEG = 25.0
@@ -92,17 +93,22 @@ def time_cases(solve: Callable[[np.ndarray], tuple[int, bool]], cases: list[np.n
     }
 
 
-def kinrig_solver(model: mujoco.MjModel, method: str, tol: float, **options: float) -> tuple[IKSolver, Callable]:
-    solver = IKSolver(model, None, method=method, tol=tol, max_iters=MAX_ITERS, **options)  # type: ignore[arg-type]
-    data = mujoco.MjData(model)
-    rest = rest_qpos(model)
+def from_rest(solver: IKSolver) -> Callable[[np.ndarray], tuple[int, bool]]:
+    """A solve of ``solver`` from rest on its own data: target -> (iterations, converged)."""
+    data = mujoco.MjData(solver.model)
+    rest = rest_qpos(solver.model)
 
     def solve(target: np.ndarray) -> tuple[int, bool]:
         data.qpos[:] = rest
         result = solver.solve(data, target)
         return result.iterations, result.converged
 
-    return solver, solve
+    return solve
+
+
+def kinrig_solver(model: mujoco.MjModel, method: str, tol: float, **options: float) -> tuple[IKSolver, Callable]:
+    solver = IKSolver(model, None, method=method, tol=tol, max_iters=MAX_ITERS, **options)  # type: ignore[arg-type]
+    return solver, from_rest(solver)
 
 
 def mink_solver(model: mujoco.MjModel, sites: np.ndarray, tol: float, max_iters: int = MAX_ITERS) -> Callable:
@@ -193,30 +199,47 @@ COLLATERAL_CHARACTERS = ("critter", "armadillo", "hand")
 DRAG = np.array([0.05, 0.0, 0.08])  # × the character's size, in the viewer's (upright, z-up) frame
 
 
-def collateral(name: str) -> dict[str, dict[str, object]]:
+def drag_targets(character: Character) -> list[np.ndarray]:
+    """Per handle k: every handle's target at rest (held), handle k's moved by DRAG × size."""
+    from kinrig.pose import reset_to_rest
+
+    data = mujoco.MjData(character.model)
+    reset_to_rest(character.model, data)
+    cases = []
+    for k in range(len(character.rig.handles)):
+        targets = data.mocap_pos[character.index.mocap].copy()
+        targets[k] += DRAG * character.rig.size()
+        cases.append(targets)
+    return cases
+
+
+def viewer_solver(character: Character, **options: object) -> IKSolver:
+    """An IKSolver with the viewer's settings (sub-steps, posture pull, default tolerance and iteration cap)."""
+    from kinrig.viewer.session import MAX_SUBSTEP, POSTURE
+
+    size = character.rig.size()
+    return IKSolver(character.model, max_substep=MAX_SUBSTEP * size, posture_weight=POSTURE, **options)  # type: ignore[arg-type]
+
+
+def collateral(character: Character) -> dict[str, dict[str, object]]:
     """Per handle of the character: drag its target by DRAG × size from rest (the others held), solve once with
     the viewer's settings, and give the share of Σ|Δθ| that falls outside the dragged limb (the handle joint and
     its ancestors below the first one shared with another handle), with the default stiffness and with K = 1;
     ``own_limb``: the limb alone (everything else pinned) reaches the target."""
     from kinrig.ik.stiffness import limb
     from kinrig.pose import reset_to_rest
-    from kinrig.viewer.character import load_character
-    from kinrig.viewer.session import MAX_SUBSTEP, POSTURE
 
-    character = load_character(character_bundle(name), verbose=False)
     rig, model, index = character.rig, character.model, character.index
-    size, rest = rig.size(), rest_qpos(model)
+    rest = rest_qpos(model)
     rows: dict[str, dict[str, object]] = {}
-    for k, handle in enumerate(rig.handles):
+    for handle, targets in zip(rig.handles, drag_targets(character), strict=True):
         chain = limb(rig.parents, rig.handles, handle)
         outside = set(range(rig.num_joints)) - set(chain)
         row: dict[str, object] = {}
         for label, options in (("default", {}), ("stiffness_1", {"stiffness": 1.0}), ("own_limb", {"pinned": outside})):
-            solver = IKSolver(model, max_substep=MAX_SUBSTEP * size, posture_weight=POSTURE, **options)  # type: ignore[arg-type]
+            solver = viewer_solver(character, **options)
             data = mujoco.MjData(model)
             reset_to_rest(model, data)
-            targets = data.mocap_pos[index.mocap].copy()
-            targets[k] += DRAG * size
             result = solver.solve(data, targets)
             moved = np.abs(data.qpos - rest)[index.qpos].sum(axis=1)
             share = float(1.0 - moved[chain].sum() / moved.sum()) if moved.sum() > 0 else 0.0
@@ -226,6 +249,38 @@ def collateral(name: str) -> dict[str, dict[str, object]]:
                 row[label], row[f"{label}_converged"] = round(share, 4), bool(result.converged)
         rows[str(handle)] = row
     return rows
+
+
+def drag_cost(character: Character, repeat: int) -> dict:
+    """What the stiffness costs in time where it applies: the collateral drags (one per handle, from rest, the
+    other handles held), timed as :func:`time_cases` does, with the default stiffness, with K = 1, and mink on
+    the same targets (:func:`mink_solver`, with the viewer solver's tolerance and as many steps as it may take:
+    its cap per sub-step × the drag's sub-steps; ``None`` without mink). ``stiffness_cost`` = default / K = 1
+    ms per solve, ``speedup_vs_mink`` = mink / default."""
+    from kinrig.ik.substeps import piece_count
+
+    cases = drag_targets(character)
+    keys = ("converged", "median_iters", "max_iters", "ms_per_solve")
+    default, stiff_1 = viewer_solver(character), viewer_solver(character, stiffness=1.0)
+    timed = {
+        label: time_cases(from_rest(solver), cases, repeat)
+        for label, solver in (("default", default), ("stiffness_1", stiff_1))
+    }
+    try:
+        sites = character.index.site[character.rig.handles]
+        assert default.max_substep is not None
+        pieces = piece_count(np.zeros((1, 3)), DRAG[None] * character.rig.size(), default.max_substep)
+        peer = time_cases(mink_solver(character.model, sites, default.tol, default.max_iters * pieces), cases, repeat)
+    except ImportError:
+        peer = None
+    ms = timed["default"]["ms_per_solve"]
+    return {
+        "handles": len(cases),
+        **{label: {k: row[k] for k in keys} for label, row in timed.items()},
+        "mink": {k: peer[k] for k in keys} if peer else None,
+        "stiffness_cost": ms / timed["stiffness_1"]["ms_per_solve"],
+        "speedup_vs_mink": peer["ms_per_solve"] / ms if peer else None,
+    }
 
 
 def error_curves(solve_for: Callable[[int, np.ndarray], float], cases: list[np.ndarray], iters: int) -> np.ndarray:
@@ -275,7 +330,9 @@ def main(argv: list[str]) -> int:
     summaries = {}
     for number, name in enumerate(args.characters.split(",")):
         summaries[name] = bench_character(args, name, plot_default=number == 0)
-    shares = {name: collateral(name) for name in COLLATERAL_CHARACTERS}
+    staged = {name: load_character(character_bundle(name), verbose=False) for name in COLLATERAL_CHARACTERS}
+    shares = {name: collateral(character) for name, character in staged.items()}
+    costs = {name: drag_cost(character, args.repeat) for name, character in staged.items()}
     output = summaries if len(summaries) > 1 else next(iter(summaries.values()))
     output["collateral"] = {n: {h: row["default"] for h, row in rows.items()} for n, rows in shares.items()}
     output["collateral_stiffness_1"] = {
@@ -284,6 +341,7 @@ def main(argv: list[str]) -> int:
     output["collateral_own_limb_reachable"] = {
         n: [h for h, row in rows.items() if row["own_limb"]] for n, rows in shares.items()
     }
+    output["collateral_timing"] = costs
     if args.json:
         print(json.dumps(output))
     else:
@@ -297,6 +355,20 @@ def main(argv: list[str]) -> int:
                 for h, row in rows.items()
             )
             print(f"  {name:<10} default stiffness (stiffness 1): {cells}")
+        print(
+            f"\nthe same drags timed, fastest of {args.repeat} each: ms per solve, median over the handles "
+            "(median iterations, converged)"
+        )
+        print(f"  {'':<10}{'default':>20}{'stiffness 1':>20}{'mink':>20}{'default/K=1':>13}{'mink/default':>13}")
+        for name, cost in costs.items():
+            cells = "".join(
+                f"{row['ms_per_solve']:>8.3f} ({row['median_iters']:>4g}, {row['converged']}/{cost['handles']})"
+                if row
+                else f"{'(not installed)':>20}"
+                for row in (cost["default"], cost["stiffness_1"], cost["mink"])
+            )
+            speedup = f"{cost['speedup_vs_mink']:.1f}x" if cost["speedup_vs_mink"] else "-"
+            print(f"  {name:<10}{cells}{cost['stiffness_cost']:>12.2f}x{speedup:>13}")
     return 0
 
 
