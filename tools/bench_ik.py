@@ -14,7 +14,15 @@ orientation weight 1; mink: FrameTask with position and orientation cost 1), tol
 
 Collateral (issue 17): per character (critter, armadillo, hand) each handle's target is dragged by
 (0.05, 0, 0.08) × size from rest with the viewer's settings; the figure is the share of joint motion outside the
-dragged limb, with the default stiffness and with stiffness 1 (see ``collateral``).
+dragged limb, with the default stiffness and with stiffness 1 (see ``collateral``). The same drags are timed
+(``drag_cost``): with the default stiffness, with stiffness 1, and mink on the same targets (position-only
+FrameTasks as above, the viewer solver's tolerance, as many steps as kinrig may take: 50 per sub-step × 2);
+``stiffness_cost`` = default / stiffness-1 ms per solve, ``speedup_vs_mink`` = mink / default. Measured on
+2026-12-16 (three runs, the machine shared with other agents, load average 1.1–1.5 on 2 cores), ms per solve
+(median over the handles), default / stiffness 1 / mink: critter 0.47–0.54 / 0.46–0.60 / 19.1–20.3
+(stiffness_cost 0.91–1.04, 35–42× mink), armadillo 0.267–0.271 / 0.233–0.236 / 1.09–1.15 (1.14–1.15,
+4.1–4.3×: mink's 3 steps, no sub-steps or posture pull, against 5.5), hand 1.39–1.40 / 1.37–1.39 / 39.9–41.1
+(1.00–1.01, 29×; no fingertip reaches, every solver runs to its cap of 100 steps).
 
 Timing: each case is solved ``--repeat`` times and its fastest time kept (noise from other processes on a
 shared machine only ever adds time); ms per solve is the median over cases, µs per iteration is the total
