@@ -602,15 +602,8 @@ class IKSolver:
                 unit_quaternions(orientations, self.count)  # still checked
             goal_quats = _NO_QUATS
             key = goal.tobytes()
+        warm = self._warm(data)
         start_pose = qpos.tobytes()
-        # warm: data still holds the pose the last solve left, and its kinematics (see "Warm starts")
-        last_data, last_xpos, last_xquat = self._last_frames
-        warm = (
-            start_pose == self._last_qpos
-            and data is last_data
-            and data.xpos.tobytes() == last_xpos
-            and data.xquat.tobytes() == last_xquat
-        )
         if not warm and self.limits.active:  # (a pose a solve left is inside the ranges)
             self.limits.clip(qpos)
             start_pose = qpos.tobytes()
@@ -704,13 +697,7 @@ class IKSolver:
             self._set_goal_quats(rest_quats)
             suffix = rest_quats.tobytes()
         qpos = data.qpos
-        last_data, last_xpos, last_xquat = self._last_frames
-        warm = (
-            qpos.tobytes() == self._last_qpos
-            and data is last_data
-            and data.xpos.tobytes() == last_xpos
-            and data.xquat.tobytes() == last_xquat
-        )
+        warm = self._warm(data)
         if not warm and self.limits.active:
             self.limits.clip(qpos)
         poses = np.empty((frames, self.model.nq))
@@ -759,6 +746,17 @@ class IKSolver:
         angles = np.zeros((frames, self.count))
         angles[:, oriented] = norms[:, self.count :] / self.orientation_length
         return Track(poses, norms[:, : self.count], converged, capped, iterations, angles)
+
+    def _warm(self, data: mujoco.MjData) -> bool:
+        """Whether ``data`` still holds the pose the last solve left, and that pose's kinematics (see "Warm
+        starts")."""
+        last_data, last_xpos, last_xquat = self._last_frames
+        return (
+            data is last_data
+            and data.qpos.tobytes() == self._last_qpos
+            and data.xpos.tobytes() == last_xpos
+            and data.xquat.tobytes() == last_xquat
+        )
 
     def _substep_start(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray]:
         """Where sub-steps start: the last solve's targets when ``data`` holds the pose that solve left
