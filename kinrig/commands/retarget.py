@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     from kinrig.paths import default_bundle
     from kinrig.retarget import frame_range, retarget
     from kinrig.retarget.mapping import parse_map
-    from kinrig.retarget.solve import POSTURE, ROOT_SPAN_DEG
+    from kinrig.retarget.solve import POSTURE, ROOT_SPAN_DEG, count_frames
 
     _positive("--fps", args.fps)
     _positive("--scale", args.scale)
@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     q = result.quality
     print(
         f"kinrig retarget: wrote {args.output} ({q.frames} frames at {result.fps:g} fps); handle error median "
-        f"{100 * q.median.max():.3f} %, max {100 * q.max.max():.2f} % of size; {q.not_converged} frames not "
+        f"{100 * q.median.max():.3f} %, max {100 * q.max.max():.2f} % of size; {count_frames(q.not_converged)} not "
         f"converged; largest joint change {q.max_change_deg:.1f} deg a frame",
     )
     return 0

@@ -70,15 +70,15 @@ class Quality:
         """The report as ``key: value`` lines (printed, and written into the clip's header)."""
         out = [
             f"frames: {self.frames}",
-            f"not converged: {_frames(self.not_converged)} ({self.capped} of them capped at "
+            f"not converged: {count_frames(self.not_converged)} ({self.capped} of them capped at "
             f"{MAX_CHANGE_DEG:g} deg of joint change where the capture does not jump)",
             f"largest joint change per frame: {self.max_change_deg:.2f} deg ({self.max_change_dof}, frame "
             f"{self.max_change_frame}); {self.max_change_smooth_deg:.2f} deg where the capture turns no joint by "
-            f"more than {JUMP_DEG:g} deg a frame (it does in {_frames(self.capture_jumps)})",
+            f"more than {JUMP_DEG:g} deg a frame (it does in {count_frames(self.capture_jumps)})",
         ]
         for h, label in enumerate(self.labels):
             out_of_reach = round((1 - self.reachable[h]) * self.frames)
-            reach = f", out of reach in {_frames(out_of_reach)}" if out_of_reach else ""
+            reach = f", out of reach in {count_frames(out_of_reach)}" if out_of_reach else ""
             out.append(
                 f"handle {label}: median {100 * self.median[h]:.3f} %, max {100 * self.max[h]:.3f} %, max within "
                 f"reach {100 * self.max_reachable[h]:.3f} % of size{reach}"
@@ -86,7 +86,8 @@ class Quality:
         return out
 
 
-def _frames(count: int) -> str:
+def count_frames(count: int) -> str:
+    """``count`` frames in words: "1 frame", "3 frames"."""
     return f"{count} frame" if count == 1 else f"{count} frames"
 
 
