@@ -22,12 +22,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from kinrig.arrays import FloatArray, IntArray
+from kinrig.arrays import FloatArray
 from kinrig.bvh import axis_rotations
 from kinrig.ik import IKSolver
-from kinrig.naming import RigIndex, hinge_name
+from kinrig.naming import RigIndex
 from kinrig.rig import Rig
-from kinrig.rotations import AXES, euler_matrix
+from kinrig.rotations import euler_matrix
 
 #: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
 TOL_SCALE = 1e-3
@@ -164,7 +164,7 @@ class RootTurn:
         root = rig.root
         self.order = rig.rotate_orders[root]
         orient = euler_matrix(np.radians(rig.joint_orients_deg[root]), "xyz")
-        self.address = _hinge_addresses(model, rig, root)  # the x, y, z angles
+        self.address = RigIndex.from_model(model).qpos[root]  # the x, y, z angles
         self.turns = orient.T @ turns @ orient  # (T, 3, 3): H in the root's parent-side frame
         self.headings = turns
 
@@ -198,17 +198,6 @@ class RootTurn:
         relative = (self.headings[:-1] * self.headings[1:]).sum(axis=(1, 2))  # trace(H_tᵀ H_t+1)
         angles = np.arccos(np.clip((relative - 1) / 2, -1.0, 1.0))
         return np.concatenate([[0.0], angles])
-
-
-def _hinge_addresses(model: mujoco.MjModel, rig: Rig, joint: int) -> IntArray:
-    """(3,) qpos addresses of rig joint ``joint``'s x, y, z hinges, by their names (the naming contract of
-    :mod:`kinrig.naming`: three lookups instead of a whole :class:`RigIndex`, which a model named otherwise
-    still gets)."""
-    body = rig.joint_name(joint)
-    hinges = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, hinge_name(body, axis)) for axis in AXES]
-    if min(hinges) < 0:
-        return np.asarray(RigIndex.from_model(model).qpos[joint], dtype=np.int64)
-    return np.asarray(model.jnt_qposadr[hinges], dtype=np.int64)
 
 
 def _turn_distance(a: FloatArray, b: FloatArray) -> FloatArray:
