@@ -665,7 +665,7 @@ class IKSolver:
     ) -> Track:
         """Solve a sequence of targets (F, k, 3) frame by frame, each frame warm-started from the last: the
         poses of ``for t in targets: solve(data, t)`` with ``max_substep`` None (a frame's solve takes no
-        sub-steps), without a solve's per-call checks and bookkeeping (~5 µs of a retargeting frame's ~30).
+        sub-steps), without a solve's per-call checks and bookkeeping (~5 µs of the ~30 a retargeting frame took).
         ``orientations`` (F, k, 4): per-frame target orientations (default: the rest orientations).
 
         ``max_change`` (radians; a number or (F,) per frame; None or inf: no cap): no DOF moves further than
