@@ -261,8 +261,11 @@ def test_an_emulated_overheat_is_derated_then_turned_off(tmp_path: Path) -> None
             full = emulator.value(3, m.PROFILE_VELOCITY)
             emulator.block(3)
             pose = [0.4, 0.0, 0.4]
-            until(_keep_posing(mirror, pose, lambda: 3 in mirror.stats()["derated"]), "servo 3 derated", timeout=30)
-            assert emulator.value(3, m.PROFILE_VELOCITY) == full // 2
+
+            def derated() -> bool:  # derated in the mirror's books first, then its Profile Velocity on the bus
+                return 3 in mirror.stats()["derated"] and emulator.value(3, m.PROFILE_VELOCITY) == full // 2
+
+            until(_keep_posing(mirror, pose, derated), "servo 3 derated", timeout=30)
 
             def turned_off() -> bool:  # off in the mirror's books first, then on the bus: wait for both
                 return 3 in mirror.stats()["inactive"] and not emulator.torque(3)
