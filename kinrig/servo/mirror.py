@@ -373,7 +373,12 @@ class Mirror(BusWorker):
         elif action.kind in ("derate", "restore"):
             derate = self.config.safety.heat_derate if action.kind == "derate" else 1.0
             self.step_ticks[k] = max(1, math.floor(self.full_step_ticks[k] * derate))
-            self.driver.write(action.id, m.PROFILE_VELOCITY, self._profile_velocity(k))
+            try:  # (a failed write must not cost the actions after it in this poll)
+                self.driver.write(action.id, m.PROFILE_VELOCITY, self._profile_velocity(k))
+            except PortGone:
+                raise
+            except ServoError as err:
+                self.driver.note(f"Profile Velocity of servo {action.id} not written ({err}); its step limit is set")
 
     def _read_present(self, goals: NDArray[np.int64]) -> None:
         present = self.driver.read_positions()
