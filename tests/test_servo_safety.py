@@ -207,7 +207,7 @@ def test_a_trip_while_running_is_reported_and_rearmed(tmp_path: Path) -> None:
 
 
 # -- stall and heat on the bus ---------------------------------------------------------------------------------
-def _arm(tmp_path: Path, **safety: object) -> PuppetConfig:
+def _arm(tmp_path: Path, bus: dict[str, object] | None = None, **safety: object) -> PuppetConfig:
     servos = [
         {
             "id": i,
@@ -219,7 +219,9 @@ def _arm(tmp_path: Path, **safety: object) -> PuppetConfig:
         }
         for i in (1, 2, 3)
     ]
-    return write_config(tmp_path / "p.toml", servos, bus={"error_poll_every": 2}, safety={"poll_every": 1, **safety})
+    return write_config(
+        tmp_path / "p.toml", servos, bus={"error_poll_every": 2, **(bus or {})}, safety={"poll_every": 1, **safety}
+    )
 
 
 def test_a_blocked_servo_is_frozen_then_follows_when_the_pose_turns_back(tmp_path: Path) -> None:
@@ -276,6 +278,53 @@ def test_an_emulated_overheat_is_derated_then_turned_off(tmp_path: Path) -> None
             events = [e for e in mirror.stats()["events"] if e.startswith("heat:")]
             assert any("speed derated to 50%" in e for e in events)
             assert any(f"within 3 °C of its {limit} °C limit: torque off" in e for e in events)
+
+
+def test_safety_writes_lost_on_the_line_are_made_again_until_they_land(tmp_path: Path) -> None:
+    """Instructions lost on the way to the servos (``lose``: line noise; half of them, and no retries here). A
+    derate or restore whose write is lost stays owed and is made again every cycle: after each change of the heat
+    guard's books, one clean cycle later the bus agrees with them. A heat torque-off, owed the same way, lands
+    too."""
+    config = _arm(tmp_path, bus={"retries": 0})
+    with EmulatedBus.for_config(config, Faults(seed=3)) as bus:
+        emulator = bus.emulator
+        mirror = Mirror(config, bus.port)
+        try:
+            mirror.connect()
+            limit = emulator.value(1, m.TEMPERATURE_LIMIT)
+            full = emulator.value(1, m.PROFILE_VELOCITY)
+            owed = 0
+            for turn in range(24):
+                hot = turn % 2 == 0
+                emulator.set_temperature(1, limit - 5.0 if hot else limit - 20.0)
+                emulator.faults.lose = 0.5
+                for _ in range(500):
+                    mirror.submit_angles([0.0, 0.0, 0.0])
+                    mirror.step()
+                    if (1 in mirror.stats()["derated"]) == hot:
+                        break
+                assert (1 in mirror.stats()["derated"]) == hot, f"turn {turn}: the guard never saw the temperature"
+                owed += sum("not yet written" in event.detail for event in mirror.driver.events)
+                mirror.driver.events.clear()
+                emulator.faults.lose = 0.0
+                mirror.submit_angles([0.0, 0.0, 0.0])
+                mirror.step()
+                assert emulator.value(1, m.PROFILE_VELOCITY) == (full // 2 if hot else full), f"turn {turn}"
+            assert owed and emulator.injected["lose"]  # (writes were lost on every retry, and made again)
+            emulator.set_temperature(2, limit - 1.0)
+            emulator.faults.lose = 0.5
+            for _ in range(500):
+                mirror.submit_angles([0.0, 0.0, 0.0])
+                mirror.step()
+                if 2 in mirror.stats()["inactive"]:
+                    break
+            emulator.faults.lose = 0.0
+            mirror.submit_angles([0.0, 0.0, 0.0])
+            mirror.step()
+            assert 2 in mirror.stats()["inactive"] and not emulator.torque(2)
+            assert emulator.torque(1) and emulator.torque(3)
+        finally:
+            mirror.shutdown()
 
 
 def test_an_injected_temperature_derates_the_step_limit(tmp_path: Path) -> None:

@@ -19,7 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "Watchdog, trapezoidal profiles, every operating mode, current/load and temperature. Prints the path "
         "to open (the pty, or --link) on the first line of stdout and runs until Ctrl-C. "
         "--faults injects faults: drop=P (replies lost), corrupt=P (bad CRC), late=P and late_ms=MS (late "
-        "replies), alert=ID@SECONDS[:BITS] (hardware alert, e.g. 3@2.5:0x20), unplug=AT+FOR (the port "
+        "replies), lose=P (instructions lost on the way to the servos), alert=ID@SECONDS[:BITS] (hardware alert, e.g. 3@2.5:0x20), unplug=AT+FOR (the port "
         "vanishes at AT s for FOR s; use --link for a path that survives), block=ID@SECONDS[+FOR] (shaft "
         "blocked: stall current, heat, overload), obstacle=ID@SECONDS:TICK[:PRESS] (the shaft stops at TICK; "
         "pushed on into it, the current rises towards the stall current; PRESS 0-1: it presses back), "

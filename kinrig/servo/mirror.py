@@ -74,6 +74,8 @@ class Mirror(BusWorker):
         self.guard = Guard(servos, self.config.safety)
         self.frozen = np.zeros(len(servos), dtype=bool)  # the stall guard froze its goal
         self.push = np.zeros(len(servos), dtype=np.int64)  # the way a frozen servo was pushing (±1)
+        #: (servo id, address) → (item, value): writes the safety layer owes the bus (see _pay)
+        self._owed: dict[tuple[int, int], tuple[m.Field, int]] = {}
         self._lock = threading.Lock()
         self._latest: NDArray[np.float64] | None = None
         self._latest_time = 0.0
@@ -273,6 +275,8 @@ class Mirror(BusWorker):
             if not driver.connected:
                 if not self._try_reconnect():
                     return
+            if self._owed:
+                self._pay()
             goals = self.next_goals(self._target())
             self.goal = goals
             active = [(i, int(g)) for i, g, on in zip(self.ids, goals, self.active, strict=True) if on]
@@ -364,21 +368,31 @@ class Mirror(BusWorker):
         elif action.kind in ("stall_off", "heat_off"):
             self.active[k] = False
             self.frozen[k] = False
-            try:
-                self.driver.write(action.id, m.TORQUE_ENABLE, 0)
-            except PortGone:
-                raise
-            except ServoError as err:
-                self.driver.note(f"torque off failed for servo {action.id}: {err}")
+            self._owe(action.id, m.TORQUE_ENABLE, 0)
         elif action.kind in ("derate", "restore"):
             derate = self.config.safety.heat_derate if action.kind == "derate" else 1.0
             self.step_ticks[k] = max(1, math.floor(self.full_step_ticks[k] * derate))
-            try:  # (a failed write must not cost the actions after it in this poll)
-                self.driver.write(action.id, m.PROFILE_VELOCITY, self._profile_velocity(k))
+            self._owe(action.id, m.PROFILE_VELOCITY, self._profile_velocity(k))
+
+    def _owe(self, servo_id: int, item: m.Field, value: int) -> None:
+        """A write the safety layer owes the bus (a torque off, a derated or restored Profile Velocity): made
+        now, and while it fails made again every cycle (:meth:`_pay`); a newer value for the item replaces it."""
+        self._owed[(servo_id, item.address)] = (item, value)
+        self._pay()
+
+    def _pay(self) -> None:
+        """Make the owed writes. One whose every retry failed (the instruction, or each reply, lost on the line)
+        stays owed: the guard's books say the servo is off or derated, and the bus must come to agree, while a
+        failure costs none of the other writes."""
+        for key, (item, value) in list(self._owed.items()):
+            try:
+                self.driver.write(key[0], item, value)
             except PortGone:
                 raise
             except ServoError as err:
-                self.driver.note(f"Profile Velocity of servo {action.id} not written ({err}); its step limit is set")
+                self.driver.note(f"servo {key[0]}: {value} not yet written at address {item.address} ({err})")
+                continue
+            del self._owed[key]
 
     def _read_present(self, goals: NDArray[np.int64]) -> None:
         present = self.driver.read_positions()

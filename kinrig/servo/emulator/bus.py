@@ -372,6 +372,9 @@ class Emulator:
         if not packet.crc_ok:
             self.crc_errors += 1
             return  # a servo drops an instruction with a bad CRC
+        if self.faults.lose and packet.instruction != p.STATUS and self.rng.random() < self.faults.lose:
+            self.injected["lose"][packet.id] += 1
+            return  # lost on the line: what the servos hear has a bad CRC (the RNG is not drawn without the fault)
         if not packet.stuffing_ok:
             self.protocol_errors += 1
             return  # an unstuffed FF FF FD inside parameters: a real servo loses the frame

@@ -37,12 +37,15 @@ _EVENT = r"(\d+)@([\d.]+)"
 
 @dataclass
 class Faults:
-    """What to break. Probabilities apply to each status reply independently (drop, then corrupt, then late)."""
+    """What to break. ``drop``, ``corrupt`` and ``late`` apply to each status reply independently (drop, then
+    corrupt, then late); ``lose`` to each instruction packet."""
 
     drop: float = 0.0
     corrupt: float = 0.0  # a flipped CRC bit
     late: float = 0.0  # sent ``late_ms`` after it was due
     late_ms: float = 50.0
+    #: an instruction packet lost on its way to the servos (noise on the line: they see a bad CRC and drop it)
+    lose: float = 0.0
     seed: int = 0
     alerts: list[tuple[float, int, int]] = field(default_factory=list)  # (seconds after start, id, bits)
     unplug_at: float | None = None  # seconds after start
@@ -54,7 +57,7 @@ class Faults:
     overload_s: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("drop", "corrupt", "late"):
+        for name in ("drop", "corrupt", "late", "lose"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise KinrigError(f"fault {name}={getattr(self, name)} must be a probability in [0, 1]")
         if self.drop + self.corrupt + self.late > 1.0:
@@ -65,7 +68,7 @@ class Faults:
             raise KinrigError("faults thermal and overload_s must be positive")
 
 
-_KNOWN = "drop, corrupt, late, late_ms, seed, alert, unplug, block, obstacle, temp, thermal, overload_s"
+_KNOWN = "drop, corrupt, late, late_ms, lose, seed, alert, unplug, block, obstacle, temp, thermal, overload_s"
 
 
 def parse_faults(text: str) -> Faults:
@@ -84,7 +87,7 @@ def parse_faults(text: str) -> Faults:
         try:
             if not sep:
                 raise ValueError
-            if key in ("drop", "corrupt", "late", "late_ms", "overload_s"):
+            if key in ("drop", "corrupt", "late", "late_ms", "lose", "overload_s"):
                 values[key] = float(value)
             elif key == "thermal":
                 values["thermal_s"] = float(value)
@@ -131,7 +134,7 @@ def parse_faults(text: str) -> Faults:
 def format_faults(faults: Faults) -> str:
     """The ``--faults`` text of ``faults`` (inverse of :func:`parse_faults`)."""
     items = [f"drop={faults.drop!r}", f"corrupt={faults.corrupt!r}", f"late={faults.late!r}"]
-    items += [f"late_ms={faults.late_ms!r}", f"seed={faults.seed}"]
+    items += [f"late_ms={faults.late_ms!r}", f"lose={faults.lose!r}", f"seed={faults.seed}"]
     items += [f"thermal={faults.thermal_s!r}", f"overload_s={faults.overload_s!r}"]
     items += [f"alert={i}@{t!r}:{bits:#x}" for t, i, bits in faults.alerts]
     items += [f"block={i}@{t!r}" + (f"+{d!r}" if d is not None else "") for t, i, d in faults.blocks]
