@@ -327,6 +327,39 @@ def test_safety_writes_lost_on_the_line_are_made_again_until_they_land(tmp_path:
             mirror.shutdown()
 
 
+def test_a_derated_servo_stays_derated_on_the_bus_after_a_reconnect(tmp_path: Path) -> None:
+    """Connecting writes each servo's configured Profile Velocity; after an unplug and replug the derate the heat
+    guard still holds is written again."""
+    config = _arm(tmp_path)
+    with EmulatedBus.for_config(config) as bus:
+        emulator = bus.emulator
+        mirror = Mirror(config, bus.port)
+        try:
+            mirror.connect()
+            full = emulator.value(1, m.PROFILE_VELOCITY)
+            emulator.set_temperature(1, emulator.value(1, m.TEMPERATURE_LIMIT) - 5.0)
+
+            def step_until(done: Callable[[], bool], what: str) -> None:
+                deadline = time.monotonic() + 20.0
+                while not done():
+                    assert time.monotonic() < deadline, what
+                    mirror.submit_angles([0.0, 0.0, 0.0])
+                    mirror.step()
+                    time.sleep(0.01)
+
+            step_until(lambda: emulator.value(1, m.PROFILE_VELOCITY) == full // 2, "servo 1 derated")
+            emulator.unplug()
+            step_until(lambda: not mirror.driver.connected, "the port lost")
+            time.sleep(0.1)
+            emulator.replug()
+            step_until(lambda: mirror.driver.connected, "the reconnect")
+            mirror.step()
+            assert 1 in mirror.stats()["derated"] and emulator.value(1, m.PROFILE_VELOCITY) == full // 2
+            assert emulator.value(2, m.PROFILE_VELOCITY) == full
+        finally:
+            mirror.shutdown()
+
+
 def test_an_injected_temperature_derates_the_step_limit(tmp_path: Path) -> None:
     config = _arm(tmp_path)
     with EmulatedBus.for_config(config) as bus, Mirror(config, bus.port) as mirror:

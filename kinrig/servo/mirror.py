@@ -136,6 +136,9 @@ class Mirror(BusWorker):
             driver.check()
             self._check_watchdogs()  # before anything is written
             driver.configure()
+            for k, servo_id in enumerate(self.ids):  # (a reconnect: configure wrote the full Profile Velocity)
+                if self.guard.derated(servo_id):
+                    self._owe(servo_id, m.PROFILE_VELOCITY, self._profile_velocity(k))
             driver.alerts.clear()
             errors = driver.sync_read_all(m.HARDWARE_ERROR_STATUS)
             bad = {i: bits for i, bits in errors.items() if bits and i in driver.alerts}
