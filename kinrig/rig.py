@@ -126,13 +126,8 @@ class Rig:
         return [int(c) for c in np.flatnonzero(self.parents == i)]
 
     def topological_order(self) -> list[int]:
-        """Joints ordered so that every parent comes before its children (depth first from the root)."""
-        order, stack = [], [self.root]
-        while stack:
-            joint = stack.pop()
-            order.append(joint)
-            stack.extend(reversed(self.children(joint)))
-        return order
+        """Joints ordered so that every parent comes before its children (depth by depth from the root)."""
+        return [joint for level in self._depth_levels() for joint in level.tolist()]
 
     def descendants(self, i: int) -> list[int]:
         """Joint ``i`` and every joint below it."""
