@@ -8,7 +8,7 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from kinrig.errors import KinrigError
+from kinrig.core.errors import KinrigError
 
 #: Each module defines ``register(subparsers)``, which adds its parser and sets ``run=callable(args) -> int``.
 COMMAND_MODULES = (

@@ -1,4 +1,4 @@
-"""Shared fixtures: the course's bundles (read in place: kinrig.paths.find_course_data) and a small synthetic rig."""
+"""Shared fixtures: the course's bundles (read in place: kinrig.io.paths.find_course_data) and a small synthetic rig."""
 
 from __future__ import annotations
 
@@ -10,12 +10,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from kinrig.bundle import load_bundle
-from kinrig.mjcf import build_model
-from kinrig.paths import find_course_data
-from kinrig.pose import rest_qpos
-from kinrig.rig import Rig, SkinWeights
-from kinrig.rotations import ROTATE_ORDERS
+from kinrig.core.mjcf import build_model
+from kinrig.core.pose import rest_qpos
+from kinrig.core.rig import Rig, SkinWeights
+from kinrig.core.rotations import ROTATE_ORDERS
+from kinrig.io.bundle import load_bundle
+from kinrig.io.paths import find_course_data
 
 COURSE_BUNDLES = ("armadillo", "hand", "dragon")
 

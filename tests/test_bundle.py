@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from conftest import course_config, load_course, synthetic_rig
 
-from kinrig.bundle import load_bundle, write_bundle
-from kinrig.errors import BundleError, BundleWarning
-from kinrig.obj import read_obj
-from kinrig.rig import JointLimit
+from kinrig.core.errors import BundleError, BundleWarning
+from kinrig.core.rig import JointLimit
+from kinrig.io.bundle import load_bundle, write_bundle
+from kinrig.io.obj import read_obj
 
 EXPECTED = {  # (vertices, triangles, joints, weight rows, handles), as the course's data README lists them
     "armadillo": (5002, 10000, 22, 5002, [15, 19, 4, 8]),

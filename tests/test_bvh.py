@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from kinrig.bvh import read_bvh
 from kinrig.cli import main
-from kinrig.errors import InputError
-from kinrig.paths import find_course_data
+from kinrig.core.errors import InputError
+from kinrig.io.bvh import read_bvh
+from kinrig.io.paths import find_course_data
 
 _COURSE = find_course_data()
 #: the shared captures, beside the course's bundles (``…/data/motion``), else beside the checkout

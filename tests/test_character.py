@@ -15,13 +15,13 @@ import pytest
 from conftest import ROOT
 from scipy.spatial import cKDTree
 
-from kinrig.bundle import load_bundle
-from kinrig.mjcf import build_model, mjcf_xml
-from kinrig.naming import RigIndex
-from kinrig.paths import default_bundle, default_model
-from kinrig.pose import rest_frames
-from kinrig.rig import Rig
-from kinrig.rotations import ROTATE_ORDERS
+from kinrig.core.mjcf import build_model, mjcf_xml
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import rest_frames
+from kinrig.core.rig import Rig
+from kinrig.core.rotations import ROTATE_ORDERS
+from kinrig.io.bundle import load_bundle
+from kinrig.io.paths import default_bundle, default_model
 
 GENERATOR = ROOT / "tools" / "make_character.py"
 BUNDLE = ROOT / "data" / "critter"

@@ -10,9 +10,9 @@ import mujoco
 import pytest
 from conftest import COURSE_BUNDLES, course_config, synthetic_rig
 
-from kinrig.bundle import write_bundle
 from kinrig.cli import build_parser
-from kinrig.naming import RigIndex
+from kinrig.core.naming import RigIndex
+from kinrig.io.bundle import write_bundle
 
 
 def kinrig(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:

@@ -1,4 +1,4 @@
-"""Clips: the CSV format read, written, resampled and checked against a real model (kinrig.clip)."""
+"""Clips: the CSV format read, written, resampled and checked against a real model (kinrig.io.clip)."""
 
 from __future__ import annotations
 
@@ -11,13 +11,13 @@ import pytest
 from conftest import ROOT as REPO_ROOT
 from conftest import random_poses
 
-from kinrig.bundle import load_bundle
-from kinrig.clip import ClipRecorder, clip_from_poses, read_clip, rig_dofs, root_body
-from kinrig.errors import InputError, KinrigError
-from kinrig.mjcf import build_model
-from kinrig.naming import RigIndex
-from kinrig.paths import default_bundle
-from kinrig.pose import rest_qpos
+from kinrig.core.errors import InputError, KinrigError
+from kinrig.core.mjcf import build_model
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import rest_qpos
+from kinrig.io.bundle import load_bundle
+from kinrig.io.clip import ClipRecorder, clip_from_poses, read_clip, rig_dofs, root_body
+from kinrig.io.paths import default_bundle
 
 HARDWARE = REPO_ROOT / "hardware"
 

@@ -18,17 +18,17 @@ from conftest import ROOT as REPO_ROOT
 from conftest import course_config, random_poses
 
 from kinrig.cli import main
-from kinrig.clip import Clip, clip_from_poses, read_clip
-from kinrig.gltf import Z_UP_TO_Y_UP, gltf_document, influences, write_gltf
-from kinrig.mjcf import build_model
-from kinrig.naming import RigIndex
-from kinrig.paths import default_bundle
-from kinrig.pose import rest_qpos
-from kinrig.rig import Rig, SkinWeights
-from kinrig.rotations import axis_rotation
+from kinrig.core.mjcf import build_model
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import rest_qpos
+from kinrig.core.rig import Rig, SkinWeights
+from kinrig.core.rotations import axis_rotation
+from kinrig.io.clip import Clip, clip_from_poses, read_clip
+from kinrig.io.gltf import Z_UP_TO_Y_UP, gltf_document, influences, write_gltf
+from kinrig.io.paths import default_bundle
+from kinrig.scene.character import Character, load_character
+from kinrig.scene.stage import upright_turn
 from kinrig.skinning import Skinner
-from kinrig.viewer.character import Character, load_character
-from kinrig.viewer.stage import upright_turn
 
 pygltflib = pytest.importorskip("pygltflib")
 VALIDATOR = REPO_ROOT / "tools" / "gltf_validate.mjs"

@@ -5,7 +5,7 @@ the course's formulas:
     M_skin  = M_global · M_restglobal⁻¹.
 
 R_euler comes from scipy's extrinsic Euler sequences (a point turns about the order's first axis first),
-not from kinrig.rotations, so the two sides share no code.
+not from kinrig.core.rotations, so the two sides share no code.
 """
 
 from __future__ import annotations
@@ -16,11 +16,12 @@ import pytest
 from conftest import COURSE_BUNDLES, load_course, synthetic_rig
 from scipy.spatial.transform import Rotation
 
-from kinrig.mjcf import build_spec, write_model
-from kinrig.naming import RigIndex
-from kinrig.pose import rest_frames, skin_transforms
-from kinrig.rig import Rig
-from kinrig.rotations import ROTATE_ORDERS
+from kinrig.core.mjcf import build_spec
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import rest_frames, skin_transforms
+from kinrig.core.rig import Rig
+from kinrig.core.rotations import ROTATE_ORDERS
+from kinrig.io.model import write_model
 
 TOLERANCE = 1e-9
 

@@ -20,12 +20,12 @@ from conftest import synthetic_rig
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from kinrig.bundle import load_bundle, write_bundle
-from kinrig.errors import BundleError, BundleWarning, KinrigError
-from kinrig.mjcf import build_model
-from kinrig.naming import RigIndex
-from kinrig.pose import rest_frames
-from kinrig.rig import Rig
+from kinrig.core.errors import BundleError, BundleWarning, KinrigError
+from kinrig.core.mjcf import build_model
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import rest_frames
+from kinrig.core.rig import Rig
+from kinrig.io.bundle import load_bundle, write_bundle
 
 FILES = ("skin.config", "mesh.obj", "jointHierarchy.txt", "jointRestTransforms.txt", "jointWeights.txt")
 GARBAGE = [

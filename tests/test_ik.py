@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from conftest import load_course
 
+from kinrig.core.mjcf import build_model
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import reset_to_rest, rest_qpos
+from kinrig.core.rig import Rig
 from kinrig.ik import IKResult, IKSolver, VertexHandle
 from kinrig.ik.handles import Handle
 from kinrig.ik.steps import METHODS, make_rule
-from kinrig.mjcf import build_model
-from kinrig.naming import RigIndex
-from kinrig.pose import reset_to_rest, rest_qpos
-from kinrig.rig import Rig
 
 
 @pytest.fixture(scope="module")

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from conftest import course_config, load_course
 
-from kinrig.bundle import read_rest_transforms
 from kinrig.cli import main
+from kinrig.core.rig import Rig
 from kinrig.ik import VertexHandle
-from kinrig.rig import Rig
+from kinrig.io.bundle import read_rest_transforms
 
 
 def fk_positions(rig: Rig, euler_deg: np.ndarray, joints: list[int]) -> np.ndarray:
@@ -163,7 +163,7 @@ def test_solve_pins_joints(tmp_path: Path, capsys: pytest.CaptureFixture) -> Non
 def test_solve_reads_orientation_targets(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     """'quat' and 'euler ORDER a b c' lines: the handle joints' global rotations reach them; --orient holds
     another handle at its rest orientation."""
-    from kinrig.rotations import euler_matrix, matrix_to_quat
+    from kinrig.core.rotations import euler_matrix, matrix_to_quat
 
     rig = load_course("armadillo")
     euler, _ = posed_rig_targets(rig, seed=3)

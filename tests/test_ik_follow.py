@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from conftest import load_course
 
+from kinrig.core.mjcf import build_model
+from kinrig.core.pose import reset_to_rest, rest_qpos
 from kinrig.ik import IKSolver
-from kinrig.mjcf import build_model
-from kinrig.pose import reset_to_rest, rest_qpos
 
 FRAMES = 40
 

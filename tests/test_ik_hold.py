@@ -16,12 +16,12 @@ import pytest
 from conftest import ROOT as REPO_ROOT
 from conftest import load_course
 
-from kinrig.bundle import load_bundle
+from kinrig.core.mjcf import build_model
+from kinrig.core.pose import reset_to_rest
+from kinrig.core.rig import Rig
 from kinrig.ik import IKSolver
-from kinrig.mjcf import build_model
-from kinrig.pose import reset_to_rest
-from kinrig.rig import Rig
-from kinrig.viewer.session import MAX_SUBSTEP, POSTURE
+from kinrig.io.bundle import load_bundle
+from kinrig.scene.session import MAX_SUBSTEP, POSTURE
 
 SOLVES, SETTLE, STILL = 34, 30, 1e-6
 

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from conftest import load_course
 
+from kinrig.core.mjcf import build_model
+from kinrig.core.pose import reset_to_rest, rest_qpos
+from kinrig.core.rig import JointLimit, Rig
 from kinrig.ik import IKSolver
 from kinrig.ik.limits import JointLimits
 from kinrig.ik.substeps import piece_count, substep_targets
-from kinrig.mjcf import build_model
-from kinrig.pose import reset_to_rest, rest_qpos
-from kinrig.rig import JointLimit, Rig
 
 SPAN_DEG = 40.0
 

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from conftest import load_course, synthetic_rig
 
+from kinrig.core.mjcf import build_model
+from kinrig.core.pose import reset_to_rest, rest_qpos
 from kinrig.ik import IKSolver
 from kinrig.ik.stiffness import GROWTH, default_stiffness, limb
-from kinrig.mjcf import build_model
-from kinrig.pose import reset_to_rest, rest_qpos
-from kinrig.viewer.character import load_character
-from kinrig.viewer.session import MAX_SUBSTEP, POSTURE
+from kinrig.scene.character import load_character
+from kinrig.scene.session import MAX_SUBSTEP, POSTURE
 
 
 def one_step(model: mujoco.MjModel, handles: list[int], stiffness: np.ndarray, seed: int) -> tuple:
@@ -117,7 +117,7 @@ def test_the_default_rule_grows_with_the_handles_a_joint_moves() -> None:
 def test_a_one_limb_drag_moves_that_limb(name: str) -> None:
     """The collateral share (joint motion outside the dragged limb) of a (0.05, 0, 0.08) × size drag with the
     viewer's settings: ≤ 0.15 with the default stiffness wherever the limb alone can reach (K = 1: 0.3–0.6)."""
-    from kinrig.paths import character_bundle
+    from kinrig.io.paths import character_bundle
 
     character = load_character(character_bundle(name), verbose=False)
     rig, model, index = character.rig, character.model, character.index
@@ -145,8 +145,8 @@ def test_a_one_limb_drag_moves_that_limb(name: str) -> None:
 def test_joint_info_stiffness_reaches_the_solver_through_the_model(tmp_path: Path) -> None:
     from dataclasses import replace
 
-    from kinrig.bundle import load_bundle, write_bundle
     from kinrig.ik.stiffness import joint_stiffness
+    from kinrig.io.bundle import load_bundle, write_bundle
 
     rig = replace(synthetic_rig(), stiffness={0: 500.0, 2: 0.5}, orient=[5])
     loaded = load_bundle(write_bundle(rig, tmp_path / "bundle"))
@@ -166,8 +166,8 @@ def test_joint_info_stiffness_reaches_the_solver_through_the_model(tmp_path: Pat
 
 def test_joint_info_without_stiffness_still_loads(tmp_path: Path) -> None:
     """Backward compatible: the old format (names and limits only) and a bad stiffness value."""
-    from kinrig.bundle import read_joint_info
-    from kinrig.errors import BundleError
+    from kinrig.core.errors import BundleError
+    from kinrig.io.bundle import read_joint_info
 
     path = tmp_path / "jointInfo.txt"
     path.write_text("0 pelvis\n1 - x -45 45\n2 knee y -10 10 stiffness 7 orient\n")

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 from conftest import load_course
 
+from kinrig.core.mjcf import build_model
+from kinrig.core.pose import reset_to_rest, rest_qpos
+from kinrig.core.rig import Rig
 from kinrig.ik import IKSolver
-from kinrig.mjcf import build_model
-from kinrig.pose import reset_to_rest, rest_qpos
-from kinrig.rig import Rig
-from kinrig.viewer.script import demo_script, limb_lengths
+from kinrig.scene.script import demo_script, limb_lengths
 
 SUBSTEP = 0.05  # the viewer's sub-step, in character sizes
 FRAMES = 90

@@ -6,11 +6,11 @@ import mujoco
 import numpy as np
 from conftest import load_course, synthetic_rig
 
-from kinrig.mjcf import build_model, build_spec
-from kinrig.naming import RigIndex
-from kinrig.pose import reset_to_rest
-from kinrig.rig import JointLimit
-from kinrig.rotations import quat_to_matrix
+from kinrig.core.mjcf import build_model, build_spec
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import reset_to_rest
+from kinrig.core.rig import JointLimit
+from kinrig.core.rotations import quat_to_matrix
 
 
 def test_bodies_hinges_sites_and_targets_follow_the_contract() -> None:

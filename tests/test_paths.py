@@ -13,8 +13,8 @@ import mujoco
 import pytest
 from conftest import ROOT
 
-from kinrig.errors import InputError
-from kinrig.paths import (
+from kinrig.core.errors import InputError
+from kinrig.io.paths import (
     bundled_puppets,
     character_bundle,
     course_bundle,

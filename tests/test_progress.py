@@ -8,7 +8,7 @@ import pty
 import select
 import time
 
-from kinrig.progress import progress
+from kinrig.io.progress import progress
 
 
 def test_non_terminal_gets_start_quarters_and_end_as_plain_lines() -> None:

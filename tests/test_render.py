@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 from conftest import course_config
 
-from kinrig.errors import InputError, KinrigError
-from kinrig.viewer.character import load_character
-from kinrig.viewer.render import FrameRenderer
-from kinrig.viewer.scene import TARGET_GROUP, SkinDisplay, mesh_world_vertices
-from kinrig.viewer.script import MAX_FRAMES, Move, load_script, parse_script
-from kinrig.viewer.session import Session
-from kinrig.viewer.stage import VERTEX_SLOTS
+from kinrig.core.errors import InputError, KinrigError
+from kinrig.render.offscreen import FrameRenderer
+from kinrig.scene.character import load_character
+from kinrig.scene.display import TARGET_GROUP, SkinDisplay, mesh_world_vertices
+from kinrig.scene.script import MAX_FRAMES, Move, load_script, parse_script
+from kinrig.scene.session import Session
+from kinrig.scene.stage import VERTEX_SLOTS
 
 
 @pytest.fixture(scope="module")

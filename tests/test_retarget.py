@@ -13,21 +13,21 @@ from conftest import course_config, load_course
 from scipy.spatial.transform import Rotation
 from test_bvh import PYBVH, WALK, needs_motion
 
-from kinrig.bundle import load_bundle
-from kinrig.bvh import Motion, read_bvh
 from kinrig.cli import main
-from kinrig.clip import read_clip, root_body
-from kinrig.errors import InputError, KinrigError
-from kinrig.mjcf import build_model
-from kinrig.naming import RigIndex
-from kinrig.paths import default_bundle
-from kinrig.pose import reset_to_rest, rest_qpos
+from kinrig.core.errors import InputError, KinrigError
+from kinrig.core.mjcf import build_model
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import reset_to_rest, rest_qpos
+from kinrig.core.rig import Rig
+from kinrig.core.rotations import euler_angles, euler_matrix
+from kinrig.io.bundle import load_bundle
+from kinrig.io.bvh import Motion, read_bvh
+from kinrig.io.clip import read_clip, root_body
+from kinrig.io.paths import default_bundle
 from kinrig.retarget import Retargeted, frame_range, retarget
 from kinrig.retarget.mapping import map_handles, parse_map
 from kinrig.retarget.names import parse_name
 from kinrig.retarget.solve import JUMP_DEG, MAX_CHANGE_DEG, RootTurn
-from kinrig.rig import Rig
-from kinrig.rotations import euler_angles, euler_matrix
 
 ARMADILLO_MAP = "15=LeftHand,19=RightHand,4=LeftFoot,8=RightFoot"
 
@@ -368,7 +368,7 @@ def test_walk_plays_on_the_emulated_puppet_within_every_servo_speed(tmp_path: Pa
     import subprocess
     import sys
 
-    from kinrig.paths import puppet_config
+    from kinrig.io.paths import puppet_config
     from kinrig.servo import EmulatedBus, load_puppet_config
 
     clip = tmp_path / "walk.csv"

@@ -14,7 +14,7 @@ from servo_testing import config_text
 from waiting import until
 
 from kinrig.cli import main
-from kinrig.pose import rest_qpos
+from kinrig.core.pose import rest_qpos
 from kinrig.servo import EmulatedBus, PuppetReader, load_puppet_config, read_puppet_pose
 from kinrig.servo import models as m
 

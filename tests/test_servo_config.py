@@ -13,9 +13,9 @@ import pytest
 from conftest import ROOT, course_config
 from servo_testing import config_text
 
-from kinrig.bundle import load_bundle
-from kinrig.errors import InputError
-from kinrig.mjcf import build_model
+from kinrig.core.errors import InputError
+from kinrig.core.mjcf import build_model
+from kinrig.io.bundle import load_bundle
 from kinrig.servo import load_puppet_config, write_zero_offsets
 from kinrig.servo.config import PuppetConfig, parse_puppet_config
 from kinrig.servo.worker import dof_addresses
@@ -156,7 +156,7 @@ def test_dof_names_resolve_by_index_or_hinge_name() -> None:
 
 
 def test_the_shipped_clip_is_within_the_critter_servos_speeds() -> None:
-    from kinrig.clip import read_clip
+    from kinrig.io.clip import read_clip
     from kinrig.servo.play import fastest_servo
 
     config = load_puppet_config(HARDWARE / "critter.toml")

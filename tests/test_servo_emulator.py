@@ -15,7 +15,7 @@ from servo_testing import config_text, write_config
 from waiting import until
 
 from kinrig.cli import main
-from kinrig.errors import KinrigError
+from kinrig.core.errors import KinrigError
 from kinrig.servo import EmulatedBus, Faults, parse_faults
 from kinrig.servo import models as m
 from kinrig.servo.driver import Driver, ServoError
@@ -221,7 +221,7 @@ def test_emulator_process_leaves_its_imports_out_of_full_collections(tmp_path: P
 
 
 def test_emulated_bus_for_a_shipped_config_passes_its_checks() -> None:
-    from kinrig.paths import puppet_config
+    from kinrig.io.paths import puppet_config
     from kinrig.servo import load_puppet_config
     from kinrig.servo.emulator import parse_models
 

@@ -19,8 +19,8 @@ from conftest import course_config
 from servo_testing import write_config
 from waiting import until
 
-from kinrig.errors import KinrigError
-from kinrig.pose import rest_qpos
+from kinrig.core.errors import KinrigError
+from kinrig.core.pose import rest_qpos
 from kinrig.servo import EmulatedBus, Mirror, PuppetConfig
 from kinrig.servo import models as m
 

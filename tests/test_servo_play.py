@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
-from kinrig.bundle import load_bundle
 from kinrig.cli import main
-from kinrig.clip import read_clip
-from kinrig.errors import InputError
-from kinrig.mjcf import build_model
-from kinrig.pose import rest_qpos
+from kinrig.core.errors import InputError
+from kinrig.core.mjcf import build_model
+from kinrig.core.pose import rest_qpos
+from kinrig.io.bundle import load_bundle
+from kinrig.io.clip import read_clip
 from kinrig.servo import EmulatedBus, load_puppet_config
 from kinrig.servo.play import fastest_servo, fit_to_servos
 from kinrig.servo.worker import dof_addresses

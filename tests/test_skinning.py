@@ -7,16 +7,16 @@ import numpy as np
 import pytest
 from conftest import synthetic_rig
 
-from kinrig.errors import KinrigError
-from kinrig.mjcf import build_model
-from kinrig.naming import RigIndex
-from kinrig.pose import reset_to_rest
-from kinrig.rig import Rig, SkinWeights
-from kinrig.rotations import matrix_to_quat
+from kinrig.core.errors import KinrigError
+from kinrig.core.mjcf import build_model
+from kinrig.core.naming import RigIndex
+from kinrig.core.normals import vertex_normals
+from kinrig.core.pose import reset_to_rest
+from kinrig.core.rig import Rig, SkinWeights
+from kinrig.core.rotations import matrix_to_quat
 from kinrig.skinning import Skinner, lbs
 from kinrig.skinning.native import NativeSkin, native_skin_model
-from kinrig.skinning.normals import vertex_normals
-from kinrig.weights import bone_heat_weights
+from kinrig.skinning.weights import bone_heat_weights
 
 METHODS = ("lbs", "dqs")
 

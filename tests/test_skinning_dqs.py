@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kinrig.rig import SkinWeights
-from kinrig.rotations import euler_matrix, matrix_to_quat, quat_to_matrix
+from kinrig.core.rig import SkinWeights
+from kinrig.core.rotations import euler_matrix, matrix_to_quat, quat_to_matrix
 from kinrig.skinning.dqs import (
     BLEND_COLUMNS,
     DualQuaternionBlend,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kinrig.skinning.normals import VertexNormals, vertex_normals
+from kinrig.core.normals import VertexNormals, vertex_normals
 
 
 def reference_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

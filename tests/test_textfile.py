@@ -10,14 +10,14 @@ from pathlib import Path
 
 import pytest
 
-from kinrig.bundle import load_bundle
-from kinrig.clip import read_clip
-from kinrig.errors import BundleError, InputError
-from kinrig.mjcf import build_model
-from kinrig.paths import default_bundle, puppet_config
+from kinrig.core.errors import BundleError, InputError
+from kinrig.core.mjcf import build_model
+from kinrig.io.bundle import load_bundle
+from kinrig.io.clip import read_clip
+from kinrig.io.paths import default_bundle, puppet_config
+from kinrig.io.textfile import read_text
+from kinrig.scene.script import load_script
 from kinrig.servo import load_puppet_config
-from kinrig.textfile import read_text
-from kinrig.viewer.script import load_script
 
 BOM = b"\xef\xbb\xbf"
 CRITTER = default_bundle().parent
@@ -117,7 +117,7 @@ def test_cli_reports_a_non_utf8_targets_file_in_one_line(tmp_path: Path) -> None
 def test_bvh_accepts_bom_and_crlf_and_names_a_non_utf8_line(tmp_path: Path) -> None:
     from conftest import ROOT
 
-    from kinrig.bvh import read_bvh
+    from kinrig.io.bvh import read_bvh
 
     source = ROOT.parent / "shared" / "data" / "motion" / "pybvh_example.bvh"
     if not source.exists():

@@ -326,7 +326,7 @@ def test_other_bundles_open_and_exit_cleanly(
 
 
 def test_puppet_mirrors_the_drag_and_drives_the_character(display: str, tmp_path: Path) -> None:
-    from kinrig.paths import puppet_config
+    from kinrig.io.paths import puppet_config
     from kinrig.servo import load_puppet_config
     from kinrig.servo.emulator import EmulatedBus
 
@@ -350,7 +350,7 @@ def test_puppet_mirrors_the_drag_and_drives_the_character(display: str, tmp_path
         bus.emulator.set_position(elbow.id, elbow.zero_offset + 300)  # someone bends the puppet's elbow
         app = App(display, ["--from-puppet", str(config_path), "--port", bus.port], tmp_path / "reader")
         state = app.wait_ready()
-        from kinrig.viewer.character import load_character
+        from kinrig.scene.character import load_character
 
         rest = load_character(course_config("armadillo"), verbose=False).model.key_qpos[0]
         bent = np.array(state["qpos"]) - rest
@@ -398,7 +398,7 @@ def test_demo_with_a_display_opens_the_viewer_mirrored_to_an_emulated_puppet(dis
 def test_vertex_handles_from_the_command_line_and_by_double_click(display: str, tmp_path: Path) -> None:
     import mujoco
 
-    from kinrig.viewer.character import load_character
+    from kinrig.scene.character import load_character
 
     config = course_config("armadillo")
     character = load_character(config, verbose=False)

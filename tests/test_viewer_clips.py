@@ -17,11 +17,11 @@ from test_viewer import App, display  # noqa: F401  (the Xvfb fixture)
 from waiting import until
 
 from kinrig.cli import main
-from kinrig.clip import Clip, clip_from_poses, read_clip, root_body
-from kinrig.paths import default_bundle
-from kinrig.viewer.character import Character, load_character
-from kinrig.viewer.playback import ClipPlayer
-from kinrig.viewer.stage import upright_turn
+from kinrig.io.clip import Clip, clip_from_poses, read_clip, root_body
+from kinrig.io.paths import default_bundle
+from kinrig.scene.character import Character, load_character
+from kinrig.scene.playback import ClipPlayer
+from kinrig.scene.stage import upright_turn
 
 
 def _key(app: App, key: str) -> None:
@@ -99,7 +99,7 @@ def test_play_a_clip_pause_step_and_record_it(display: str, tmp_path: Path) -> N
 
 
 def test_from_puppet_records_the_hand_posed_puppet(display: str, tmp_path: Path) -> None:  # noqa: F811
-    from kinrig.paths import puppet_config
+    from kinrig.io.paths import puppet_config
     from kinrig.servo import load_puppet_config
     from kinrig.servo.emulator import EmulatedBus
 
@@ -132,7 +132,7 @@ def test_from_puppet_records_the_hand_posed_puppet(display: str, tmp_path: Path)
 def test_a_clip_played_in_the_viewer_is_performed_by_the_puppet(display: str, tmp_path: Path) -> None:  # noqa: F811
     """``kinrig view --clip --puppet``: the servos follow the clip's frames as the viewer shows them, never past
     the clip's own range of angles."""
-    from kinrig.paths import puppet_config
+    from kinrig.io.paths import puppet_config
     from kinrig.servo import load_puppet_config
     from kinrig.servo.emulator import EmulatedBus
 

@@ -85,7 +85,7 @@ def test_orientation_key_and_rotate_drag_turn_the_hand(display: str, tmp_path: P
 
 
 def test_pin_key_freezes_the_picked_joint_during_a_drag(display: str, tmp_path: Path) -> None:  # noqa: F811
-    from kinrig.viewer.character import load_character
+    from kinrig.scene.character import load_character
 
     index = load_character(course_config("armadillo"), verbose=False).index
     app = App(display, [str(course_config("armadillo"))], tmp_path)
@@ -123,8 +123,8 @@ def test_pin_key_freezes_the_picked_joint_during_a_drag(display: str, tmp_path: 
 
 
 def test_session_keeps_orientations_and_pins_when_a_vertex_handle_rebuilds_the_solver() -> None:
-    from kinrig.viewer.character import load_character
-    from kinrig.viewer.session import Session
+    from kinrig.scene.character import load_character
+    from kinrig.scene.session import Session
 
     session = Session(load_character(course_config("armadillo"), verbose=False))
     session.set_oriented(19, True)

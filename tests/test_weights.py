@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from conftest import course_config
 
-from kinrig.bundle import load_bundle, read_weights
 from kinrig.cli import main
-from kinrig.errors import BundleWarning
-from kinrig.rig import Rig, SkinWeights
-from kinrig.weights import Bones, bone_heat_weights, cotangent_laplacian
-from kinrig.weights.visibility import mesh_raycaster
+from kinrig.core.errors import BundleWarning
+from kinrig.core.rig import Rig, SkinWeights
+from kinrig.io.bundle import load_bundle, read_weights
+from kinrig.skinning.weights import Bones, bone_heat_weights, cotangent_laplacian
+from kinrig.skinning.weights.visibility import mesh_raycaster
 
 # ---------------------------------------------------------------------------------------------- meshes
 

@@ -113,7 +113,7 @@ def test_kinrig_comes_from_the_wheel(installed: Path, elsewhere: Path) -> None:
         [
             str(installed / "python"),
             "-c",
-            "import kinrig, kinrig.paths as p; print(kinrig.__file__, p.default_bundle())",
+            "import kinrig, kinrig.io.paths as p; print(kinrig.__file__, p.default_bundle())",
         ],
         capture_output=True,
         text=True,

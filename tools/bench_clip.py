@@ -5,7 +5,7 @@
 On the bundled critter, a target sweeping a circle (as ``tools/bench.py view``):
 
 - ``record``: the viewer's pose pipeline (targets → IK → skinning, ``Session.step``) back to back for S seconds,
-  with every pose appended to a :class:`~kinrig.clip.ClipRecorder`, beside the same pipeline without recording
+  with every pose appended to a :class:`~kinrig.io.clip.ClipRecorder`, beside the same pipeline without recording
   (the peer), interleaved, best of 3 each: poses/s of each, and the cost of one ``append`` alone;
 - ``export``: an N-frame clip (default 600, 15 fps: the course's longest animation) as a glTF 2.0 ``.glb``
   (``gltf_document`` + ``write_gltf``), best of 5, and the file's size; also the whole ``kinrig export``
@@ -30,13 +30,13 @@ from typing import Any
 
 import numpy as np
 
-from kinrig.clip import Clip, ClipRecorder, read_clip
-from kinrig.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
-from kinrig.paths import default_bundle
-from kinrig.viewer.character import Character, load_character
-from kinrig.viewer.render import FrameRenderer
-from kinrig.viewer.session import Session
-from kinrig.viewer.stage import upright_turn
+from kinrig.io.clip import Clip, ClipRecorder, read_clip
+from kinrig.io.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
+from kinrig.io.paths import default_bundle
+from kinrig.render.offscreen import FrameRenderer
+from kinrig.scene.character import Character, load_character
+from kinrig.scene.session import Session
+from kinrig.scene.stage import upright_turn
 
 
 def circle(session: Session, rest: np.ndarray, t: float) -> np.ndarray:

@@ -49,13 +49,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from kinrig.bundle import load_bundle  # noqa: E402
+from kinrig.core.mjcf import build_model  # noqa: E402
+from kinrig.core.naming import RigIndex  # noqa: E402
+from kinrig.core.pose import rest_qpos  # noqa: E402
 from kinrig.ik import METHODS, IKSolver  # noqa: E402
-from kinrig.mjcf import build_model  # noqa: E402
-from kinrig.naming import RigIndex  # noqa: E402
-from kinrig.paths import character_bundle  # noqa: E402
-from kinrig.pose import rest_qpos  # noqa: E402
-from kinrig.viewer.character import Character, load_character  # noqa: E402
+from kinrig.io.bundle import load_bundle  # noqa: E402
+from kinrig.io.paths import character_bundle  # noqa: E402
+from kinrig.scene.character import Character, load_character  # noqa: E402
 
 CHARACTERS = "armadillo,critter"
 SPREAD_DEG = 25.0
@@ -209,7 +209,7 @@ DRAG = np.array([0.05, 0.0, 0.08])  # × the character's size, in the viewer's (
 
 def drag_targets(character: Character) -> list[np.ndarray]:
     """Per handle k: every handle's target at rest (held), handle k's moved by DRAG × size."""
-    from kinrig.pose import reset_to_rest
+    from kinrig.core.pose import reset_to_rest
 
     data = mujoco.MjData(character.model)
     reset_to_rest(character.model, data)
@@ -223,7 +223,7 @@ def drag_targets(character: Character) -> list[np.ndarray]:
 
 def viewer_solver(character: Character, **options: object) -> IKSolver:
     """An IKSolver with the viewer's settings (sub-steps, posture pull, default tolerance and iteration cap)."""
-    from kinrig.viewer.session import MAX_SUBSTEP, POSTURE
+    from kinrig.scene.session import MAX_SUBSTEP, POSTURE
 
     size = character.rig.size()
     return IKSolver(character.model, max_substep=MAX_SUBSTEP * size, posture_weight=POSTURE, **options)  # type: ignore[arg-type]
@@ -234,8 +234,8 @@ def collateral(character: Character) -> dict[str, dict[str, object]]:
     the viewer's settings, and give the share of Σ|Δθ| that falls outside the dragged limb (the handle joint and
     its ancestors below the first one shared with another handle), with the default stiffness and with K = 1;
     ``own_limb``: the limb alone (everything else pinned) reaches the target."""
+    from kinrig.core.pose import reset_to_rest
     from kinrig.ik.stiffness import limb
-    from kinrig.pose import reset_to_rest
 
     rig, model, index = character.rig, character.model, character.index
     rest = rest_qpos(model)

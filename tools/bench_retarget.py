@@ -35,15 +35,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from kinrig.bundle import load_bundle  # noqa: E402
-from kinrig.bvh import Motion, read_bvh  # noqa: E402
-from kinrig.naming import RigIndex  # noqa: E402
-from kinrig.paths import default_bundle, find_course_data  # noqa: E402
-from kinrig.pose import rest_qpos  # noqa: E402
+from kinrig.core.naming import RigIndex  # noqa: E402
+from kinrig.core.pose import rest_qpos  # noqa: E402
+from kinrig.core.rig import Rig  # noqa: E402
+from kinrig.io.bundle import load_bundle  # noqa: E402
+from kinrig.io.bvh import Motion, read_bvh  # noqa: E402
+from kinrig.io.paths import default_bundle, find_course_data  # noqa: E402
 from kinrig.retarget import Retargeted, ik_model, retarget  # noqa: E402
 from kinrig.retarget.mapping import parse_map  # noqa: E402
 from kinrig.retarget.solve import MAX_ITERS, TOL_SCALE, solve_frames  # noqa: E402
-from kinrig.rig import Rig  # noqa: E402
 
 COURSE = find_course_data()
 #: the shared motion folder sits beside the course's bundles (``…/data/motion``)

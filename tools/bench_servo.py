@@ -155,9 +155,9 @@ def main(argv: list[str]) -> int:
                 bare += bare_sdk_cycles(bus.port, ids, args.cycles // blocks)
         viewer = None
         if not args.json:
-            from kinrig.bundle import load_bundle
-            from kinrig.mjcf import build_model
-            from kinrig.paths import default_bundle
+            from kinrig.core.mjcf import build_model
+            from kinrig.io.bundle import load_bundle
+            from kinrig.io.paths import default_bundle
 
             model = build_model(load_bundle(default_bundle()), mesh=False)
             # a bus as slow as a real one (replies wait for their 1 Mbaud wire time): that is where the

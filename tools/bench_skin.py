@@ -3,7 +3,7 @@
     tools/bench.py skin [--json] [--frames N] [--rounds R] [--dtype float32|float64] [--normals mesh|transform]
 
 For the bundled critter and the course's armadillo, hand and dragon (the dragon with automatic weights,
-``kinrig.weights.bone_heat_weights`` computed afresh each run — about 2 s, so no cache to go stale): one model
+``kinrig.skinning.weights.bone_heat_weights`` computed afresh each run — about 2 s, so no cache to go stale): one model
 carrying MuJoCo's ``<skin>`` of the same mesh and weights, 32 seeded random poses (kinematics done beforehand,
 not timed), and per round the mean time per frame of
 
@@ -32,10 +32,10 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from kinrig.bundle import load_bundle
-from kinrig.paths import character_bundle
-from kinrig.pose import reset_to_rest
-from kinrig.rig import Rig, SkinWeights
+from kinrig.core.pose import reset_to_rest
+from kinrig.core.rig import Rig, SkinWeights
+from kinrig.io.bundle import load_bundle
+from kinrig.io.paths import character_bundle
 from kinrig.skinning import DEFAULT_NORMALS, NORMALS, Skinner
 from kinrig.skinning.native import NativeSkin, native_skin_model
 
@@ -51,7 +51,7 @@ def character(name: str) -> tuple[Rig, SkinWeights]:
         rig = load_bundle(character_bundle(name))
     if rig.weights is not None:
         return rig, rig.weights
-    from kinrig.weights import bone_heat_weights
+    from kinrig.skinning.weights import bone_heat_weights
 
     return rig, bone_heat_weights(rig)
 

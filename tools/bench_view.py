@@ -35,11 +35,11 @@ from typing import Any
 
 import numpy as np
 
-from kinrig.arrays import FloatArray
-from kinrig.paths import DEFAULT_CHARACTER, character_bundle
-from kinrig.viewer.character import Character, load_character
-from kinrig.viewer.render import FrameRenderer
-from kinrig.viewer.session import Session
+from kinrig.core.arrays import FloatArray
+from kinrig.io.paths import DEFAULT_CHARACTER, character_bundle
+from kinrig.render.offscreen import FrameRenderer
+from kinrig.scene.character import Character, load_character
+from kinrig.scene.session import Session
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from xvfb import start_xvfb
@@ -120,7 +120,7 @@ def inline_rate(character: Character, seconds: float) -> float:
     """The peer: everything in one loop, IK and skinning on the display path."""
     import mujoco.viewer
 
-    from kinrig.viewer.scene import SkeletonStyle, SkinDisplay, copy_camera, default_camera
+    from kinrig.scene.display import SkeletonStyle, SkinDisplay, copy_camera, default_camera
 
     session = Session(character)
     data, work = session.new_data(), session.new_data()

@@ -19,10 +19,10 @@ from typing import TypeVar
 
 import numpy as np
 
-from kinrig.bundle import load_bundle
-from kinrig.paths import character_bundle
-from kinrig.weights import Bones, bone_heat_weights, cotangent_laplacian
-from kinrig.weights.heat import factorise, heat_system, nearest_bones
+from kinrig.io.bundle import load_bundle
+from kinrig.io.paths import character_bundle
+from kinrig.skinning.weights import Bones, bone_heat_weights, cotangent_laplacian
+from kinrig.skinning.weights.heat import factorise, heat_system, nearest_bones
 
 CHARACTERS = ("critter", "armadillo", "hand", "dragon")
 T = TypeVar("T")

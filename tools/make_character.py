@@ -41,11 +41,11 @@ from pathlib import Path
 import numpy as np
 from implicit_surface import Ellipsoid, HalfSpace, RoundCone, Step, mesh, signed_volume, sphere
 
-from kinrig.bundle import write_bundle
-from kinrig.mjcf import write_model
-from kinrig.rig import JointLimit, Rig, SkinWeights
-from kinrig.rotations import euler_matrix
-from kinrig.weights import bone_heat_weights
+from kinrig.core.rig import JointLimit, Rig, SkinWeights
+from kinrig.core.rotations import euler_matrix
+from kinrig.io.bundle import write_bundle
+from kinrig.io.model import write_model
+from kinrig.skinning.weights import bone_heat_weights
 
 REPO = Path(__file__).resolve().parent.parent
 NAME = "critter"

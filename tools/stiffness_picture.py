@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Before/after picture of issue 17: the same one-hand drag on the critter, solved with stiffness 1 (left) and
 with the bundle's stiffness (right), rendered offscreen (``MUJOCO_GL=egl``) through ``kinrig render``'s code
-path (:class:`kinrig.viewer.render.FrameRenderer`), skeleton shown through the translucent skin.
+path (:class:`kinrig.render.offscreen.FrameRenderer`), skeleton shown through the translucent skin.
 
     MUJOCO_GL=egl python tools/stiffness_picture.py [-o docs/stiffness_drag.jpg] [--bundle data/critter]
 """
@@ -17,11 +17,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from kinrig.core.pose import rest_qpos  # noqa: E402
 from kinrig.ik.stiffness import limb  # noqa: E402
-from kinrig.pose import rest_qpos  # noqa: E402
-from kinrig.viewer.character import load_character  # noqa: E402
-from kinrig.viewer.render import FrameRenderer, save_image  # noqa: E402
-from kinrig.viewer.session import Session  # noqa: E402
+from kinrig.render.offscreen import FrameRenderer, save_image  # noqa: E402
+from kinrig.scene.character import load_character  # noqa: E402
+from kinrig.scene.session import Session  # noqa: E402
 
 #: the drag: the first handle's target moved by this × the character's size (viewer frame: z up)
 DRAG = np.array([0.0, -0.10, 0.20])

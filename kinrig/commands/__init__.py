@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from kinrig.errors import KinrigError
-from kinrig.paths import puppet_config
+from kinrig.core.errors import KinrigError
+from kinrig.io.paths import puppet_config
 
 
 def puppet_config_argument(value: str) -> Path:
-    """argparse ``type=`` for a puppet config: a path or a bundled name (see :func:`kinrig.paths.puppet_config`)."""
+    """argparse ``type=`` for a puppet config: a path or a bundled name (see :func:`kinrig.io.paths.puppet_config`)."""
     try:
         return puppet_config(value)
     except KinrigError as err:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from kinrig.bundle import load_bundle
-from kinrig.mjcf import write_model
-from kinrig.paths import default_bundle
+from kinrig.io.bundle import load_bundle
+from kinrig.io.model import write_model
+from kinrig.io.paths import default_bundle
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

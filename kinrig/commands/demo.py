@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from kinrig.atomic import write_text_atomic
-from kinrig.paths import default_bundle, puppet_config
+from kinrig.io.atomic import write_text_atomic
+from kinrig.io.paths import default_bundle, puppet_config
 
 PUPPET_CONFIG = "critter"  # the bundled puppet config, hardware/critter.toml
 TICKS_PER_TURN = 4096
@@ -53,9 +53,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _interactive() -> int:
+    from kinrig.scene.character import load_character
     from kinrig.servo import EmulatedBus, load_puppet_config
     from kinrig.viewer.app import ViewerOptions, require_display, view
-    from kinrig.viewer.character import load_character
 
     require_display()
     config = load_puppet_config(puppet_config(PUPPET_CONFIG))
@@ -66,11 +66,11 @@ def _interactive() -> int:
 
 
 def _headless(output: Path, seconds: float, show_progress: bool) -> int:
+    from kinrig.render.offscreen import render_animation
+    from kinrig.scene.character import load_character
+    from kinrig.scene.script import demo_script, limb_lengths
+    from kinrig.scene.session import Frame
     from kinrig.servo import EmulatedBus, Mirror, load_puppet_config
-    from kinrig.viewer.character import load_character
-    from kinrig.viewer.render import render_animation
-    from kinrig.viewer.script import demo_script, limb_lengths
-    from kinrig.viewer.session import Frame
 
     started = time.perf_counter()
     character = load_character(default_bundle(), verbose=show_progress)

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from kinrig.arrays import FloatArray
-from kinrig.atomic import write_text_atomic
-from kinrig.errors import InputError, KinrigError
-from kinrig.rig import Rig
-from kinrig.textfile import read_text
+from kinrig.core.arrays import FloatArray
+from kinrig.core.errors import InputError, KinrigError
+from kinrig.core.rig import Rig
+from kinrig.io.atomic import write_text_atomic
+from kinrig.io.textfile import read_text
 
 FORMATS = (".glb", ".gltf", ".bvh")
 #: Frame rate of a BVH of a clip without one (BVH frames are evenly spaced).
@@ -88,12 +88,12 @@ def read_pose(path: Path, rig: Rig) -> FloatArray:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kinrig.bvh_export import bvh_text
-    from kinrig.clip import clip_character, read_clip
-    from kinrig.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
-    from kinrig.paths import default_bundle
-    from kinrig.viewer.character import load_character
-    from kinrig.viewer.stage import upright_turn
+    from kinrig.io.bvh_export import bvh_text
+    from kinrig.io.clip import clip_character, read_clip
+    from kinrig.io.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
+    from kinrig.io.paths import default_bundle
+    from kinrig.scene.character import load_character
+    from kinrig.scene.stage import upright_turn
 
     outputs: list[Path] = args.output
     for output in outputs:

@@ -11,8 +11,8 @@ from pathlib import Path
 from types import FrameType
 
 from kinrig.commands import puppet_config_argument
-from kinrig.errors import KinrigError
-from kinrig.paths import puppet_config
+from kinrig.core.errors import KinrigError
+from kinrig.io.paths import puppet_config
 
 ACTIONS = ("calibrate", "scan", "reset")
 
@@ -142,11 +142,11 @@ def _reset(args: argparse.Namespace) -> int:
 
 
 def _mirror(args: argparse.Namespace, config_path: Path) -> int:
-    from kinrig.bundle import load_bundle
-    from kinrig.clip import read_clip
-    from kinrig.mjcf import build_model
-    from kinrig.paths import default_bundle
-    from kinrig.pose import rest_qpos
+    from kinrig.core.mjcf import build_model
+    from kinrig.core.pose import rest_qpos
+    from kinrig.io.bundle import load_bundle
+    from kinrig.io.clip import read_clip
+    from kinrig.io.paths import default_bundle
     from kinrig.servo.config import load_puppet_config
     from kinrig.servo.mirror import Mirror
     from kinrig.servo.play import fit_to_servos

@@ -7,11 +7,11 @@ import textwrap
 from dataclasses import replace
 from pathlib import Path
 
-from kinrig.errors import KinrigError
+from kinrig.core.errors import KinrigError
 from kinrig.ik import METHODS as IK_METHODS
-from kinrig.paths import default_bundle
+from kinrig.io.paths import default_bundle
+from kinrig.scene.session import Frame
 from kinrig.skinning import METHODS as SKINNING_METHODS
-from kinrig.viewer.session import Frame
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -66,10 +66,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kinrig.clip import ClipRecorder, read_clip
-    from kinrig.viewer.character import load_character
-    from kinrig.viewer.render import render_animation, render_clip
-    from kinrig.viewer.script import demo_script, limb_lengths, load_script
+    from kinrig.io.clip import ClipRecorder, read_clip
+    from kinrig.render.offscreen import render_animation, render_clip
+    from kinrig.scene.character import load_character
+    from kinrig.scene.script import demo_script, limb_lengths, load_script
 
     if not (args.script or args.demo or args.clip):
         raise KinrigError("give --script FILE.toml, --demo or --clip CLIP")
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         clip = read_clip(args.clip, character.model)
         beside = None
         if args.side_by_side_source:
-            from kinrig.bvh import read_bvh
+            from kinrig.io.bvh import read_bvh
             from kinrig.retarget import SourceSkeleton
 
             source = SourceSkeleton.from_clip(clip, read_bvh(args.side_by_side_source))

@@ -7,7 +7,7 @@ import math
 import textwrap
 from pathlib import Path
 
-from kinrig.errors import KinrigError
+from kinrig.core.errors import KinrigError
 
 EPILOG = """\
 handles: the bundle's IK handles (*IKJointIDs), matched to BVH joints by name: the same part on the same
@@ -81,10 +81,10 @@ def _positive(name: str, value: float | None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kinrig.bundle import load_bundle
-    from kinrig.bvh import read_bvh
-    from kinrig.mjcf import build_model
-    from kinrig.paths import default_bundle
+    from kinrig.core.mjcf import build_model
+    from kinrig.io.bundle import load_bundle
+    from kinrig.io.bvh import read_bvh
+    from kinrig.io.paths import default_bundle
     from kinrig.retarget import frame_range, retarget
     from kinrig.retarget.mapping import parse_map
     from kinrig.retarget.solve import POSTURE, ROOT_SPAN_DEG, count_frames

@@ -9,18 +9,18 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from kinrig.atomic import write_text_atomic
-from kinrig.bundle import load_bundle
-from kinrig.errors import InputError, KinrigError
+from kinrig.core.errors import InputError, KinrigError
+from kinrig.core.mjcf import build_model
+from kinrig.core.pose import reset_to_rest
+from kinrig.core.rig import Rig
+from kinrig.core.rotations import ROTATE_ORDERS, euler_matrix, matrix_to_quat
 from kinrig.ik import IKSolver, VertexHandle
 from kinrig.ik.handles import Handle
 from kinrig.ik.steps import METHODS
-from kinrig.mjcf import build_model
-from kinrig.paths import default_bundle
-from kinrig.pose import reset_to_rest
-from kinrig.rig import Rig
-from kinrig.rotations import ROTATE_ORDERS, euler_matrix, matrix_to_quat
-from kinrig.textfile import read_text
+from kinrig.io.atomic import write_text_atomic
+from kinrig.io.bundle import load_bundle
+from kinrig.io.paths import default_bundle
+from kinrig.io.textfile import read_text
 
 TARGETS_FORMAT = """\
 targets file: one target per line, '#' starts a comment. Either every line is 'x y z' (world

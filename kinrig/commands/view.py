@@ -8,7 +8,7 @@ from pathlib import Path
 
 from kinrig.commands import puppet_config_argument
 from kinrig.ik import METHODS as IK_METHODS
-from kinrig.paths import default_bundle
+from kinrig.io.paths import default_bundle
 from kinrig.skinning import METHODS as SKINNING_METHODS
 from kinrig.viewer.keys import GESTURES, keys_help
 
@@ -87,8 +87,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from kinrig.scene.character import load_character
     from kinrig.viewer.app import ViewerOptions, require_display, view
-    from kinrig.viewer.character import load_character
 
     require_display()  # before loading: a missing display is the most common mistake
     character_path = args.character
@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
 
         character_path = load_puppet_config(puppet_config).character  # the character the puppet is built for
     if character_path is None and args.clip is not None:
-        from kinrig.clip import clip_character
+        from kinrig.io.clip import clip_character
 
         named = clip_character(args.clip)  # the character the clip was made for, if it still exists
         character_path = Path(named) if named and Path(named).exists() else None

@@ -7,11 +7,11 @@ import time
 import warnings
 from pathlib import Path
 
-from kinrig.bundle import load_bundle, write_weights
-from kinrig.errors import BundleWarning, KinrigError
-from kinrig.paths import default_bundle
-from kinrig.weights import bone_heat_weights
-from kinrig.weights.heat import DEFAULT_HEAT
+from kinrig.core.errors import BundleWarning, KinrigError
+from kinrig.io.bundle import load_bundle, write_weights
+from kinrig.io.paths import default_bundle
+from kinrig.skinning.weights import bone_heat_weights
+from kinrig.skinning.weights.heat import DEFAULT_HEAT
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from kinrig.arrays import FloatArray
+from kinrig.core.arrays import FloatArray
 
 
 def left_matrices(q: FloatArray) -> FloatArray:

@@ -10,7 +10,7 @@ the step rules of :mod:`kinrig.ik.steps` invert. Two kinds:
 
       p(θ) = Σ_j w_j · p_j,     p_j = M_skin(j) v = A_j v + b_j,
 
-  where (A_j, b_j) are the skinning transforms of :func:`kinrig.pose.skin_transforms`. Each p_j is the
+  where (A_j, b_j) are the skinning transforms of :func:`kinrig.core.pose.skin_transforms`. Each p_j is the
   vertex carried rigidly by bone j, so ∂p_j/∂θ is the point Jacobian of body j at p_j (``mj_jac``), and
 
       ∂p/∂θ = Σ_j w_j · J_point(body_j, p_j),
@@ -30,10 +30,10 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from kinrig.arrays import FloatArray
-from kinrig.naming import RigIndex
-from kinrig.pose import rest_frames, skin_transforms
-from kinrig.rig import Rig, SkinWeights
+from kinrig.core.arrays import FloatArray
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import rest_frames, skin_transforms
+from kinrig.core.rig import Rig, SkinWeights
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from kinrig.arrays import FloatArray
+from kinrig.core.arrays import FloatArray
 
 HOLD_ROUNDS = 3
 

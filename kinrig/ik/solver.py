@@ -122,15 +122,15 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from kinrig.arrays import FloatArray, IntArray
+from kinrig.core.arrays import FloatArray, IntArray
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import reset_to_rest, rest_qpos
 from kinrig.ik.frames import angle_between, slerp, unit_quaternions
 from kinrig.ik.handles import Handle, HandleSet, VertexHandle
 from kinrig.ik.limits import HOLD_ROUNDS, JointLimits
 from kinrig.ik.steps import METHODS, DampedLeastSquares, StepRule, make_rule
 from kinrig.ik.stiffness import dof_stiffness
 from kinrig.ik.substeps import longest_move, substep_fractions
-from kinrig.naming import RigIndex
-from kinrig.pose import reset_to_rest, rest_qpos
 
 #: α = ALPHA_SCALE · L² and tol = TOL_SCALE · L by default, L the model's size (bounding-box diagonal)
 ALPHA_SCALE = 1e-5

@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 from scipy.linalg import lapack
 
-from kinrig.arrays import FloatArray
+from kinrig.core.arrays import FloatArray
 
 RCOND = 1e-10
 #: the dual dls step's Cholesky factor counts a pivot below this as not positive definite (MuJoCo's mjMINVAL)

@@ -37,9 +37,9 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
-from kinrig.arrays import FloatArray, IntArray
+from kinrig.core.arrays import FloatArray, IntArray
+from kinrig.core.naming import RigIndex
 from kinrig.ik.handles import Handle, VertexHandle
-from kinrig.naming import RigIndex
 
 GROWTH = 100.0
 MAX_STIFFNESS = 1e6

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from kinrig.arrays import FloatArray
+from kinrig.core.arrays import FloatArray
 
 
 def longest_move(start: FloatArray, end: FloatArray) -> float:

@@ -1,6 +1,6 @@
 """Retargeting motion capture (BVH) onto any kinrig rig by IK on its handles.
 
-    from kinrig.bvh import read_bvh
+    from kinrig.io.bvh import read_bvh
     from kinrig.retarget import retarget
     result = retarget(rig, read_bvh("walk.bvh"))        # Retargeted: qpos per frame, root travel, quality
     result.clip(model, character="data/critter/skin.config").write("walk.csv")
@@ -19,11 +19,12 @@ from dataclasses import dataclass, replace
 import mujoco
 import numpy as np
 
-from kinrig.arrays import FloatArray
-from kinrig.bvh import Motion
-from kinrig.clip import Clip, clip_from_poses
-from kinrig.errors import KinrigError
-from kinrig.mjcf import build_model
+from kinrig.core.arrays import FloatArray
+from kinrig.core.errors import KinrigError
+from kinrig.core.mjcf import build_model
+from kinrig.core.rig import JointLimit, Rig
+from kinrig.io.bvh import Motion
+from kinrig.io.clip import Clip, clip_from_poses
 from kinrig.retarget.align import Alignment, align, handle_targets, root_path, turn_points
 from kinrig.retarget.mapping import HandleMap, handle_label, map_handles
 from kinrig.retarget.names import parse_name
@@ -41,7 +42,6 @@ from kinrig.retarget.solve import (
     solve_frames,
 )
 from kinrig.retarget.source import SourceSkeleton, source_metadata
-from kinrig.rig import JointLimit, Rig
 
 __all__ = ["Retargeted", "SourceSkeleton", "frame_range", "ik_model", "retarget", "sample_positions"]
 

@@ -33,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kinrig.arrays import FloatArray
-from kinrig.errors import KinrigError
+from kinrig.core.arrays import FloatArray
+from kinrig.core.errors import KinrigError
 from kinrig.retarget.names import LEG_PARTS, PAIR_PARTS
 
 Parts = list[tuple[str | None, str | None]]

@@ -14,10 +14,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from kinrig.bvh import Motion
-from kinrig.errors import InputError, KinrigError
+from kinrig.core.errors import InputError, KinrigError
+from kinrig.core.rig import Rig
+from kinrig.io.bvh import Motion
 from kinrig.retarget.names import LIMB_ENDS, find_part, parse_name
-from kinrig.rig import Rig
 
 #: the elbow or knee part of a limb end
 _LIMB_MIDDLE = {"hand": "forearm", "hand_tip": "forearm", "foot": "shin", "toe": "shin", "toe_tip": "shin"}

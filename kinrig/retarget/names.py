@@ -15,7 +15,7 @@ first convention that matches:
 
 What is left, lower-cased without separators, is looked up in :data:`SIDED` (when a side was found) or
 :data:`UNSIDED`. Earlier synonyms rank first when several joints of one file name the same part
-(CMU's ``LeftHand`` before ``LeftFingerBase``). End Sites are read as ``<parent>_End`` (:mod:`kinrig.bvh`),
+(CMU's ``LeftHand`` before ``LeftFingerBase``). End Sites are read as ``<parent>_End`` (:mod:`kinrig.io.bvh`),
 so ``Head_End`` is the head's top.
 """
 

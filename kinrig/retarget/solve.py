@@ -22,12 +22,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from kinrig.arrays import FloatArray
-from kinrig.bvh import axis_rotations
+from kinrig.core.arrays import FloatArray
+from kinrig.core.naming import RigIndex
+from kinrig.core.rig import Rig
+from kinrig.core.rotations import euler_matrix
 from kinrig.ik import IKSolver
-from kinrig.naming import RigIndex
-from kinrig.rig import Rig
-from kinrig.rotations import euler_matrix
+from kinrig.io.bvh import axis_rotations
 
 #: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
 TOL_SCALE = 1e-3
@@ -176,7 +176,9 @@ class RootTurn:
         for axis in self.order:  # R_euler = R_c · R_b · R_a for order abc
             current = axis_rotations("xyz".index(axis), np.degrees(angles[:, "xyz".index(axis)])) @ current
         turned = self.turns @ current
-        i, j, k = ("xyz".index(a) for a in self.order)  # the inverse of euler_matrix (kinrig.rotations.euler_angles)
+        i, j, k = (
+            "xyz".index(a) for a in self.order
+        )  # the inverse of euler_matrix (kinrig.core.rotations.euler_angles)
         s = 1.0 if self.order in ("xyz", "yzx", "zxy") else -1.0
         first = np.empty_like(angles)
         first[:, j] = np.arcsin(np.clip(-s * turned[:, k, i], -1.0, 1.0))

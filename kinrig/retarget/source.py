@@ -21,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kinrig.arrays import FloatArray, IntArray
-from kinrig.bvh import Motion
-from kinrig.clip import Clip
-from kinrig.errors import KinrigError
+from kinrig.core.arrays import FloatArray, IntArray
+from kinrig.core.errors import KinrigError
+from kinrig.io.bvh import Motion
+from kinrig.io.clip import Clip
 
 KEYS = ("source frames", "source scale", "source rotation", "source origin")
 

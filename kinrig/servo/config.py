@@ -19,10 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from kinrig.atomic import write_text_atomic
-from kinrig.errors import InputError, KinrigError
+from kinrig.core.errors import InputError, KinrigError
+from kinrig.io.atomic import write_text_atomic
+from kinrig.io.textfile import read_text
 from kinrig.servo.models import ServoModel, model_by_name
-from kinrig.textfile import read_text
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -225,7 +225,7 @@ def resolve_character(value: str, base: Path) -> Path:
 
     KinrigError (one line) for ``course:NAME`` when the course's bundles are not available.
     """
-    from kinrig.paths import course_bundle
+    from kinrig.io.paths import course_bundle
 
     if value.startswith(COURSE_PREFIX):
         return course_bundle(value[len(COURSE_PREFIX) :])

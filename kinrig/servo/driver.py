@@ -32,7 +32,7 @@ import dynamixel_sdk as sdk
 import serial
 from dynamixel_sdk import robotis_def as rd
 
-from kinrig.errors import KinrigError
+from kinrig.core.errors import KinrigError
 from kinrig.servo import models as m
 from kinrig.servo import protocol as p
 from kinrig.servo.config import PuppetConfig

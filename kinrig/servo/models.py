@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from kinrig.errors import KinrigError
+from kinrig.core.errors import KinrigError
 from kinrig.servo import control_table as ct
 
 

@@ -1,6 +1,6 @@
 """Can the servos follow a clip? The speed check (and stretch) ``kinrig puppet --play`` runs before moving.
 
-Clips are read by :mod:`kinrig.clip` (the one reader). Between frames k and k+1 servo s turns at
+Clips are read by :mod:`kinrig.io.clip` (the one reader). Between frames k and k+1 servo s turns at
 
     v_s,k = |θ_s(t_k+1) − θ_s(t_k)| / (t_k+1 − t_k)      θ clamped to [min_angle, max_angle], degrees
 
@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from kinrig.arrays import FloatArray, IntArray
-from kinrig.clip import Clip
-from kinrig.errors import InputError
+from kinrig.core.arrays import FloatArray, IntArray
+from kinrig.core.errors import InputError
+from kinrig.io.clip import Clip
 from kinrig.servo.config import ServoConfig
 
 

@@ -115,7 +115,7 @@ def read_puppet_pose(
     qpos: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """One reading of the puppet (torque goes off) as a qpos of ``model`` (rest pose where no servo is)."""
-    from kinrig.pose import rest_qpos
+    from kinrig.core.pose import rest_qpos
 
     reader = PuppetReader(config, port)
     reader.bind(model)

@@ -23,14 +23,14 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from kinrig.errors import KinrigError
-from kinrig.naming import RigIndex, dof_hinge
+from kinrig.core.errors import KinrigError
+from kinrig.core.naming import RigIndex, dof_hinge
 from kinrig.servo.config import PuppetConfig, load_puppet_config
 from kinrig.servo.driver import Driver, PortGone, ServoError
 
 
 def dof_address(model: mujoco.MjModel, dof: str, index: RigIndex | None = None) -> int:
-    """qpos address of hinge ``dof`` (:func:`kinrig.naming.dof_hinge`: its own name, or ``joint_<i>_<axis>``);
+    """qpos address of hinge ``dof`` (:func:`kinrig.core.naming.dof_hinge`: its own name, or ``joint_<i>_<axis>``);
     KinrigError naming the DOF if absent."""
     try:
         return int(model.jnt_qposadr[dof_hinge(model, dof, index)])
@@ -40,7 +40,7 @@ def dof_address(model: mujoco.MjModel, dof: str, index: RigIndex | None = None) 
 
 def dof_addresses(model: mujoco.MjModel, dofs: list[str]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """(qpos address, rest value) of each DOF in ``dofs`` (see :func:`dof_address`)."""
-    from kinrig.pose import rest_qpos
+    from kinrig.core.pose import rest_qpos
 
     try:
         index: RigIndex | None = RigIndex.from_model(model)

@@ -38,8 +38,8 @@ import numpy as np
 import scipy.sparse as sparse
 from numpy.typing import DTypeLike, NDArray
 
-from kinrig.arrays import RealArray
-from kinrig.rig import SkinWeights
+from kinrig.core.arrays import RealArray
+from kinrig.core.rig import SkinWeights
 from kinrig.skinning.lbs import LinearBlend
 
 # K = 4 q qᵀ as a linear function of (1, m00, m01, …, m22) for a rotation matrix m and its quaternion q.

@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sparse
 from numpy.typing import DTypeLike, NDArray
 
-from kinrig.rig import SkinWeights
+from kinrig.core.rig import SkinWeights
 
 #: Largest n·V kept as a dense Wᵀ (2·10⁷ entries: 80 MB in float32, 160 MB in float64).
 DENSE_LIMIT = 20_000_000

@@ -13,11 +13,11 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from kinrig.mjcf import build_spec
-from kinrig.naming import RigIndex
-from kinrig.pose import rest_frames
-from kinrig.rig import Rig, SkinWeights
-from kinrig.rotations import matrix_to_quat
+from kinrig.core.mjcf import build_spec
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import rest_frames
+from kinrig.core.rig import Rig, SkinWeights
+from kinrig.core.rotations import matrix_to_quat
 
 SKIN_NAME = "kinrig_skin"
 
@@ -42,7 +42,7 @@ def add_native_skin(spec: mujoco.MjSpec, model: mujoco.MjModel, rig: Rig, weight
 
 
 def native_skin_model(rig: Rig, weights: SkinWeights | None = None) -> mujoco.MjModel:
-    """The rig's model (:func:`kinrig.mjcf.build_spec`) with a MuJoCo skin of its mesh and weights added."""
+    """The rig's model (:func:`kinrig.core.mjcf.build_spec`) with a MuJoCo skin of its mesh and weights added."""
     weights = rig.weights if weights is None else weights
     if weights is None:
         raise ValueError("the rig has no skinning weights: pass weights")

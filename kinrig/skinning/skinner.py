@@ -1,7 +1,7 @@
 """The skinner: a rig's rest mesh and weights, cached in the layout a frame needs, deformed by MuJoCo poses.
 
 A frame is: the skinning transforms M_j = M_global(j) · M_restglobal(j)⁻¹ from ``data`` (after
-``mj_kinematics``; what :func:`kinrig.pose.skin_transforms` computes), one blend giving every vertex an affine map
+``mj_kinematics``; what :func:`kinrig.core.pose.skin_transforms` computes), one blend giving every vertex an affine map
 (:mod:`~kinrig.skinning.lbs` or :mod:`~kinrig.skinning.dqs`), that map applied to the rest vertices, and normals —
 either recomputed from the deformed triangles (``normals="mesh"``, as MuJoCo does) or the rest normals moved
 by each vertex's map (``normals="transform"``: LBS's blended linear part then renormalised, DQS's blended
@@ -12,7 +12,7 @@ every numpy call costs a microsecond or more whatever its size. So a frame's per
 calls on preallocated buffers: LBS gathers ``xmat``/``xpos`` into [R | t] and takes one batched product with
 the fixed rest inverses, written straight into the blend's rows in the working dtype; DQS takes its dual
 quaternions from ``xquat``/``xpos`` (:class:`~kinrig.skinning.dqs.JointDualQuaternions`). :meth:`Skinner.transforms`
-(the (A, b) pairs, for callers and tests) still goes through :func:`kinrig.pose.skin_transforms`.
+(the (A, b) pairs, for callers and tests) still goes through :func:`kinrig.core.pose.skin_transforms`.
 """
 
 from __future__ import annotations
@@ -21,15 +21,15 @@ import mujoco
 import numpy as np
 from numpy.typing import DTypeLike, NDArray
 
-from kinrig.arrays import RealArray
-from kinrig.errors import KinrigError
-from kinrig.naming import RigIndex
-from kinrig.pose import reset_to_rest, rest_frames, skin_transforms
-from kinrig.rig import Rig, SkinWeights
+from kinrig.core.arrays import RealArray
+from kinrig.core.errors import KinrigError
+from kinrig.core.naming import RigIndex
+from kinrig.core.normals import VertexNormals, vertex_normals
+from kinrig.core.pose import reset_to_rest, rest_frames, skin_transforms
+from kinrig.core.rig import Rig, SkinWeights
 from kinrig.skinning.affine import apply, apply_homogeneous, normalise
 from kinrig.skinning.dqs import BLEND_COLUMNS, MAP_ROWS, DualQuaternionBlend, JointDualQuaternions, shifted
 from kinrig.skinning.lbs import LinearBlend
-from kinrig.skinning.normals import VertexNormals, vertex_normals
 
 METHODS: tuple[str, ...] = ("lbs", "dqs")
 NORMALS: tuple[str, ...] = ("mesh", "transform")
@@ -75,7 +75,7 @@ class Skinner:
         if weights is None:
             raise KinrigError("no skinning weights for the mesh (make some with 'kinrig weights')")
         if not isinstance(weights, SkinWeights):
-            raise TypeError(f"weights must be a kinrig.rig.SkinWeights, not {type(weights).__name__}")
+            raise TypeError(f"weights must be a kinrig.core.rig.SkinWeights, not {type(weights).__name__}")
         if weights.num_vertices != num_vertices:
             raise ValueError(f"weights are for {weights.num_vertices} vertices, the mesh has {num_vertices}")
         if weights.num_joints != num_joints:
@@ -125,7 +125,7 @@ class Skinner:
 
     @classmethod
     def from_rig(cls, model: mujoco.MjModel, rig: Rig, **options: object) -> Skinner:
-        """The skinner of ``rig``'s mesh and weights on its model (see :func:`kinrig.mjcf.build_model`)."""
+        """The skinner of ``rig``'s mesh and weights on its model (see :func:`kinrig.core.mjcf.build_model`)."""
         return cls(model, rig.vertices, rig.faces, rig.weights, **options)  # type: ignore[arg-type]
 
     def transforms(self, data: mujoco.MjData) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -14,11 +14,11 @@ Rates (sliding one-second windows, :mod:`~kinrig.viewer.rates`): ``display`` cou
 viewer a new scene), ``pose`` the worker's solved and skinned poses, ``mesh`` the syncs that carried a new
 skinned pose — distinct poses that reached the screen.
 
-Clips (:mod:`kinrig.clip`). Keypad 0 records the poses shown (each display tick) and writes them, resampled to
+Clips (:mod:`kinrig.io.clip`). Keypad 0 records the poses shown (each display tick) and writes them, resampled to
 15 fps, to ``kinrig-clip-<time>.csv`` in the output folder; ``End``'s JPEG recording writes ``clip.csv`` (one pose
 per JPEG frame) beside its frames; ``--record OUT.csv`` records from start to exit into OUT.csv (with
 ``--from-puppet``: the puppet, posed by hand, as a motion-capture device). ``--clip CLIP`` plays a clip
-(:mod:`~kinrig.viewer.playback`) on the worker as it follows a puppet: no IK, the targets sit on the handles,
+(:mod:`~kinrig.scene.playback`) on the worker as it follows a puppet: no IK, the targets sit on the handles,
 a clip's root travel moves the root body.
 
 Orientation and pins. A handle with orientation on (Keypad /, or the model's ``kinrig_orient``) takes its
@@ -52,17 +52,17 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from kinrig.atomic import write_text_atomic
-from kinrig.clip import ClipRecorder, read_clip
-from kinrig.errors import KinrigError
-from kinrig.viewer.character import Character
+from kinrig.core.errors import KinrigError
+from kinrig.io.atomic import write_text_atomic
+from kinrig.io.clip import ClipRecorder, read_clip
+from kinrig.scene.character import Character
+from kinrig.scene.display import FRAME_LENGTH, SkeletonStyle, SkinDisplay, copy_camera, default_camera, draw_frames
+from kinrig.scene.playback import ClipPlayer
+from kinrig.scene.session import Frame, Session
+from kinrig.scene.stage import show_vertex_targets, upright_turn
 from kinrig.viewer.keys import GESTURES, KEYS, key_rows, keys_help
 from kinrig.viewer.picking import behind_skin, camera_position, local_point, nearest_vertex, vertex_reach
-from kinrig.viewer.playback import ClipPlayer
 from kinrig.viewer.rates import RateMeter
-from kinrig.viewer.scene import FRAME_LENGTH, SkeletonStyle, SkinDisplay, copy_camera, default_camera, draw_frames
-from kinrig.viewer.session import Frame, Session
-from kinrig.viewer.stage import show_vertex_targets, upright_turn
 from kinrig.viewer.threads import OverlayWriter, PoseWorker
 
 MESH_MODES = ("solid", "wireframe", "hidden")
@@ -537,7 +537,7 @@ class InteractiveViewer:
 
     def snapshot(self, viewer: Any, path: Path) -> bool:
         """Render the current view offscreen (same camera, pose, mesh and style) and save it."""
-        from kinrig.viewer.render import FrameRenderer, save_image
+        from kinrig.render.offscreen import FrameRenderer, save_image
 
         try:
             if self.snapshots is None:

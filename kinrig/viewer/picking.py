@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from kinrig.arrays import FloatArray, IntArray
+from kinrig.core.arrays import FloatArray, IntArray
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@
     OverlayWriter:        the HUD text a few times a second (``viewer.set_texts`` waits for a drawn frame)
 
 IK runs at the rate the targets change, on the worker's own ``MjData``; every pose it publishes is skinned, so
-the display loop only copies vertices into ``model.skin_vert`` (no upload, no wait: :mod:`~kinrig.viewer.stage`).
+the display loop only copies vertices into ``model.skin_vert`` (no upload, no wait: :mod:`~kinrig.scene.stage`).
 After submitting new targets the display loop waits (briefly, :meth:`PoseWorker.wait_published`) for their
 pose, so that each sync hands the viewer the pose of the newest targets rather than the previous one.
 """
@@ -21,9 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from kinrig.arrays import FloatArray
+from kinrig.core.arrays import FloatArray
+from kinrig.scene.session import Frame, Session
 from kinrig.viewer.rates import RateMeter
-from kinrig.viewer.session import Frame, Session
 
 #: An unconverged solve is continued (warm-started) this many times before the worker waits for new targets.
 REFINE_ROUNDS = 2
@@ -44,7 +44,7 @@ class PoseWorker(threading.Thread):
         self.session = session
         self.mirror = mirror  # kinrig.servo.Mirror: gets every solved qpos
         self.reader = reader  # kinrig.servo.PuppetReader: replaces the targets as input
-        self.player = player  # kinrig.viewer.playback.ClipPlayer: replaces the targets as input
+        self.player = player  # kinrig.scene.playback.ClipPlayer: replaces the targets as input
         self.follows = reader is not None or player is not None
         self.data = session.new_data()
         self.rate = RateMeter()

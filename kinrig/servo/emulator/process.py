@@ -21,7 +21,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from kinrig.errors import KinrigError
+from kinrig.core.errors import KinrigError
 from kinrig.servo.config import PuppetConfig
 from kinrig.servo.emulator.bus import Emulator
 from kinrig.servo.emulator.spec import DEFAULT_MODEL, Faults, format_faults, parse_faults

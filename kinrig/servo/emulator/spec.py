@@ -27,7 +27,7 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from kinrig.errors import KinrigError
+from kinrig.core.errors import KinrigError
 from kinrig.servo import models as m
 from kinrig.servo import protocol as p
 

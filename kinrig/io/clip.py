@@ -1,0 +1,404 @@
+"""Motion clips: poses over time, in the one CSV format kinrig reads and writes.
+
+A clip file (``#`` lines are comments; blank lines are skipped)::
+
+    # kinrig clip 1
+    # character: /path/to/skin.config      the bundle it was made for (optional)
+    # fps: 15                              frame rate (optional; absent for irregular times)
+    # any other comment line: free-form metadata, kept in order (e.g. a retargeting report)
+    t,root_tx,root_ty,root_tz,joint_0_x,joint_0_y,joint_0_z,...
+    0.000000,0.0,1.02,0.0,3.000000,-1.500000,0.000000,...
+
+Columns: ``t`` first (seconds, strictly increasing), then any DOFs of the model, each
+``joint_<i>_<axis>`` (rig joint i's Euler angle about that axis) or a hinge's own name, in **degrees**,
+the same angle as the model's qpos (the rest pose is the bundle's rest Euler angles, not zero). DOFs without a
+column stay at rest. Optional ``root_tx, root_ty, root_tz``: the root joint's translation (model units, the
+bundle's own frame: it replaces the root's rest translation), for clips that move the whole character. Between
+rows poses are interpolated linearly (Euler angles and translation). This is the pose CSV ``kinrig puppet
+--play`` has always read, plus the header and the root columns.
+
+Reading checks the clip against a model: unknown or repeated columns, non-increasing times, a non-number,
+NaN or infinity, and angles outside a joint's limits (beyond :data:`LIMIT_SLACK_DEG`) each raise one
+:class:`~kinrig.core.errors.InputError` ``file:line: message``. Writing is atomic.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from kinrig.core.arrays import FloatArray, IntArray
+from kinrig.core.errors import InputError, KinrigError
+from kinrig.core.naming import RigIndex, dof_hinge, dof_name
+from kinrig.core.pose import rest_qpos
+from kinrig.core.rotations import AXES
+from kinrig.io.atomic import write_text_atomic
+from kinrig.io.textfile import is_number, read_text
+
+FORMAT_LINE = "kinrig clip 1"
+ROOT_COLUMNS = ("root_tx", "root_ty", "root_tz")
+#: Angles may leave a joint's range by this much (degrees): the rounding of a written clip (1e-6°).
+LIMIT_SLACK_DEG = 1e-5
+_ANGLE_DIGITS = 6  # decimals of the degrees written: 1e-6° moves a 1 m limb's tip by 2e-8 m
+_RESERVED = ("character", "fps")
+
+
+@dataclass(frozen=True, eq=False)
+class Clip:
+    """A clip bound to one model: ``qpos[k]`` is the whole qpos at ``times[k]`` (DOFs without a column at rest).
+
+    ``dofs`` are the column names the clip drives and ``addresses`` their qpos addresses; ``root`` (T, 3) is
+    the root joint's translation in the bundle's frame, or None; ``metadata`` the free comment lines.
+    """
+
+    times: FloatArray  # (T,) seconds, strictly increasing
+    qpos: FloatArray  # (T, nq) radians
+    dofs: tuple[str, ...]
+    addresses: IntArray  # (D,)
+    root: FloatArray | None = None  # (T, 3) model units
+    character: str | None = None
+    fps: float | None = None
+    metadata: tuple[str, ...] = field(default=())
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.times.size)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1] - self.times[0])
+
+    def at(self, t: float) -> FloatArray:
+        """The qpos at time ``t`` (clamped to the clip), interpolated linearly between frames."""
+        return _interpolate(self.times, self.qpos, np.array([t]))[0]
+
+    def root_at(self, t: float) -> FloatArray | None:
+        """The root translation at time ``t`` (None if the clip has no root columns)."""
+        return None if self.root is None else _interpolate(self.times, self.root, np.array([t]))[0]
+
+    def apply(
+        self, data: mujoco.MjData, k: int, model: mujoco.MjModel | None = None, up: FloatArray | None = None
+    ) -> None:
+        """Write frame ``k`` into ``data.qpos``; with root columns and ``model``, also move the root body there:
+        ``model.body_pos[root] = up · root[k]`` (``up``: the turn the model is shown with, default I; the
+        viewer's y-up characters are turned). Run ``mj_kinematics`` afterwards."""
+        data.qpos[:] = self.qpos[k]
+        if self.root is not None and model is not None:
+            _move_root(model, self.root[k], up)
+
+    def apply_at(
+        self, data: mujoco.MjData, t: float, model: mujoco.MjModel | None = None, up: FloatArray | None = None
+    ) -> None:
+        """:meth:`apply` at time ``t``, interpolated between frames (clamped to the clip): for playback."""
+        data.qpos[:] = self.at(t)
+        root = self.root_at(t)
+        if root is not None and model is not None:
+            _move_root(model, root, up)
+
+    def resample(self, fps: float) -> Clip:
+        """The clip at ``fps`` frames a second from its first time, up to its end (a frame within 1/1000 of an
+        interval past the end counts: written times are rounded to 1e-6 s). A clip already on that grid keeps its
+        frames as they are."""
+        if not (math.isfinite(fps) and fps > 0):
+            raise KinrigError(f"fps must be > 0, got {fps}")
+        count = int(math.floor(self.duration * fps + 1e-3)) + 1
+        times = self.times[0] + np.arange(count) / fps
+        if count == self.num_frames and np.abs(times - self.times).max() <= 2e-6:
+            return replace(self, times=times, fps=float(fps))  # on that grid already (up to the 1e-6 s rounding)
+        root = None if self.root is None else _interpolate(self.times, self.root, times)
+        return replace(self, times=times, qpos=_interpolate(self.times, self.qpos, times), root=root, fps=float(fps))
+
+    def degrees(self) -> FloatArray:
+        """(T, D) the DOF columns in degrees, as written."""
+        return np.degrees(self.qpos[:, self.addresses])
+
+    def text(self) -> str:
+        """The clip as file text (module docstring)."""
+        lines = [f"# {FORMAT_LINE}"]
+        if self.character:
+            lines.append(f"# character: {self.character}")
+        if self.fps is not None:
+            lines.append(f"# fps: {self.fps:g}")
+        lines += [f"# {line}" if line else "#" for line in self.metadata]
+        columns = ["t", *(ROOT_COLUMNS if self.root is not None else ()), *self.dofs]
+        lines.append(",".join(columns))
+        values = [self.times[:, None]]
+        formats = ["%.6f"]
+        if self.root is not None:
+            values.append(self.root)
+            formats += ["%.9g"] * 3
+        values.append(self.degrees())
+        formats += [f"%.{_ANGLE_DIGITS}f"] * len(self.dofs)
+        table = np.hstack(values)
+        row = ",".join(formats)
+        lines += [row % tuple(r) for r in table.tolist()]
+        return "\n".join(lines) + "\n"
+
+    def write(self, path: str | Path) -> None:
+        """Write the clip to ``path`` atomically."""
+        write_text_atomic(path, self.text())
+
+    def with_metadata(self, *lines: str) -> Clip:
+        return replace(self, metadata=(*self.metadata, *lines))
+
+
+def root_body(model: mujoco.MjModel) -> int:
+    """Body id of the rig's root joint: the one body under the world that is not a mocap target."""
+    roots = np.flatnonzero((model.body_parentid == 0) & (model.body_mocapid < 0))
+    roots = roots[roots > 0]  # the world body is its own parent
+    if roots.size != 1:
+        raise KinrigError(f"the model has {roots.size} root bodies under the world, expected 1")
+    return int(roots[0])
+
+
+def _move_root(model: mujoco.MjModel, translation: FloatArray, up: FloatArray | None) -> None:
+    model.body_pos[root_body(model)] = translation if up is None else np.asarray(up) @ translation
+
+
+def rig_dofs(model: mujoco.MjModel) -> tuple[list[str], IntArray]:
+    """(names, qpos addresses) of every rig DOF: ``joint_<i>_<axis>`` in joint order, axes x, y, z."""
+    index = RigIndex.from_model(model)
+    names = [dof_name(i, axis) for i in range(index.num_joints) for axis in AXES]
+    return names, index.qpos.reshape(-1).copy()
+
+
+def clip_from_poses(
+    model: mujoco.MjModel,
+    times: Sequence[float] | FloatArray,
+    qpos: FloatArray,
+    *,
+    dofs: Sequence[str] | None = None,
+    root: FloatArray | None = None,
+    character: str | Path | None = None,
+    fps: float | None = None,
+    metadata: Sequence[str] = (),
+) -> Clip:
+    """A clip of whole qpos rows (T, nq) at ``times``; ``dofs`` the columns to write (default every rig DOF)."""
+    times = np.asarray(times, dtype=np.float64)
+    qpos = np.array(qpos, dtype=np.float64, ndmin=2)
+    if times.ndim != 1 or times.size == 0 or qpos.shape != (times.size, model.nq):
+        raise KinrigError(f"a clip needs (T,) times and (T, {model.nq}) qpos, got {times.shape} and {qpos.shape}")
+    if not (np.isfinite(times).all() and np.isfinite(qpos).all()):
+        raise KinrigError("clip times and poses must be finite")
+    if np.any(np.diff(times) <= 0):
+        raise KinrigError("clip times must increase")
+    if dofs is None:
+        names, addresses = rig_dofs(model)
+    else:
+        index = _index_or_none(model)
+        names = list(dofs)
+        addresses = np.array([model.jnt_qposadr[dof_hinge(model, d, index)] for d in names], dtype=np.int64)
+    if root is not None:
+        root = np.array(root, dtype=np.float64).reshape(times.size, 3)
+    return Clip(
+        times,
+        qpos,
+        tuple(names),
+        addresses,
+        root,
+        None if character is None else str(character),
+        fps,
+        _checked_metadata(metadata),
+    )
+
+
+class ClipRecorder:
+    """Appends poses as they are shown (cheap: one row copy into a growing buffer), then makes a clip.
+
+    Times are whatever clock the caller passes (the recording starts at the first one: times are shifted to 0).
+    """
+
+    def __init__(self, model: mujoco.MjModel, *, with_root: bool = False, capacity: int = 1024) -> None:
+        self.model = model
+        self._qpos = np.empty((capacity, model.nq))
+        self._times = np.empty(capacity)
+        self._root: FloatArray | None = np.empty((capacity, 3)) if with_root else None
+        self._count = 0
+
+    def __len__(self) -> int:
+        return self._count
+
+    def append(self, t: float, qpos: FloatArray, root: FloatArray | None = None) -> bool:
+        """Add the pose ``qpos`` at time ``t``; a time not after the last one is skipped (returns False)."""
+        k = self._count
+        if k and t <= self._times[k - 1]:
+            return False
+        if k == self._times.size:
+            self._grow()
+        self._times[k] = t
+        self._qpos[k] = qpos
+        if self._root is not None:
+            self._root[k] = 0.0 if root is None else root
+        self._count = k + 1
+        return True
+
+    def _grow(self) -> None:
+        size = 2 * self._times.size
+        self._times = np.resize(self._times, size)
+        self._qpos = np.resize(self._qpos, (size, self.model.nq))
+        if self._root is not None:
+            self._root = np.resize(self._root, (size, 3))
+
+    def clear(self) -> None:
+        self._count = 0
+
+    def clip(
+        self, *, fps: float | None = None, character: str | Path | None = None, metadata: Sequence[str] = ()
+    ) -> Clip:
+        """The recorded poses as a clip (times from 0); with ``fps``, resampled to that rate."""
+        if not self._count:
+            raise KinrigError("nothing recorded")
+        n = self._count
+        root = None if self._root is None else self._root[:n].copy()
+        clip = clip_from_poses(
+            self.model,
+            self._times[:n] - self._times[0],
+            self._qpos[:n].copy(),
+            root=root,
+            character=character,
+            metadata=metadata,
+        )
+        return clip.resample(fps) if fps is not None and n > 1 else clip
+
+
+def read_clip(path: str | Path, model: mujoco.MjModel) -> Clip:
+    """Read and check a clip file against ``model`` (module docstring); InputError ``file:line`` on a defect."""
+    path = Path(path)
+    lines = read_text(path, "clip").splitlines()  # a BOM and CRLF line ends read like any other text
+    character, fps, metadata, header, rows = _split(path, lines)
+    if header is None:
+        raise InputError(path, "empty clip (expected a header line 't,joint_<i>_<axis>,...')")
+    header_line, header_text = header
+    names = [c.strip() for c in header_text.split(",")]
+    if names[0] != "t":
+        raise InputError(path, "the first column must be 't' (seconds)", header_line)
+    seen: set[str] = set()
+    for name in names:
+        if name in seen:
+            raise InputError(path, f"column {name!r} appears twice", header_line)
+        seen.add(name)
+    root_given = [c for c in ROOT_COLUMNS if c in seen]
+    if root_given and len(root_given) != 3:
+        raise InputError(path, f"root travel needs all of {', '.join(ROOT_COLUMNS)}", header_line)
+    root_cols = [names.index(c) for c in ROOT_COLUMNS] if root_given else []
+    dof_cols = [i for i, n in enumerate(names) if i > 0 and n not in ROOT_COLUMNS]
+    dofs = [names[i] for i in dof_cols]
+    index = _index_or_none(model)
+    try:
+        hinges = [dof_hinge(model, d, index) for d in dofs]
+    except ValueError as err:
+        raise InputError(path, f"header: {err}", header_line) from None
+    addresses = model.jnt_qposadr[hinges].astype(np.int64)
+    limited = model.jnt_limited[hinges].astype(bool)
+    lower = np.where(limited, np.degrees(model.jnt_range[hinges, 0]) - LIMIT_SLACK_DEG, -np.inf)
+    upper = np.where(limited, np.degrees(model.jnt_range[hinges, 1]) + LIMIT_SLACK_DEG, np.inf)
+    if not rows:
+        raise InputError(path, "no poses after the header", header_line)
+    table = np.empty((len(rows), len(names)))
+    for k, (number, line) in enumerate(rows):
+        cells = line.split(",")
+        if len(cells) != len(names):
+            raise InputError(path, f"expected {len(names)} values, got {len(cells)}", number)
+        try:
+            table[k] = [float(c) for c in cells]
+        except ValueError:
+            bad = next(c for c in cells if not is_number(c))
+            raise InputError(path, f"{bad.strip()!r} is not a number", number) from None
+        values = table[k]
+        if not np.isfinite(values).all():
+            column = names[int(np.flatnonzero(~np.isfinite(values))[0])]
+            raise InputError(path, f"{column} must be finite, got {values[names.index(column)]}", number)
+        if k and values[0] <= table[k - 1, 0]:
+            raise InputError(path, f"t = {values[0]:g} does not increase (previous {table[k - 1, 0]:g})", number)
+        angles = values[dof_cols]
+        outside = np.flatnonzero((angles < lower) | (angles > upper))
+        if outside.size:
+            d = int(outside[0])
+            low, high = np.degrees(model.jnt_range[hinges[d]])
+            raise InputError(
+                path, f"{dofs[d]} = {angles[d]:g}° is outside the joint's limits [{low:g}, {high:g}]", number
+            )
+    qpos = np.tile(rest_qpos(model), (len(rows), 1))
+    qpos[:, addresses] = np.radians(table[:, dof_cols])
+    root = table[:, root_cols].copy() if root_cols else None
+    return Clip(table[:, 0].copy(), qpos, tuple(dofs), addresses, root, character, fps, tuple(metadata))
+
+
+def clip_character(path: str | Path) -> str | None:
+    """The ``character`` of a clip file's header (None if it names none or cannot be read)."""
+    try:
+        lines = Path(path).read_text(encoding="utf-8", errors="replace").splitlines()
+    except (OSError, ValueError):
+        return None
+    return _split(Path(path), lines)[0]
+
+
+def _split(
+    path: Path, lines: list[str]
+) -> tuple[str | None, float | None, list[str], tuple[int, str] | None, list[tuple[int, str]]]:
+    """(character, fps, metadata, (line, header), [(line, row)]) of a clip file's lines."""
+    character: str | None = None
+    fps: float | None = None
+    metadata: list[str] = []
+    header: tuple[int, str] | None = None
+    rows: list[tuple[int, str]] = []
+    for number, line in enumerate(lines, 1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            if header is not None:
+                continue  # comments between rows are just comments
+            text = stripped[1:].strip()
+            key, _, value = text.partition(":")
+            if text == FORMAT_LINE:
+                continue
+            if key.strip() == "character" and value.strip():
+                character = value.strip()
+            elif key.strip() == "fps" and value.strip():
+                try:
+                    fps = float(value)
+                except ValueError:
+                    raise InputError(path, f"fps {value.strip()!r} is not a number", number) from None
+                if not (math.isfinite(fps) and fps > 0):
+                    raise InputError(path, f"fps must be > 0, got {value.strip()}", number)
+            else:
+                metadata.append(text)
+        elif header is None:
+            header = (number, stripped)
+        else:
+            rows.append((number, stripped))
+    return character, fps, metadata, header, rows
+
+
+def _interpolate(times: FloatArray, values: FloatArray, at: FloatArray) -> FloatArray:
+    """Rows of ``values`` (T, …) linearly interpolated at times ``at`` (clamped to [times[0], times[-1]])."""
+    if times.size == 1:
+        return np.repeat(values[:1], at.size, axis=0)
+    at = np.clip(at, times[0], times[-1])
+    k = np.clip(np.searchsorted(times, at, side="right") - 1, 0, times.size - 2)
+    u = ((at - times[k]) / (times[k + 1] - times[k])).reshape(-1, *([1] * (values.ndim - 1)))
+    return (1.0 - u) * values[k] + u * values[k + 1]
+
+
+def _index_or_none(model: mujoco.MjModel) -> RigIndex | None:
+    try:
+        return RigIndex.from_model(model)
+    except ValueError:
+        return None  # not a kinrig model: hinge names only
+
+
+def _checked_metadata(lines: Sequence[str]) -> tuple[str, ...]:
+    out = []
+    for line in lines:
+        for part in str(line).splitlines() or [""]:
+            key = part.partition(":")[0].strip()
+            if key in _RESERVED or part.strip() == FORMAT_LINE:
+                raise KinrigError(f"metadata line {part!r} would be read back as the clip's {key or 'format'}")
+            out.append(part)
+    return tuple(out)

@@ -1,0 +1,1 @@
+"""Offscreen rendering (``kinrig render``): scripts and clips to JPEG frames with MuJoCo's renderer."""

@@ -1,7 +1,0 @@
-"""Automatic skinning weights: bone heat diffusion (Baran & Popović 2007) on the cotangent Laplacian."""
-
-from kinrig.weights.bones import Bones
-from kinrig.weights.heat import bone_heat_weights
-from kinrig.weights.laplacian import cotangent_laplacian
-
-__all__ = ["Bones", "bone_heat_weights", "cotangent_laplacian"]
