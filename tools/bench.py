@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmarks: ``tools/bench.py NAME [--json] [...]`` runs ``tools/bench_<NAME>.py``'s ``main(argv)``.
 
-Each benchmark prints its figures beside the named peers measured in the same run (see the README's table).
+Each benchmark prints its figures beside the named peers measured in the same run (docs/benchmarks.md).
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="convert a skin.config bundle to an MJCF model",
         description="Convert a CS520 rig bundle (skin.config) to an MJCF model: a body per joint with three "
         "hinges in its rotate order (qpos = Euler angles in radians), a site per joint, a mocap target per IK "
-        "handle, a 'rest' keyframe and the mesh inlined (see the README's naming contract). The file opens in "
+        "handle, a 'rest' keyframe and the mesh inlined (see docs/mjcf.md, the naming contract). The file opens in "
         "stock MuJoCo: python -m mujoco.viewer --mjcf MODEL.xml",
     )
     parser.add_argument("config", nargs="?", type=Path, help="skin.config (default: the bundled character)")

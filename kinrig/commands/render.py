@@ -20,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="render a scripted animation offscreen to 800x600 JPEG frames (and an MP4)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=textwrap.fill(
-            "Move the IK handles along a script (a circle, a reach, a wave: see the README's "
+            "Move the IK handles along a script (a circle, a reach, a wave: see docs/viewer.md, "
             "'Animation scripts'), solve IK and skin every frame, and render offscreen (EGL, else OSMesa; "
             "MUJOCO_GL=egl|osmesa chooses) to DIR/000.jpg, 001.jpg, ...: 800x600 at 15 fps, at most 600 frames "
             "(the course's animation format). No display needed.",

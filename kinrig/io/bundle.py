@@ -1,5 +1,5 @@
 """Read and write CS520 rig bundles: a ``skin.config`` naming the mesh, hierarchy, rest transforms,
-weights and IK handles (format: README, "Bundle format").
+weights and IK handles (format: docs/bundles.md).
 
 Every defect raises :class:`~kinrig.core.errors.BundleError` naming the file and line. Weight rows that do not
 sum to 1 (beyond 1e-6) are renormalised with a :class:`~kinrig.core.errors.BundleWarning`; a vertex with no

@@ -12,7 +12,7 @@ bound with weight 1 to the world body at the identity bind pose (``bindpos = 0``
 skins it in every ``mjv_updateScene`` — here the identity: the scene gets exactly the vertices written into
 ``model.skin_vert`` — and computes its normals from the faces; its renderer streams skin vertices to the GPU
 every frame. So writing ``skin_vert`` (under ``viewer.lock()`` in the passive viewer) shows a new mesh in the
-next drawn frame with no ``update_mesh`` upload and no wait (see docs/notes.md). Our LBS/DQS compute the
+next drawn frame with no ``update_mesh`` upload and no wait (see docs/viewer.md). Our LBS/DQS compute the
 vertices; MuJoCo only displays them. The model's mesh geom stays (a MODEL.xml's mesh is read back from it) but
 is never drawn.
 

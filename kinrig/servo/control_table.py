@@ -8,7 +8,7 @@ two values lists the values allowed (Operating Mode). An initial value of ``None
 from the motion (Goal Position = Present Position) or measured (Present Temperature).
 
 Writing outside a fixed range answers Data Range Error (0x04), outside a range set by another item Data
-Limit Error (0x06); the emulator (:mod:`kinrig.servo.emulator`), the driver's model checks and the README
+Limit Error (0x06); the emulator (:mod:`kinrig.servo.emulator`), the driver's model checks and docs/servo.md
 use these tables.
 """
 

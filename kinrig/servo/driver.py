@@ -1,6 +1,6 @@
 """The bus driver, on the real ``dynamixel_sdk``: connect, scan, check, configure, sync write/read, faults.
 
-SDK faults it works around (measured on dynamixel-sdk 4.1.0; docs/notes.md has the details):
+SDK faults it works around (measured on dynamixel-sdk 4.1.0; docs/servo.md has the details):
 
 - ``txPacket`` drops ``addStuffing``'s result, so ``FF FF FD`` inside parameters went out unstuffed:
   :class:`StuffedPacketHandler` makes the stuffing land in the packet that is sent.

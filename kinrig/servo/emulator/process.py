@@ -61,7 +61,7 @@ def freeze_import_heap() -> None:
     CPython's full collection (generation 2) walks every tracked object holding the GIL, in whichever thread
     happened to allocate, and an emulator process holds some 45,000 from the imports alone (``kinrig/__init__``
     brings in mujoco and numpy; with ``MUJOCO_GL=egl`` importing mujoco also loads PyOpenGL's EGL platform,
-    7,000 more, and the first full pass comes early: docs/notes.md), none of which it uses. Such a pass took
+    7,000 more, and the first full pass comes early: docs/servo.md), none of which it uses. Such a pass took
     31–130 ms of the serving thread on a 2-core machine rendering at the same time: past 36 ms every servo's
     reply missed its timeout and came in late, past 100 ms the servos' Bus Watchdogs tripped. ``gc.freeze()``
     after one last collection leaves the collector the objects made while serving (a few hundred), so a full
