@@ -19,7 +19,7 @@ from kinrig.errors import KinrigError
 from kinrig.servo import EmulatedBus, Faults, parse_faults
 from kinrig.servo import models as m
 from kinrig.servo.driver import Driver, ServoError
-from kinrig.servo.emulator import format_faults, parse_ids
+from kinrig.servo.emulator import Emulator, format_faults, parse_ids
 
 
 def _config(tmp_path: Path, ids: list[int], latency_ms: float = 1.0, **bus: object):
@@ -389,3 +389,67 @@ def test_injected_heat_raises_overheating() -> None:
         assert emulator.value(2, m.PRESENT_TEMPERATURE) >= 72  # XL430-W250 Temperature Limit
         until(lambda: emulator.servos[1].blocked, "the block")
         assert emulator.injected["block"][1] == 1
+
+
+# every speed the stock SDK's PortHandler.setBaudRate accepts (LeRobot's scan_port tries them all)
+_SDK_RATES = [9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1000000, 1152000]
+_SDK_RATES += [2000000, 2500000, 3000000, 3500000, 4000000]
+
+
+def _answering(sdk_port, path: str, ids: tuple[int, ...]) -> dict[int, set[int]]:
+    """Line speed → the ids that answer a ping at it, over every speed the SDK sets."""
+    handler = sdk.PacketHandler(2.0)
+    answers: dict[int, set[int]] = {}
+    for rate in _SDK_RATES:
+        port = sdk_port(path, rate)
+        found = {i for i in ids if handler.ping(port, i)[1] == sdk.COMM_SUCCESS}
+        port.closePort()
+        if found:
+            answers[rate] = found
+    return answers
+
+
+def test_a_servo_answers_only_at_its_baud_rate(sdk_port) -> None:
+    """At a line speed that is not its Baud Rate a servo hears garbage and says nothing: the speeds outside
+    the X-series table (19200, 230400, … 3.5 Mbps) too, not only the other X-series ones."""
+    handler = sdk.PacketHandler(2.0)
+    with EmulatedBus([1, 2]) as bus:
+        assert _answering(sdk_port, bus.port, (1, 2)) == {1_000_000: {1, 2}}
+        port = sdk_port(bus.port)
+        assert handler.write1ByteTxRx(port, 2, m.BAUD_RATE.address, 1) == (sdk.COMM_SUCCESS, 0)  # 57,600
+        port.closePort()
+        assert _answering(sdk_port, bus.port, (1, 2)) == {57_600: {2}, 1_000_000: {1}}
+
+
+def test_a_line_speed_set_by_number_is_read_back(sdk_port) -> None:
+    """A speed with no termios constant (Linux: BOTHER, the rate in termios2): 4.5 Mbps (Baud Rate 7)
+    answers a servo set to it, 250,000 no one."""
+    handler = sdk.PacketHandler(2.0)
+    with EmulatedBus([1], baudrate=4_500_000) as bus:
+        port = sdk_port(bus.port)  # the SDK refuses 4.5 Mbps: its pyserial port is set directly
+        assert handler.ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT
+        port.ser.baudrate = 4_500_000
+        assert bus.emulator.line_baud() == 4_500_000
+        assert handler.ping(port, 1)[:2] == (1060, sdk.COMM_SUCCESS)
+        port.ser.baudrate = 250_000
+        assert bus.emulator.line_baud() == 250_000
+        assert handler.ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT
+
+
+def test_scan_at_another_baud_rate_lists_nothing(capsys: pytest.CaptureFixture[str]) -> None:
+    with EmulatedBus([1, 2]) as bus:
+        for baud in ("57600", "4000000"):
+            assert main(["puppet", "scan", "--port", bus.port, "--baud", baud, "--latency-ms", "20"]) == 1
+            assert capsys.readouterr().out == f"no servo answered on {bus.port} at {baud} baud\n"
+        assert main(["puppet", "scan", "--port", bus.port, "--baud", "1000000", "--latency-ms", "20"]) == 0
+        assert "2 servo(s)" in capsys.readouterr().out
+
+
+def test_servo_sim_refuses_a_baud_rate_its_servos_cannot_have() -> None:
+    with pytest.raises(KinrigError, match="baud rate 4500000: a XL330-M288 runs at 9600, .*, 4000000 baud"):
+        Emulator([1], model="XL330-M288", baudrate=4_500_000)
+    result = subprocess.run(
+        [sys.executable, "-m", "kinrig", "servo-sim", "--baud", "19200"], capture_output=True, text=True, timeout=60
+    )
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+    assert result.stderr.startswith("kinrig: error: baud rate 19200: a XL430-W250 runs at 9600, 57600,")

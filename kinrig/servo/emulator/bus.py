@@ -7,7 +7,8 @@ store, 0x02 restore; "CTRL"), Sync Read/Write, Fast Sync Read, Bulk Read/Write a
 instructions answer Instruction Error (0x02), as does Action without a Reg Write. Broadcast instructions
 other than Ping and the group reads get no reply. Status Return Level (0: Ping only, 1: Ping and reads, 2:
 all) and Return Delay Time (each reply waits 2 µs per unit) are honoured; a servo answers only when the
-line's baud rate (the pty's termios speed; any when it cannot be read) is its Baud Rate, and only to its ID
+line's baud rate (the pty's termios speed; any when it cannot be read: :meth:`Emulator.line_baud`) is its
+Baud Rate (at 19200 or 230400 baud, speeds outside the X-series table, no servo answers), and only to its ID
 (to its Secondary ID it acts without replying). A Fast Sync/Bulk Read reply is one status packet from id
 0xFE: per servo ``error, id, data, CRC`` where that CRC is the running CRC of the packet so far, the
 packet's own CRC last, and, as the e-Manual's Protocol 2.0 page says, *not* byte-stuffed (an ``FF FF FD`` in
@@ -23,11 +24,14 @@ servo id (``injected``), so tests can check what the driver sent and what it rep
 
 from __future__ import annotations
 
+import array
 import collections
 import contextlib
+import fcntl
 import os
 import random
 import select
+import sys
 import termios
 import threading
 import time
@@ -41,7 +45,14 @@ from kinrig.servo import protocol as p
 from kinrig.servo.emulator.servo import EmulatedServo
 from kinrig.servo.emulator.spec import DEFAULT_MODEL, Faults
 
-_SPEEDS = {getattr(termios, f"B{bps}"): bps for bps in (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)}
+#: termios speed code → bits per second: every ``B<rate>`` constant of this platform's termios module
+_SPEEDS = {getattr(termios, name): int(name[1:]) for name in dir(termios) if name[0] == "B" and name[1:].isdigit()}
+#: where speed codes are the rates themselves (BSD, macOS) any speed read is the rate
+_SPEED_IS_RATE = all(code == bps for code, bps in _SPEEDS.items())
+#: Linux: the code of a speed set by number (``BOTHER``, as pyserial sets 250,000 or 4.5 Mbps), whose rate
+#: only ``ioctl(TCGETS2)`` reads (``struct termios2``: c_ospeed is its 11th 32-bit word; the asm-generic
+#: request number, as x86 and ARM have it)
+_BOTHER, _TCGETS2 = (0o010000, 0x802C542A) if sys.platform.startswith("linux") else (None, None)
 _CLEAR_MAGIC = b"\x44\x58\x4c\x22"
 _BACKUP_MAGIC = b"CTRL"
 _READS = (p.READ, p.SYNC_READ, p.FAST_SYNC_READ, p.BULK_READ, p.FAST_BULK_READ)
@@ -151,11 +162,26 @@ class Emulator:
         self._master = self._slave = -1
 
     def line_baud(self) -> int | None:
-        """The baud rate the client set on the pty (None: not a standard speed, or unknown)."""
+        """The baud rate the client set on the pty: every speed termios names (``B19200``, ``B230400``, …
+        ``B4000000``), and on Linux one set by number (``BOTHER``) too.
+
+        None only when the speed cannot be read: no pty (unplugged: nothing is read then either), or a code
+        this platform's termios does not name and no termios2 to ask. The servos then answer at any speed:
+        silencing them all would make a bus the emulator cannot read look like one with no servos on it.
+        """
         try:
-            return _SPEEDS.get(termios.tcgetattr(self._slave)[4])
+            code = termios.tcgetattr(self._slave)[5]  # ospeed: the speed the client transmits at
+            if code in _SPEEDS:
+                return _SPEEDS[code]
+            if _SPEED_IS_RATE:
+                return int(code)
+            if code == _BOTHER and _TCGETS2 is not None:
+                words = array.array("I", [0] * 11)
+                fcntl.ioctl(self._slave, _TCGETS2, words)
+                return int(words[10])
         except (termios.error, OSError, ValueError):  # ValueError: no pty (unplugged)
-            return None
+            pass
+        return None
 
     def unplug(self) -> None:
         """The adapter vanishes: the pty closes (open fds read EIO) and the link goes away."""

@@ -68,6 +68,7 @@ from __future__ import annotations
 
 import math
 
+from kinrig.errors import KinrigError
 from kinrig.servo import control_table as ct
 from kinrig.servo import models as m
 from kinrig.servo import protocol as p
@@ -125,9 +126,11 @@ class EmulatedServo:
         self._no_load = model.no_load_rpm * model.resolution / 60.0
         self.factory_reset(0xFF)
         self.put(7, servo_id)
-        baud = {bps: value for value, bps in ct.BAUD_RATES.items()}.get(baudrate)
-        if baud is not None and self.spec.by_address[8].range and baud <= int(self.spec.by_address[8].range[1]):
-            self.put(8, baud)
+        low, high = (int(bound) for bound in self.spec.by_address[8].range or (0, 7))
+        rates = {bps: value for value, bps in ct.BAUD_RATES.items() if low <= value <= high}
+        if baudrate not in rates:
+            raise KinrigError(f"baud rate {baudrate}: a {model.name} runs at {', '.join(map(str, rates))} baud")
+        self.put(8, rates[baudrate])
         self.power_on(now)
 
     # -- table access -------------------------------------------------------------------------------------
