@@ -3,7 +3,7 @@
 A clip file (``#`` lines are comments; blank lines are skipped)::
 
     # kinrig clip 1
-    # character: /path/to/skin.config      the bundle it was made for (optional)
+    # character: critter                   the bundle it was made for (optional; see below)
     # fps: 15                              frame rate (optional; absent for irregular times)
     # any other comment line: free-form metadata, kept in order (e.g. a retargeting report)
     t,root_tx,root_ty,root_tz,joint_0_x,joint_0_y,joint_0_z,...
@@ -16,6 +16,10 @@ column stay at rest. Optional ``root_tx, root_ty, root_tz``: the root joint's tr
 bundle's own frame: it replaces the root's rest translation), for clips that move the whole character. Between
 rows poses are interpolated linearly (Euler angles and translation). This is the pose CSV ``kinrig puppet
 --play`` has always read, plus the header and the root columns.
+
+The ``character`` line names the bundle the clip was made for: ``critter`` for the bundled character, any other
+by the path it was given by (relative: to the folder the command ran in); :func:`clip_character` finds it again
+(:func:`kinrig.paths.character_name` and :func:`kinrig.paths.named_character`).
 
 Reading checks the clip against a model: unknown or repeated columns, non-increasing times, a non-number,
 NaN or infinity, and angles outside a joint's limits (beyond :data:`LIMIT_SLACK_DEG`) each raise one
@@ -36,6 +40,7 @@ from kinrig.arrays import FloatArray, IntArray
 from kinrig.atomic import write_text_atomic
 from kinrig.errors import InputError, KinrigError
 from kinrig.naming import RigIndex, dof_hinge, dof_name
+from kinrig.paths import character_name, named_character
 from kinrig.pose import rest_qpos
 from kinrig.rotations import AXES
 from kinrig.textfile import is_number, read_text
@@ -178,7 +183,9 @@ def clip_from_poses(
     fps: float | None = None,
     metadata: Sequence[str] = (),
 ) -> Clip:
-    """A clip of whole qpos rows (T, nq) at ``times``; ``dofs`` the columns to write (default every rig DOF)."""
+    """A clip of whole qpos rows (T, nq) at ``times``; ``dofs`` the columns to write (default every rig DOF);
+    ``character`` the bundle's path as the user gave it (the header names it by
+    :func:`~kinrig.paths.character_name`)."""
     times = np.asarray(times, dtype=np.float64)
     qpos = np.array(qpos, dtype=np.float64, ndmin=2)
     if times.ndim != 1 or times.size == 0 or qpos.shape != (times.size, model.nq):
@@ -201,7 +208,7 @@ def clip_from_poses(
         tuple(names),
         addresses,
         root,
-        None if character is None else str(character),
+        None if character is None else character_name(character),
         fps,
         _checked_metadata(metadata),
     )
@@ -329,13 +336,16 @@ def read_clip(path: str | Path, model: mujoco.MjModel) -> Clip:
     return Clip(table[:, 0].copy(), qpos, tuple(dofs), addresses, root, character, fps, tuple(metadata))
 
 
-def clip_character(path: str | Path) -> str | None:
-    """The ``character`` of a clip file's header (None if it names none or cannot be read)."""
+def clip_character(path: str | Path) -> Path | None:
+    """The bundle a clip file's ``character`` line names (``critter``: the bundled one), if it exists (None if
+    the clip names none, cannot be read, or names a bundle that is not there)."""
     try:
         lines = Path(path).read_text(encoding="utf-8", errors="replace").splitlines()
     except (OSError, ValueError):
         return None
-    return _split(Path(path), lines)[0]
+    name = _split(Path(path), lines)[0]
+    bundle = None if name is None else named_character(name)
+    return bundle if bundle is not None and bundle.exists() else None
 
 
 def _split(

@@ -38,6 +38,33 @@ def default_bundle() -> Path:
     return data_root() / "data" / DEFAULT_CHARACTER / "skin.config"
 
 
+def character_name(path: str | Path) -> str:
+    """What a clip's ``# character:`` line says for the bundle at ``path`` (its skin.config or folder).
+
+    The bundled character, by whatever path it is reached, is ``critter`` (so is the name itself): a clip moved to
+    another machine or venv still finds it. Any other bundle is ``path`` as given, not resolved (a relative path
+    stays relative to the folder the command ran in), with a ``./`` before a relative path that reads ``critter``.
+    :func:`named_character` reads it back.
+    """
+    text = str(path)
+    given = Path(path)
+    config = given / "skin.config" if given.is_dir() else given
+    if not given.exists():
+        return text
+    try:
+        if config.samefile(default_bundle()):
+            return DEFAULT_CHARACTER
+    except OSError:  # no such skin.config, or no bundled one: not the bundled character
+        pass
+    return f".{os.sep}{text}" if text == DEFAULT_CHARACTER else text
+
+
+def named_character(name: str) -> Path:
+    """The bundle a clip's ``# character:`` line names (:func:`character_name`): ``critter`` is the bundled
+    character, anything else a path (a relative one from the current folder)."""
+    return default_bundle() if name == DEFAULT_CHARACTER else Path(name)
+
+
 def default_model() -> Path:
     """The bundled character's MJCF (``models/critter.xml``, what ``kinrig convert`` writes for it)."""
     return data_root() / "models" / f"{DEFAULT_CHARACTER}.xml"

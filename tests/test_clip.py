@@ -11,8 +11,8 @@ import pytest
 from conftest import ROOT as REPO_ROOT
 from conftest import random_poses
 
-from kinrig.bundle import load_bundle
-from kinrig.clip import ClipRecorder, clip_from_poses, read_clip, rig_dofs, root_body
+from kinrig.bundle import load_bundle, write_bundle
+from kinrig.clip import ClipRecorder, clip_character, clip_from_poses, read_clip, rig_dofs, root_body
 from kinrig.errors import InputError, KinrigError
 from kinrig.mjcf import build_model
 from kinrig.naming import RigIndex
@@ -32,13 +32,13 @@ def test_a_written_clip_reads_back_with_its_header_and_root(model: mujoco.MjMode
     times = np.arange(20) / 15.0
     root = np.random.default_rng(1).normal(size=(20, 3))
     clip = clip_from_poses(
-        model, times, poses, root=root, character="data/critter/skin.config", fps=15, metadata=["retarget: ok", ""]
+        model, times, poses, root=root, character="somewhere/skin.config", fps=15, metadata=["retarget: ok", ""]
     )
     path = tmp_path / "c.csv"
     clip.write(path)
     assert not [p for p in tmp_path.iterdir() if p != path]  # no temporary file left beside it
     back = read_clip(path, model)
-    assert back.character == "data/critter/skin.config" and back.fps == 15.0
+    assert back.character == "somewhere/skin.config" and back.fps == 15.0
     assert back.metadata == ("retarget: ok", "")
     assert back.dofs == clip.dofs and len(back.dofs) == model.nq
     np.testing.assert_allclose(back.times, times, atol=1e-6)
@@ -216,7 +216,7 @@ def test_render_writes_the_clip_of_its_script_and_renders_it_back(tmp_path: Path
         == 0
     )
     clip = read_clip(clip_path, model := build_model(load_bundle(default_bundle()), mesh=False))
-    assert clip.num_frames == 15 and clip.fps == 15.0 and clip.character == str(default_bundle().resolve())
+    assert clip.num_frames == 15 and clip.fps == 15.0 and clip.character == "critter"
     assert clip.metadata == (f"made by: kinrig render --script {script}",)
     hand = RigIndex.from_model(model).qpos[12:14].ravel()  # the left arm moved
     assert np.abs(clip.qpos[-1, hand] - clip.qpos[0, hand]).max() > 0.05
@@ -253,3 +253,43 @@ def test_render_plays_the_root_travel_and_refuses_long_clips(tmp_path: Path, cap
     assert "616 frames at 15 fps" in capsys.readouterr().err
     assert main(["render", "-o", str(tmp_path / "n")]) == 2
     assert "give --script FILE.toml, --demo or --clip CLIP" in capsys.readouterr().err
+
+
+def test_a_clip_names_the_bundled_character_critter(
+    model: mujoco.MjModel, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """However the bundled character is reached (its skin.config, its folder, through the checkout's links or the
+    puppet config's ``../data``, relative), its clips say ``critter``: an absolute path would point nowhere on
+    another machine or in another venv. Reading back finds the bundled character again."""
+    monkeypatch.chdir(REPO_ROOT)
+    ways: list[str | Path] = [default_bundle(), default_bundle().parent, HARDWARE / "../data/critter/skin.config"]
+    ways += [Path("data/critter/skin.config"), Path("data/critter"), "critter"]
+    path = tmp_path / "c.csv"
+    for way in ways:
+        clip_from_poses(model, [0.0, 0.5], random_poses(model, 2), character=way).write(path)
+        assert path.read_text().splitlines()[1] == "# character: critter", way
+        assert read_clip(path, model).character == "critter"
+        assert clip_character(path) == default_bundle()
+
+
+def test_a_clip_names_another_bundle_by_the_path_given(
+    model: mujoco.MjModel, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Another bundle keeps the path it was given by, relative stays relative (``render`` used to write it
+    resolved); ``clip_character`` finds it from there. An older clip naming an absolute path still works if the
+    bundle is there; one naming a bundle that is gone names none."""
+    write_bundle(load_bundle(default_bundle()), tmp_path / "other")
+    (tmp_path / "s.toml").write_text(SHORT_SCRIPT)
+    monkeypatch.chdir(tmp_path)
+    from kinrig.cli import main
+
+    args = ["render", "other/skin.config", "--script", "s.toml", "--clip", "c.csv", "-o", "a", "--no-progress"]
+    assert main(args) == 0
+    assert Path("c.csv").read_text().splitlines()[1] == "# character: other/skin.config"
+    assert clip_character("c.csv") == Path("other/skin.config")
+    old = Path("old.csv")
+    for named, found in [(tmp_path / "other" / "skin.config", tmp_path / "other" / "skin.config"), ("gone", None)]:
+        old.write_text(f"# kinrig clip 1\n# character: {named}\nt,joint_0_x\n0,0\n")
+        assert clip_character(old) == found
+    Path("critter").write_text("")  # a file of that name is not the bundled character
+    assert clip_from_poses(model, [0.0], random_poses(model, 1), character="critter").character == "./critter"

@@ -274,6 +274,7 @@ def test_cli_writes_a_clip_with_the_report(tmp_path: Path, capsys: pytest.Captur
     text = out.read_text()
     assert text.startswith("# kinrig clip 1\n") and "# frames: 120\n" in text and "root_tx" not in text
     assert f"more than {JUMP_DEG:g} deg" in text
+    assert f"# character: {armadillo}\n" in text  # another bundle: the path it was given by
     assert main(["retarget", str(WALK), armadillo, "-o", str(tmp_path / "x.csv")]) == 2
     assert "--map HANDLE=BVHJOINT" in capsys.readouterr().err
     assert main(["retarget", str(WALK), "-o", str(tmp_path / "x.csv"), "--map", "hand_L"]) == 2

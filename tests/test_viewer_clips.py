@@ -196,7 +196,7 @@ def test_a_retargeted_walk_plays_on_its_character(display: str, tmp_path: Path) 
     up = upright_turn(character.rig.vertices)[0]
     app = App(display, ["--clip", str(out)], tmp_path / "app")  # no character: the clip names its own
     start = app.wait_ready()
-    assert Path(start["source"]).resolve() == Path(clip.character).resolve()
+    assert clip.character == "critter" and Path(start["source"]).resolve() == default_bundle().resolve()
     _key(app, "Pause")
     paused = app.state_when(lambda s: not s["clip"]["playing"])
     k = (paused["clip"]["frame"] + 20) % clip.num_frames

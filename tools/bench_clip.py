@@ -77,7 +77,7 @@ def make_clip(character: Character, frames: int) -> Clip:
     recorder = ClipRecorder(character.model)
     for k in range(frames):
         recorder.append(k / 15.0, session.step(data, circle(session, rest, k / 15.0), skin=False).qpos)
-    return recorder.clip(character=Path(character.source).resolve())
+    return recorder.clip(character=character.source)
 
 
 def export_seconds(character: Character, clip: Clip, path: Path, rounds: int = 5) -> tuple[float, int]:

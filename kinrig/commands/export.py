@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         if output.suffix.lower() not in FORMATS:
             raise KinrigError(f"-o {output}: the file must end in {', '.join(FORMATS)}")
     named = clip_character(args.clip) if args.clip is not None and args.character is None else None
-    source = args.character or (Path(named) if named and Path(named).exists() else default_bundle())
+    source = args.character or named or default_bundle()
     character = load_character(source)
     rig = character.rig
     turn = Z_UP_TO_Y_UP @ upright_turn(rig.vertices)[0]

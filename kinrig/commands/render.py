@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.clip:
         made = "kinrig render --demo" if args.demo else f"kinrig render --script {args.script}"
-        clip = recorder.clip(character=Path(character.source).resolve(), metadata=[f"made by: {made}"])
+        clip = recorder.clip(character=character.source, metadata=[f"made by: {made}"])
         replace(clip, fps=float(script.fps)).write(args.clip)
     movie = f", {summary.mp4}" if summary.mp4 else ""
     movie += f", clip {args.clip}" if args.clip else ""

@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
         posture=posture,
         root_span=root_span,
     )
-    result.clip(model, character=str(config)).write(args.output)
+    result.clip(model, character=config).write(args.output)
     if not args.quiet:
         for line in [*(f"handle {m}" for m in result.mapping), f"scale: {result.alignment.scale:.6g}"]:
             print(f"  {line}")

@@ -100,8 +100,7 @@ def run(args: argparse.Namespace) -> int:
     if character_path is None and args.clip is not None:
         from kinrig.clip import clip_character
 
-        named = clip_character(args.clip)  # the character the clip was made for, if it still exists
-        character_path = Path(named) if named and Path(named).exists() else None
+        character_path = clip_character(args.clip)  # the character the clip was made for, if it still exists
     character = load_character(character_path or default_bundle(), handles=args.handles)
     options = ViewerOptions(
         puppet=args.puppet,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -76,8 +77,9 @@ class Retargeted:
         a = self.alignment
         return np.asarray(base[..., None, :] + a.scale * (self.capture - self.capture[:, :1]) @ a.rotation.T)
 
-    def clip(self, model: mujoco.MjModel, character: str | None = None) -> Clip:
-        """The result in kinrig's clip format, with the quality report in its header."""
+    def clip(self, model: mujoco.MjModel, character: str | Path | None = None) -> Clip:
+        """The result in kinrig's clip format, with the quality report in its header; ``character`` the bundle's
+        path as given (see :func:`~kinrig.clip.clip_from_poses`)."""
         a = self.alignment
         header = [
             f"retargeted from: {self.motion.path.name} ({self.motion.num_frames} frames at {self.motion.fps:g} fps)",

@@ -574,14 +574,11 @@ class InteractiveViewer:
         else:
             print(f"recorded {self.recorded} frames in {self.recording}/", flush=True)
             if self.frames_clip is not None and len(self.frames_clip):
-                clip = self.frames_clip.clip(character=self.clip_character())
+                clip = self.frames_clip.clip(character=self.character.source)
                 path = self.recording / "clip.csv"
                 replace(clip, fps=float(RECORD_FPS)).write(path)
                 print(f"clip of the frames: {path}", flush=True)
             self.recording, self.frames_clip = None, None
-
-    def clip_character(self) -> str:
-        return str(Path(self.character.source).resolve())
 
     def toggle_clip(self, path: Path | None = None) -> None:
         """Start recording a clip of the poses shown (into ``path``, default a new file in the output folder),
@@ -597,7 +594,7 @@ class InteractiveViewer:
         if len(recorder) == 0:
             print("kinrig: warning: no poses recorded, no clip written", file=sys.stderr)
             return
-        clip = recorder.clip(fps=RECORD_FPS, character=self.clip_character(), metadata=["made by: kinrig view"])
+        clip = recorder.clip(fps=RECORD_FPS, character=self.character.source, metadata=["made by: kinrig view"])
         clip.write(target)
         print(f"clip: {target} ({clip.num_frames} frames, {clip.duration:.2f} s)", flush=True)
 
