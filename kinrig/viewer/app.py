@@ -60,12 +60,14 @@ from kinrig.scene.display import FRAME_LENGTH, SkeletonStyle, SkinDisplay, copy_
 from kinrig.scene.playback import ClipPlayer
 from kinrig.scene.session import Frame, Session
 from kinrig.scene.stage import show_vertex_targets, upright_turn
-from kinrig.viewer.keys import GESTURES, KEYS, key_rows, keys_help
+from kinrig.viewer.keys import GESTURES, KEYS, help_key, keys_help, screen_help
 from kinrig.viewer.picking import behind_skin, camera_position, local_point, nearest_vertex, vertex_reach
 from kinrig.viewer.rates import RateMeter
 from kinrig.viewer.threads import OverlayWriter, PoseWorker
 
 MESH_MODES = ("solid", "wireframe", "hidden")
+#: The HUD lists at most this many pinned joints (then how many more).
+PINS_SHOWN = 8
 RECORD_FPS = 15
 RECORD_LIMIT = 600
 #: The display loop's pause between syncs (it runs at most this often: picks up drags, keys, new poses).
@@ -124,6 +126,7 @@ class InteractiveViewer:
         self.style = SkeletonStyle(self.model, self.index, character.rig.parents)
         self.skeleton = True
         self.mesh_mode = "solid"
+        self.show_help = True  # the key help in the window (its own key hides it)
         self.mirror, self.reader = self._servo(options)
         self.up = upright_turn(character.rig.vertices)[0]
         self.player = self._player(options)
@@ -448,6 +451,8 @@ class InteractiveViewer:
             self.toggle_orientation(viewer)
         elif action == "pin":
             self.toggle_pin(viewer)
+        elif action == "help":
+            self.show_help = not self.show_help  # the overlay writer shows the change
 
     def play(self, action: str) -> None:
         """Pause / resume the clip, or step it a frame back or on."""
@@ -627,6 +632,17 @@ class InteractiveViewer:
         }
 
     def overlay(self) -> list[tuple[Any, Any, str, str]]:
+        """The HUD texts for ``viewer.set_texts``: (font, corner, left column, right column) each.
+
+        MuJoCo's ``mjr_overlay`` draws at most ``mjMAXOVERLAY`` characters of a column and sizes each column's
+        box to the rows it drew, aligned to the box's corner: a longer column is cut and its rows no longer sit
+        beside the other column's (a bottom corner aligns them at the bottom). So every column here stays far
+        below that limit, and both columns of a text have the same rows. The status sits top left (5 rows, at
+        most 9); the key help (:func:`~kinrig.viewer.keys.screen_help`: short labels, in two blocks of at most 8
+        rows) bottom left and bottom right, so that all of it fits, apart, in a window of 682x512 pixels or
+        more in MuJoCo's normal font (the viewer opens at two thirds of the screen). The help key hides the
+        help and leaves a one-row reminder of itself.
+        """
         frame = self.frame
         error = f"{frame.errors.max(initial=0.0):.2e}" if frame is not None else "-"
         ik_ms = f"{1e3 * frame.ik_seconds:.2f} ms" if frame else "-"
@@ -650,18 +666,16 @@ class InteractiveViewer:
             state = "playing" if self.player.playing else "paused"
             values += f"\nframe {self.player.frame()} / {self.player.clip.num_frames} ({state})"
         if self.pinned:
+            pinned = sorted(self.pinned)
             titles += "\npinned"
-            values += "\n" + ", ".join(str(j) for j in sorted(self.pinned))
-        names, texts = zip(*key_rows(), strict=True)
-        return [
-            (mujoco.mjtFontScale.mjFONTSCALE_150, mujoco.mjtGridPos.mjGRID_TOPLEFT, titles, values),
-            (
-                mujoco.mjtFontScale.mjFONTSCALE_100,
-                mujoco.mjtGridPos.mjGRID_BOTTOMLEFT,
-                "\n".join(names),
-                "\n".join(texts),
-            ),
-        ]
+            values += "\n" + ", ".join(str(j) for j in pinned[:PINS_SHOWN])
+            values += f" and {len(pinned) - PINS_SHOWN} more" if len(pinned) > PINS_SHOWN else ""
+        font = mujoco.mjtFontScale.mjFONTSCALE_100
+        texts = [(font, mujoco.mjtGridPos.mjGRID_TOPLEFT, titles, values)]
+        if not self.show_help:
+            return [*texts, (font, mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, help_key(), "show the keys")]
+        corners = (mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT)
+        return texts + [(font, corner, *block) for corner, block in zip(corners, screen_help(), strict=True)]
 
     def state(self, viewer: Any) -> dict[str, Any]:
         """What the app shows now, for tests and scripts (written by Insert or SIGUSR1)."""
@@ -704,6 +718,7 @@ class InteractiveViewer:
                 "highlighted": self.style.highlighted,
                 "skeleton": self.skeleton,
                 "mesh_mode": self.mesh_mode,
+                "help": self.show_help,
                 "mesh": {
                     "centroid": vertices.mean(axis=0).tolist(),
                     "max_displacement": float(displacement.max()),
