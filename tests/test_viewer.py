@@ -6,6 +6,7 @@ ImageMagick's ``import`` are missing (Debian: xvfb xdotool imagemagick, see .ci/
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -30,20 +31,29 @@ def _missing_tools() -> list[str]:
     return [tool for tool in TOOLS if shutil.which(tool) is None]
 
 
-@pytest.fixture(scope="module")
-def display() -> Iterator[str]:
+@contextlib.contextmanager
+def virtual_display(size: str = "1280x900x24") -> Iterator[str]:
+    """An Xvfb screen of ``size`` (its display name) for the viewer; skips when the tools are missing."""
     missing = _missing_tools()
     if missing:
         pytest.skip(f"{', '.join(missing)} not installed (Debian: xvfb xdotool imagemagick)")
-    server, name = start_xvfb()
+    server, name = start_xvfb(size)
     env = dict(os.environ, DISPLAY=name)
-    for _ in range(100):  # until a client can connect
-        if subprocess.run(["xdotool", "getmouselocation"], env=env, capture_output=True).returncode == 0:
-            break
-        time.sleep(0.1)
-    yield name
-    server.terminate()
-    server.wait(timeout=10)
+    try:
+        for _ in range(100):  # until a client can connect
+            if subprocess.run(["xdotool", "getmouselocation"], env=env, capture_output=True).returncode == 0:
+                break
+            time.sleep(0.1)
+        yield name
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def display() -> Iterator[str]:
+    with virtual_display() as name:
+        yield name
 
 
 class App:
@@ -211,7 +221,7 @@ def test_no_display_is_one_line_pointing_to_render() -> None:
 
 def test_help_lists_the_keys() -> None:
     result = subprocess.run([sys.executable, "-m", "kinrig", "view", "--help"], capture_output=True, text=True)
-    keys = ("F8", "F9", "F10", "F11", "F12", "Home", "End", "Insert", "Ctrl+right-drag", "double-click")
+    keys = ("F8", "F9", "F10", "F11", "F12", "Home", "End", "Insert", "Page Down", "Ctrl+right-drag", "double-click")
     more = ("Pause", "Keypad 0", "Keypad -", "Keypad +", "Keypad /", "Keypad *", "Ctrl+left-drag", "--clip", "--record")
     for key in keys + more:
         assert key in result.stdout
