@@ -11,6 +11,7 @@ from kinrig.errors import KinrigError
 from kinrig.ik import METHODS as IK_METHODS
 from kinrig.paths import default_bundle
 from kinrig.skinning import METHODS as SKINNING_METHODS
+from kinrig.viewer.camera import CAMERAS
 from kinrig.viewer.session import Frame
 
 
@@ -52,6 +53,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="MOTION.bvh",
         help="with --clip from 'kinrig retarget': draw that BVH's skeleton beside the character, same frame",
     )
+    parser.add_argument(
+        "--camera",
+        choices=CAMERAS,
+        help="with --clip CLIP: follow the root's travel (track) or not (fixed); default: track when the clip "
+        "moves its root",
+    )
     parser.add_argument("-o", "--output", type=Path, required=True, help="folder for the JPEG frames")
     parser.add_argument(
         "--handles", help="IK handles: joint ids and vertices v<N>, e.g. 15,19,v1234 (joint ids replace the bundle's)"
@@ -83,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.side_by_side_source and (args.script or args.demo or not args.clip):
         raise KinrigError("--side-by-side-source goes with --clip CLIP (a clip written by 'kinrig retarget')")
+    if args.camera and (args.script or args.demo):
+        raise KinrigError("--camera goes with --clip CLIP (a script does not move the root)")
     if not (args.script or args.demo):
         clip = read_clip(args.clip, character.model)
         beside = None
@@ -92,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
 
             source = SourceSkeleton.from_clip(clip, read_bvh(args.side_by_side_source))
             beside = (source.at, source.parents)
-        summary = render_clip(character, clip, args.output, beside=beside, **options)
+        summary = render_clip(character, clip, args.output, beside=beside, camera=args.camera, **options)
         print(
             f"wrote {summary.frames} frames {summary.size[0]}x{summary.size[1]} of {args.clip} to "
             f"{summary.directory}/{f', {summary.mp4}' if summary.mp4 else ''} in {summary.seconds:.1f} s"

@@ -26,9 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kinrig.arrays import FloatArray, IntArray, RealArray
-from kinrig.clip import Clip
+from kinrig.clip import Clip, root_body
 from kinrig.errors import KinrigError
 from kinrig.progress import progress
+from kinrig.viewer.camera import clip_track
 from kinrig.viewer.character import Character
 from kinrig.viewer.scene import SkeletonStyle, SkinDisplay, default_camera
 from kinrig.viewer.script import FPS, MAX_FRAMES, Script
@@ -303,9 +304,11 @@ class StickFigure:
     def points(self, t: float) -> FloatArray:
         return np.asarray(self.at(t) @ self.up.T + self.shift)
 
-    def fit_points(self) -> FloatArray:
-        """The character's rest mesh and the figure in every frame: what the camera must see."""
-        return np.vstack([self.vertices, *(self.points(float(t)) for t in self.times)])
+    def fit_points(self, shifts: FloatArray) -> FloatArray:
+        """The character's rest mesh and the figure in every frame less that frame's camera shift (T, 3): what
+        the camera must see."""
+        moved = (self.points(float(t)) - shift for t, shift in zip(self.times, shifts, strict=True))
+        return np.vstack([self.vertices, *moved])
 
     def drawer(self, t: float) -> Callable[[mujoco.MjvScene], None]:
         points = self.points(t)
@@ -354,12 +357,15 @@ def render_clip(
     show_progress: bool = True,
     backend: str | None = None,
     beside: tuple[Callable[[float], FloatArray], IntArray] | None = None,
+    camera: str | None = None,
 ) -> RenderSummary:
     """Render ``clip`` (read against ``character.model``) resampled to 15 fps into ``directory``, as
     :func:`render_animation` renders a script: no IK, the targets sit on the handles, the root travels.
 
     ``beside`` = (positions at clip time t → (J, 3) in the bundle's frame, parents (J,)): a stick figure (the
-    capture a clip was retargeted from) drawn to the character's right, same frame, same camera."""
+    capture a clip was retargeted from) drawn to the character's right, same frame, same camera.
+    ``camera``: ``"track"`` follows the root's travel, ``"fixed"`` does not, None chooses
+    (:mod:`~kinrig.viewer.camera`)."""
     frames_clip = clip.resample(FPS)
     frames = frames_clip.num_frames
     if frames > MAX_FRAMES:
@@ -376,13 +382,19 @@ def render_clip(
     data = session.new_data()
     up = upright_turn(character.rig.vertices)[0]
     root = model.body_pos.copy()  # apply() moves the root body; put it back afterwards
+    track = clip_track(clip, up, root[root_body(model)], character.size(), camera)
+    shifts = np.zeros((frames, 3))
+    if track is not None:
+        shifts = np.array([track.offset(float(t)) for t in frames_clip.times])
     renderer = FrameRenderer(character, side_by_side, skeleton, backend)
     figure = None if beside is None else StickFigure(beside, character, frames_clip, up)
     if figure is not None:
-        renderer.camera = default_camera(model, figure.fit_points(), WIDTH / HEIGHT)
+        renderer.camera = default_camera(model, figure.fit_points(shifts), WIDTH / HEIGHT)
+    lookat = renderer.camera.lookat.copy()
     start = time.perf_counter()
     try:
         for number in progress(range(frames), frames, f"rendering {directory}", enabled=show_progress):
+            renderer.camera.lookat[:] = lookat + shifts[number]
             extra = None if figure is None else figure.drawer(float(frames_clip.times[number]))
             frames_clip.apply(data, number, model, up=up)
             frame = session.pose_frame(data, skin=False)
