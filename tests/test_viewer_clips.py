@@ -209,3 +209,56 @@ def test_a_retargeted_walk_plays_on_its_character(display: str, tmp_path: Path) 
     assert np.linalg.norm(clip.root[k] - clip.root[0]) > 0.01 * character.size()
     code, _, err = app.quit()
     assert code == 0 and "Traceback" not in err
+
+
+@needs_motion
+def test_the_camera_follows_a_walk_and_keeps_the_users_zoom(display: str, tmp_path: Path) -> None:  # noqa: F811
+    """The retargeted walk comes a character size towards the camera: the camera's lookat follows the root
+    (the gap between them stays) at the distance the user zoomed to; ``--camera fixed`` leaves it (issue #22)."""
+    out = tmp_path / "walk.csv"
+    assert main(["retarget", str(WALK), "-o", str(out), "--fps", "30", "--quiet"]) == 0
+    size = load_character(default_bundle(), verbose=False).size()
+
+    def play(app: App, seconds: float) -> list[dict]:
+        states: list[dict] = []
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            states.append(app.state())
+            time.sleep(0.2)
+        return states
+
+    def horizontal(state: dict, key: str) -> np.ndarray:
+        point = state["camera"]["lookat"] if key == "lookat" else state["joint_positions"][0]
+        return np.array(point[:2])
+
+    def span(states: list[dict]) -> float:
+        """How far apart the root was, horizontally, in two of ``states``."""
+        roots = np.array([horizontal(s, "root") for s in states])
+        return float(np.linalg.norm(roots[:, None] - roots[None], axis=2).max())
+
+    app = App(display, ["--clip", str(out)], tmp_path / "track")
+    start = app.wait_ready()
+    assert start["camera"]["track"]
+    app.xdo("mousemove", "--window", app.window, 400, 300)
+    app.xdo("click", 5)  # one turn of the wheel: MuJoCo's zoom
+    zoomed = app.state_when(lambda s: abs(s["camera"]["distance"] - start["camera"]["distance"]) > 0.01 * size)
+    distance = zoomed["camera"]["distance"]
+    assert abs(distance - start["camera"]["distance"]) > 0.01 * size, "the wheel did not zoom"
+    states = play(app, 6.0)  # longer than the clip (4.4 s): it loops
+    code, _, err = app.quit()
+    assert code == 0 and "Traceback" not in err
+    gap = horizontal(zoomed, "lookat") - horizontal(zoomed, "root")
+    assert span(states) > 0.5 * size, f"the root travelled {span(states) / size:.2f} sizes"
+    for state in states:
+        assert np.linalg.norm(horizontal(state, "lookat") - horizontal(state, "root") - gap) < 0.05 * size
+        assert np.isclose(state["camera"]["distance"], distance), "the user's zoom was not kept"
+        assert np.isclose(state["camera"]["lookat"][2], start["camera"]["lookat"][2]), "the height moved"
+
+    app = App(display, ["--clip", str(out), "--camera", "fixed"], tmp_path / "fixed")
+    start = app.wait_ready()
+    states = play(app, 4.0)
+    code, _, err = app.quit()
+    assert code == 0 and "Traceback" not in err
+    assert not start["camera"]["track"]
+    assert span(states) > 0.3 * size, f"the root travelled {span(states) / size:.2f} sizes"
+    assert all(np.allclose(s["camera"]["lookat"], start["camera"]["lookat"]) for s in states)

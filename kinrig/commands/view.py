@@ -7,9 +7,11 @@ import textwrap
 from pathlib import Path
 
 from kinrig.commands import puppet_config_argument
+from kinrig.errors import KinrigError
 from kinrig.ik import METHODS as IK_METHODS
 from kinrig.paths import default_bundle
 from kinrig.skinning import METHODS as SKINNING_METHODS
+from kinrig.viewer.camera import CAMERAS
 from kinrig.viewer.keys import GESTURES, keys_help
 
 
@@ -29,7 +31,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "orange target, selected at once, that IK moves through the vertex's skin weights; Delete removes "
             "it. With --puppet every pose is mirrored onto the Dynamixel servo puppet; with "
             "--from-puppet the puppet, posed by hand, drives the character. --clip plays a clip (from 'kinrig "
-            "retarget', 'kinrig render --clip' or a recording) on a loop; Pause and Keypad -/+ pause and step it. "
+            "retarget', 'kinrig render --clip' or a recording) on a loop, the camera following its root's "
+            "travel (--camera fixed: it stays); Pause and Keypad -/+ pause and step it. "
             "Keypad 0 records a clip of the poses shown; --record does from start to exit (with --from-puppet: "
             "the puppet as a motion-capture device). Keypad / gives the picked handle an orientation target "
             "(drawn as a small frame; Ctrl+left-drag turns it); Keypad * pins the picked joint (drawn blue; IK "
@@ -75,6 +78,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="play this clip (CSV, the kinrig clip format) on a loop instead of IK (default character: the clip's own)",
     )
     parser.add_argument(
+        "--camera",
+        choices=CAMERAS,
+        help="with --clip: the camera follows the root's travel (track) or stays (fixed); default: track when the "
+        "clip moves its root",
+    )
+    parser.add_argument(
         "--record",
         type=Path,
         metavar="OUT.csv",
@@ -90,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
     from kinrig.viewer.app import ViewerOptions, require_display, view
     from kinrig.viewer.character import load_character
 
+    if args.camera and not args.clip:
+        raise KinrigError("--camera goes with --clip CLIP")
     require_display()  # before loading: a missing display is the most common mistake
     character_path = args.character
     puppet_config = args.puppet or args.from_puppet
@@ -108,6 +119,7 @@ def run(args: argparse.Namespace) -> int:
         from_puppet=args.from_puppet,
         port=args.port,
         clip=args.clip,
+        camera=args.camera,
         record=args.record,
         state_file=args.state_file,
         output_dir=args.output_dir,

@@ -19,7 +19,9 @@ Clips (:mod:`kinrig.clip`). Keypad 0 records the poses shown (each display tick)
 per JPEG frame) beside its frames; ``--record OUT.csv`` records from start to exit into OUT.csv (with
 ``--from-puppet``: the puppet, posed by hand, as a motion-capture device). ``--clip CLIP`` plays a clip
 (:mod:`~kinrig.viewer.playback`) on the worker as it follows a puppet: no IK, the targets sit on the handles,
-a clip's root travel moves the root body.
+a clip's root travel moves the root body, and the free camera's lookat follows it (:mod:`~kinrig.viewer.camera`:
+``--camera track``, the default when the clip moves its root; ``fixed``): each pose shown moves the lookat by the
+change of the track's shift since the last, so the user's turn, zoom and pan stay.
 
 Orientation and pins. A handle with orientation on (Keypad /, or the model's ``kinrig_orient``) takes its
 target's ``mocap_quat`` as well as its position; its target starts at the handle's orientation and is drawn with
@@ -55,6 +57,7 @@ import numpy as np
 from kinrig.atomic import write_text_atomic
 from kinrig.clip import ClipRecorder, read_clip
 from kinrig.errors import KinrigError
+from kinrig.viewer.camera import CameraTrack, clip_track
 from kinrig.viewer.character import Character
 from kinrig.viewer.keys import GESTURES, KEYS, key_rows, keys_help
 from kinrig.viewer.picking import behind_skin, camera_position, local_point, nearest_vertex, vertex_reach
@@ -80,6 +83,7 @@ class ViewerOptions:
     from_puppet: Path | None = None  # read poses from this puppet config's servos
     port: str | None = None  # serial port of the puppet (default: the config's [bus] port)
     clip: Path | None = None  # play this clip on the character
+    camera: str | None = None  # with a clip: "track" | "fixed" (None: track when the clip moves its root)
     record: Path | None = None  # record the poses shown into this clip file, from start to exit
     state_file: Path | None = None
     output_dir: Path = field(default_factory=Path.cwd)
@@ -127,6 +131,8 @@ class InteractiveViewer:
         self.mirror, self.reader = self._servo(options)
         self.up = upright_turn(character.rig.vertices)[0]
         self.player = self._player(options)
+        self.track = self._track(options)
+        self.camera_shift = np.zeros(3)  # the track's shift the camera's lookat has now
         self.worker = PoseWorker(self.session, self.mirror, self.reader, self.player)
         #: display-side copies of the session's orientation handles and pins (the worker changes the session's)
         self.oriented: set[int] = set(self.session.oriented)
@@ -174,6 +180,12 @@ class InteractiveViewer:
         if options.from_puppet is not None:
             raise KinrigError("--clip and --from-puppet exclude each other (one source of poses)")
         return ClipPlayer(read_clip(options.clip, self.model), self.model, self.up)
+
+    def _track(self, options: ViewerOptions) -> CameraTrack | None:
+        if self.player is None:
+            return None
+        reference = self.player.rest_root if self.player.rest_root is not None else np.zeros(3)
+        return clip_track(self.player.clip, self.up, reference, self.character.size(), options.camera)
 
     def _recorder(self) -> ClipRecorder:
         with_root = self.player is not None and self.player.clip.root is not None
@@ -294,6 +306,7 @@ class InteractiveViewer:
             self.shown_serial = serial
             with viewer.lock():
                 self.show(frame)
+                self.follow(viewer.cam, frame)
         viewer.sync()  # hands the scene to the viewer; a drag lands here (mjv_applyPerturbPose on the targets)
         self.display_rate.tick()
         if fresh:
@@ -510,6 +523,15 @@ class InteractiveViewer:
             self.skin.write(frame.positions)
         self.frames_shown += 1
 
+    def follow(self, camera: mujoco.MjvCamera, frame: Frame) -> None:
+        """A free camera's lookat moved with the clip's root travel to ``frame``'s time (module docstring; the
+        caller holds the lock)."""
+        if self.track is None or frame.time is None or camera.type != mujoco.mjtCamera.mjCAMERA_FREE:
+            return
+        shift = self.track.offset(frame.time)
+        camera.lookat[:] += shift - self.camera_shift
+        self.camera_shift = shift
+
     def apply_mesh_mode(self, viewer: Any) -> None:
         """Skin shown or hidden, translucent with the skeleton (the caller holds the lock)."""
         self.style.set_skin(viewer.opt, visible=self.mesh_mode != "hidden", translucent=self.skeleton)
@@ -689,6 +711,7 @@ class InteractiveViewer:
                     "azimuth": float(cam.azimuth),
                     "elevation": float(cam.elevation),
                     "fovy": float(self.model.vis.global_.fovy),
+                    "track": self.track is not None,
                 },
                 "viewport": [int(viewport.width), int(viewport.height)] if viewport is not None else None,
                 "selected_body": int(viewer.perturb.select),

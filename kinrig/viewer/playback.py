@@ -88,10 +88,10 @@ class ClipPlayer:
         """The root translation (bundle frame) at the time shown, or None for a clip without root travel."""
         return self.clip.root_at(self.time())
 
-    def apply(self, data: mujoco.MjData) -> FloatArray | None:
-        """The pose at the time shown into ``data.qpos`` (and the root body moved); the root translation used
-        (None without root travel). Run ``mj_kinematics`` afterwards."""
-        t = self.time()
+    def apply(self, data: mujoco.MjData, t: float | None = None) -> FloatArray | None:
+        """The pose at clip time ``t`` (default: the time shown) into ``data.qpos`` (and the root body moved);
+        the root translation used (None without root travel). Run ``mj_kinematics`` afterwards."""
+        t = self.time() if t is None else t
         data.qpos[:] = self.clip.at(t)
         root = self.clip.root_at(t)
         if root is not None:

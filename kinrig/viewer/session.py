@@ -52,6 +52,7 @@ class Frame:
     ik_method: str
     skinning: str
     root: FloatArray | None = None  # the root's translation (bundle frame) of a clip with root travel
+    time: float | None = None  # the clip time of a played clip's pose (seconds)
 
 
 class Session:

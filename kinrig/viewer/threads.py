@@ -161,16 +161,18 @@ class PoseWorker(threading.Thread):
                 actions, self._actions = self._actions, []
             for action in actions:
                 action()
-            root = None
+            root, t = None, None
             if self.reader is not None:
                 self.reader.apply(self.data.qpos)
             else:
-                root = self.player.apply(self.data)
+                t = self.player.time()
+                root = self.player.apply(self.data, t)
             moved = root is not None and (last_root is None or not np.array_equal(root, last_root))
             if actions or moved or last is None or not np.array_equal(self.data.qpos, last):
                 last, last_root = self.data.qpos.copy(), root
                 frame = self.session.pose_frame(self.data)
                 frame.root = root
+                frame.time = t
                 if self.mirror is not None:
                     self.mirror.submit(frame.qpos)
                 self._publish(frame)
