@@ -312,7 +312,7 @@ class InteractiveViewer:
         if fresh:
             self.mesh_rate.tick()
         with viewer.lock():  # one short hold a tick: the viewer's thread needs the lock to draw
-            mujoco.mj_kinematics(self.model, self.data)  # the dragged targets' frames, for drawing
+            self.kinematics(self.data)  # the dragged targets' frames, for drawing
             targets = self.session.goal(self.data)
             viewer.user_scn.ngeom = 0
             self.draw_target_frames(viewer.user_scn, self.data)
@@ -511,17 +511,23 @@ class InteractiveViewer:
         """Put ``frame``'s pose and mesh into the viewer's data and model (the caller holds the lock)."""
         self.frame = frame
         self.data.qpos[:] = frame.qpos
-        if self.player is not None and frame.root is not None:
-            self.player.place_root(frame.root)  # the root of this frame (the worker may have moved on)
         self.shown_root = frame.root
         if self.worker.follows:  # the puppet or a clip poses the character: targets sit on the handles
             self.data.mocap_pos[self.index.mocap] = frame.targets[: len(self.index.mocap)]
-        mujoco.mj_kinematics(self.model, self.data)
+        self.kinematics(self.data)
         if self.worker.follows:  # and an oriented target turns with its handle
             self.aim_targets(self.data, self.oriented)
         if frame.positions is not None:
             self.skin.write(frame.positions)
         self.frames_shown += 1
+
+    def kinematics(self, data: mujoco.MjData) -> None:
+        """``mj_kinematics`` of ``data`` with the root body where the pose shown has it (the worker moves the
+        shared model's root body for the poses it computes: :class:`~kinrig.viewer.playback.ClipPlayer`)."""
+        if self.player is None:
+            mujoco.mj_kinematics(self.model, data)
+        else:
+            self.player.kinematics(data, self.shown_root)
 
     def follow(self, camera: mujoco.MjvCamera, frame: Frame) -> None:
         """A free camera's lookat moved with the clip's root travel to ``frame``'s time (module docstring; the
@@ -576,7 +582,7 @@ class InteractiveViewer:
                     self.data.mocap_pos,
                     self.data.mocap_quat,
                 )
-                mujoco.mj_kinematics(self.model, data)
+                self.kinematics(data)
                 renderer.offscreen.scene.flags[mujoco.mjtRndFlag.mjRND_WIREFRAME] = int(self.mesh_mode == "wireframe")
                 positions = self.skin.world_vertices()
             pixels = renderer.frame(data, [positions], [""], lambda scene: self.draw_target_frames(scene, data))

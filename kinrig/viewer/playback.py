@@ -2,10 +2,11 @@
 
 The pose worker (:mod:`~kinrig.viewer.threads`) polls :meth:`ClipPlayer.apply` as it polls a servo puppet: it
 writes the clip's pose at the current time into the worker's data (interpolated between frames) and, for a
-clip with root travel, moves the root body (``model.body_pos``, turned upright by ``up`` as the character is;
-:meth:`ClipPlayer.root` gives the translation for the frame, which the display loop writes again before its
-own kinematics). Playing, the time loops over the clip: t = t₀ + (elapsed mod duration). Paused, it stays;
-stepping pauses and moves to the previous or next frame of the clip (looping at the ends).
+clip with root travel, moves the root body (``model.body_pos``, turned upright by ``up`` as the character is).
+The display loop shares the model and puts the root body back where its own pose (a frame behind, perhaps) has
+it before its kinematics; each holds :attr:`ClipPlayer.model_lock` from placing the root to its kinematics.
+Playing, the time loops over the clip: t = t₀ + (elapsed mod duration). Paused, it stays; stepping pauses and
+moves to the previous or next frame of the clip (looping at the ends).
 """
 
 from __future__ import annotations
@@ -35,6 +36,9 @@ class ClipPlayer:
         self.rest_root = model.body_pos[self.root_body].copy() if self.root_body >= 0 else None
         self._clock = clock
         self._lock = threading.Lock()
+        #: Held while the root body is placed and kinematics read it: the worker and the display loop share the
+        #: model, each placing the root of its own pose.
+        self.model_lock = threading.Lock()
         self._playing = True
         self._t = float(clip.times[0])  # the time shown while paused
         self._started = clock()  # clock reading at clip time times[0] (while playing)
@@ -97,6 +101,13 @@ class ClipPlayer:
         if root is not None:
             self.place_root(root)
         return root
+
+    def kinematics(self, data: mujoco.MjData, root: FloatArray | None) -> None:
+        """``mj_kinematics`` of ``data`` with the root body at translation ``root`` (None: rest), under
+        :attr:`model_lock`."""
+        with self.model_lock:
+            self.place_root(root)
+            mujoco.mj_kinematics(self.model, data)
 
     def place_root(self, root: FloatArray | None) -> None:
         """Move the root body to translation ``root`` (bundle frame; None: back to rest)."""

@@ -14,6 +14,7 @@ pose, so that each sync hands the viewer the pose of the newest targets rather t
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Callable
@@ -161,16 +162,19 @@ class PoseWorker(threading.Thread):
                 actions, self._actions = self._actions, []
             for action in actions:
                 action()
-            root, t = None, None
-            if self.reader is not None:
-                self.reader.apply(self.data.qpos)
-            else:
-                t = self.player.time()
-                root = self.player.apply(self.data, t)
-            moved = root is not None and (last_root is None or not np.array_equal(root, last_root))
-            if actions or moved or last is None or not np.array_equal(self.data.qpos, last):
-                last, last_root = self.data.qpos.copy(), root
-                frame = self.session.pose_frame(self.data)
+            root, t, frame = None, None, None
+            # the clip moves the root body of the model the display loop shares: placed and read under one lock
+            with self.player.model_lock if self.player is not None else contextlib.nullcontext():
+                if self.reader is not None:
+                    self.reader.apply(self.data.qpos)
+                else:
+                    t = self.player.time()
+                    root = self.player.apply(self.data, t)
+                moved = root is not None and (last_root is None or not np.array_equal(root, last_root))
+                if actions or moved or last is None or not np.array_equal(self.data.qpos, last):
+                    last, last_root = self.data.qpos.copy(), root
+                    frame = self.session.pose_frame(self.data)
+            if frame is not None:
                 frame.root = root
                 frame.time = t
                 if self.mirror is not None:
