@@ -361,6 +361,23 @@ def test_render_clip_beside_its_capture(tmp_path: Path, capsys: pytest.CaptureFi
 
 
 @needs_motion
+def test_a_rendered_clip_draws_the_targets_on_its_frame_s_handles(tmp_path: Path) -> None:
+    """The walk's first frame is CMU's T-pose: its targets sit on the outstretched hands, hidden in the skin, not
+    where the rest pose (arms down) has the hands, beside the hips."""
+    from PIL import Image
+    from scipy.ndimage import binary_dilation
+    from test_render import skin_mask
+
+    clip = tmp_path / "tpose.csv"
+    assert main(["retarget", str(WALK), "-o", str(clip), "--frames", ":2", "--quiet"]) == 0
+    assert main(["render", "--clip", str(clip), "-o", str(tmp_path / "frames"), "--no-progress"]) == 0
+    pixels = np.asarray(Image.open(tmp_path / "frames" / "000.jpg").convert("RGB")).astype(int)
+    red = (pixels[..., 0] > 150) & (pixels[..., 1] < 90) & (pixels[..., 2] < 90)
+    near_skin = binary_dilation(skin_mask(pixels) & ~red, iterations=4)
+    assert (red & ~near_skin).sum() < 10, "a target is drawn away from the character"
+
+
+@needs_motion
 def test_walk_plays_on_the_emulated_puppet_within_every_servo_speed(tmp_path: Path) -> None:
     """The retargeted walk (in place) on ``servo-sim``'s 12 servos with ``--fit``: every goal the bus gets is
     inside the servo's limits and no faster than its max_speed from one cycle to the next."""

@@ -399,6 +399,7 @@ def render_clip(
             frames_clip.apply(data, number, model, up=up)
             frame = session.pose_frame(data, skin=False)
             data.mocap_pos[session.target_mocap] = frame.targets
+            mujoco.mj_kinematics(model, data)  # the targets' frames, where they are drawn from
             meshes = [session.skin(data, "lbs" if side_by_side else skinning)]
             labels = ["LBS", "DQS"] if side_by_side else [""]
             if side_by_side:
