@@ -100,3 +100,6 @@ def test_camera_goes_with_a_clip(capsys: pytest.CaptureFixture[str], tmp_path: P
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--camera goes with --clip" in err
     assert not (tmp_path / "x").exists()
+    assert main(["view", "--camera", "fixed"]) == 2  # before it looks for a display
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--camera goes with --clip" in err

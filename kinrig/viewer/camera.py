@@ -14,7 +14,7 @@ exp(−2 (πσ/P)²) of its amplitude: with σ = 0.5 s, 4 % of a 1.25 s stride's
 travel that changes over several seconds passes. The kernel is symmetric, so a constant velocity passes
 without lag. Beyond the clip's ends the path is continued by the straight line fitted (least squares) to its
 first / last :data:`FIT_SPAN` σ, so that a walk's camera neither lags behind at the end nor runs ahead at the
-start.
+start; within about 2σ of an end part of the sway shows (the kernel sees it on one side only).
 
 The path is resampled on a uniform grid of at most σ/:data:`GRID` (clips may have irregular times) and convolved
 there; :meth:`CameraTrack.offset` interpolates linearly between grid points (clamped to the clip).
