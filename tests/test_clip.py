@@ -238,7 +238,8 @@ def test_render_plays_the_root_travel_and_refuses_long_clips(tmp_path: Path, cap
     travel = root + np.outer([0.0, 1.0], [0.3, 0.0, 0.0])  # 0.3 m to the right (+x) over the clip
     clip = clip_from_poses(model, [0.0, 1.0], np.stack([rest, rest]), root=travel)
     clip.write(tmp_path / "walk.csv")
-    assert main(["render", "--clip", str(tmp_path / "walk.csv"), "-o", str(tmp_path / "w"), "--no-progress"]) == 0
+    render = ["render", "--clip", str(tmp_path / "walk.csv"), "--no-progress", "-o"]
+    assert main([*render, str(tmp_path / "w"), "--camera", "fixed"]) == 0
     images = frames_of(tmp_path / "w")
     assert len(images) == 16  # 0 .. 1 s at 15 fps
 
@@ -247,6 +248,9 @@ def test_render_plays_the_root_travel_and_refuses_long_clips(tmp_path: Path, cap
         return float(np.argwhere(mask)[:, 1].mean())
 
     assert centre_x(images[-1]) - centre_x(images[0]) > 40  # pixels: the character moved right
+    assert main([*render, str(tmp_path / "t")]) == 0  # the default camera follows a steady travel exactly
+    tracked = frames_of(tmp_path / "t")
+    assert abs(centre_x(tracked[-1]) - centre_x(tracked[0])) < 1.0 and np.allclose(tracked[0], images[0], atol=8)
     long = clip_from_poses(model, [0.0, 41.0], np.stack([rest, rest]))
     long.write(tmp_path / "long.csv")
     assert main(["render", "--clip", str(tmp_path / "long.csv"), "-o", str(tmp_path / "l"), "--no-progress"]) == 2
