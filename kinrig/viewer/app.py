@@ -19,7 +19,9 @@ Clips (:mod:`kinrig.io.clip`). Keypad 0 records the poses shown (each display ti
 per JPEG frame) beside its frames; ``--record OUT.csv`` records from start to exit into OUT.csv (with
 ``--from-puppet``: the puppet, posed by hand, as a motion-capture device). ``--clip CLIP`` plays a clip
 (:mod:`~kinrig.scene.playback`) on the worker as it follows a puppet: no IK, the targets sit on the handles,
-a clip's root travel moves the root body.
+a clip's root travel moves the root body, and the free camera's lookat follows it (:mod:`~kinrig.scene.camera`:
+``--camera track``, the default when the clip moves its root; ``fixed``): each pose shown moves the lookat by the
+change of the track's shift since the last, so the user's turn, zoom and pan stay.
 
 Orientation and pins. A handle with orientation on (Keypad /, or the model's ``kinrig_orient``) takes its
 target's ``mocap_quat`` as well as its position; its target starts at the handle's orientation and is drawn with
@@ -55,6 +57,7 @@ import numpy as np
 from kinrig.core.errors import KinrigError
 from kinrig.io.atomic import write_text_atomic
 from kinrig.io.clip import ClipRecorder, read_clip
+from kinrig.scene.camera import CameraTrack, clip_track
 from kinrig.scene.character import Character
 from kinrig.scene.display import FRAME_LENGTH, SkeletonStyle, SkinDisplay, copy_camera, default_camera, draw_frames
 from kinrig.scene.playback import ClipPlayer
@@ -82,6 +85,7 @@ class ViewerOptions:
     from_puppet: Path | None = None  # read poses from this puppet config's servos
     port: str | None = None  # serial port of the puppet (default: the config's [bus] port)
     clip: Path | None = None  # play this clip on the character
+    camera: str | None = None  # with a clip: "track" | "fixed" (None: track when the clip moves its root)
     record: Path | None = None  # record the poses shown into this clip file, from start to exit
     state_file: Path | None = None
     output_dir: Path = field(default_factory=Path.cwd)
@@ -130,6 +134,8 @@ class InteractiveViewer:
         self.mirror, self.reader = self._servo(options)
         self.up = upright_turn(character.rig.vertices)[0]
         self.player = self._player(options)
+        self.track = self._track(options)
+        self.camera_shift = np.zeros(3)  # the track's shift the camera's lookat has now
         self.worker = PoseWorker(self.session, self.mirror, self.reader, self.player)
         #: display-side copies of the session's orientation handles and pins (the worker changes the session's)
         self.oriented: set[int] = set(self.session.oriented)
@@ -177,6 +183,12 @@ class InteractiveViewer:
         if options.from_puppet is not None:
             raise KinrigError("--clip and --from-puppet exclude each other (one source of poses)")
         return ClipPlayer(read_clip(options.clip, self.model), self.model, self.up)
+
+    def _track(self, options: ViewerOptions) -> CameraTrack | None:
+        if self.player is None:
+            return None
+        reference = self.player.rest_root if self.player.rest_root is not None else np.zeros(3)
+        return clip_track(self.player.clip, self.up, reference, self.character.size(), options.camera)
 
     def _recorder(self) -> ClipRecorder:
         with_root = self.player is not None and self.player.clip.root is not None
@@ -297,12 +309,13 @@ class InteractiveViewer:
             self.shown_serial = serial
             with viewer.lock():
                 self.show(frame)
+                self.follow(viewer.cam, frame)
         viewer.sync()  # hands the scene to the viewer; a drag lands here (mjv_applyPerturbPose on the targets)
         self.display_rate.tick()
         if fresh:
             self.mesh_rate.tick()
         with viewer.lock():  # one short hold a tick: the viewer's thread needs the lock to draw
-            mujoco.mj_kinematics(self.model, self.data)  # the dragged targets' frames, for drawing
+            self.kinematics(self.data)  # the dragged targets' frames, for drawing
             targets = self.session.goal(self.data)
             viewer.user_scn.ngeom = 0
             self.draw_target_frames(viewer.user_scn, self.data)
@@ -503,17 +516,32 @@ class InteractiveViewer:
         """Put ``frame``'s pose and mesh into the viewer's data and model (the caller holds the lock)."""
         self.frame = frame
         self.data.qpos[:] = frame.qpos
-        if self.player is not None and frame.root is not None:
-            self.player.place_root(frame.root)  # the root of this frame (the worker may have moved on)
         self.shown_root = frame.root
         if self.worker.follows:  # the puppet or a clip poses the character: targets sit on the handles
             self.data.mocap_pos[self.index.mocap] = frame.targets[: len(self.index.mocap)]
-        mujoco.mj_kinematics(self.model, self.data)
+        self.kinematics(self.data)
         if self.worker.follows:  # and an oriented target turns with its handle
             self.aim_targets(self.data, self.oriented)
         if frame.positions is not None:
             self.skin.write(frame.positions)
         self.frames_shown += 1
+
+    def kinematics(self, data: mujoco.MjData) -> None:
+        """``mj_kinematics`` of ``data`` with the root body where the pose shown has it (the worker moves the
+        shared model's root body for the poses it computes: :class:`~kinrig.scene.playback.ClipPlayer`)."""
+        if self.player is None:
+            mujoco.mj_kinematics(self.model, data)
+        else:
+            self.player.kinematics(data, self.shown_root)
+
+    def follow(self, camera: mujoco.MjvCamera, frame: Frame) -> None:
+        """A free camera's lookat moved with the clip's root travel to ``frame``'s time (module docstring; the
+        caller holds the lock)."""
+        if self.track is None or frame.time is None or camera.type != mujoco.mjtCamera.mjCAMERA_FREE:
+            return
+        shift = self.track.offset(frame.time)
+        camera.lookat[:] += shift - self.camera_shift
+        self.camera_shift = shift
 
     def apply_mesh_mode(self, viewer: Any) -> None:
         """Skin shown or hidden, translucent with the skeleton (the caller holds the lock)."""
@@ -559,7 +587,7 @@ class InteractiveViewer:
                     self.data.mocap_pos,
                     self.data.mocap_quat,
                 )
-                mujoco.mj_kinematics(self.model, data)
+                self.kinematics(data)
                 renderer.offscreen.scene.flags[mujoco.mjtRndFlag.mjRND_WIREFRAME] = int(self.mesh_mode == "wireframe")
                 positions = self.skin.world_vertices()
             pixels = renderer.frame(data, [positions], [""], lambda scene: self.draw_target_frames(scene, data))
@@ -700,6 +728,7 @@ class InteractiveViewer:
                     "azimuth": float(cam.azimuth),
                     "elevation": float(cam.elevation),
                     "fovy": float(self.model.vis.global_.fovy),
+                    "track": self.track is not None,
                 },
                 "viewport": [int(viewport.width), int(viewport.height)] if viewport is not None else None,
                 "selected_body": int(viewer.perturb.select),
