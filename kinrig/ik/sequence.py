@@ -141,8 +141,10 @@ class Sequencer:
         iterations, status = 0, _WITHIN
         turn = float(angle_between(start_quats, goal_quats).max(initial=0.0)) * rows.length
         assert settings.max_substep is not None
-        fractions = substep_fractions(
-            max(longest_move(start, goal), turn), settings.max_substep, SUBSTEP_REACH * self.size
+        move = max(longest_move(start, goal), turn)
+        # a non-finite move (NaN in the pose) is one piece, which ends NON_FINITE without a step
+        fractions = (
+            substep_fractions(move, settings.max_substep, SUBSTEP_REACH * self.size) if math.isfinite(move) else [1.0]
         )
         for fraction in fractions:
             last = fraction == 1.0
