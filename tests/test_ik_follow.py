@@ -27,7 +27,7 @@ def models() -> dict[str, mujoco.MjModel]:
 def path(solver: IKSolver, seed: int, push: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """(targets (F, k, 3), orientations (F, k, 4)) of the handles along a smooth joint-space path around rest,
     handle 0's target pushed up to ``push`` sizes away over the middle (out of reach there), and the middle
-    frame repeated 16 times (held solves inside the sequence: the stall rule of kinrig.ik.solver ends them)."""
+    frame repeated 16 times (held solves inside the sequence: the stall rule of kinrig.ik.levenberg ends them)."""
     model = solver.model
     rng = np.random.default_rng(seed)
     phase = rng.uniform(0.0, 2.0 * np.pi, model.nv)

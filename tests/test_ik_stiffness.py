@@ -20,7 +20,7 @@ from kinrig.scene.session import MAX_SUBSTEP, POSTURE
 
 def one_step(model: mujoco.MjModel, handles: list[int], stiffness: np.ndarray, seed: int) -> tuple:
     """(step taken by the solver, J, r) for one undamped-error dls step from rest towards FK targets, the first
-    handle held at rest (with every handle moved, a solve starts relaxed to K = 1: kinrig.ik.solver)."""
+    handle held at rest (with every handle moved, a solve starts relaxed to K = 1: kinrig.ik.levenberg)."""
     solver = IKSolver(model, handles, alpha=0.05, error_damping=0.0, max_iters=1, stiffness=stiffness)
     data = mujoco.MjData(model)
     data.qpos[:] = rest_qpos(model) + np.radians(np.random.default_rng(seed).uniform(-10, 10, model.nv))

@@ -44,7 +44,7 @@ def viewer_solver(rig: Rig, model: mujoco.MjModel, stiffness: float | None = Non
 
 
 #: most iterations per frame on a whole-body path (every DOF moves, the wrist too): K = 1, and the default
-#: stiffness, which every frame of such a path relaxes from the first step (every handle moves: kinrig.ik.solver)
+#: stiffness, which every frame of such a path relaxes from the first step (every handle moves: kinrig.ik.levenberg)
 PATH_ITERATIONS = {1.0: 6, None: 6}
 
 
@@ -77,7 +77,7 @@ def assert_smooth(track: Track, size: float) -> None:
 
     With the default stiffness a whole-hand path (the wrist must turn every frame) used to switch from frame
     to frame between light-joint steps and relaxed ones (median second difference ~0.16 rad); now every
-    handle moves on every frame, so each frame is solved relaxed (kinrig.ik.solver, "Stiffness and pinning")
+    handle moves on every frame, so each frame is solved relaxed (kinrig.ik.levenberg, "Stiffness is a preference")
     and the angles are as smooth as with K = 1 (~0.008 rad)."""
     total = np.linalg.norm(track.errors, axis=1)  # ‖r‖ over all handles
     moved = np.linalg.norm((track.targets[1:] - track.targets[:-1]).reshape(len(total) - 1, -1), axis=1)

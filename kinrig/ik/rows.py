@@ -106,7 +106,7 @@ class Rows:
         self.orient_bodies = self.frame_bodies[oriented]
         self.turns = _ball_joints(oriented.size)
         #: the target orientations q_t are the ball joints' qpos, so mj_kinematics gives R_t (the bodies' xmat);
-        #: no MjData without orientation rows (making one costs as much as a tenth of a retargeting set-up)
+        #: no MjData without orientation rows (one is costly to make)
         self.turn_data = mujoco.MjData(self.turns) if oriented.size else None
         if self.turn_data is not None:
             self.goal_quats = self.turn_data.qpos.reshape(oriented.size, 4)

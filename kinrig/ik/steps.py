@@ -55,10 +55,9 @@ class DampedLeastSquares(StepRule):
     overhead: J is copied once into ``transposed`` (Jᵀ, C order), ``mju_sqrMatTD`` forms J·diag(w)·Jᵀ in
     ``gram`` (skipping the zeros of J: a handle's rows are zero outside its chain, ~3/4 of the armadillo's
     frame Jacobian), λ is added to its diagonal, ``mju_cholFactor`` / ``mju_cholSolve`` solve for y and
-    ``mju_mulMatVec`` gives Jᵀy. Measured on the armadillo's frame case (24 rows × 66 DOFs): 6.4 µs a step
-    instead of 7.4 µs with ``np.dot`` and LAPACK's ``dposv``. Not positive definite (a pivot below
-    ``MIN_PIVOT``: λ ≤ 0 on a singular J): least squares instead. The primal form (rows ≥ DOFs) keeps
-    LAPACK, which is faster on the larger system.
+    ``mju_mulMatVec`` gives Jᵀy (less overhead than ``np.dot`` and LAPACK's ``dposv``: docs/ik.md). Not
+    positive definite (a pivot below ``MIN_PIVOT``: λ ≤ 0 on a singular J): least squares instead. The primal
+    form (rows ≥ DOFs) keeps LAPACK, which is faster on the larger system.
     """
 
     name = "dls"

@@ -1,6 +1,6 @@
 """Per-DOF stiffness K of the IK step, and the default rule that makes posing local.
 
-The damped step of :mod:`kinrig.ik.solver` is ``(JᵀJ + λK) Δθ = Jᵀr`` with K = diag(k_d) > 0 — the course's
+The damped step of :mod:`kinrig.ik.joint_step` is ``(JᵀJ + λK) Δθ = Jᵀr`` with K = diag(k_d) > 0 — the course's
 Tikhonov term with a weight per DOF: a DOF of stiffness k moves as if the damping were k times larger, so
 stiff joints (the trunk) leave the work to light ones (the limb being dragged). K = I is the course's rule.
 
@@ -14,17 +14,10 @@ with h_j the number of the solver's handles that joint j moves (a joint handle i
 ancestors, a vertex handle by its skinning joints and their ancestors). A limb's own joints (h ≤ 1) keep
 k = 1; a spine carrying both arms is 100 times stiffer, a pelvis carrying five handles 10⁶. The solver
 relaxes the stiffness to 1 for a solve in which no handle is held, and within a solve when the light joints
-cannot make the move (see :mod:`kinrig.ik.solver`), so even that pelvis still turns when every target moves
+cannot make the move (see :mod:`kinrig.ik.levenberg`), so even that pelvis still turns when every target moves
 with the whole body.
 
-Why this rule: measured on the critter and the armadillo (``tools/bench.py ik``, ``collateral``): dragging
-one hand or foot by (0.05, 0, 0.08) × size with the viewer's settings, the joints outside that limb made
-33–63 % of all joint motion with K = I (the trunk turned and every other limb compensated to hold its
-target). Stiffness growing with the handle count takes that to ≤ 7 % on every drag its own limb can reach,
-on any rig, with no anatomy given: the trunk is exactly the set of joints shared by several handles. G = 10
-left 12–30 %, G = 30 up to 16 %; a rule on the joint's depth would also stiffen a long limb's upper joints,
-which the dragged limb needs; stiffness alone without the relaxation made whole-body targets (the
-benchmark's random poses, all five fingertips moved) converge slowly or not at all.
+Why this rule, and the measurements that chose G: docs/ik.md ("Stiffness is a preference").
 
 **Pinning** is k = ∞: the DOF is left out of the step entirely (its column scale below is 0).
 """
