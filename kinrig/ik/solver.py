@@ -31,16 +31,42 @@ from kinrig.core.naming import RigIndex
 from kinrig.core.pose import reset_to_rest, rest_qpos
 from kinrig.ik.handles import Handle, HandleSet, VertexHandle
 from kinrig.ik.joint_step import JointStep
-from kinrig.ik.levenberg import PieceSolver, piece_solver
+from kinrig.ik.levenberg import (
+    BOOST_DOWN,
+    BOOST_UP,
+    MAX_BOOST,
+    ORIENTATION_DAMPING,
+    RELAX_RATIO,
+    STALL,
+    PieceSolver,
+    piece_solver,
+)
 from kinrig.ik.limits import JointLimits
 from kinrig.ik.result import IKResult, Status, Track
 from kinrig.ik.rows import Rows
-from kinrig.ik.sequence import Sequencer
+from kinrig.ik.sequence import SUBSTEP_REACH, Sequencer
 from kinrig.ik.settings import ALPHA_SCALE, TOL_SCALE, IKSettings, model_size
 from kinrig.ik.steps import StepRule, make_rule
 from kinrig.ik.stiffness import dof_stiffness
 
-__all__ = ["ALPHA_SCALE", "TOL_SCALE", "IKResult", "IKSettings", "IKSolver", "Status", "Track", "model_size"]
+#: (the constants stay importable from here, where they were before the solver was split)
+__all__ = [
+    "ALPHA_SCALE",
+    "BOOST_DOWN",
+    "BOOST_UP",
+    "MAX_BOOST",
+    "ORIENTATION_DAMPING",
+    "RELAX_RATIO",
+    "STALL",
+    "SUBSTEP_REACH",
+    "TOL_SCALE",
+    "IKResult",
+    "IKSettings",
+    "IKSolver",
+    "Status",
+    "Track",
+    "model_size",
+]
 
 T = TypeVar("T")
 
