@@ -35,6 +35,7 @@ import numpy as np
 
 from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import KinrigError
+from kinrig.core.rotations import axis_angle_matrix
 from kinrig.retarget.names import LEG_PARTS, PAIR_PARTS
 
 Parts = list[tuple[str | None, str | None]]
@@ -96,10 +97,7 @@ class Alignment:
 
     def turns(self) -> FloatArray:
         """(F, 3, 3): H(t), the turn by ψ(t) about the character's up (Rodrigues)."""
-        up = self.up
-        cross = np.array([[0, -up[2], up[1]], [up[2], 0, -up[0]], [-up[1], up[0], 0]])
-        c, s = np.cos(self.heading), np.sin(self.heading)
-        return np.eye(3) + s[:, None, None] * cross + (1 - c)[:, None, None] * (cross @ cross)
+        return axis_angle_matrix(self.up, self.heading)
 
 
 def align(

@@ -25,9 +25,8 @@ import numpy as np
 from kinrig.core.arrays import FloatArray
 from kinrig.core.naming import RigIndex
 from kinrig.core.rig import Rig
-from kinrig.core.rotations import euler_matrix
+from kinrig.core.rotations import euler_angles, euler_matrix, matrix_angle, quat_angle_from_dot
 from kinrig.ik import IKSolver
-from kinrig.io.bvh import axis_rotations
 
 #: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
 TOL_SCALE = 1e-3
@@ -172,18 +171,8 @@ class RootTurn:
         """The turned copy of poses ``qpos`` (T, nq), one turn per frame."""
         out = qpos.copy()
         angles = qpos[:, self.address]
-        current = np.broadcast_to(np.eye(3), (len(qpos), 3, 3))
-        for axis in self.order:  # R_euler = R_c · R_b · R_a for order abc
-            current = axis_rotations("xyz".index(axis), np.degrees(angles[:, "xyz".index(axis)])) @ current
-        turned = self.turns @ current
-        i, j, k = (
-            "xyz".index(a) for a in self.order
-        )  # the inverse of euler_matrix (kinrig.core.rotations.euler_angles)
-        s = 1.0 if self.order in ("xyz", "yzx", "zxy") else -1.0
-        first = np.empty_like(angles)
-        first[:, j] = np.arcsin(np.clip(-s * turned[:, k, i], -1.0, 1.0))
-        first[:, i] = np.arctan2(s * turned[:, k, j], turned[:, k, k])
-        first[:, k] = np.arctan2(s * turned[:, j, i], turned[:, i, i])
+        first = euler_angles(self.turns @ euler_matrix(angles, self.order), self.order)
+        i, j, k = ("xyz".index(a) for a in self.order)
         second = first.copy()
         second[:, [i, k]] += np.pi
         second[:, j] = np.pi - first[:, j]
@@ -197,9 +186,7 @@ class RootTurn:
 
     def heading_change(self) -> FloatArray:
         """(T,) radians: the turn from each frame's H to the next (0 for the first frame)."""
-        relative = (self.headings[:-1] * self.headings[1:]).sum(axis=(1, 2))  # trace(H_tᵀ H_t+1)
-        angles = np.arccos(np.clip((relative - 1) / 2, -1.0, 1.0))
-        return np.concatenate([[0.0], angles])
+        return np.concatenate([[0.0], matrix_angle(self.headings[:-1], self.headings[1:])])
 
 
 def _turn_distance(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -213,8 +200,8 @@ def capture_turns(local: FloatArray) -> FloatArray:
     quaternion is the same rotation)."""
     if len(local) < 2:
         return np.zeros(0)
-    cosine = np.abs(np.einsum("fjk,fjk->fj", local[:-1], local[1:])).min(axis=1)  # einsum: 3× a product-sum here
-    return np.degrees(2 * np.arccos(np.clip(cosine, -1.0, 1.0)))
+    smallest = np.abs(np.einsum("fjk,fjk->fj", local[:-1], local[1:])).min(axis=1)  # the largest turn: one arccos
+    return np.degrees(quat_angle_from_dot(smallest))
 
 
 def capture_jumps(source_turns: FloatArray) -> np.ndarray:
