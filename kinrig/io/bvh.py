@@ -1,4 +1,4 @@
-"""BVH motion capture files: the reader, and forward kinematics of every frame at once.
+"""BVH motion capture files: the reader, and the :class:`Motion` it returns.
 
 Format (Biovision Hierarchy). ``HIERARCHY``, then one ``ROOT name { … }`` block; each joint block holds
 ``OFFSET x y z`` (the joint's origin in its parent's frame, in the file's units), ``CHANNELS n c₁ … cₙ``
@@ -7,43 +7,23 @@ usual, on any joint), then child ``JOINT name { … }`` blocks or one ``End Site
 ``MOTION``, ``Frames: F``, ``Frame Time: dt`` (seconds) and F lines of channel values in block order
 (angles in degrees). Tokens are separated by any whitespace (spaces, tabs, CR LF line ends).
 
-Forward kinematics. A joint's local rotation is the product of its rotation channels **in the order they are
-listed**, the first leftmost (intrinsic rotations: for ``Zrotation Yrotation Xrotation``,
-``R = R_z(θz) · R_y(θy) · R_x(θx)``); its local translation is ``OFFSET`` plus its position channels (zero
-without them). World frames follow parent first::
-
-    R_j = R_parent · R_local,    p_j = p_parent + R_parent · t_local.
-
-:meth:`Motion.forward` computes this for all frames at once, all joints of one depth at a time, with the
-rotations as unit quaternions (products and rotations of whole (J, F) arrays of components: 4 numbers a
-rotation instead of 9, and no small-matrix products); only the world rotations :meth:`Motion.forward` returns
-become matrices. The joints are put in depth order once per skeleton, so one depth's joints are a slice of
-the component arrays (views, not gathers and scatters), and the local rotations of all joints with the same
-channel axes are built together (in place where they fill consecutive slots, the usual case); End Sites
-come last, all in one step. Products are written in place (``out=``) and there are few large temporaries
-(a fresh page of a large array is a page fault, ~a third of the time here). The walk's 524 frames of 38
-joints: :meth:`Motion.kinematics` ~2.7 ms and :meth:`Motion.positions_and_local` (no world rotations put
-into file order) ~2.4 ms, against ~4.4 ms of the per-depth gather-and-scatter version before it (best of
-100, interleaved in one process, on this shared 2-core machine; 1.8 ms against 2.8 ms where malloc keeps
-its pages) and ~10 ms with (F, 3, 3) matrix products. Of that, cos and sin of the 47,000 half angles are
-~0.35 ms, and each depth's ~60 small array operations (~2,000 numbers each) most of the rest.
-
 ``End Site`` blocks become joints without channels named ``<parent>_End`` (the tip of a head, a finger or a
 toe: what a retargeter maps a head-top handle to), flagged in :attr:`Motion.end`. Every defect raises one
-:class:`~kinrig.core.errors.InputError` ``file:line: message``.
+:class:`~kinrig.core.errors.InputError` ``file:line: message``. The world frames of every joint in every frame
+are :mod:`kinrig.io.bvh_kinematics`'s.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from kinrig.core.arrays import FloatArray, IntArray
 from kinrig.core.errors import InputError
+from kinrig.core.rotations import quat_to_matrix
+from kinrig.io.bvh_kinematics import forward_kinematics
 from kinrig.io.textfile import is_number, read_text
 
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
@@ -90,7 +70,7 @@ class Motion:
         """(positions (F, J, 3), rotations (F, J, 3, 3)): world frames of every joint in every frame
         (``frames`` selects some; default all)."""
         positions, rotations, _ = self.kinematics(frames)
-        return positions, quaternion_matrices(rotations)
+        return positions, quat_to_matrix(rotations, normalise=False)
 
     def kinematics(self, frames: slice | IntArray | None = None) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(positions (F, J, 3), rotations (F, J, 4), local rotations (F, J, 4)): :meth:`forward` with the
@@ -103,7 +83,7 @@ class Motion:
 
     def positions_and_local(self, frames: slice | IntArray | None = None) -> tuple[FloatArray, FloatArray]:
         """(positions (F, J, 3), local rotations (F, J, 4)): :meth:`kinematics` without the world rotations
-        (what retargeting reads; putting them into frame-major file order is a tenth of the FK's time)."""
+        (what retargeting reads)."""
         values = self.values if frames is None else self.values[frames]
         positions, _, local = forward_kinematics(
             self.parents, self.offsets, self.channels, self.first, values, world=False
@@ -114,224 +94,6 @@ class Motion:
         """(J, 3) joint positions with every channel zero (the skeleton as its OFFSETs draw it)."""
         zero = np.zeros((1, self.values.shape[1]))
         return forward_kinematics(self.parents, self.offsets, self.channels, self.first, zero, world=False)[0][0]
-
-
-def axis_rotations(axis: int, degrees: FloatArray) -> FloatArray:
-    """(F, 3, 3) right-handed rotations about axis 0/1/2 (x/y/z) by ``degrees`` (F,)."""
-    angle = np.radians(degrees)
-    c, s = np.cos(angle), np.sin(angle)
-    out = np.zeros((angle.size, 3, 3))
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]  # the plane the rotation turns: (y, z), (z, x), (x, y)
-    out[:, axis, axis] = 1.0
-    out[:, i, i] = c
-    out[:, j, j] = c
-    out[:, i, j] = -s
-    out[:, j, i] = s
-    return out
-
-
-def quaternion_matrices(quaternions: FloatArray) -> FloatArray:
-    """(..., 3, 3) rotation matrices of unit quaternions (..., 4) (w, x, y, z)."""
-    w, x, y, z = np.moveaxis(quaternions, -1, 0)
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
-    rows = [
-        [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)],
-        [2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)],
-        [2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)],
-    ]
-    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
-
-
-#: q = a ⊗ b component by component, each a sum of terms (index into a, index into b, sign) in the order of
-#: w = a_w b_w − a_x b_x − a_y b_y − a_z b_z (and x, y, z as in quaternion algebra), so that it rounds as written
-_PRODUCT = (
-    ((0, 0, 1), (1, 1, -1), (2, 2, -1), (3, 3, -1)),
-    ((0, 1, 1), (1, 0, 1), (2, 3, 1), (3, 2, -1)),
-    ((0, 2, 1), (1, 3, -1), (2, 0, 1), (3, 1, 1)),
-    ((0, 3, 1), (1, 2, 1), (2, 1, -1), (3, 0, 1)),
-)
-
-
-@dataclass(frozen=True)
-class _Plan:
-    """How the FK of one skeleton runs. Slots: the joints in depth order (the joints of one depth are a
-    slice), then the leaves without rotation channels (End Sites: their frames follow from their parents'
-    once the rest is known, all in one step); the joints with rotation channels grouped by their axes."""
-
-    order: IntArray  # (J,) slot -> file joint
-    roots: int  # slots 0 .. roots - 1 hold the joints of depth 0
-    #: each step after the roots: (first slot, end slot, its joints' parents: a slice of slots where they are
-    #: consecutive, else their slots, and whether no joint of it has rotation channels)
-    levels: list[tuple[int, int, slice | IntArray, bool]]
-    groups: list[tuple[tuple[int, ...], IntArray, IntArray]]  # (axes, slots, columns (turns, joints))
-    fixed: IntArray  # slots of the joints without rotation channels
-    positions: list[tuple[int, int, int]]  # (axis, slot, column) of each position channel
-
-
-@lru_cache(maxsize=16)
-def _plan(parents: tuple[int, ...], channels: tuple[tuple[str, ...], ...], first: tuple[int, ...]) -> _Plan:
-    count = len(parents)
-    depth = [0] * count
-    for j, parent in enumerate(parents):  # parents come first in a BVH file
-        depth[j] = depth[parent] + 1 if parent >= 0 else 0
-    rotating = [any(name.endswith("rotation") for name in names) for names in channels]
-    parent_of_some = {parent for parent in parents if parent >= 0}
-    tail = [j for j in range(count) if depth[j] > 0 and not rotating[j] and j not in parent_of_some]
-    chain = sorted(set(range(count)) - set(tail), key=lambda j: (depth[j], j))
-    order = np.array(chain + tail, dtype=np.int64)
-    inverse = np.empty_like(order)
-    inverse[order] = np.arange(count)
-    parent_array = np.array(parents, dtype=np.int64)
-
-    def step(start: int, stop: int) -> tuple[int, int, slice | IntArray, bool]:
-        parent_slots = inverse[parent_array[order[start:stop]]]
-        low = int(parent_slots[0])
-        consecutive = np.array_equal(parent_slots, np.arange(low, low + stop - start))
-        parents_at = slice(low, low + stop - start) if consecutive else parent_slots  # a slice: views, no gathers
-        return start, stop, parents_at, not any(rotating[j] for j in order[start:stop].tolist())
-
-    chain_depth = [depth[j] for j in chain]
-    roots = chain_depth.count(0)
-    levels = [
-        step(chain_depth.index(level), len(chain_depth) - chain_depth[::-1].index(level))
-        for level in range(1, max(chain_depth, default=0) + 1)
-    ]
-    if tail:
-        levels.append(step(len(chain), count))
-    members: dict[tuple[int, ...], list[tuple[int, list[int]]]] = {}  # axes -> (slot, their columns)
-    positions, fixed = [], []
-    for slot, j in enumerate(order.tolist()):
-        axes, columns = [], []
-        for k, name in enumerate(channels[j]):
-            if name.endswith("rotation"):
-                axes.append("XYZ".index(name[0]))
-                columns.append(first[j] + k)
-            else:
-                positions.append(("XYZ".index(name[0]), slot, first[j] + k))
-        if axes:
-            members.setdefault(tuple(axes), []).append((slot, columns))
-        else:
-            fixed.append(slot)
-    groups = [
-        (axes, np.array([slot for slot, _ in group]), np.array([columns for _, columns in group]).T)
-        for axes, group in members.items()
-    ]
-    return _Plan(order, roots, levels, groups, np.array(fixed, dtype=np.int64), positions)
-
-
-def _local_rotations(plan: _Plan, values: FloatArray) -> FloatArray:
-    """(4, J, F) each joint's rotation (in depth order) in its parent's frame as unit quaternions: the
-    product of its rotation channels in listed order, built as q ← q ⊗ (cos ½θ, sin ½θ · e_k) for each
-    listed channel (axis e_k, angle θ), for all joints with the same channel axes at once: with (k, i, j)
-    cyclic, w ← w c − q_k s, q_k ← q_k c + w s, q_i ← q_i c + q_j s, q_j ← q_j c − q_i s (c, s of ½θ)."""
-    frames = values.shape[0]
-    local = np.empty((4, plan.order.size, frames))
-    local[:, plan.fixed] = 0.0
-    local[0, plan.fixed] = 1.0
-    scale = math.radians(1.0) / 2  # ½θ = radians(θ) / 2, exactly
-    for axes, slots, columns in plan.groups:
-        low = int(slots[0])
-        in_place = np.array_equal(slots, np.arange(low, low + slots.size))  # the usual case: one group
-        q = local[:, low : low + slots.size] if in_place else np.empty((4, slots.size, frames))
-        c, t1, t2 = np.empty((3, slots.size, frames))
-        for turn, k in enumerate(axes):
-            half = np.multiply(values.T[columns[turn]], scale)
-            i, j = (k + 1) % 3 + 1, (k + 2) % 3 + 1
-            w, qk, qi, qj = q[0], q[k + 1], q[i], q[j]
-            if turn == 0:  # q is 1: the product is the channel's own quaternion
-                np.cos(half, out=w)
-                np.sin(half, out=qk)
-                qi[:] = 0.0
-                qj[:] = 0.0
-                continue
-            np.cos(half, out=c)
-            s = np.sin(half, out=half)
-            np.multiply(w, s, out=t1)
-            np.multiply(qk, s, out=t2)
-            w *= c
-            w -= t2  # w c − q_k s
-            qk *= c
-            qk += t1  # q_k c + w s
-            np.multiply(qi, s, out=t1)
-            np.multiply(qj, s, out=t2)
-            qi *= c
-            qi += t2  # q_i c + q_j s
-            qj *= c
-            qj -= t1  # q_j c − q_i s
-        if not in_place:
-            local[:, slots] = q
-    return local
-
-
-def forward_kinematics(
-    parents: IntArray,
-    offsets: FloatArray,
-    channels: list[tuple[str, ...]],
-    first: IntArray,
-    values: FloatArray,
-    world: bool = True,
-) -> tuple[FloatArray, FloatArray | None, FloatArray]:
-    """World positions (F, J, 3) and rotations (None unless ``world``), and local rotations, as unit
-    quaternions (F, J, 4) (w, x, y, z), for channel ``values`` (F, C) (module docstring), all joints of one
-    depth at once:
-    q_j = q_parent ⊗ q_local, p_j = p_parent + R(q_parent) t_local, t_local the OFFSET plus the position
-    channels. The joints are put in depth order once, so that each depth's joints are a slice."""
-    plan = _plan(tuple(parents.tolist()), tuple(channels), tuple(first.tolist()))
-    frames, joints, roots = values.shape[0], plan.order.size, plan.roots
-    local = _local_rotations(plan, values)
-    rest = offsets[plan.order].T[:, :, None]  # (3, J, 1)
-    moving = any(slot >= roots for _, slot, _ in plan.positions)
-    translations = np.repeat(rest, frames, axis=2) if moving else rest  # (3, J, F or 1)
-    positions = np.empty((3, joints, frames))
-    positions[:, :roots] = rest[:, :roots]
-    for axis, slot, column in plan.positions:
-        (positions if slot < roots else translations)[axis, slot] += values[:, column]
-    rotations = np.empty((4, joints, frames))  # world rotations
-    rotations[:, :roots] = local[:, :roots]
-    doubled = 2 * translations  # c = 2 v × t = v × 2t, exactly
-    width = max((stop - start for start, stop, _, _ in plan.levels), default=0)
-    scratch, cross = np.empty((width, frames)), np.empty((3, width, frames))
-    for start, stop, parent_slots, fixed in plan.levels:
-        n = stop - start
-        a, p = rotations[:, parent_slots], positions[:, parent_slots]  # views where the parents are consecutive
-        aw, ax, ay, az = a
-        q = rotations[:, start:stop]
-        if fixed:  # no rotation channels: q = a ⊗ 1 = a
-            q[...] = a
-        else:
-            tmp = scratch[:n]
-            for row, terms in enumerate(_PRODUCT):
-                out = q[row]
-                (i, j, _), *others = terms
-                np.multiply(a[i], local[j, start:stop], out=out)
-                for i, j, sign in others:
-                    np.multiply(a[i], local[j, start:stop], out=tmp)
-                    (np.add if sign > 0 else np.subtract)(out, tmp, out=out)
-        # R(a) t = t + w c + v × c with c = 2 v × t
-        tmp = scratch[:n]
-        tx, ty, tz = translations[:, start:stop]
-        sx, sy, sz = doubled[:, start:stop]
-        cx, cy, cz = cross[:, :n]
-        np.subtract(np.multiply(ay, sz, out=cx), np.multiply(az, sy, out=tmp), out=cx)
-        np.subtract(np.multiply(az, sx, out=cy), np.multiply(ax, sz, out=tmp), out=cy)
-        np.subtract(np.multiply(ax, sy, out=cz), np.multiply(ay, sx, out=tmp), out=cz)
-        for out, t, parent, c0, c1, v1, c2, v2 in (
-            (positions[0, start:stop], tx, p[0], cx, cz, ay, cy, az),
-            (positions[1, start:stop], ty, p[1], cy, cx, az, cz, ax),
-            (positions[2, start:stop], tz, p[2], cz, cy, ax, cx, ay),
-        ):
-            np.add(t, np.multiply(aw, c0, out=tmp), out=out)
-            np.add(out, np.multiply(v1, c1, out=tmp), out=out)
-            np.subtract(out, np.multiply(v2, c2, out=tmp), out=out)
-            np.add(parent, out, out=out)
-
-    def frame_major(array: FloatArray) -> FloatArray:
-        out = np.empty((frames, joints, array.shape[0]))
-        out.transpose(2, 1, 0)[:, plan.order] = array  # back to file order: a scatter, no temporary
-        return out
-
-    return frame_major(positions), frame_major(rotations) if world else None, frame_major(local)
 
 
 class _Tokens:
