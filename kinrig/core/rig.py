@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from kinrig.core.arrays import FloatArray, IntArray
-from kinrig.core.rotations import AXES, euler_matrices
+from kinrig.core.rotations import AXES, euler_matrices, euler_matrix
 
 
 @dataclass(frozen=True)
@@ -138,17 +138,15 @@ class Rig:
             stack.extend(self.children(joint))
         return sorted(found)
 
-    def local_transforms(self, euler_deg: FloatArray | None = None) -> FloatArray:
-        """(n, 4, 4) local transforms [R_orient · R_euler | t] for Euler angles in degrees (default: rest).
+    def local_rotations(self, euler: FloatArray) -> FloatArray:
+        """(…, n, 3, 3) each joint's rotation in its parent's frame, R_orient · R_euler, for Euler angles
+        (…, n, 3) in radians (:func:`kinrig.core.rotations.euler_matrices`: all joints at once)."""
+        return euler_matrix(np.radians(self.joint_orients_deg), "xyz") @ euler_matrices(euler, self.rotate_orders)
 
-        All joints at once (:func:`kinrig.core.rotations.euler_matrices`: the same products as one
-        :func:`~kinrig.core.rotations.euler_matrix` a joint, so the same numbers, ~3x faster)."""
-        euler = np.radians(self.rest_euler_deg if euler_deg is None else euler_deg)
-        orients = np.radians(self.joint_orients_deg)
+    def local_transforms(self, euler_deg: FloatArray | None = None) -> FloatArray:
+        """(n, 4, 4) local transforms [R_orient · R_euler | t] for Euler angles in degrees (default: rest)."""
         local = np.tile(np.eye(4), (self.num_joints, 1, 1))
-        local[:, :3, :3] = euler_matrices(orients, ["xyz"] * self.num_joints) @ euler_matrices(
-            euler, self.rotate_orders
-        )
+        local[:, :3, :3] = self.local_rotations(np.radians(self.rest_euler_deg if euler_deg is None else euler_deg))
         local[:, :3, 3] = self.rest_translations
         return local
 

@@ -15,38 +15,9 @@ import numpy as np
 
 from kinrig.core.arrays import FloatArray
 from kinrig.core.rig import Rig
-from kinrig.core.rotations import AXES
-from kinrig.io.gltf import local_quaternions
+from kinrig.core.rotations import AXES, euler_angles
 
 _CHANNEL = {"x": "Xrotation", "y": "Yrotation", "z": "Zrotation"}
-
-
-def listed_angles(rotation: FloatArray, listed: str) -> FloatArray:
-    """Angles (…, 3) (radians, in ``listed`` order) with R = R_l0(a0) · R_l1(a1) · R_l2(a2) for rotations (…, 3, 3).
-
-    For distinct axes i, j, k = ``listed`` with parity s (+1 for xyz, yzx, zxy):
-    a1 = asin(s·R[i,k]), a0 = atan2(−s·R[j,k], R[k,k]), a2 = atan2(−s·R[i,j], R[i,i]).
-    """
-    i, j, k = (AXES.index(a) for a in listed)
-    s = 1.0 if listed in ("xyz", "yzx", "zxy") else -1.0
-    r = np.asarray(rotation)
-    middle = np.arcsin(np.clip(s * r[..., i, k], -1.0, 1.0))
-    first = np.arctan2(-s * r[..., j, k], r[..., k, k])
-    last = np.arctan2(-s * r[..., i, j], r[..., i, i])
-    return np.stack([first, middle, last], axis=-1)
-
-
-def quat_matrices(quats: FloatArray) -> FloatArray:
-    """Rotation matrices (…, 3, 3) of unit quaternions (…, 4) (w, x, y, z)."""
-    w, x, y, z = np.moveaxis(np.asarray(quats), -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
-        ],
-        axis=-2,
-    )
 
 
 def bvh_text(
@@ -66,15 +37,16 @@ def bvh_text(
     lines = ["HIERARCHY"]
     translation = np.tile(rig.rest_translations[rig.root], (frames, 1)) if root is None else np.asarray(root)
 
-    local = quat_matrices(local_quaternions(rig, euler))  # (T, n, 3, 3): R_orient · R_euler
+    local = rig.local_rotations(euler)  # (T, n, 3, 3): R_orient · R_euler
 
     def channels(j: int) -> tuple[str, FloatArray]:
-        listed = rig.rotate_orders[j][::-1]
+        order = rig.rotate_orders[j]
+        listed = order[::-1]
         rotation = local[:, j]
         if j == rig.root:
             rotation = g @ rotation
-        angles = np.degrees(np.unwrap(listed_angles(rotation, listed), axis=0))
-        return " ".join(_CHANNEL[a] for a in listed), angles
+        angles = euler_angles(rotation, order)[:, [AXES.index(a) for a in listed]]
+        return " ".join(_CHANNEL[a] for a in listed), np.degrees(np.unwrap(angles, axis=0))
 
     def write(j: int, depth: int) -> None:
         pad = "  " * depth

@@ -37,7 +37,7 @@ from kinrig.core.arrays import FloatArray, IntArray
 from kinrig.core.errors import KinrigError
 from kinrig.core.normals import vertex_normals
 from kinrig.core.rig import Rig
-from kinrig.core.rotations import AXES, axis_rotation, euler_matrix, matrix_to_quat
+from kinrig.core.rotations import axis_rotation, euler_matrix, euler_to_quat, matrix_to_quat, quat_multiply
 from kinrig.io.atomic import write_bytes_atomic
 
 #: From MuJoCo's (and kinrig's viewer's) z-up to glTF's y-up: −90° about x, (x, y, z) → (x, z, −y).
@@ -52,36 +52,14 @@ _COMPONENTS[np.dtype(np.uint32)] = _UINT
 _TYPES = {1: "SCALAR", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
 
 
-def quat_mul(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Hamilton products a ⊗ b of quaternions (w, x, y, z), broadcast over leading axes."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
 def local_quaternions(rig: Rig, euler: FloatArray) -> FloatArray:
-    """(…, n, 4) quaternions (w, x, y, z) of R_orient · R_euler for Euler angles (…, n, 3) in radians."""
+    """(…, n, 4) quaternions (w, x, y, z) of R_orient · R_euler for Euler angles (…, n, 3) in radians:
+    q = q_orient ⊗ q_euler."""
     euler = np.asarray(euler, dtype=np.float64)
+    orients = matrix_to_quat(euler_matrix(np.radians(rig.joint_orients_deg), "xyz"))  # (n, 4)
     out = np.empty((*euler.shape[:-1], 4))
     for j, order in enumerate(rig.rotate_orders):
-        q = np.broadcast_to(
-            matrix_to_quat(euler_matrix(np.radians(rig.joint_orients_deg[j]), "xyz")), out[..., j, :].shape
-        )
-        for axis in reversed(order):  # R_euler = R_c · R_b · R_a: the first axis acts first, stands rightmost
-            half = 0.5 * euler[..., j, AXES.index(axis)]
-            turn = np.zeros((*half.shape, 4))
-            turn[..., 0] = np.cos(half)
-            turn[..., 1 + AXES.index(axis)] = np.sin(half)
-            q = quat_mul(q, turn)
-        out[..., j, :] = q
+        out[..., j, :] = quat_multiply(orients[j], euler_to_quat(euler[..., j, :], order))
     return out
 
 
@@ -213,7 +191,7 @@ def gltf_document(
     inverse_bind[:, 3, 3] = 1.0
     ibm = buffer.add(inverse_bind.transpose(0, 2, 1).reshape(n, 16).astype(np.float32))  # column-major
     node_quats = local_quaternions(rig, np.radians(rig.rest_euler_deg) if pose is None else pose)
-    node_quats[rig.root] = quat_mul(g_quat, node_quats[rig.root])
+    node_quats[rig.root] = quat_multiply(g_quat, node_quats[rig.root])
     translations = rig.rest_translations.copy()
     translations[rig.root] = g @ translations[rig.root]
     nodes: list[dict[str, Any]] = []
@@ -256,7 +234,7 @@ def gltf_document(
             raise KinrigError("clip frames are closer than float32 seconds can tell apart")
         when = buffer.add(seconds, bounds=True)
         quats = local_quaternions(rig, euler)  # (T, n, 4)
-        quats[:, rig.root] = quat_mul(g_quat, quats[:, rig.root])
+        quats[:, rig.root] = quat_multiply(g_quat, quats[:, rig.root])
         samplers: list[dict[str, Any]] = []
         channels: list[dict[str, Any]] = []
         for j in range(n):
