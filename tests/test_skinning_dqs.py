@@ -7,13 +7,8 @@ import pytest
 
 from kinrig.core.rig import SkinWeights
 from kinrig.core.rotations import euler_matrix, matrix_to_quat, quat_to_matrix
-from kinrig.skinning.dqs import (
-    BLEND_COLUMNS,
-    DualQuaternionBlend,
-    JointDualQuaternions,
-    dual_quaternions,
-    rotation_quaternions,
-)
+from kinrig.core.rotations import matrix_to_quat as rotation_quaternions
+from kinrig.skinning.dqs import BLEND_COLUMNS, DualQuaternionBlend, JointDualQuaternions, dual_quaternions
 
 
 def random_rotations(count: int, seed: int) -> np.ndarray:

@@ -40,57 +40,18 @@ from numpy.typing import DTypeLike, NDArray
 
 from kinrig.core.arrays import RealArray
 from kinrig.core.rig import SkinWeights
+from kinrig.core.rotations import matrix_to_quat, quat_conjugate, quat_left_matrix, quat_right_matrix
 from kinrig.skinning.lbs import LinearBlend
-
-# K = 4 q qᵀ as a linear function of (1, m00, m01, …, m22) for a rotation matrix m and its quaternion q.
-_K_TERMS = {
-    (0, 0): {0: 1, 1: 1, 5: 1, 9: 1},
-    (1, 1): {0: 1, 1: 1, 5: -1, 9: -1},
-    (2, 2): {0: 1, 1: -1, 5: 1, 9: -1},
-    (3, 3): {0: 1, 1: -1, 5: -1, 9: 1},
-    (0, 1): {8: 1, 6: -1},  # 4wx = m21 − m12
-    (0, 2): {3: 1, 7: -1},  # 4wy = m02 − m20
-    (0, 3): {4: 1, 2: -1},  # 4wz = m10 − m01
-    (1, 2): {2: 1, 4: 1},  # 4xy = m01 + m10
-    (1, 3): {3: 1, 7: 1},  # 4xz = m02 + m20
-    (2, 3): {6: 1, 8: 1},  # 4yz = m12 + m21
-}
-_K_MATRIX = np.zeros((10, 16))
-for (_a, _b), _terms in _K_TERMS.items():
-    for _feature, _coefficient in _terms.items():
-        _K_MATRIX[_feature, 4 * _a + _b] = _K_MATRIX[_feature, 4 * _b + _a] = _coefficient
-_K_LINEAR, _K_CONSTANT = _K_MATRIX[1:], _K_MATRIX[0]
-_K_DIAGONAL = np.array([0, 5, 10, 15])
-
-# L(b) with (0, b) ⊗ q = L(b) q, as indices into (0, b_x, b_y, b_z, −b_x, −b_y, −b_z):
-#   (0, b) ⊗ (w, v) = (−b·v, w b + b × v)
-_L_PATTERN = np.array([0, 4, 5, 6, 1, 0, 6, 2, 2, 3, 0, 4, 3, 5, 1, 0])
-
-
-def rotation_quaternions(linear: RealArray) -> RealArray:
-    """Unit quaternions (w, x, y, z), shape (n, 4), of rotation matrices ``linear`` (n, 3, 3).
-
-    The batched form of Shepperd's method: K = 4 q qᵀ is linear in the matrix entries; its row with the
-    largest diagonal entry is the best-conditioned multiple of q.
-    """
-    n = linear.shape[0]
-    k = linear.reshape(n, 9) @ _K_LINEAR
-    k += _K_CONSTANT
-    best = np.argmax(k[:, _K_DIAGONAL], axis=1)
-    q = k.reshape(n, 4, 4)[np.arange(n), best]
-    q /= np.sqrt(np.einsum("ni,ni->n", q, q))[:, None]
-    return q
 
 
 def dual_quaternions(linear: RealArray, offset: RealArray) -> RealArray:
     """(n, 8) unit dual quaternions [q_r | q_d] of rigid maps p ↦ A p + b:  q_d = ½ (0, b) ⊗ q_r."""
     n = linear.shape[0]
     q = np.empty((n, 8))
-    q[:, :4] = real = rotation_quaternions(linear)
-    entries = np.zeros((n, 7))
-    entries[:, 1:4] = 0.5 * offset
-    entries[:, 4:] = -entries[:, 1:4]
-    np.einsum("nij,nj->ni", entries[:, _L_PATTERN].reshape(n, 4, 4), real, out=q[:, 4:])
+    q[:, :4] = real = matrix_to_quat(linear)
+    pure = np.zeros((n, 4))
+    pure[:, 1:] = 0.5 * offset
+    np.einsum("nij,nj->ni", quat_left_matrix(pure), real, out=q[:, 4:])  # L(½ (0, b)) q_r
     return q
 
 
@@ -102,20 +63,6 @@ BLEND_COLUMNS = _BLEND_COLUMNS
 _NONE = np.zeros(0, dtype=np.int64)
 #: row of the (12, V) affine layout for coefficient (k, i): k = 0 → L_ii, 1 → L_i,i+1, 2 → L_i,i+2, 3 → t_i
 MAP_ROWS = np.array([4 * i + (i + k) % 3 if k < 3 else 4 * i + 3 for k in range(4) for i in range(3)])
-
-
-def _right(c: RealArray) -> RealArray:
-    """(n, 4, 4) matrices with q ⊗ c = _right(c) q for quaternions ``c`` (n, 4)."""
-    w, x, y, z = c.T
-    rows = ([w, -x, -y, -z], [x, w, z, -y], [y, -z, w, x], [z, y, -x, w])
-    return np.stack([np.stack(row, axis=-1) for row in rows], axis=1)
-
-
-def _left(c: RealArray) -> RealArray:
-    """(n, 4, 4) matrices with c ⊗ q = _left(c) q for quaternions ``c`` (n, 4)."""
-    w, x, y, z = c.T
-    rows = ([w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w])
-    return np.stack([np.stack(row, axis=-1) for row in rows], axis=1)
 
 
 class JointDualQuaternions:
@@ -135,15 +82,14 @@ class JointDualQuaternions:
         self, rest_quaternions: RealArray, rest_positions: RealArray, columns: NDArray[np.integer] | None = None
     ) -> None:
         n = rest_quaternions.shape[0]
-        conjugate = np.asarray(rest_quaternions, dtype=np.float64) * [1.0, -1.0, -1.0, -1.0]
-        rotate = _right(conjugate)  # q ↦ q_r
+        rotate = quat_right_matrix(quat_conjugate(rest_quaternions))  # q ↦ q_r
         pure = np.zeros((n, 4))
         pure[:, 1:] = rest_positions
         fixed = np.zeros((n, 8, 4, 4))  # [row of (q_r | q_d), entry a of (1, t), entry b of q]
         fixed[:, :4, 0] = rotate
-        fixed[:, 4:, 0] = -0.5 * (_right(pure) @ rotate)
+        fixed[:, 4:, 0] = -0.5 * (quat_right_matrix(pure) @ rotate)
         for a in range(1, 4):
-            fixed[:, 4:, a] = 0.5 * (_left(np.eye(4)[[a] * n]) @ rotate)
+            fixed[:, 4:, a] = 0.5 * (quat_left_matrix(np.eye(4)[[a] * n]) @ rotate)
         columns = np.arange(8) if columns is None else np.asarray(columns)
         self._fixed = np.ascontiguousarray(fixed.reshape(n, 8, 16)[:, columns])
         self._homogeneous = np.ones((n, 4))  # (1, t)
