@@ -42,7 +42,7 @@ import numpy as np
 from implicit_surface import Ellipsoid, HalfSpace, RoundCone, Step, mesh, signed_volume, sphere
 
 from kinrig.core.rig import JointLimit, Rig, SkinWeights
-from kinrig.core.rotations import euler_matrix
+from kinrig.core.rotations import euler_angles, euler_matrix
 from kinrig.io.bundle import write_bundle
 from kinrig.io.model import write_model
 from kinrig.skinning.weights import bone_heat_weights
@@ -203,14 +203,6 @@ def bone_frame(spec: JointSpec) -> np.ndarray:
     return orthonormal_frame(np.subtract(spec.aim, spec.position), spec.hint)
 
 
-def xyz_angles(rotation: np.ndarray) -> np.ndarray:
-    """Angles (θx, θy, θz) in degrees with R = Rz·Ry·Rx (the orient convention), |θy| < 90°."""
-    theta_y = np.arcsin(np.clip(-rotation[2, 0], -1.0, 1.0))
-    theta_x = np.arctan2(rotation[2, 1], rotation[2, 2])
-    theta_z = np.arctan2(rotation[1, 0], rotation[0, 0])
-    return np.degrees([theta_x, theta_y, theta_z])
-
-
 def build_skeleton(specs: list[JointSpec]) -> Rig:
     """The rig (no mesh yet): parents, translations, rest angles and orients as in the module docstring."""
     index = {s.name: i for i, s in enumerate(specs)}
@@ -222,7 +214,7 @@ def build_skeleton(specs: list[JointSpec]) -> Rig:
         parent_frame = np.eye(3) if parents[i] < 0 else frames[parents[i]]
         parent_position = np.zeros(3) if parents[i] < 0 else np.asarray(specs[parents[i]].position)
         orient = parent_frame.T @ frames[i] @ euler_matrix(np.radians(rest[i]), s.order).T
-        orients[i] = xyz_angles(orient)
+        orients[i] = np.degrees(euler_angles(orient, "xyz"))  # R = Rz·Ry·Rx, |θy| ≤ 90°
         translations[i] = parent_frame.T @ (np.asarray(s.position) - parent_position)
     limits: dict[int, dict[str, JointLimit]] = {}
     for i, s in enumerate(specs):

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from kinrig.core.arrays import FloatArray, IntArray, RealArray
 from kinrig.core.naming import SKIN_MESH, RigIndex
+from kinrig.core.rotations import quat_to_matrix
 from kinrig.scene.stage import DISPLAY_GROUP, DISPLAY_SKIN, TARGET_GROUP
 
 #: Geom group of the model's mesh geom: no option shows it (the display skin does).
@@ -46,12 +47,6 @@ TRANSLUCENT_ALPHA = 0.45
 __all__ = ["TARGET_GROUP", "SkeletonStyle", "SkinDisplay", "draw_frames", "mesh_world_vertices"]
 
 
-def _rotation(quat: FloatArray) -> FloatArray:
-    matrix = np.empty(9)
-    mujoco.mju_quat2Mat(matrix, np.asarray(quat, dtype=np.float64))
-    return matrix.reshape(3, 3)
-
-
 def mesh_world_vertices(model: mujoco.MjModel, mesh_id: int) -> tuple[FloatArray, IntArray]:
     """(vertices (V, 3) in world coordinates, faces (F, 3)) of mesh ``mesh_id`` as its world geom shows it
     (module docstring); the mesh's own frame if no world geom shows it."""
@@ -59,9 +54,9 @@ def mesh_world_vertices(model: mujoco.MjModel, mesh_id: int) -> tuple[FloatArray
         raise ValueError(f"mesh_id={mesh_id} is not a mesh of the model (it has {model.nmesh})")
     shown_by = np.flatnonzero((model.geom_type == mujoco.mjtGeom.mjGEOM_MESH) & (model.geom_dataid == mesh_id))
     if shown_by.size and model.geom_bodyid[shown_by[0]] == 0:
-        offset, rotation = model.geom_pos[shown_by[0]], _rotation(model.geom_quat[shown_by[0]])
+        offset, rotation = model.geom_pos[shown_by[0]], quat_to_matrix(model.geom_quat[shown_by[0]])
     else:
-        offset, rotation = model.mesh_pos[mesh_id], _rotation(model.mesh_quat[mesh_id])
+        offset, rotation = model.mesh_pos[mesh_id], quat_to_matrix(model.mesh_quat[mesh_id])
     start, count = int(model.mesh_vertadr[mesh_id]), int(model.mesh_vertnum[mesh_id])
     face, nface = int(model.mesh_faceadr[mesh_id]), int(model.mesh_facenum[mesh_id])
     vertices = np.asarray(model.mesh_vert[start : start + count], dtype=np.float64) @ rotation.T + offset
@@ -179,10 +174,8 @@ def draw_frames(scene: mujoco.MjvScene, positions: FloatArray, quats: FloatArray
     ``length`` along the rotated x, y, z axes (red, green, blue), drawn only (a user scene's geoms are not
     picked). The viewer draws them into its ``user_scn``, screenshots into the offscreen scene."""
     radius = FRAME_RADIUS / FRAME_LENGTH * length
-    matrix = np.empty(9)
-    for position, quat in zip(np.asarray(positions), np.asarray(quats), strict=True):
-        mujoco.mju_quat2Mat(matrix, np.asarray(quat, dtype=np.float64))
-        axes = matrix.reshape(3, 3).T  # rows: the frame's x, y, z axes in world coordinates
+    frames = quat_to_matrix(np.asarray(quats, dtype=np.float64).reshape(-1, 4)).transpose(0, 2, 1)
+    for position, axes in zip(np.asarray(positions), frames, strict=True):  # rows: the frame's x, y, z axes
         for axis, rgba in zip(axes, AXIS_RGBA, strict=True):
             if scene.ngeom >= scene.maxgeom:
                 return

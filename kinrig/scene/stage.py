@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from kinrig.core.arrays import FloatArray, IntArray
+from kinrig.core.rotations import quat_multiply
 
 #: Q = +90° about x as a matrix and a unit quaternion (w, x, y, z): y-up characters stand up in MuJoCo's z-up.
 UP_MATRIX = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
@@ -60,13 +61,9 @@ def stand_upright(spec: mujoco.MjSpec, matrix: FloatArray, quat: FloatArray) -> 
     for body in spec.worldbody.bodies:
         body.pos = matrix @ np.asarray(body.pos)
         if not body.mocap:  # a target is a sphere: only where it is matters
-            rotated = np.empty(4)
-            mujoco.mju_mulQuat(rotated, quat, np.asarray(body.quat, dtype=np.float64))
-            body.quat = rotated
+            body.quat = quat_multiply(quat, body.quat)
     for geom in spec.worldbody.geoms:
-        rotated = np.empty(4)
-        mujoco.mju_mulQuat(rotated, quat, np.asarray(geom.quat, dtype=np.float64))
-        geom.pos, geom.quat = matrix @ np.asarray(geom.pos), rotated
+        geom.pos, geom.quat = matrix @ np.asarray(geom.pos), quat_multiply(quat, geom.quat)
     for key in spec.keys:
         mpos = np.asarray(list(key.mpos), dtype=np.float64)
         if mpos.size:
