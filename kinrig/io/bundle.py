@@ -22,7 +22,7 @@ from kinrig.core.rig import JointLimit, Rig, SkinWeights
 from kinrig.core.rotations import AXES, ROTATE_ORDERS
 from kinrig.io.atomic import atomic_open, write_text_atomic
 from kinrig.io.obj import read_obj, write_obj
-from kinrig.io.textfile import read_text
+from kinrig.io.textfile import finite_number, read_text
 
 CONFIG_KEYS = (
     "meshFilename",
@@ -50,13 +50,7 @@ def _last_line(text: str) -> int:
 
 
 def _number(path: Path, token: Token, what: str) -> float:
-    try:
-        value = float(token[0])
-    except ValueError:
-        raise BundleError(path, f"{what}: {token[0]!r} is not a number", token[1]) from None
-    if not np.isfinite(value):
-        raise BundleError(path, f"{what}: {token[0]!r} is not finite", token[1])
-    return value
+    return finite_number(token[0], what, path, token[1], BundleError)
 
 
 def _integer(path: Path, token: Token, what: str) -> int:

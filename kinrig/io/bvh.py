@@ -24,7 +24,7 @@ from kinrig.core.arrays import FloatArray, IntArray
 from kinrig.core.errors import InputError
 from kinrig.core.rotations import quat_to_matrix
 from kinrig.io.bvh_kinematics import forward_kinematics
-from kinrig.io.textfile import is_number, read_text
+from kinrig.io.textfile import finite_number, is_number, read_text
 
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
@@ -129,14 +129,7 @@ class _Tokens:
 
     def number(self, what: str) -> float:
         line = self.line()
-        token = self.next(what)
-        try:
-            value = float(token)
-        except ValueError:
-            raise self.error(f"{what}: {token!r} is not a number", line) from None
-        if not np.isfinite(value):
-            raise self.error(f"{what}: {token!r} is not finite", line)
-        return value
+        return finite_number(self.next(what), what, self.path, line)
 
 
 def read_bvh(path: str | Path) -> Motion:

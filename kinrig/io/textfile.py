@@ -8,6 +8,7 @@ for bytes that are not UTF-8 the line they are on.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from kinrig.core.errors import InputError
@@ -37,6 +38,18 @@ def read_text(path: Path, what: str, error: type[InputError] = InputError) -> st
     except ValueError as err:  # for example a NUL byte in the file name
         raise error(path, f"cannot open {what}: {err}") from None
     return decode_text(data, path, what, error)
+
+
+def finite_number(token: str, what: str, path: Path, line: int | None, error: type[InputError] = InputError) -> float:
+    """``float(token)`` if it is a finite number; else ``error`` ``path:line: what: 'token' is not a number``
+    (or ``is not finite``)."""
+    try:
+        value = float(token)
+    except ValueError:
+        raise error(path, f"{what}: {token!r} is not a number", line) from None
+    if not math.isfinite(value):
+        raise error(path, f"{what}: {token!r} is not finite", line)
+    return value
 
 
 def is_number(token: str) -> bool:
