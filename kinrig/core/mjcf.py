@@ -1,9 +1,9 @@
 """Turn a :class:`~kinrig.core.rig.Rig` into an MJCF model (the one place that does; contract in
 :mod:`kinrig.core.naming`).
 
-We write the XML text ourselves with full-precision numbers (``repr``) and parse it into an ``MjSpec``:
-``MjSpec.to_xml`` rounds to 6 significant digits, which moves the armadillo's joints by ~1e-5. The mesh is
-inlined, so the file needs no other file and opens from wherever it is written.
+We write the XML text ourselves with full-precision numbers (``repr``: the file parses back to the same
+doubles) and parse it into an ``MjSpec``; ``MjSpec.to_xml`` would round to 6 significant digits
+(docs/formats.md). The mesh is inlined, so the file needs no other file and opens from wherever it is written.
 """
 
 from __future__ import annotations

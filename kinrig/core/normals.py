@@ -8,14 +8,13 @@ area, so the vertex normal
 weights each incident face by its area (what MuJoCo does for its skins). A frame is a gather of the face
 corners, one cross product per face, a sum over each vertex's faces, and a normalisation.
 
-How it is kept fast in numpy (each trick measured on the armadillo, 10,000 faces):
+Layout (the measurements behind it: docs/skinning.md):
 - positions are packed four to a row as [x, y, z, x], and a row is gathered as one 16-byte (float32) or
-  32-byte item, several times faster than gathering three separate numbers;
+  32-byte item;
 - with that padding, a ⊗ roll(b) − roll(a) ⊗ b over the *flat* buffer is one contiguous pass and yields the
   cross product with its components rotated to (z, x, y) (the fourth lane is ignored);
 - the sum over incident faces is a gather, not a scatter: vertices are ranked by their number of faces, and
-  round s adds every vertex's s-th face to the first c_s rows (c_s = vertices with more than s faces);
-  a scatter-add (np.add.at) or a sparse incidence product was slower.
+  round s adds every vertex's s-th face to the first c_s rows (c_s = vertices with more than s faces).
 """
 
 from __future__ import annotations

@@ -14,8 +14,8 @@ Columns: ``t`` first (seconds, strictly increasing), then any DOFs of the model,
 the same angle as the model's qpos (the rest pose is the bundle's rest Euler angles, not zero). DOFs without a
 column stay at rest. Optional ``root_tx, root_ty, root_tz``: the root joint's translation (model units, the
 bundle's own frame: it replaces the root's rest translation), for clips that move the whole character. Between
-rows poses are interpolated linearly (Euler angles and translation). This is the pose CSV ``kinrig puppet
---play`` has always read, plus the header and the root columns.
+rows poses are interpolated linearly (Euler angles and translation). ``kinrig puppet --play`` reads the same
+files.
 
 Reading checks the clip against a model: unknown or repeated columns, non-increasing times, a non-number,
 NaN or infinity, and angles outside a joint's limits (beyond :data:`LIMIT_SLACK_DEG`) each raise one

@@ -1,6 +1,6 @@
 """glTF 2.0 export: the character as a skinned mesh, with its clip as one animation (``.glb`` or ``.gltf``).
 
-What the file holds (written by hand: JSON plus one binary buffer, ~250 lines, no dependency):
+What the file holds (JSON plus one binary buffer, written here without a glTF library):
 
 - node i = rig joint i, named from ``jointInfo.txt`` (else ``joint_<i>``), its local transform the rig's
   M_local(i) = [R_orient · R_euler(order) | t] (rest Euler angles, or the given pose) as translation + rotation;

@@ -96,7 +96,7 @@ def ik_model(rig: Rig, root_span: float | None = ROOT_SPAN_DEG) -> mujoco.MjMode
     degrees (None: as the rig has them). The capture's facing is put into the root afterwards
     (:class:`~kinrig.retarget.solve.RootTurn`), so this keeps the pelvis square to the capture's facing:
     without it, minimum-norm IK steps reach a long stride by swinging the whole body about the pelvis
-    (the critter's pelvis turned through 95° on the CMU walk, the capture's hips through 11°)."""
+    (docs/retarget.md)."""
     if root_span is None:
         return build_model(rig, mesh=False)
     root = rig.root

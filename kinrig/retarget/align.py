@@ -182,7 +182,7 @@ def handle_targets(
 
 def turn_points(turns: FloatArray, points: FloatArray, inverse: bool = False) -> FloatArray:
     """(F, k, 3): H(t) p (Hᵀ p with ``inverse``) for each frame's turn ``turns`` (F, 3, 3) and its points
-    ``points`` (F, k, 3), as three products and two sums a coordinate (``einsum`` costs ~4x that here)."""
+    ``points`` (F, k, 3), as three products and two sums a coordinate (cheaper than ``einsum``: docs/retarget.md)."""
     rows = turns.transpose(0, 2, 1) if inverse else turns
     out = np.empty(points.shape)
     x, y, z = points[..., 0], points[..., 1], points[..., 2]

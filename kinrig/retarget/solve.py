@@ -39,11 +39,8 @@ MAX_CHANGE_DEG = 20.0
 #: a capture "jumps" in a frame where one of its joints turns by more than this (degrees)
 JUMP_DEG = 20.0
 #: the first frame (from rest, maybe far away): steps per sub-step, sub-step length in model sizes, and
-#: how often a settled solve is restarted while that still lowers the error. A piece whose target is out of
-#: reach (the CMU walk's first frame is a T-pose, its hands 17 % of the size beyond the armadillo's) spends
-#: all its steps creeping along the valley of closest poses: 200 steps and 0.02-size pieces cost 15 ms there
-#: (a third of the armadillo's retarget); 20 and 0.1 cost 1.5 ms, for first-frame errors within 0.1 % of the
-#: size of theirs on every start frame tried (walk onto critter and armadillo, pybvh onto critter)
+#: how often a settled solve is restarted while that still lowers the error. Short and coarse: a piece whose
+#: target is out of reach spends all its steps creeping along the valley of closest poses (docs/retarget.md)
 FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 20, 0.1, 50
 
 
@@ -114,7 +111,7 @@ def solve_frames(
     solved with the capture's facing taken out and returned turned (:class:`RootTurn`); the cap is lowered
     by twice the capture's turn in that frame, room for the root angles' share of it."""
     # stiffness 1: the capture says how the trunk moves (the default stiffness keeps it still for posing by hand,
-    # and with a few steps a frame the walk's pelvis then lags by up to 5 % of the size)
+    # and with a few steps a frame the pelvis then lags behind: docs/retarget.md)
     solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters, stiffness=1.0)
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
     data = solver.new_data()  # at rest

@@ -33,7 +33,7 @@ from kinrig.skinning import Skinner
 #: Longest target move IK takes in one sub-step, as a fraction of the character's size.
 MAX_SUBSTEP = 0.05
 #: A light pull towards the rest pose in the handles' null space: redundant joints drift back to rest instead of
-#: wandering as the user drags (the critter's demo ends 2° from rest instead of 15°).
+#: wandering as the user drags (docs/viewer.md).
 POSTURE = 0.05
 
 

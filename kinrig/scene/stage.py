@@ -124,7 +124,7 @@ def add_vertex_targets(spec: mujoco.MjSpec, radius: float, centre: FloatArray) -
 def centre_targets(spec: mujoco.MjSpec) -> None:
     """Put each mocap target's inertial frame at its origin. MuJoCo's compiler gives a body of massless geoms
     ``ipos`` = its ``pos`` (so ``xipos`` lies far off the body), and MuJoCo's rotate gesture (Ctrl+left-drag)
-    turns a mocap body about ``xipos``: without this a turned target swung across the scene."""
+    turns a mocap body about ``xipos``: without this a turned target swings across the scene."""
     for body in spec.worldbody.bodies:
         if body.mocap:
             body.explicitinertial = True

@@ -2,10 +2,8 @@
 
 Row ``4·i + c`` holds entry (i, c) of each vertex's 3×4 matrix [L | t], and a vertex's map sends
 p ↦ L p + t. Coordinates are stored one row per axis, (3, V) "structure of arrays": every step then runs
-over contiguous length-V rows. Measured here, a numpy operation over a contiguous row is ~7× faster than
-over a strided column of (V, 3) or (V, 12) rows, temporaries cost more than the arithmetic, and each numpy
-call costs about a microsecond however small: so the steps work on whole blocks of rows and write into
-preallocated buffers.
+over contiguous length-V rows, the steps work on whole blocks of rows, and they write into preallocated
+buffers (the costs behind this: docs/skinning.md).
 """
 
 from __future__ import annotations
@@ -19,8 +17,7 @@ Array = NDArray[np.floating]
 def apply(maps: Array, vectors: Array, out: Array, translate: bool = True) -> Array:
     """out (3, V) = L v + t (``translate``) or L v, for rest points or directions ``vectors`` (3, V).
 
-    out_i = Σ_c L_ic v_c (+ t_i), the sum as one ``einsum`` over the (3, 3, V) block of L: measured 1.5–2×
-    faster than separate products and sums (numpy's einsum runs this contraction in one pass).
+    out_i = Σ_c L_ic v_c (+ t_i), the sum as one ``einsum`` over the (3, 3, V) block of L (one pass).
     """
     blocks = maps.reshape(3, 4, -1)
     np.einsum("icv,cv->iv", blocks[:, :3], vectors, out=out)

@@ -13,7 +13,7 @@ b̂_r = (w, r⃗), b̂_d = (d_w, d⃗). With the unnormalised blend (r, d) and s
     R = I + s [[−(y²+z²), xy − wz, xz + wy], [xy + wz, −(x²+z²), yz − wx], [xz − wy, yz + wx, −(x²+y²)]],
     t = s (r_w d⃗ − d_w r⃗ + r⃗ × d⃗).
 
-A frame (measured on the hand, 2,673 vertices, where fixed per-frame costs dominate): the joints' dual
+A frame: the joints' dual
 quaternions straight from MuJoCo's ``xquat``/``xpos`` in one batched product (:class:`JointDualQuaternions`, no
 matrix → quaternion conversion); the signs (below); one blend product (as in :mod:`kinrig.skinning.lbs`); then
 the formulas above on (3, V) blocks of contiguous rows, written as coefficients C (4, 3, V) with
@@ -56,7 +56,7 @@ def dual_quaternions(linear: RealArray, offset: RealArray) -> RealArray:
 
 
 # Blend rows (w x y z x y | d_w d_x d_y d_z d_x d_y): x y (d_x d_y) twice, so every cyclic shift of (x y z)
-# is a slice; w and d_w once each, broadcast over (3, V) blocks (measured: cheaper than more rows of the product).
+# is a slice; w and d_w once each, broadcast over (3, V) blocks (docs/skinning.md).
 _BLEND_COLUMNS = np.array([0, 1, 2, 3, 1, 2, 4, 5, 6, 7, 5, 6])
 #: the blend layout of a joint dual quaternion (n, 8) [w x y z | d_w d_x d_y d_z]: its columns ``BLEND_COLUMNS``
 BLEND_COLUMNS = _BLEND_COLUMNS

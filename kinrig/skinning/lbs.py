@@ -7,15 +7,13 @@ w_vj the weights (rows summing to 1),
 
 So a frame is one matrix product: the per-vertex blended matrices, laid out (12, V) as in
 :mod:`kinrig.skinning.affine`, are  maps = Tᵀ Wᵀ  with T (n, 12) the joints' flattened 3×4 matrices and W the
-(V, n) weight matrix. Rows of W are renormalised to sum to 1 in the working precision (weight files carry
-~1e-12 of rounding, which would otherwise scale the rest mesh by that much).
+(V, n) weight matrix. Rows of W are renormalised to sum to 1 in the working precision (the rounding a weight
+file carries would otherwise scale the rest mesh by as much).
 
-How it is kept fast (measured on this project's 2-core machine): Wᵀ is stored dense (n, V), so the product
-lands directly in the contiguous one-row-per-entry layout every later step wants (a sparse product gives
-(V, 12) rows, and transposing them cost as much as the blend). The product is cut into column blocks of at
-most 2¹⁸ multiply-adds: OpenBLAS runs products that small on the calling thread, and its two-thread
-product of these shapes ran 5–10× *slower* on two cores shared with the viewer and the IK worker. Rigs too
-big for a dense Wᵀ (n·V above ``DENSE_LIMIT``) use a scipy CSR matrix instead.
+Layout (why: docs/skinning.md): Wᵀ is stored dense (n, V), so the product lands directly in the contiguous
+one-row-per-entry layout every later step wants. The product is cut into column blocks of at most
+:data:`BLOCK_WORK` multiply-adds, which OpenBLAS runs on the calling thread. Rigs too big for a dense Wᵀ (n·V
+above :data:`DENSE_LIMIT`) use a scipy CSR matrix instead.
 """
 
 from __future__ import annotations

@@ -7,12 +7,12 @@ either recomputed from the deformed triangles (``normals="mesh"``, as MuJoCo doe
 by each vertex's map (``normals="transform"``: LBS's blended linear part then renormalised, DQS's blended
 rotation — the usual GPU-skinning normals, exact for rigid motion, cheaper).
 
-On a small mesh (the course hand: 2,673 vertices, 23 joints) the fixed per-frame cost decides the frame time:
-every numpy call costs a microsecond or more whatever its size. So a frame's per-joint work is a handful of
-calls on preallocated buffers: LBS gathers ``xmat``/``xpos`` into [R | t] and takes one batched product with
-the fixed rest inverses, written straight into the blend's rows in the working dtype; DQS takes its dual
-quaternions from ``xquat``/``xpos`` (:class:`~kinrig.skinning.dqs.JointDualQuaternions`). :meth:`Skinner.transforms`
-(the (A, b) pairs, for callers and tests) still goes through :func:`kinrig.core.pose.skin_transforms`.
+A frame's per-joint work is a handful of numpy calls on preallocated buffers (on small meshes the fixed
+per-call cost decides the frame time: docs/skinning.md): LBS gathers ``xmat``/``xpos`` into [R | t] and takes
+one batched product with the fixed rest inverses, written straight into the blend's rows in the working dtype;
+DQS takes its dual quaternions from ``xquat``/``xpos`` (:class:`~kinrig.skinning.dqs.JointDualQuaternions`).
+:meth:`Skinner.transforms` (the (A, b) pairs, for callers and tests) goes through
+:func:`kinrig.core.pose.skin_transforms`.
 """
 
 from __future__ import annotations
@@ -33,9 +33,9 @@ from kinrig.skinning.lbs import LinearBlend
 
 METHODS: tuple[str, ...] = ("lbs", "dqs")
 NORMALS: tuple[str, ...] = ("mesh", "transform")
-#: "transform" is the default: a whole LBS frame with "mesh" normals took 2.5–3× as long (armadillo, dragon,
-#: float32), and the two agree within a few degrees on posed characters; "mesh" follows the deformed surface
-#: exactly (what MuJoCo does), e.g. where LBS collapses a twisted joint.
+#: "transform" is the default (a fraction of the cost of "mesh", and close to it on posed characters:
+#: docs/skinning.md); "mesh" follows the deformed surface exactly (what MuJoCo does), e.g. where LBS collapses a
+#: twisted joint.
 DEFAULT_NORMALS = "transform"
 
 

@@ -1,9 +1,8 @@
 """The bones that bone-heat weights attach vertices to, and point-to-bone distances.
 
-Convention (the CS520 one, read off the course's shipped weights): the bone from joint j to each of its
-children is driven by joint j, because weight on joint j moves a vertex with M_skin(j) and the segment
-j → child turns rigidly with joint j's frame. On the armadillo 91 % of the shipped dominant joints (hand: 98 %)
-are the parent of the nearest segment, 8 % (0.5 %) its child; leaf joints dominate no vertex at all. So:
+Convention (the CS520 one, read off the course's shipped weights: docs/skinning.md): the bone from joint j to
+each of its children is driven by joint j, because weight on joint j moves a vertex with M_skin(j) and the
+segment j → child turns rigidly with joint j's frame; leaf joints dominate no vertex. So:
 
 - joint j owns one segment per child (the root of the armadillo owns three: both legs and the spine);
 - a leaf joint owns no bone and gets no weight (turning an end effector's own frame moves nothing, as in

@@ -14,17 +14,16 @@ positive definite system
     (L + M H) w_j = M H p_j
 
 for every joint that drives a bone: one sparse LU factorisation, one back-substitution per joint. Because
-Σ_j p_j = 1 and L·1 = 0, the exact weights of a vertex sum to 1 (to 7e-15 on the course meshes); we clip
-negatives (negative cotangents of obtuse triangles allow them; none occurred on the course meshes), keep the
-``max_influences`` largest, drop weights below :data:`DROP_BELOW` and renormalise.
+Σ_j p_j = 1 and L·1 = 0, the exact weights of a vertex sum to 1 (to rounding); we clip negatives (negative
+cotangents of obtuse triangles allow them), keep the ``max_influences`` largest, drop weights below
+:data:`DROP_BELOW` and renormalise.
 
 Visibility (Baran's rule, as in the authors' code): a vertex attaches only to those nearest bones it can see,
 i.e. the segment from the vertex to the bone stays inside the mesh (:mod:`kinrig.skinning.weights.visibility`). Where
 the body lies against another limb the limb's bone is often the nearer one, seen through two layers of skin:
-on the dragon 9.8 % of the vertices see none of their nearest bones (the side of the rear body the tail
-runs along, claws, horns, the lower jaw) and get no H; the heat equation fills them in from their neighbours.
-Without the test the body there follows the tail: in a bent pose the longest edge stretched 4.6× instead of
-2.8×. Two guards keep the system non-singular on meshes that are not closed or are in several components:
+vertices that see none of their nearest bones get no H, and the heat equation fills them in from their
+neighbours (without the test the body there follows the limb: docs/skinning.md). Two guards keep the system
+non-singular on meshes that are not closed or are in several components:
 a connected component in which no vertex sees a bone keeps its nearest bones, and a vertex that no triangle
 touches gets a tiny mass, which makes its row w = p (the nearest bone's joint). ``visibility=False`` skips
 the test (every vertex attaches to its nearest bones).
@@ -149,9 +148,8 @@ def heat_system(
 def factorise(system: sp.csc_matrix) -> spla.SuperLU:
     """Sparse LU of the SPD heat matrix.
 
-    A symmetric fill-reducing ordering with diagonal pivots (the matrix is SPD, so they are safe): on the dragon
-    this takes ~0.3 s; the same ordering with splu's default partial pivoting took ~150 s here (its row
-    exchanges destroy the ordering's sparsity).
+    A symmetric fill-reducing ordering with diagonal pivots (the matrix is SPD, so they are safe); splu's
+    default partial pivoting would exchange rows and destroy the ordering's sparsity (docs/skinning.md).
     """
     return spla.splu(system, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
 

@@ -6,8 +6,8 @@ to that limb's bone than to its own, but the segment to the limb leaves the body
 test rejects it. We cast each segment as a ray from the vertex (moved a hair along the segment, so the
 vertex's own triangles do not count) and call it blocked if the mesh is hit before the bone.
 
-MuJoCo does the ray-triangle work (``mj_ray``: a bounding-volume hierarchy over the triangles, ~8 µs a ray on
-the 38,615-vertex dragon here), so the mesh is compiled into a one-geom model first. Its compiler may refuse a
+MuJoCo does the ray-triangle work (``mj_ray``: a bounding-volume hierarchy over the triangles), so the mesh is
+compiled into a one-geom model first. Its compiler may refuse a
 mesh (too few distinct vertices, all in a plane): :func:`mesh_raycaster` then returns None and callers treat
 every segment as visible.
 """
