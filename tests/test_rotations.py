@@ -190,6 +190,8 @@ def test_euler_matrices_take_each_joint_in_its_own_order() -> None:
     np.testing.assert_array_equal(euler_matrices(angles[0], ["zyx"] * 9), euler_matrix(angles[0], "zyx"))
     with pytest.raises(ValueError, match="'abc'"):
         euler_matrices(angles[0], ["abc"] * 9)
+    with pytest.raises(ValueError, match="do not fit 8 rotate orders"):
+        euler_matrices(angles[0], orders[:-1])
     with pytest.raises(ValueError, match="'xxy'"):
         euler_to_quat(angles[0], "xxy")
 

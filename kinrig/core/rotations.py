@@ -77,7 +77,11 @@ def euler_matrices(angles: ArrayLike, orders: Sequence[str]) -> FloatArray:
     """(…, n, 3, 3): :func:`euler_matrix` of each joint's angles (…, n, 3) in its own rotate order
     ``orders[j]`` (the same products, so the same numbers), one stack per distinct order."""
     angles = np.asarray(angles, dtype=np.float64)
-    for order in set(orders):
+    if angles.shape[-2:] != (len(orders), 3):
+        raise ValueError(
+            f"angles of shape {angles.shape} do not fit {len(orders)} rotate orders: (…, {len(orders)}, 3)"
+        )
+    for order in sorted(set(orders)):
         _check_order(order)
     if len(set(orders)) == 1:
         return euler_matrix(angles, orders[0])
