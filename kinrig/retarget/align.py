@@ -35,6 +35,7 @@ import numpy as np
 
 from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import KinrigError
+from kinrig.core.rotations import axis_angle_matrix
 from kinrig.retarget.names import LEG_PARTS, PAIR_PARTS
 
 Parts = list[tuple[str | None, str | None]]
@@ -96,10 +97,7 @@ class Alignment:
 
     def turns(self) -> FloatArray:
         """(F, 3, 3): H(t), the turn by ψ(t) about the character's up (Rodrigues)."""
-        up = self.up
-        cross = np.array([[0, -up[2], up[1]], [up[2], 0, -up[0]], [-up[1], up[0], 0]])
-        c, s = np.cos(self.heading), np.sin(self.heading)
-        return np.eye(3) + s[:, None, None] * cross + (1 - c)[:, None, None] * (cross @ cross)
+        return axis_angle_matrix(self.up, self.heading)
 
 
 def align(
@@ -184,7 +182,7 @@ def handle_targets(
 
 def turn_points(turns: FloatArray, points: FloatArray, inverse: bool = False) -> FloatArray:
     """(F, k, 3): H(t) p (Hᵀ p with ``inverse``) for each frame's turn ``turns`` (F, 3, 3) and its points
-    ``points`` (F, k, 3), as three products and two sums a coordinate (``einsum`` costs ~4x that here)."""
+    ``points`` (F, k, 3), as three products and two sums a coordinate (cheaper than ``einsum``: docs/clips.md)."""
     rows = turns.transpose(0, 2, 1) if inverse else turns
     out = np.empty(points.shape)
     x, y, z = points[..., 0], points[..., 1], points[..., 2]

@@ -25,9 +25,8 @@ import numpy as np
 from kinrig.core.arrays import FloatArray
 from kinrig.core.naming import RigIndex
 from kinrig.core.rig import Rig
-from kinrig.core.rotations import euler_matrix
+from kinrig.core.rotations import euler_angles, euler_matrix, matrix_angle, quat_angle_from_dot
 from kinrig.ik import IKSolver
-from kinrig.io.bvh import axis_rotations
 
 #: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
 TOL_SCALE = 1e-3
@@ -40,11 +39,8 @@ MAX_CHANGE_DEG = 20.0
 #: a capture "jumps" in a frame where one of its joints turns by more than this (degrees)
 JUMP_DEG = 20.0
 #: the first frame (from rest, maybe far away): steps per sub-step, sub-step length in model sizes, and
-#: how often a settled solve is restarted while that still lowers the error. A piece whose target is out of
-#: reach (the CMU walk's first frame is a T-pose, its hands 17 % of the size beyond the armadillo's) spends
-#: all its steps creeping along the valley of closest poses: 200 steps and 0.02-size pieces cost 15 ms there
-#: (a third of the armadillo's retarget); 20 and 0.1 cost 1.5 ms, for first-frame errors within 0.1 % of the
-#: size of theirs on every start frame tried (walk onto critter and armadillo, pybvh onto critter)
+#: how often a settled solve is restarted while that still lowers the error. Short and coarse: a piece whose
+#: target is out of reach spends all its steps creeping along the valley of closest poses (docs/clips.md)
 FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 20, 0.1, 50
 
 
@@ -115,7 +111,7 @@ def solve_frames(
     solved with the capture's facing taken out and returned turned (:class:`RootTurn`); the cap is lowered
     by twice the capture's turn in that frame, room for the root angles' share of it."""
     # stiffness 1: the capture says how the trunk moves (the default stiffness keeps it still for posing by hand,
-    # and with a few steps a frame the walk's pelvis then lags by up to 5 % of the size)
+    # and with a few steps a frame the pelvis then lags behind: docs/clips.md)
     solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters, stiffness=1.0)
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
     data = solver.new_data()  # at rest
@@ -172,18 +168,8 @@ class RootTurn:
         """The turned copy of poses ``qpos`` (T, nq), one turn per frame."""
         out = qpos.copy()
         angles = qpos[:, self.address]
-        current = np.broadcast_to(np.eye(3), (len(qpos), 3, 3))
-        for axis in self.order:  # R_euler = R_c · R_b · R_a for order abc
-            current = axis_rotations("xyz".index(axis), np.degrees(angles[:, "xyz".index(axis)])) @ current
-        turned = self.turns @ current
-        i, j, k = (
-            "xyz".index(a) for a in self.order
-        )  # the inverse of euler_matrix (kinrig.core.rotations.euler_angles)
-        s = 1.0 if self.order in ("xyz", "yzx", "zxy") else -1.0
-        first = np.empty_like(angles)
-        first[:, j] = np.arcsin(np.clip(-s * turned[:, k, i], -1.0, 1.0))
-        first[:, i] = np.arctan2(s * turned[:, k, j], turned[:, k, k])
-        first[:, k] = np.arctan2(s * turned[:, j, i], turned[:, i, i])
+        first = euler_angles(self.turns @ euler_matrix(angles, self.order), self.order)
+        i, j, k = ("xyz".index(a) for a in self.order)
         second = first.copy()
         second[:, [i, k]] += np.pi
         second[:, j] = np.pi - first[:, j]
@@ -197,9 +183,7 @@ class RootTurn:
 
     def heading_change(self) -> FloatArray:
         """(T,) radians: the turn from each frame's H to the next (0 for the first frame)."""
-        relative = (self.headings[:-1] * self.headings[1:]).sum(axis=(1, 2))  # trace(H_tᵀ H_t+1)
-        angles = np.arccos(np.clip((relative - 1) / 2, -1.0, 1.0))
-        return np.concatenate([[0.0], angles])
+        return np.concatenate([[0.0], matrix_angle(self.headings[:-1], self.headings[1:])])
 
 
 def _turn_distance(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -213,8 +197,8 @@ def capture_turns(local: FloatArray) -> FloatArray:
     quaternion is the same rotation)."""
     if len(local) < 2:
         return np.zeros(0)
-    cosine = np.abs(np.einsum("fjk,fjk->fj", local[:-1], local[1:])).min(axis=1)  # einsum: 3× a product-sum here
-    return np.degrees(2 * np.arccos(np.clip(cosine, -1.0, 1.0)))
+    smallest = np.abs(np.einsum("fjk,fjk->fj", local[:-1], local[1:])).min(axis=1)  # the largest turn: one arccos
+    return np.degrees(quat_angle_from_dot(smallest))
 
 
 def capture_jumps(source_turns: FloatArray) -> np.ndarray:
