@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "kinrig.commands.puppet",
     "kinrig.commands.servo_sim",
     "kinrig.commands.retarget",
+    "kinrig.commands.inspect",
 )
 
 

@@ -23,12 +23,12 @@ import numpy as np
 from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import KinrigError
 from kinrig.core.mjcf import build_model
+from kinrig.core.names import parse_name
 from kinrig.core.rig import JointLimit, Rig
 from kinrig.io.bvh import Motion
 from kinrig.io.clip import Clip, clip_from_poses
 from kinrig.retarget.align import Alignment, align, handle_targets, root_path, turn_points
 from kinrig.retarget.mapping import HandleMap, handle_label, map_handles
-from kinrig.retarget.names import parse_name
 from kinrig.retarget.solve import (
     MAX_CHANGE_DEG,
     MAX_ITERS,

@@ -35,7 +35,7 @@ import numpy as np
 
 from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import KinrigError
-from kinrig.retarget.names import LEG_PARTS, PAIR_PARTS
+from kinrig.core.names import LEG_PARTS, PAIR_PARTS
 
 Parts = list[tuple[str | None, str | None]]
 #: parts not used for the up axis (legs are the "lower" set, the hips sit between)

@@ -15,9 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from kinrig.core.errors import InputError, KinrigError
+from kinrig.core.names import LIMB_ENDS, find_part, parse_name
 from kinrig.core.rig import Rig
 from kinrig.io.bvh import Motion
-from kinrig.retarget.names import LIMB_ENDS, find_part, parse_name
 
 #: the elbow or knee part of a limb end
 _LIMB_MIDDLE = {"hand": "forearm", "hand_tip": "forearm", "foot": "shin", "toe": "shin", "toe_tip": "shin"}
