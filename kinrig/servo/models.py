@@ -5,7 +5,7 @@ All supported models are ROBOTIS X-series (Protocol 2.0); each belongs to a cont
 row of :data:`MODELS`. Positions are ``resolution`` ticks a turn (0 … resolution−1 in position mode);
 Profile Velocity is in units of ``velocity_unit_rpm`` (0 means "as fast as possible"). ``stall_current_ma``
 and ``no_load_rpm`` are the e-Manual's specifications at the recommended voltage (the emulator's physics
-and the driver's stall guard use them). The emulator's motor model (:mod:`kinrig.servo.emulator.servo`) adds
+and the driver's stall guard use them). The emulator's motor model (:mod:`kinrig.servo.emulator.physics`) adds
 three constants per model, shares of the stall current: ``friction_share`` (what turning at all takes),
 ``viscous_share`` (what more the no-load speed takes) and ``stall_accel_rev_s2`` (the acceleration the
 stall current gives the bare shaft); and ``heat_rise_c``, the steady temperature rise at the stall current.
@@ -87,6 +87,8 @@ PRESENT_CURRENT = _item(
 )  # Present Load (0.1 % units) on models without current sensing
 PRESENT_VELOCITY = _item("Present Velocity")
 PRESENT_POSITION = _item("Present Position")
+VELOCITY_TRAJECTORY = _item("Velocity Trajectory")
+POSITION_TRAJECTORY = _item("Position Trajectory")
 PRESENT_INPUT_VOLTAGE = _item("Present Input Voltage")
 PRESENT_TEMPERATURE = _item("Present Temperature")
 BACKUP_READY = _item("Backup Ready")
