@@ -155,7 +155,7 @@ def test_reply_reader_answers_like_the_sdk_rx_packet(data: st.DataObject) -> Non
     results and packets the SDK's own rxPacket returns on the same bytes."""
     from dynamixel_sdk import COMM_RX_TIMEOUT, COMM_SUCCESS
 
-    from kinrig.servo.driver import ReplyReader
+    from kinrig.servo.wire import ReplyReader
 
     script = data.draw(replies())
     handler = Protocol2PacketHandler()

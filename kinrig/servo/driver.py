@@ -1,17 +1,22 @@
 """The bus driver, on the real ``dynamixel_sdk``: connect, scan, check, configure, sync write/read, faults.
 
-SDK faults it works around (measured on dynamixel-sdk 4.1.0; docs/servo.md has the details):
+**Whose wire.** The driver keeps the SDK's paths: its PortHandler and Protocol2PacketHandler carry every
+packet (``ping``, ``readTxRx``, ``writeTxRx``, ``reboot``, ``broadcastPing``, ``syncWriteTxOnly``), but for
+the sync read. It changes them only where the SDK is wrong or slow (:mod:`kinrig.servo.wire`), and each
+change is made of :mod:`kinrig.servo.protocol`'s CRC, stuffing and packet finder, so that the wire format
+has one home. The SDK's faults, and what the driver does about each (docs/servo.md has the details):
 
 - ``txPacket`` drops ``addStuffing``'s result, so ``FF FF FD`` inside parameters went out unstuffed:
-  :class:`StuffedPacketHandler` makes the stuffing land in the packet that is sent.
-- Timeout = wire time + 2·LATENCY_TIMER + 2 ms with a module-wide LATENCY_TIMER: :class:`BusPort` takes
-  the latency per port (``[bus] latency_ms``) and waits for bytes in ``select`` (no GIL held, no core
-  burnt) instead of the SDK's spin on ``time.time()``; it writes with ``os.write`` (pyserial waits in
-  ``select`` before every packet) and counts each reply it clears for coming late.
+  :class:`~kinrig.servo.wire.StuffedPacketHandler` stuffs the packet that is sent.
+- A reply's timeout is wire time + 2·LATENCY_TIMER + 2 ms with one module-wide LATENCY_TIMER, and the SDK
+  spins on ``time.time()`` meanwhile: :class:`~kinrig.servo.wire.BusPort` takes the latency per port
+  (``[bus] latency_ms``) and waits for bytes in ``select`` (no GIL held, no core burnt); it writes with
+  ``os.write`` and counts each reply it clears for coming late.
 - ``GroupSyncRead`` needs replies in request order and, when one fails, reports every id unavailable and
-  drops the status error byte: :meth:`Driver.sync_read` reads each reply itself (:class:`ReplyReader`:
-  the SDK ``rxPacket``'s rules, but all expected bytes in one read), keeps per-id results and error
-  bytes (the hardware alert bit), and counts each missing/corrupt reply.
+  drops the status error byte: :meth:`Driver.sync_read` is the driver's own (the request from
+  :func:`~kinrig.servo.protocol.sync_read_packet`, the replies read by
+  :class:`~kinrig.servo.wire.ReplyReader`: the SDK ``rxPacket``'s rules, all expected bytes in one read),
+  keeps per-id results and error bytes (the hardware alert bit), and counts each missing/corrupt reply.
 - Replies are matched by id only, so a late reply can answer the next request: after any timeout or
   corrupt reply the driver waits ``settle`` and clears the port, and checks every reply's length.
 - ``is_using`` is not a lock: one thread owns a Driver (the Mirror/PuppetReader thread).
@@ -20,33 +25,21 @@ SDK faults it works around (measured on dynamixel-sdk 4.1.0; docs/servo.md has t
 from __future__ import annotations
 
 import collections
-import os
-import select
 import termios
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
-import dynamixel_sdk as sdk
-import serial
 from dynamixel_sdk import robotis_def as rd
 
 from kinrig.core.errors import KinrigError
 from kinrig.servo import models as m
 from kinrig.servo import protocol as p
 from kinrig.servo.config import PuppetConfig
+from kinrig.servo.wire import BusPort, ReplyReader, StuffedPacketHandler
 
 T = TypeVar("T")
-PKT_ID, PKT_LENGTH_L, PKT_INSTRUCTION, PKT_ERROR, PKT_DATA = (
-    p.PKT_ID,
-    p.PKT_LENGTH,
-    p.PKT_INSTRUCTION,
-    p.PKT_ERROR,
-    p.PKT_DATA,
-)
-
-SDK_LATENCY_MS = 16.0
 
 
 class ServoError(KinrigError):
@@ -73,135 +66,6 @@ def watchdog_units(ms: int) -> int:
     return 0 if ms <= 0 else min(127, -(-ms // WATCHDOG_UNIT_MS))
 
 
-class BusPort(sdk.PortHandler):
-    """A PortHandler with a per-port latency and a blocking wait for bytes instead of a busy poll.
-
-    Timeout of a reply of N bytes: N · 10/baud + 2 · latency_ms + 2 ms (the SDK's formula, its latency).
-    ``wait_s`` is the longest one ``select`` sleeps before the SDK loop looks at its timeout again; 0
-    keeps the SDK's spin (for comparison in the benchmark).
-    """
-
-    def __init__(self, port_name: str, latency_ms: float = SDK_LATENCY_MS, wait_s: float = 0.002) -> None:
-        super().__init__(port_name)
-        self.latency_ms = latency_ms
-        self.wait_s = wait_s
-
-    #: called with the id of every whole status packet that :meth:`clearPort` drops: a reply that came after
-    #: its timeout (the Driver counts a ``late`` fault)
-    on_late: Callable[[int], None] | None = None
-
-    def clearPort(self) -> None:  # the SDK's name
-        """Drop what is waiting (as the SDK does, before each request and after a fault), first telling
-        :attr:`on_late` about each whole status packet in it."""
-        if self.on_late is not None and self.ser is not None and self.ser.in_waiting:
-            pending = bytearray(os.read(self.ser.fd, self.ser.in_waiting))
-            while pending and p.find_packet(pending, status=True) == 0:
-                total = 7 + (pending[p.PKT_LENGTH] | pending[p.PKT_LENGTH + 1] << 8)
-                packet, pending[:total] = pending[:total], b""
-                if p.packet_crc(packet[:-2]) == packet[-2] | packet[-1] << 8:
-                    self.on_late(packet[p.PKT_ID])
-        super().clearPort()
-
-    def setPacketTimeout(self, packet_length: int) -> None:  # the SDK's name
-        self.packet_start_time = self.getCurrentTime()
-        self.packet_timeout = self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + 2.0
-
-    def writePort(self, packet: bytes | bytearray | list[int]) -> int:  # the SDK's name
-        """``os.write`` to the port's fd: pyserial's ``write`` first waits in ``select()`` for room, for every
-        packet (measured: ~20 µs of a 12-servo cycle's ~0.4 ms). A full output buffer still waits for room."""
-        data = memoryview(packet if isinstance(packet, (bytes, bytearray)) else bytes(packet))
-        fd = self.ser.fd
-        written = 0
-        while written < len(data):
-            try:
-                written += os.write(fd, data[written:])
-            except BlockingIOError:
-                select.select([], [fd], [], 0.01)
-        return written
-
-    def readPort(self, length: int) -> bytes:  # the SDK's name
-        # select() sleeps without the GIL until bytes arrive (or wait_s, or the packet timeout, passes);
-        # the SDK's loop then looks at its timeout as before
-        wait = 0.0
-        if self.wait_s > 0:
-            wait = min(self.wait_s, max(0.0, (self.packet_timeout - self.getTimeSinceStart()) / 1000.0))
-        fd = self.ser.fd
-        ready, _, _ = select.select([fd], [], [], wait)
-        if not ready:
-            return b""
-        data = os.read(fd, length)
-        if not data:  # readable but empty: the device is gone (what pyserial reports, too)
-            raise serial.SerialException(f"{self.port_name}: device disconnected")
-        return data
-
-
-class StuffedPacketHandler(sdk.Protocol2PacketHandler):
-    """Protocol 2.0 handler whose ``addStuffing`` stuffs the caller's packet in place (SDK bug fix).
-
-    Also faster where the SDK is slow in Python: ``updateCRC`` builds its 256-entry table on every call
-    (ours is :func:`kinrig.servo.protocol.crc16`), and ``addStuffing``/``removeStuffing`` copy the packet
-    byte by byte into a 1 KiB list even when there is nothing to stuff (the common case: they return at
-    once when ``FF FF FD`` does not occur, looking from LEN_L on as the SDK does)."""
-
-    def updateCRC(self, crc_accum: int, data_blk_ptr: Any, data_blk_size: int) -> int:  # the SDK's name
-        data = bytes(data_blk_ptr[:data_blk_size])
-        return p.packet_crc(data) if crc_accum == 0 else p.crc16(data, crc_accum)
-
-    def addStuffing(self, packet: list[int]) -> list[int]:  # the SDK's name
-        length = packet[PKT_LENGTH_L] | packet[PKT_LENGTH_L + 1] << 8
-        if p.MARK not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length - 2]):
-            return packet
-        stuffed = super().addStuffing(packet)
-        if stuffed is not packet:  # the SDK built a longer list and txPacket threw it away
-            packet[:] = stuffed
-        return packet
-
-    def removeStuffing(self, packet: list[int]) -> list[int]:  # the SDK's name
-        length = packet[PKT_LENGTH_L] | packet[PKT_LENGTH_L + 1] << 8
-        if p.MARK + b"\xfd" not in bytes(packet[PKT_LENGTH_L : PKT_INSTRUCTION + length]):
-            return packet
-        return super().removeStuffing(packet)
-
-
-class ReplyReader:
-    """The status replies of one SYNC_READ, read in bulk: ``next(port)`` returns what the SDK's
-    ``rxPacket(port, False)`` would (packet, result), one reply at a time, but waits for and reads all the
-    bytes still expected in one ``readPort``; packets are found by :func:`kinrig.servo.protocol.find_packet`
-    (the SDK's acceptance rules). CRC checked (COMM_RX_CORRUPT), stuffing removed. At the packet timeout:
-    COMM_RX_TIMEOUT with no bytes pending, else COMM_RX_CORRUPT with the partial packet (as the SDK).
-    """
-
-    def __init__(self, ph: sdk.Protocol2PacketHandler, expected: int) -> None:
-        self.ph = ph
-        self.expected = expected  # bytes of the replies not yet received (unstuffed estimate)
-        self.buffer = bytearray()
-
-    def next(self, port: BusPort) -> tuple[list[int] | bytes, int]:
-        buffer = self.buffer
-        while True:
-            need = p.find_packet(buffer, status=True)
-            if need == 0:
-                break
-            data = port.readPort(max(need, self.expected - len(buffer)))
-            if data:
-                buffer.extend(data)
-            elif port.isPacketTimeout():
-                packet = bytes(buffer)
-                buffer.clear()
-                port.is_using = False
-                return packet, rd.COMM_RX_CORRUPT if packet else rd.COMM_RX_TIMEOUT
-        total = 7 + (buffer[PKT_LENGTH_L] | buffer[PKT_LENGTH_L + 1] << 8)
-        raw = bytes(buffer[:total])
-        del buffer[:total]
-        self.expected = max(0, self.expected - total)
-        port.is_using = False
-        if p.packet_crc(raw[:-2]) != raw[-2] | raw[-1] << 8:
-            return raw, rd.COMM_RX_CORRUPT
-        if p.MARK + b"\xfd" in raw[PKT_LENGTH_L:]:
-            return self.ph.removeStuffing(list(raw)), rd.COMM_SUCCESS
-        return raw, rd.COMM_SUCCESS
-
-
 @dataclass(frozen=True)
 class FaultEvent:
     time: float
@@ -215,11 +79,8 @@ class FaultEvent:
 
 
 def _decode(data: list[int] | bytes, size: int) -> int:
+    """An item's value from its bytes: the 4-byte items kinrig reads are signed (positions, velocities)."""
     return p.decode_value(data, size, signed=size == 4)
-
-
-def _encode(value: int, size: int) -> list[int]:
-    return list(p.encode(value, size))
 
 
 class Driver:
@@ -363,7 +224,7 @@ class Driver:
         """Write ``value``; returns the status error byte (0 = accepted)."""
 
         def call(port: BusPort) -> tuple[Any, int, int]:
-            result, error = self.ph.writeTxRx(port, servo_id, item.address, item.size, _encode(value, item.size))
+            result, error = self.ph.writeTxRx(port, servo_id, item.address, item.size, list(p.encode(value, item.size)))
             return None, result, error
 
         _, error = self._retry(f"write {item.address}", servo_id, call)
@@ -435,23 +296,16 @@ class Driver:
         return failed
 
     def write_goals(self, goals: dict[int, int]) -> None:
-        """One SYNC_WRITE of 4-byte Goal Positions (no reply): the SDK's ``syncWriteTxOnly`` (port busy check,
-        clear, write) with the packet built by :func:`kinrig.servo.protocol.sync_write_packet` (stuffed as it
-        should be; 8 µs a cycle less than the SDK's GroupSyncWrite, measured with 12 servos)."""
-        packet = p.sync_write_packet(m.GOAL_POSITION.address, 4, goals)
-        result = self._io(lambda port: self._tx_only(port, packet))
+        """One SYNC_WRITE of 4-byte Goal Positions (id → tick), which gets no reply: the SDK's
+        ``syncWriteTxOnly``."""
+        params: list[int] = []
+        for servo_id, tick in goals.items():
+            params.append(servo_id)
+            params += p.encode(tick, 4)
+        address = m.GOAL_POSITION.address
+        result = self._io(lambda port: self.ph.syncWriteTxOnly(port, address, 4, params, len(params)))
         if result != rd.COMM_SUCCESS:
             self.fault("tx_fail", None, f"sync write: {self.ph.getTxRxResult(result)}")
-
-    @staticmethod
-    def _tx_only(port: BusPort, packet: bytes) -> int:
-        if port.is_using:
-            return rd.COMM_PORT_BUSY
-        port.is_using = True
-        port.clearPort()
-        written = port.writePort(packet)
-        port.is_using = False
-        return rd.COMM_SUCCESS if written == len(packet) else rd.COMM_TX_FAIL
 
     def sync_read(self, item: m.Field, ids: Iterable[int]) -> dict[int, int]:
         """One SYNC_READ of ``item`` from ``ids``: id → value for each id whose reply arrived intact.
@@ -471,12 +325,12 @@ class Driver:
         replies = ReplyReader(self.ph, len(ids) * (11 + size))
         while pending:
             packet, result = self._io(replies.next)
-            servo_id = packet[PKT_ID] if len(packet) > PKT_ID else None
+            servo_id = packet[p.PKT_ID] if len(packet) > p.PKT_ID else None
             if result == rd.COMM_SUCCESS:
-                length = packet[PKT_LENGTH_L] | packet[PKT_LENGTH_L + 1] << 8
+                length = packet[p.PKT_LENGTH] | packet[p.PKT_LENGTH + 1] << 8
                 if servo_id in pending and length == size + 4:
-                    error = packet[PKT_ERROR]
-                    values[servo_id] = _decode(packet[PKT_DATA : PKT_DATA + size], size)
+                    error = packet[p.PKT_ERROR]
+                    values[servo_id] = _decode(packet[p.PKT_DATA : p.PKT_DATA + size], size)
                     pending.discard(servo_id)
                     if error & 0x80:
                         self.alerts[servo_id] = error
@@ -497,8 +351,8 @@ class Driver:
         return values
 
     def _sync_read_tx(self, port: BusPort, address: int, size: int, ids: list[int]) -> int:
-        """The SDK's ``syncReadTx`` (port busy check, clear, write, packet timeout) with the request built
-        once per (address, size, ids): it does not change from cycle to cycle."""
+        """What the SDK's ``syncReadTx`` does (port busy check, clear, write, packet timeout) with the request
+        built once per (address, size, ids): it does not change from cycle to cycle."""
         key = (address, size, tuple(ids))
         request = self._requests.get(key)
         if request is None:

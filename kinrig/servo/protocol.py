@@ -167,6 +167,19 @@ def find_packet(buffer: bytearray, *, status: bool) -> int:
         return max(0, 7 + length - len(buffer))
 
 
+def take_packet(buffer: bytearray) -> bytes:
+    """Cut the whole packet that starts ``buffer`` (:func:`find_packet` returned 0) off it."""
+    total = 7 + (buffer[PKT_LENGTH] | buffer[PKT_LENGTH + 1] << 8)
+    raw = bytes(buffer[:total])
+    del buffer[:total]
+    return raw
+
+
+def crc_ok(raw: bytes | bytearray) -> bool:
+    """Whether the CRC that ends the whole packet ``raw`` is the CRC of the rest."""
+    return packet_crc(raw[:-2]) == raw[-2] | raw[-1] << 8
+
+
 class PacketParser:
     """Incremental decoder of a byte stream into packets (bytes before a header are skipped).
 
@@ -182,16 +195,13 @@ class PacketParser:
         buffer.extend(data)
         packets: list[Packet] = []
         while buffer and find_packet(buffer, status=False) == 0:
-            total = 7 + (buffer[5] | buffer[6] << 8)
-            raw = bytes(buffer[:total])
-            del buffer[:total]
-            packets.append(decode(raw))
+            packets.append(decode(take_packet(buffer)))
         return packets
 
 
 def decode(raw: bytes) -> Packet:
     """The :class:`Packet` of one whole packet ``raw`` (CRC and stuffing checked, not required)."""
-    crc_ok = packet_crc(raw[:-2]) == (raw[-2] | (raw[-1] << 8))
+    good = crc_ok(raw)
     stuffed = raw[7:-2]
     if MARK in stuffed:
         body = unstuff(stuffed)
@@ -200,8 +210,8 @@ def decode(raw: bytes) -> Packet:
         body, stuffing_ok = stuffed, True
     instruction, params = body[0], body[1:]
     if instruction == STATUS and params:
-        return Packet(raw[4], instruction, params[1:], params[0], crc_ok, stuffing_ok)
-    return Packet(raw[4], instruction, params, 0, crc_ok, stuffing_ok)
+        return Packet(raw[4], instruction, params[1:], params[0], good, stuffing_ok)
+    return Packet(raw[4], instruction, params, 0, good, stuffing_ok)
 
 
 def encode(value: int, size: int) -> bytes:

@@ -63,7 +63,7 @@ def follow(
     h = dt / steps
     accel = 0.0
     limit = amax * h
-    load_sum = 0.0
+    load, load_sum = motor.load, 0.0
     for _ in range(steps):
         gap = target - position
         if gap == 0.0 and velocity == 0.0:
@@ -92,5 +92,6 @@ def follow(
         elif position < low:
             position, velocity = low, 0.0
         accel = change / h
-        load_sum += motor.load(velocity, accel)
+        if velocity:
+            load_sum += load(velocity, accel)
     return position, velocity, accel, load_sum / steps

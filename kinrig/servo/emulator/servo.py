@@ -41,6 +41,13 @@ _DRIVE_MODE = m.DRIVE_MODE.address
 _TIME_BASED = 0x04  # Drive Mode bit 2: the profile is a time
 _WATCHDOG = m.BUS_WATCHDOG.address
 _ERRORS = m.HARDWARE_ERROR_STATUS.address
+_TEMPERATURE_LIMIT = m.TEMPERATURE_LIMIT.address
+_CURRENT_POSITION = m.CURRENT_POSITION_MODE
+_POSITION_MODE = m.POSITION_MODE
+_TRIPPED = m.BUS_WATCHDOG_TRIPPED
+_OFFSET = m.HOMING_OFFSET.address
+_PRESENT = m.PRESENT_POSITION.address
+_MIN_LIMIT, _MAX_LIMIT = m.MIN_POSITION_LIMIT.address, m.MAX_POSITION_LIMIT.address
 _GOAL = m.GOAL_POSITION.address
 # the two 4-byte items the hot paths (the mirror's sync write and sync read) read and write in place
 _GOAL_BYTES = slice(_GOAL, _GOAL + 4)
@@ -113,11 +120,11 @@ class EmulatedServo(Registers):
 
     # -- time ---------------------------------------------------------------------------------------------
     def present_position(self) -> float:
-        return self.position + self.get(m.HOMING_OFFSET)
+        return self.position + self.get(_OFFSET)
 
     def _target(self) -> float:
         """Where the goal puts the shaft: Goal Position − Homing Offset."""
-        return float(self.get(_GOAL) - self.get(m.HOMING_OFFSET))
+        return float(self.get(_GOAL) - self.get(_OFFSET))
 
     def advance(self, now: float, *, watch: bool = False) -> None:
         """Integrate motion, load and heat from the last update to ``now``; with ``watch``, trip the Bus
@@ -128,7 +135,7 @@ class EmulatedServo(Registers):
             return
         table = self.table
         watchdog = table[_WATCHDOG]
-        if watch and watchdog and watchdog != m.BUS_WATCHDOG_TRIPPED and table[_TORQUE]:
+        if watch and watchdog and watchdog != _TRIPPED and table[_TORQUE]:
             due = max(self.last_packet + watchdog * 0.02, self.stamp)
             if due < now:
                 self._move(due - self.stamp)
@@ -200,14 +207,14 @@ class EmulatedServo(Registers):
         if self.blocked:
             self.velocity = self.accel = 0.0
             self.load = 1.0 if abs(target - self.position) > 1.0 else 0.0
-            if mode == m.CURRENT_POSITION_MODE:
+            if mode == _CURRENT_POSITION:
                 self.load = min(self.load, self.motor.current_share(self.get(m.GOAL_CURRENT)))
             self.load_sign = 1.0 if target >= self.position else -1.0
             self._warm(dt, self.load)
             return
         vmax, amax = self._limits()
         cap = 1.0
-        if mode == m.CURRENT_POSITION_MODE:  # the current is limited to Goal Current
+        if mode == _CURRENT_POSITION:  # the current is limited to Goal Current
             cap = self.motor.current_share(self.get(m.GOAL_CURRENT))
             vmax = min(vmax, self.motor.free_speed(cap))
             amax = min(amax, self.motor.limited_accel(cap))
@@ -255,7 +262,7 @@ class EmulatedServo(Registers):
         self._warm(dt, load)
 
     def _warm(self, dt: float, load: float) -> None:
-        bits = self.heat.step(dt, load, self.table[m.TEMPERATURE_LIMIT.address])
+        bits = self.heat.step(dt, load, self.table[_TEMPERATURE_LIMIT])
         if bits and bits & ~self.table[_ERRORS]:
             self.alert(bits)
 
@@ -299,7 +306,7 @@ class EmulatedServo(Registers):
     # -- the bus's accesses -------------------------------------------------------------------------------
     def read(self, address: int, size: int, now: float) -> tuple[int, bytes]:
         """(error number, bytes) of a read at ``now``: present values refreshed, then the table's rules."""
-        if address == m.PRESENT_POSITION.address and size == 4:  # the mirror's sync read: only what it reads
+        if address == _PRESENT and size == 4:  # the mirror's sync read: only what it reads
             self.advance(now)
             present = p.encode(round(self.present_position()), 4)
             self.table[_PRESENT_BYTES] = present
@@ -315,11 +322,11 @@ class EmulatedServo(Registers):
             address == _GOAL
             and len(data) == 4
             and table[_TORQUE]
-            and table[_WATCHDOG] != m.BUS_WATCHDOG_TRIPPED
-            and table[_MODE] == m.POSITION_MODE
+            and table[_WATCHDOG] != _TRIPPED
+            and table[_MODE] == _POSITION_MODE
         ):  # a goal alone with torque on in position mode (the mirror's sync write): only its own rule
             goal = int.from_bytes(data, "little", signed=True)
-            if not self.get(m.MIN_POSITION_LIMIT) <= goal <= self.get(m.MAX_POSITION_LIMIT):
+            if not self.get(_MIN_LIMIT) <= goal <= self.get(_MAX_LIMIT):
                 return p.ERR_DATA_LIMIT, "rejected"
             table[_GOAL_BYTES] = data
             if table[_DRIVE_MODE] & _TIME_BASED:
