@@ -1,9 +1,9 @@
 """Mirror a character's joint angles onto servos: a fixed-rate thread, latest pose wins, safety first.
 
 Each cycle (period dt = 1/rate) turns the newest submitted pose into goal ticks and sends them in one
-GroupSyncWrite; every ``read_every`` cycles one GroupSyncRead of present positions measures the tracking
-error; every ``error_poll_every`` cycles (and whenever a status carried the alert bit) Hardware Error Status
-is read. For servo s with last goal g and desired tick d (see :mod:`kinrig.servo.config`):
+sync write; every ``read_every`` cycles one sync read of present positions measures the tracking error;
+every ``error_poll_every`` cycles (and whenever a status carried the alert bit) Hardware Error Status is
+read. For servo s with last goal g and desired tick d (see :mod:`kinrig.servo.config`):
 
     d' = clamp(round(d), low_s, high_s)          the configured angle limits, in ticks
     g' = g + clamp(d' − g, −step_s, step_s)      step_s = max_speed · dt in ticks

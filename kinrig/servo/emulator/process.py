@@ -57,15 +57,13 @@ def freeze_import_heap() -> None:
     """Move every object this process has made so far out of reach of the cyclic garbage collector.
 
     A servo answers within its Return Delay Time (0 to 508 µs); the driver gives up on a reply after wire
-    time + 2 · latency_ms + 2 ms (36 ms for 12 servos at 1 Mbaud and the FTDI default latency of 16 ms).
-    CPython's full collection (generation 2) walks every tracked object holding the GIL, in whichever thread
-    happened to allocate, and an emulator process holds some 45,000 from the imports alone (``kinrig/__init__``
-    brings in mujoco and numpy; with ``MUJOCO_GL=egl`` importing mujoco also loads PyOpenGL's EGL platform,
-    7,000 more, and the first full pass comes early: docs/servo.md), none of which it uses. Such a pass took
-    31–130 ms of the serving thread on a 2-core machine rendering at the same time: past 36 ms every servo's
-    reply missed its timeout and came in late, past 100 ms the servos' Bus Watchdogs tripped. ``gc.freeze()``
-    after one last collection leaves the collector the objects made while serving (a few hundred), so a full
-    pass costs well under a millisecond; the frozen imports are never freed, as they would not be anyway.
+    time + 2 · latency_ms + 2 ms. CPython's full collection (generation 2) walks every tracked object holding
+    the GIL, in whichever thread happened to allocate, and the imports alone (``kinrig/__init__`` brings in
+    mujoco and numpy) leave tens of thousands that an emulator never uses: a pass over them, held up further
+    by a loaded machine, can outlast a reply's timeout (every reply then comes in late) or a Bus Watchdog
+    (every servo stops). ``gc.freeze()`` after one last collection leaves the collector the objects made
+    while serving, so a full pass costs well under a millisecond; the frozen imports are never freed, as
+    they would not be anyway. docs/servo.md has the figures.
     """
     gc.collect()
     gc.freeze()

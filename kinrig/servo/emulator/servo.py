@@ -182,19 +182,28 @@ class EmulatedServo(Registers):
         return (-math.inf, wall) if side > 0 else (wall, math.inf)
 
     def _move(self, dt: float) -> None:
+        """Move the shaft for ``dt`` as its mode has it (module docstring), then warm it by what it drew."""
         if dt <= 0:
             return
         table = self.table
+        mode = table[_MODE]
         if not table[_TORQUE]:
             self.velocity = self.accel = self.load = 0.0
             self.heat.overloaded_s = 0.0
             self.contact = False
-            self._warm(dt, 0.0)
-            return
-        mode = table[_MODE]
-        if mode in _DRIVEN:
-            self._drive(dt, mode)
-            return
+            heating = 0.0
+        elif mode in _DRIVEN:
+            heating = self._drive(dt, mode)
+        else:
+            heating = self._position_mode(dt, mode)
+        bits = self.heat.step(dt, heating, table[_TEMPERATURE_LIMIT])
+        if bits and bits & ~table[_ERRORS]:
+            self.alert(bits)
+
+    def _position_mode(self, dt: float, mode: int) -> float:
+        """Position modes (3, 4, 5): the shaft follows the profile (:mod:`.motion`) within an obstacle, with
+        what a blocked shaft or an obstacle draws (:mod:`.physics`); the load share that heats it."""
+        table = self.table
         # the target (goal − homing offset) read inline: the mirror's hottest lines
         target = float(
             int.from_bytes(table[_GOAL_BYTES], "little", signed=True)
@@ -202,16 +211,14 @@ class EmulatedServo(Registers):
         )
         if self.velocity == 0.0 and self.position == target and not self.blocked and self.obstacle is None:
             self.accel = self.load = 0.0
-            self._warm(dt, 0.0)
-            return
+            return 0.0
         if self.blocked:
             self.velocity = self.accel = 0.0
             self.load = 1.0 if abs(target - self.position) > 1.0 else 0.0
             if mode == _CURRENT_POSITION:
                 self.load = min(self.load, self.motor.current_share(self.get(m.GOAL_CURRENT)))
             self.load_sign = 1.0 if target >= self.position else -1.0
-            self._warm(dt, self.load)
-            return
+            return self.load
         vmax, amax = self._limits()
         cap = 1.0
         if mode == _CURRENT_POSITION:  # the current is limited to Goal Current
@@ -228,8 +235,7 @@ class EmulatedServo(Registers):
         self.load_sign = 1.0 if velocity > 0 or (velocity == 0 and target >= position) else -1.0
         if obstacle is None:
             self.load = load if cap == 1.0 else min(load, cap)
-            self._warm(dt, heat if cap == 1.0 else min(heat, cap))
-            return
+            return heat if cap == 1.0 else min(heat, cap)
         wall, side, press = obstacle
         self.contact = position == wall
         if self.contact:  # pressed against it: the position loop's P term, the obstacle's own push
@@ -237,10 +243,11 @@ class EmulatedServo(Registers):
             load = max(load, self.motor.push(into, self.get(m.POSITION_P_GAIN)), press)
             self.load_sign = side
         self.load = min(load, cap)
-        self._warm(dt, max(heat, self.load) if self.contact else min(heat, cap))
+        return max(heat, self.load) if self.contact else min(heat, cap)
 
-    def _drive(self, dt: float, mode: int) -> None:
-        """Velocity (1), PWM (16) and Current (0) modes: the shaft follows the mode's drive (:mod:`.physics`)."""
+    def _drive(self, dt: float, mode: int) -> float:
+        """Velocity (1), PWM (16) and Current (0) modes: the shaft follows the mode's drive (:mod:`.physics`);
+        the load share that heats it."""
         motor = self.motor
         if mode == m.VELOCITY_MODE:
             drive = motor.velocity_drive(
@@ -259,12 +266,7 @@ class EmulatedServo(Registers):
             load = max(load, min(drive.cap, self.obstacle[2]))
         self.load = load
         self.load_sign = 1.0 if (velocity or drive.goal) >= 0 else -1.0
-        self._warm(dt, load)
-
-    def _warm(self, dt: float, load: float) -> None:
-        bits = self.heat.step(dt, load, self.table[_TEMPERATURE_LIMIT])
-        if bits and bits & ~self.table[_ERRORS]:
-            self.alert(bits)
+        return load
 
     def alert(self, bits: int) -> None:
         """A hardware error: bits into Hardware Error Status; torque off for the bits set in Shutdown."""
@@ -307,16 +309,19 @@ class EmulatedServo(Registers):
     def read(self, address: int, size: int, now: float) -> tuple[int, bytes]:
         """(error number, bytes) of a read at ``now``: present values refreshed, then the table's rules."""
         if address == _PRESENT and size == 4:  # the mirror's sync read: only what it reads
-            self.advance(now)
-            present = p.encode(round(self.present_position()), 4)
-            self.table[_PRESENT_BYTES] = present
+            if now > self.stamp:  # (the bus has advanced every servo that heard the request)
+                self.advance(now)
+            table = self.table
+            present = p.encode(round(self.position + int.from_bytes(table[_OFFSET_BYTES], "little", signed=True)), 4)
+            table[_PRESENT_BYTES] = present
             return 0, present
         self.refresh(now)
         return self.read_table(address, size)
 
     def write(self, address: int, data: bytes, now: float) -> tuple[int, str]:
         """Apply a write at ``now``; (error number, outcome) with outcome "applied" or "rejected"."""
-        self.advance(now)
+        if now > self.stamp:  # (the bus has advanced every servo that heard the request)
+            self.advance(now)
         table = self.table
         if (
             address == _GOAL
