@@ -63,8 +63,7 @@ def follow(
     h = dt / steps
     accel = 0.0
     limit = amax * h
-    load_sum = 0.0
-    friction, viscous, no_load, a_stall = motor.friction, motor.viscous, motor.no_load, motor.a_stall
+    load, load_sum = motor.load, 0.0
     for _ in range(steps):
         gap = target - position
         if gap == 0.0 and velocity == 0.0:
@@ -93,7 +92,6 @@ def follow(
         elif position < low:
             position, velocity = low, 0.0
         accel = change / h
-        if velocity:  # Motor.load, inline: the bus's hottest loop
-            f = friction + viscous * (velocity if velocity > 0 else -velocity) / no_load + abs(accel) / a_stall
-            load_sum += f if f < 1.0 else 1.0
+        if velocity:
+            load_sum += load(velocity, accel)
     return position, velocity, accel, load_sum / steps
