@@ -24,16 +24,9 @@ class PuppetReader(BusWorker):
     """Reads a limp puppet in its own thread; ``apply(qpos)`` poses a model from the newest reading."""
 
     thread_name = "servo-reader"
+    default_rate_hz = 50.0
 
-    def __init__(
-        self,
-        config: PuppetConfig | str | Path,
-        port: str | None = None,
-        rate_hz: float = 50.0,
-        *,
-        wait_s: float = 0.002,
-    ) -> None:
-        super().__init__(config, port, rate_hz, wait_s=wait_s)
+    def _prepare(self) -> None:
         self._lock = threading.Lock()
         self._angles = np.full(len(self.servos), np.nan)
         self._stamp = 0.0

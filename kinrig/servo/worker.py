@@ -57,6 +57,8 @@ class BusWorker:
     """Base of :class:`~kinrig.servo.mirror.Mirror` and :class:`~kinrig.servo.reader.PuppetReader`."""
 
     thread_name = "servo-bus"
+    #: the cycle rate when none is given (None: the config's ``[bus] rate_hz``)
+    default_rate_hz: float | None = None
 
     def __init__(
         self,
@@ -67,7 +69,9 @@ class BusWorker:
         wait_s: float = 0.002,
     ) -> None:
         self.config = config if isinstance(config, PuppetConfig) else load_puppet_config(config)
-        self.rate_hz = float(rate_hz if rate_hz is not None else self.config.bus.rate_hz)
+        if rate_hz is None:
+            rate_hz = self.default_rate_hz if self.default_rate_hz is not None else self.config.bus.rate_hz
+        self.rate_hz = float(rate_hz)
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise KinrigError(f"rate_hz must be > 0, got {rate_hz}")
         self.dt = 1.0 / self.rate_hz
@@ -87,6 +91,7 @@ class BusWorker:
         self._stop = threading.Event()
         self._ready = threading.Event()
         self._connected_once = False
+        self._prepare()
 
     # -- binding to a model -------------------------------------------------------------------------------
     def bind(self: W, model: mujoco.MjModel) -> W:
@@ -100,6 +105,9 @@ class BusWorker:
         return self.qpos_index, self.qpos_rest
 
     # -- to be provided by subclasses ---------------------------------------------------------------------
+    def _prepare(self) -> None:
+        """Set up what a subclass keeps (the end of ``__init__``)."""
+
     def connect(self) -> None:
         raise NotImplementedError
 
