@@ -49,10 +49,10 @@ _OFFSET = m.HOMING_OFFSET.address
 _PRESENT = m.PRESENT_POSITION.address
 _MIN_LIMIT, _MAX_LIMIT = m.MIN_POSITION_LIMIT.address, m.MAX_POSITION_LIMIT.address
 _GOAL = m.GOAL_POSITION.address
-# the two 4-byte items the hot paths (the mirror's sync write and sync read) read and write in place
+# the 4-byte items the hot paths (the mirror's sync write and sync read) read and write in place
 _GOAL_BYTES = slice(_GOAL, _GOAL + 4)
-_OFFSET_BYTES = slice(m.HOMING_OFFSET.address, m.HOMING_OFFSET.address + 4)
-_PRESENT_BYTES = slice(m.PRESENT_POSITION.address, m.PRESENT_POSITION.address + 4)
+_OFFSET_BYTES = slice(_OFFSET, _OFFSET + 4)
+_PRESENT_BYTES = slice(_PRESENT, _PRESENT + 4)
 
 
 class EmulatedServo(Registers):
