@@ -170,3 +170,33 @@ def test_reply_reader_answers_like_the_sdk_rx_packet(data: st.DataObject) -> Non
         if their_result == COMM_RX_TIMEOUT and not sdk_port.script:
             assert not our_port.script
             break
+
+
+class CapturePort:
+    """A port that keeps what is written (what the SDK's txPacket needs of one)."""
+
+    def __init__(self) -> None:
+        self.is_using = False
+        self.sent = b""
+
+    def clearPort(self) -> None:
+        pass
+
+    def writePort(self, packet: list[int]) -> int:
+        self.sent += bytes(packet)
+        return len(packet)
+
+
+@given(st.integers(0, 252), wire_bytes)
+def test_the_drivers_packets_are_the_protocols(servo_id: int, params: bytes) -> None:
+    """The driver's packet handler sends protocol.frame's packet (stuffed: the SDK's txPacket alone would not)
+    and unstuffs a reply to protocol.decode's body, LEN fixed (the SDK leaves stale bytes after it)."""
+    from kinrig.servo.wire import StuffedPacketHandler
+
+    handler, port = StuffedPacketHandler(), CapturePort()
+    length = len(params) + 3  # instruction, parameters, CRC
+    assert handler.txPacket(port, [0, 0, 0, 0, servo_id, length & 0xFF, length >> 8, p.WRITE, *params, 0, 0]) == 0
+    assert port.sent == p.frame(servo_id, p.WRITE, params)
+    reply = handler.removeStuffing(list(p.status(servo_id, 0x80, params)))
+    assert reply[p.PKT_LENGTH] | reply[p.PKT_LENGTH + 1] << 8 == len(params) + 4
+    assert bytes(reply[p.PKT_DATA : -2]) == params and len(reply) == 11 + len(params)
