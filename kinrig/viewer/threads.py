@@ -18,13 +18,18 @@ import contextlib
 import threading
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kinrig.core.arrays import FloatArray
+from kinrig.scene.playback import ClipPlayer
 from kinrig.scene.session import Frame, Session
+from kinrig.viewer.passive import OverlayText, PassiveViewer
 from kinrig.viewer.rates import RateMeter
+
+if TYPE_CHECKING:
+    from kinrig.servo import Mirror, PuppetReader
 
 #: An unconverged solve is continued (warm-started) this many times before the worker waits for new targets.
 REFINE_ROUNDS = 2
@@ -40,7 +45,13 @@ class PoseWorker(threading.Thread):
     #: How often the worker polls a puppet reader (``--from-puppet``) or a clip player (``--clip``) for a pose.
     PUPPET_PERIOD = 1.0 / 50.0
 
-    def __init__(self, session: Session, mirror: Any = None, reader: Any = None, player: Any = None) -> None:
+    def __init__(
+        self,
+        session: Session,
+        mirror: Mirror | None = None,
+        reader: PuppetReader | None = None,
+        player: ClipPlayer | None = None,
+    ) -> None:
         super().__init__(name="kinrig-pose", daemon=True)
         self.session = session
         self.mirror = mirror  # kinrig.servo.Mirror: gets every solved qpos
@@ -165,7 +176,8 @@ class PoseWorker(threading.Thread):
             root, t, frame = None, None, None
             # the clip moves the root body of the model the display loop shares: placed and read under one lock
             with self.player.model_lock if self.player is not None else contextlib.nullcontext():
-                if self.reader is not None:
+                if self.player is None:
+                    assert self.reader is not None  # following one or the other
                     self.reader.apply(self.data.qpos)
                 else:
                     t = self.player.time()
@@ -185,11 +197,12 @@ class PoseWorker(threading.Thread):
 
 
 class OverlayWriter(threading.Thread):
-    """Writes ``overlay()`` (the HUD) into the viewer a few times a second, when it changed."""
+    """Writes ``overlay()`` (the HUD: :mod:`~kinrig.viewer.hud`) into the viewer a few times a second, when it
+    changed."""
 
     PERIOD = 0.25
 
-    def __init__(self, viewer: Any, overlay: Callable[[], list[tuple[Any, Any, str, str]]]) -> None:
+    def __init__(self, viewer: PassiveViewer, overlay: Callable[[], list[OverlayText]]) -> None:
         super().__init__(name="kinrig-overlay", daemon=True)
         self.viewer, self.overlay = viewer, overlay
         self.stopping = threading.Event()
