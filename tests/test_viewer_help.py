@@ -17,6 +17,7 @@ from test_viewer import App, project, virtual_display
 from kinrig.io.clip import ClipRecorder, clip_from_poses
 from kinrig.scene.character import load_character
 from kinrig.viewer.app import InteractiveViewer, ViewerOptions
+from kinrig.viewer.hud import overlay
 from kinrig.viewer.keys import help_key, key_rows
 
 SCREEN = "1280x800x24"
@@ -24,16 +25,16 @@ WINDOW = [853, 533]  # two thirds of the screen: where MuJoCo's viewer opens
 
 
 def test_every_overlay_column_is_drawn_whole_and_beside_the_other() -> None:
-    """MuJoCo draws at most mjMAXOVERLAY characters of a column (app.overlay): each column of each HUD text
+    """MuJoCo draws at most mjMAXOVERLAY characters of a column (kinrig.viewer.hud): each column of each HUD text
     stays under it and has as many rows as the column beside it, with everything on (clip, recordings, pins)."""
     config = course_config("armadillo")
     character = load_character(config, verbose=False)
     app = InteractiveViewer(character, ViewerOptions())
-    app.recording, app.clip_recorder = Path("frames"), ClipRecorder(character.model)
-    app.pinned = set(range(character.model.nbody))
+    app.recorder.frames_dir, app.recorder.clip = Path("frames"), ClipRecorder(character.model)
+    app.editor.pinned = set(range(character.model.nbody))
     for show_help in (True, False):
         app.show_help = show_help
-        texts = app.overlay()
+        texts = overlay(app)
         for _, _, left, right in texts:
             assert max(len(left), len(right)) < mujoco.mjMAXOVERLAY
             assert left.count("\n") == right.count("\n")
