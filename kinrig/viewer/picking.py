@@ -6,7 +6,7 @@ world (``perturb.select = 0``, ``perturb.skinselect`` ≥ 0, ``perturb.localpos`
 So a translucent skin would hide the bones and targets inside it from picking. After such a pick we cast rays
 again (``mj_ray``, the geoms the viewer shows: the skin is no geom) from the camera towards that vertex: a
 bone or target hit is what the user picked (the selection is moved there, with its body-frame point); with
-nothing hit, the user picked the surface itself (a vertex handle goes there, see :mod:`~kinrig.viewer.app`).
+nothing hit, the user picked the surface itself (a vertex handle goes there, see :mod:`~kinrig.viewer.editing`).
 MuJoCo reports the hit *vertex*, not the hit point, and the mouse ray passed within the vertex's 1-ring
 (within its longest edge r): so the rays go through the vertex and through points on two rings of radii r/2
 and r around it, perpendicular to the view, and the hit nearest the centre wins. With the skin opaque
