@@ -1,4 +1,4 @@
-"""Puppet configs for the emulator (a test helper; tools/bench_servo.py uses it too)."""
+"""Puppet configs for the emulator (a test helper; tools/bench/servo.py uses it too)."""
 
 from __future__ import annotations
 

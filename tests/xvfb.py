@@ -1,5 +1,5 @@
 """A virtual X display (Xvfb) for running the viewer without a screen: a test helper, also imported by the
-viewer benchmark (tools/bench_view.py puts this folder on its path)."""
+viewer benchmark (tools/bench/view.py imports it through bench.characters.test_helper)."""
 
 from __future__ import annotations
 

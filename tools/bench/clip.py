@@ -1,4 +1,4 @@
-"""Clips: recording beside the viewer's pipeline, glTF export, reading back, against rendering, in one run.
+"""Clips: recording beside the viewer's pipeline, glTF export and reading back, against rendering, in one run.
 
     tools/bench.py clip [--json] [--seconds S] [--frames N]
 
@@ -28,36 +28,32 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+import kinrig
+from bench import characters
+from bench.figures import Table, cell, pick, ratio
+from bench.timing import loop_rate, repeat
 from kinrig.io.clip import Clip, ClipRecorder, read_clip
 from kinrig.io.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
-from kinrig.io.paths import default_bundle
 from kinrig.render.offscreen import FrameRenderer
-from kinrig.scene.character import Character, load_character
+from kinrig.scene.character import Character
 from kinrig.scene.session import Session
 from kinrig.scene.stage import upright_turn
 
-
-def circle(session: Session, rest: np.ndarray, t: float) -> np.ndarray:
-    targets = rest.copy()
-    radius = 0.05 * session.character.size()
-    targets[0] += radius * np.array([np.cos(2 * np.pi * t) - 1.0, 0.0, np.sin(2 * np.pi * t)])
-    return targets
+RADIUS = 0.05  # of the character's size: the target's circle, as in ``view``
 
 
 def pipeline(character: Character, seconds: float, recorder: ClipRecorder | None) -> float:
     """Poses/s of Session.step for ``seconds`` (each pose appended to ``recorder`` if given)."""
     session = Session(character)
     data = session.new_data()
-    rest = session.rest_targets()
-    steps, start = 0, time.perf_counter()
-    while (now := time.perf_counter()) - start < seconds:
-        frame = session.step(data, circle(session, rest, now - start))
+    rest, radius = session.rest_targets(), RADIUS * character.size()
+
+    def step(t: float) -> None:
+        frame = session.step(data, characters.circle(rest, radius, t))
         if recorder is not None:
-            recorder.append(now, frame.qpos)
-        steps += 1
-    return steps / (time.perf_counter() - start)
+            recorder.append(time.perf_counter(), frame.qpos)  # one clock across the three runs
+
+    return loop_rate(step, seconds)
 
 
 def append_us(character: Character, count: int = 20000) -> float:
@@ -73,34 +69,30 @@ def make_clip(character: Character, frames: int) -> Clip:
     """``frames`` poses of the circle at 15 fps, solved by the pipeline."""
     session = Session(character)
     data = session.new_data()
-    rest = session.rest_targets()
+    rest, radius = session.rest_targets(), RADIUS * character.size()
     recorder = ClipRecorder(character.model)
     for k in range(frames):
-        recorder.append(k / 15.0, session.step(data, circle(session, rest, k / 15.0), skin=False).qpos)
+        targets = characters.circle(rest, radius, k / 15.0)
+        recorder.append(k / 15.0, session.step(data, targets, skin=False).qpos)
     return recorder.clip(character=Path(character.source).resolve())
 
 
 def export_seconds(character: Character, clip: Clip, path: Path, rounds: int = 5) -> tuple[float, int]:
+    """(fastest seconds of ``rounds`` exports as .glb, the file's size in bytes)."""
     rig = character.rig
     turn = Z_UP_TO_Y_UP @ upright_turn(rig.vertices)[0]
-    best, size = np.inf, 0
-    for _ in range(rounds):
-        start = time.perf_counter()
-        document, binary = gltf_document(
-            rig, turn=turn, times=clip.times, euler=clip.qpos[:, character.index.qpos], root=clip.root
-        )
-        size = write_gltf(path, document, binary)
-        best = min(best, time.perf_counter() - start)
-    return best, size
+
+    def export() -> int:
+        euler = clip.qpos[:, character.index.qpos]
+        document, binary = gltf_document(rig, turn=turn, times=clip.times, euler=euler, root=clip.root)
+        return write_gltf(path, document, binary)
+
+    runs = repeat(export, rounds)
+    return runs.best, runs.result
 
 
 def read_seconds(character: Character, path: Path, rounds: int = 3) -> float:
-    best = np.inf
-    for _ in range(rounds):
-        start = time.perf_counter()
-        read_clip(path, character.model)
-        best = min(best, time.perf_counter() - start)
-    return best
+    return repeat(lambda: read_clip(path, character.model), rounds).best
 
 
 def render_seconds(character: Character, clip: Clip, frames: int = 15) -> float:
@@ -124,7 +116,8 @@ def render_seconds(character: Character, clip: Clip, frames: int = 15) -> float:
 
 
 def command_seconds(clip_path: Path, out: Path) -> float:
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parent.parent))
+    """The whole ``kinrig export`` command, a new process importing the kinrig measured here."""
+    env = dict(os.environ, PYTHONPATH=str(Path(kinrig.__file__).resolve().parents[1]))
     start = time.perf_counter()
     subprocess.run(
         [sys.executable, "-m", "kinrig", "export", "--clip", str(clip_path), "-o", str(out)],
@@ -141,7 +134,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seconds", type=float, default=3.0, help="pipeline time per case (default 3)")
     parser.add_argument("--frames", type=int, default=600, help="frames of the exported clip (default 600)")
     args = parser.parse_args(argv)
-    character = load_character(default_bundle(), verbose=False)
+    character = characters.character("critter")
     recorder = ClipRecorder(character.model)
     result: dict[str, Any] = {"character": "critter", "vertices": int(character.rig.vertices.shape[0])}
     pipeline(character, 0.5, None)  # warm-up (first solves, caches)
@@ -191,5 +184,27 @@ def main(argv: list[str]) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+def table(result: dict[str, Any]) -> Table:
+    record, export, read = result["record"], result["export"], result["read"]
+    row = [
+        cell(record["pipeline_hz"], 0),
+        cell(record["recording_hz"], 0),
+        cell(record["append_us"], 1),
+        cell(1e3 * export["seconds"], 0),
+        cell(export["glb_mb"], 2),
+        cell(export["command_s"], 2),
+        cell(1e3 * read["seconds"], 0),
+        cell(1e3 * result["render15_s"], 0),
+        ratio(result["export_over_render15"]),
+    ]
+    return Table(
+        ["pipeline poses/s", "recording poses/s", "append µs", f"export {export['frames']} frames ms", "glb MB",
+         "`kinrig export` s", "read CSV ms", "render 15 frames ms", "export / render15"],
+        [row],
+        f"The critter ({result['vertices']:,} vertices). Goals: recording costs the pipeline nothing measurable; "
+        "export / render15 < 1.",
+    )  # fmt: skip
+
+
+def headline(result: dict[str, Any]) -> dict[str, float]:
+    return pick(result, "pipeline_hz", "recording_hz", "export.seconds", "read.seconds", "export_over_render15")

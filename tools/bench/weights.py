@@ -1,4 +1,7 @@
-"""``tools/bench.py weights [--json] [--repeat N]``: bone-heat weights on the critter and the course's characters.
+"""Automatic weights: bone-heat weights on the critter and the course's characters, and their stages.
+
+    tools/bench.py weights [--json] [--repeat N]
+
 
 Per character: the whole ``bone_heat_weights`` call (median of N runs) and its stages (cotangent Laplacian,
 point-to-bone distances, visibility rays, assembling the system, sparse LU
@@ -11,16 +14,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
-import time
-import warnings
 from collections.abc import Callable
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
-from kinrig.io.bundle import load_bundle
-from kinrig.io.paths import character_bundle
+from bench import characters
+from bench.figures import Table, cell, pick
+from bench.timing import repeat as run_repeatedly
 from kinrig.skinning.weights import Bones, bone_heat_weights, cotangent_laplacian
 from kinrig.skinning.weights.heat import factorise, heat_system, nearest_bones
 
@@ -28,20 +29,14 @@ CHARACTERS = ("critter", "armadillo", "hand", "dragon")
 T = TypeVar("T")
 
 
-def timed(fn: Callable[[], T], repeat: int) -> tuple[float, T]:
-    """(median seconds, last result)."""
-    times = []
-    for _ in range(max(repeat, 1)):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
+def timed(call: Callable[[], T], repeat: int) -> tuple[float, T]:
+    """(median seconds of ``repeat`` runs, the last run's result)."""
+    runs = run_repeatedly(call, repeat)
+    return runs.median, runs.result
 
 
 def measure(name: str, repeat: int) -> dict[str, float]:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        rig = load_bundle(character_bundle(name))
+    rig = characters.rig(name)
     bones = Bones.of_rig(rig)
     figures: dict[str, float] = {"vertices": rig.vertices.shape[0], "joints": rig.num_joints}
     figures["total_s"], weights = timed(lambda: bone_heat_weights(rig), repeat)
@@ -80,3 +75,26 @@ def main(argv: list[str]) -> int:
             f"unattached {f['unattached_share']:.1%}{match}"
         )
     return 0
+
+
+STAGES = ("laplacian_s", "distances_s", "visibility_s", "system_s", "factorise_s", "solves_s")
+
+
+def table(result: dict[str, Any]) -> Table:
+    rows = [
+        [name, f"{int(f['vertices']):,}", cell(f["total_s"], 2), cell(f["no_visibility_s"], 2)]
+        + [cell(f[stage], 2) for stage in STAGES]
+        + [cell(100 * f["dominant_match"], 1) if "dominant_match" in f else "–"]
+        for name, f in result.items()
+    ]
+    return Table(
+        ["character", "vertices", "total s", "without visibility s", "Laplacian", "distances", "visibility rays",
+         "system", "LU", "solves", "dominant joint = shipped, %"],
+        rows,
+        "Median of 3 runs (the stages: one run each). No peer implementation is installed to run beside it: "
+        "compare a change with `tools/bench.py compare weights`.",
+    )  # fmt: skip
+
+
+def headline(result: dict[str, Any]) -> dict[str, float]:
+    return pick(result, "total_s", "no_visibility_s", "dominant_match")

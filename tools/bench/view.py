@@ -1,4 +1,4 @@
-"""Loop rates of ``kinrig view`` and ``kinrig render``, with and without the viewer, in the same run.
+"""Viewer and rendering: loop rates of ``kinrig view`` and ``kinrig render``, and the inline peer, in one run.
 
     tools/bench.py view [--json] [--seconds S] [--characters critter,armadillo,dragon] [--no-viewer]
 
@@ -15,8 +15,8 @@ circle (radius 5 % of the size, one turn a second) and we measure:
   screen), with ``mesh_ratio`` = mesh_hz / display_hz; beside the peer ``inline_hz``: one loop sync → IK →
   skinning → write the skin, no worker thread.
 
-The target is written into ``mocap_pos`` under the viewer's lock before each tick (no drag is active, so the
-write stands), i.e. what a drag does, without a mouse.
+The target (:func:`bench.characters.circle`) is written into ``mocap_pos`` under the viewer's lock before each
+tick (no drag is active, so the write stands), i.e. what a drag does, without a mouse.
 """
 
 from __future__ import annotations
@@ -30,62 +30,61 @@ import shutil
 import subprocess
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from kinrig.core.arrays import FloatArray
-from kinrig.io.paths import DEFAULT_CHARACTER, character_bundle
+from bench import characters
+from bench.characters import circle
+from bench.figures import Table, cell, pick
+from bench.timing import loop_rate
+from kinrig.io.paths import DEFAULT_CHARACTER
 from kinrig.render.offscreen import FrameRenderer
 from kinrig.scene.character import Character, load_character
 from kinrig.scene.session import Session
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from xvfb import start_xvfb
-
 CHARACTERS = f"{DEFAULT_CHARACTER},armadillo,dragon"
-
-
-def circle(rest: FloatArray, radius: float, t: float) -> FloatArray:
-    targets = rest.copy()
-    targets[0] += radius * np.array([np.cos(2 * np.pi * t) - 1.0, 0.0, np.sin(2 * np.pi * t)])
-    return targets
+RADIUS = 0.05  # of the character's size: the target's circle
 
 
 def pipeline_rate(character: Character, seconds: float) -> dict[str, float]:
     session = Session(character)
     data = session.new_data()
-    rest, radius = session.rest_targets(), 0.05 * character.size()
-    steps, start = 0, time.perf_counter()
-    ik = skin = 0.0
-    while (now := time.perf_counter()) - start < seconds:
-        frame = session.step(data, circle(rest, radius, now - start))
-        ik, skin, steps = ik + frame.ik_seconds, skin + frame.skin_seconds, steps + 1
-    elapsed = time.perf_counter() - start
-    return {"pipeline_hz": steps / elapsed, "ik_ms": 1e3 * ik / steps, "skin_ms": 1e3 * skin / steps}
+    rest, radius = session.rest_targets(), RADIUS * character.size()
+    ik: list[float] = []
+    skin: list[float] = []
+
+    def step(t: float) -> None:
+        frame = session.step(data, circle(rest, radius, t))
+        ik.append(frame.ik_seconds)
+        skin.append(frame.skin_seconds)
+
+    rate = loop_rate(step, seconds)
+    steps = max(len(ik), 1)
+    return {"pipeline_hz": rate, "ik_ms": 1e3 * sum(ik) / steps, "skin_ms": 1e3 * sum(skin) / steps}
 
 
 def offscreen_rate(character: Character, seconds: float) -> float:
+    """``kinrig render``'s loop: the target moves 1/15 s of its circle a frame (the render's frame rate)."""
     from PIL import Image
 
     session = Session(character)
     data = session.new_data()
-    rest, radius = session.rest_targets(), 0.05 * character.size()
+    rest, radius = session.rest_targets(), RADIUS * character.size()
     renderer = FrameRenderer(character)
-    frames, start = 0, time.perf_counter()
+    frames = [0]
+
+    def frame(_: float) -> None:
+        targets = circle(rest, radius, frames[0] / 15.0)
+        data.mocap_pos[session.target_mocap] = targets
+        posed = session.step(data, targets)
+        assert posed.positions is not None
+        pixels = renderer.frame(data, [posed.positions], [""])
+        Image.fromarray(pixels).save(io.BytesIO(), format="JPEG", quality=92)
+        frames[0] += 1
+
     try:
-        while time.perf_counter() - start < seconds:
-            targets = circle(rest, radius, frames / 15.0)
-            data.mocap_pos[session.target_mocap] = targets
-            frame = session.step(data, targets)
-            assert frame.positions is not None
-            pixels = renderer.frame(data, [frame.positions], [""])
-            Image.fromarray(pixels).save(io.BytesIO(), format="JPEG", quality=92)
-            frames += 1
+        return loop_rate(frame, seconds)
     finally:
         renderer.close()
-    return frames / (time.perf_counter() - start)
 
 
 def viewer_rates(character: Character, seconds: float) -> dict[str, float]:
@@ -93,7 +92,7 @@ def viewer_rates(character: Character, seconds: float) -> dict[str, float]:
     from kinrig.viewer.app import InteractiveViewer, ViewerOptions
 
     app = InteractiveViewer(character, ViewerOptions(handle_signals=False))
-    rest, radius = app.session.rest_targets(), 0.05 * character.size()
+    rest, radius = app.session.rest_targets(), RADIUS * character.size()
     plain_tick = app.tick
     samples: dict[str, float] = {}
     started: list[float] = []
@@ -124,7 +123,7 @@ def inline_rate(character: Character, seconds: float) -> float:
 
     session = Session(character)
     data, work = session.new_data(), session.new_data()
-    rest, radius = session.rest_targets(), 0.05 * character.size()
+    rest, radius = session.rest_targets(), RADIUS * character.size()
     skin = SkinDisplay(character.model)
     style = SkeletonStyle(character.model, character.index, character.rig.parents)
     viewer = mujoco.viewer.launch_passive(character.model, data, show_left_ui=False, show_right_ui=False)
@@ -154,7 +153,7 @@ def with_display() -> subprocess.Popen[bytes] | None:
     """An Xvfb for the viewer when there is no display (None if there is one or Xvfb is missing)."""
     if os.environ.get("DISPLAY") or shutil.which("Xvfb") is None:
         return None
-    server, os.environ["DISPLAY"] = start_xvfb()
+    server, os.environ["DISPLAY"] = characters.test_helper("xvfb").start_xvfb()
     return server
 
 
@@ -169,7 +168,7 @@ def main(argv: list[str]) -> int:
     results: dict[str, dict[str, float]] = {}
     try:
         for name in args.characters.split(","):
-            character = load_character(character_bundle(name), verbose=False)
+            character = characters.character(name)
             figures = pipeline_rate(character, args.seconds)
             figures["offscreen_fps"] = offscreen_rate(character, args.seconds)
             if not args.no_viewer and os.environ.get("DISPLAY"):
@@ -189,5 +188,28 @@ def main(argv: list[str]) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+COLUMNS = {
+    "pipeline_hz": ("pipeline Hz", 0),
+    "ik_ms": ("IK ms", 2),
+    "skin_ms": ("skin ms", 2),
+    "offscreen_fps": ("offscreen fps", 1),
+    "display_hz": ("display Hz", 1),
+    "pose_hz": ("pose Hz", 1),
+    "mesh_hz": ("mesh Hz", 1),
+    "mesh_ratio": ("mesh / display", 2),
+    "inline_hz": ("inline peer Hz", 1),
+}
+
+
+def table(result: dict[str, Any]) -> Table:
+    rows = [[name] + [cell(f.get(key), digits) for key, (_, digits) in COLUMNS.items()] for name, f in result.items()]
+    return Table(
+        ["character"] + [label for label, _ in COLUMNS.values()],
+        rows,
+        "A target circles for 4 s per measurement; the viewer under Xvfb (llvmpipe). Goal: mesh / display = 1 "
+        "(every displayed frame carries a new skinned pose).",
+    )
+
+
+def headline(result: dict[str, Any]) -> dict[str, float]:
+    return pick(result, "pipeline_hz", "offscreen_fps", "display_hz", "mesh_ratio")

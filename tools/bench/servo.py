@@ -1,4 +1,7 @@
-"""``tools/bench.py servo [--json]``: the servo driver's cost per mirror cycle, and what it leaves the viewer.
+"""Servo bus: the servo driver's cost per mirror cycle beside bare SDK calls, and what it leaves the viewer.
+
+    tools/bench.py servo [--json] [--cycles N] [--servos N]
+
 
 A cycle is one GroupSyncWrite of 12 goals and one GroupSyncRead of 12 present positions through
 kinrig's Driver, against the emulator running in its own process (a pty adds no wire delay). Beside it:
@@ -6,7 +9,7 @@ the time the same bytes take on the wire at 1 and 4 Mbaud, bare SDK calls (the p
 loop's rate alone and with a 100 Hz Mirror thread running, with our select() wait and with the SDK's spin.
 ``--json`` prints only {"servos", "cycles_per_s", "overhead_ms_per_cycle", "sdk_ms_per_cycle",
 "driver_vs_sdk", "wire_ms_1M", "wire_ms_4M"} (medians; the driver's and the bare SDK's cycles taken in turns
-in the same run).
+in the same run, 15 blocks each, so that drifting machine load hits both alike). Goal: driver / SDK ≤ 0.9.
 """
 
 from __future__ import annotations
@@ -14,31 +17,39 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import dynamixel_sdk as sdk
 import mujoco
 import numpy as np
 
+from bench import characters
+from bench.figures import Table, cell, pick, ratio
+from bench.timing import loop_rate
+from kinrig.core.mjcf import build_model
 from kinrig.servo import EmulatedBus, Mirror
 from kinrig.servo import models as m
 from kinrig.servo import protocol as p
+from kinrig.servo.config import PuppetConfig
 from kinrig.servo.driver import Driver
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the test helper writing configs
-from servo_testing import write_config
+BLOCKS = 15  # driver and bare SDK take turns, so that drifting machine load hits both alike
+WARM_UP = 100  # cycles before the timed ones
 
 
-def _config(folder: Path, servos: int, latency_ms: float = 1.0):
-    servos_ = [{"id": i, "dof": f"joint_{i}_x"} for i in range(1, servos + 1)]
-    return write_config(folder / f"bench_{latency_ms:g}.toml", servos_, bus={"latency_ms": latency_ms})
+def puppet(folder: Path, servos: int, latency_ms: float = 1.0) -> PuppetConfig:
+    """A puppet config of ``servos`` XL430s on joint_i_x (the tests' helper writes it)."""
+    write_config = characters.test_helper("servo_testing").write_config
+    rows = [{"id": i, "dof": f"joint_{i}_x"} for i in range(1, servos + 1)]
+    config: PuppetConfig = write_config(folder / f"bench_{latency_ms:g}.toml", rows, bus={"latency_ms": latency_ms})
+    return config
 
 
-def driver_cycles(port: str, config, cycles: int) -> tuple[list[float], dict[str, int]]:
+def driver_cycles(port: str, config: PuppetConfig, cycles: int) -> tuple[list[float], dict[str, int]]:
     """(seconds per cycle (sync write + sync read) through the Driver, faults seen)."""
     driver = Driver(config, port)
     driver.open()
@@ -48,13 +59,13 @@ def driver_cycles(port: str, config, cycles: int) -> tuple[list[float], dict[str
     ids = config.ids
     times = []
     try:
-        for k in range(cycles + 100):
+        for k in range(cycles + WARM_UP):
             goals = {i: 2048 + (k % 64) for i in ids}
             start = time.perf_counter()
             driver.write_goals(goals)
             values = driver.read_positions()
             elapsed = time.perf_counter() - start
-            if k >= 100 and len(values) == len(ids):  # after warm-up; a faulted cycle is not a cycle's cost
+            if k >= WARM_UP and len(values) == len(ids):  # after warm-up; a faulted cycle is not a cycle's cost
                 times.append(elapsed)
         driver.set_torque(False)
     finally:
@@ -79,7 +90,7 @@ def bare_sdk_cycles(port: str, ids: list[int], cycles: int) -> list[float]:
         writer.addParam(i, list(p.u32(2048)))
         reader.addParam(i)
     times = []
-    for k in range(cycles + 100):
+    for k in range(cycles + WARM_UP):
         for i in ids:
             writer.changeParam(i, list(p.u32(2048 + k % 64)))
         start = time.perf_counter()
@@ -88,7 +99,7 @@ def bare_sdk_cycles(port: str, ids: list[int], cycles: int) -> list[float]:
         elapsed = time.perf_counter() - start
         if result != sdk.COMM_SUCCESS:
             port_handler.clearPort()
-        elif k >= 100:
+        elif k >= WARM_UP:
             times.append(elapsed)
     for i in ids:
         handler.write1ByteTxRx(port_handler, i, m.TORQUE_ENABLE.address, 0)
@@ -100,17 +111,18 @@ def viewer_rate(model: mujoco.MjModel, seconds: float) -> float:
     """Frames a second of a viewer-like loop: kinematics plus a little numpy, all on this thread."""
     data = mujoco.MjData(model)
     rng = np.random.default_rng(0)
-    frames = 0
-    end = time.perf_counter() + seconds
-    while time.perf_counter() < end:
+
+    def frame(_: float) -> None:
         data.qpos[:] = rng.uniform(-0.1, 0.1, model.nq)
         mujoco.mj_kinematics(model, data)
         np.einsum("nij,nj->ni", data.xmat.reshape(-1, 3, 3), data.xpos)
-        frames += 1
-    return frames / seconds
+
+    return loop_rate(frame, seconds)
 
 
-def viewer_with_mirror(port: str, config, model: mujoco.MjModel, seconds: float, wait_s: float) -> tuple[float, float]:
+def viewer_with_mirror(
+    port: str, config: PuppetConfig, model: mujoco.MjModel, seconds: float, wait_s: float
+) -> tuple[float, float]:
     """(viewer frames/s, mirror cycles/s) with a 100 Hz Mirror fed from the viewer loop."""
     stop = threading.Event()
     with Mirror(config, port, rate_hz=100.0, wait_s=wait_s) as mirror:
@@ -141,28 +153,23 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     ids = list(range(1, args.servos + 1))
     with tempfile.TemporaryDirectory() as folder:
-        config = _config(Path(folder), args.servos)
+        config = puppet(Path(folder), args.servos)
         times: list[float] = []
         bare: list[float] = []
         faults: dict[str, int] = {}
         with EmulatedBus(ids, process=True) as bus:
-            blocks = 15  # driver and bare SDK take turns, so that drifting machine load hits both alike
-            for _ in range(blocks):
-                block, block_faults = driver_cycles(bus.port, config, args.cycles // blocks)
+            for _ in range(BLOCKS):
+                block, block_faults = driver_cycles(bus.port, config, args.cycles // BLOCKS)
                 times += block
                 for kind, count in block_faults.items():
                     faults[kind] = faults.get(kind, 0) + count
-                bare += bare_sdk_cycles(bus.port, ids, args.cycles // blocks)
+                bare += bare_sdk_cycles(bus.port, ids, args.cycles // BLOCKS)
         viewer = None
         if not args.json:
-            from kinrig.core.mjcf import build_model
-            from kinrig.io.bundle import load_bundle
-            from kinrig.io.paths import default_bundle
-
-            model = build_model(load_bundle(default_bundle()), mesh=False)
+            model = build_model(characters.rig("critter"), mesh=False)
             # a bus as slow as a real one (replies wait for their 1 Mbaud wire time): that is where the
             # SDK's busy poll costs, ~2.8 ms a cycle
-            slow = _config(Path(folder), args.servos, latency_ms=16.0)  # the SDK's default timeout
+            slow = puppet(Path(folder), args.servos, latency_ms=16.0)  # the SDK's default timeout
             with EmulatedBus(ids, process=True, wire_baud=1_000_000) as bus:
                 # interleaved rounds, medians: the machine's other load drifts over seconds
                 runs: dict[str, list] = {"alone": [], "wait": [], "spin": []}
@@ -227,5 +234,18 @@ def main(argv: list[str]) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+def table(result: dict[str, Any]) -> Table:
+    row = [str(result["servos"]), cell(result["overhead_ms_per_cycle"], 3), cell(result["sdk_ms_per_cycle"], 3),
+           ratio(result["driver_vs_sdk"]), cell(result["cycles_per_s"], 0), cell(result["wire_ms_1M"], 2),
+           cell(result["wire_ms_4M"], 2)]  # fmt: skip
+    return Table(
+        ["servos", "driver ms/cycle", "bare SDK ms/cycle", "driver / SDK", "driver cycles/s", "wire ms at 1 Mbaud",
+         "at 4 Mbaud"],
+        [row],
+        "One cycle: a sync write of goals and a sync read of positions, against the emulator in its own process "
+        "(no wire delay); medians over 15 interleaved blocks each. Goal: driver / SDK ≤ 0.9.",
+    )  # fmt: skip
+
+
+def headline(result: dict[str, Any]) -> dict[str, float]:
+    return pick(result, "driver_vs_sdk", "overhead_ms_per_cycle", "sdk_ms_per_cycle")

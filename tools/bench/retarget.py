@@ -1,0 +1,169 @@
+"""Retargeting: the CMU walk (524 frames at 120 fps) onto the critter and the course armadillo, kinrig's
+``retarget`` against mink solving the same per-frame targets, in the same run.
+
+kinrig: the whole :func:`kinrig.retarget.retarget` (BVH forward kinematics of every frame, mapping,
+alignment, IK of every frame warm-started, the quality report), fastest of ``--repeat`` runs; frames per
+second = frames / that time. mink (:mod:`bench.peers`, position-only, the model's joint ranges): on exactly
+the targets kinrig's IK solved (the capture's facing taken out), warm-started from the previous frame's pose,
+iterated each frame until every handle is within the same tolerance or the same iteration cap; only this
+loop is timed, fastest of ``--repeat`` runs too (fewer once they pass :data:`MINK_BUDGET_S`), so that a busy
+machine slows both sides' best alike.
+
+``--json`` prints ``{"critter": {"frames_per_s", "mink_frames_per_s", "speedup_vs_mink", "ik_frames_per_s",
+"ik_speedup_vs_mink"}, "armadillo": {…}}``: the last two time kinrig's per-frame IK loop alone on the same
+targets, like for like with mink's loop. Without it, a table with each solver's tracking error, and
+``--limbs`` adds the elbow/knee handle measurement (critter: limb handle weight 0, 0.1, 0.3).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from bench import characters
+from bench.figures import Table, cell, pick, ratio
+from bench.peers import MinkPeer
+from bench.timing import repeat
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import rest_qpos
+from kinrig.core.rig import Rig
+from kinrig.io.bvh import read_bvh
+from kinrig.io.paths import find_course_data
+from kinrig.retarget import Retargeted, ik_model, retarget
+from kinrig.retarget.mapping import parse_map
+from kinrig.retarget.solve import MAX_ITERS, TOL_SCALE, solve_frames
+
+#: the shared motion folder sits beside the course's bundles (``…/data/motion``)
+MOTION = (find_course_data() or characters.ROOT.parent / "shared" / "data" / "cs520").parent / "motion"
+WALK = MOTION / "cmu_12_01_walk.bvh"
+ARMADILLO_MAP = "15=LeftHand,19=RightHand,4=LeftFoot,8=RightFoot"
+MINK_BUDGET_S = 2.0  # seconds of mink runs per character, at most (at least one run)
+
+
+def cast() -> list[tuple[str, Rig, str | None]]:
+    """(name, rig, mapping): the critter with its named joints, the armadillo (when here) with ARMADILLO_MAP."""
+    out: list[tuple[str, Rig, str | None]] = [("critter", characters.rig("critter"), None)]
+    if characters.course_has("armadillo"):
+        out.append(("armadillo", characters.rig("armadillo"), ARMADILLO_MAP))
+    return out
+
+
+def ik_targets(result: Retargeted, rig: Rig) -> np.ndarray:
+    """The targets kinrig's IK solved: the world targets with the capture's facing H(t) taken out."""
+    centre = rig.rest_joint_positions()[rig.root]
+    turns = result.alignment.turns()
+    return centre + np.einsum("fji,fkj->fki", turns, result.targets - centre)
+
+
+def mink_follow(peer: MinkPeer, rest: np.ndarray, targets: np.ndarray, tol: float) -> np.ndarray:
+    """mink following ``targets`` frame by frame from rest, warm-started: the handle errors (F, k)."""
+    peer.start(rest)
+    errors = np.empty(targets.shape[:2])
+    for f, goal in enumerate(targets):
+        peer.follow(goal, tol, MAX_ITERS)
+        errors[f] = peer.errors(goal)
+    return errors
+
+
+def measure(name: str, rig: Rig, mapping: str | None, motion: Any, args: argparse.Namespace) -> tuple[dict, list]:
+    """The character's --json entry, and its rows of (solver, frames/s, median error, max error) / size."""
+    model = ik_model(rig)
+    handles = parse_map(mapping, rig, motion)
+    whole = repeat(lambda: retarget(rig, motion, mapping=handles, model=model), args.repeat)
+    result, size = whole.result, rig.size()
+    frames, tol = result.quality.frames, TOL_SCALE * size
+    entry: dict[str, Any] = {"frames_per_s": round(frames / whole.best, 1)}
+    rows = [("kinrig", frames / whole.best, np.median(result.errors) / size, result.errors.max() / size)]
+    targets = ik_targets(result, rig)
+    joints, weights = result.handles.joints, result.handles.weights
+    ik_loop = repeat(lambda: solve_frames(model, joints, weights, targets, tol=tol), args.repeat)
+    entry["ik_frames_per_s"] = round(frames / ik_loop.best, 1)
+    if not args.no_mink:
+        try:
+            peer = MinkPeer(model, RigIndex.from_model(model).site[joints])
+        except ImportError:
+            return entry, rows
+        rest = rest_qpos(model)
+        mink = repeat(lambda: mink_follow(peer, rest, targets, tol), args.repeat, budget_s=MINK_BUDGET_S)
+        entry["mink_frames_per_s"] = round(frames / mink.best, 1)
+        entry["speedup_vs_mink"] = round(mink.best / whole.best, 1)
+        entry["ik_speedup_vs_mink"] = round(mink.best / ik_loop.best, 1)
+        rows.append(("mink", frames / mink.best, np.median(mink.result) / size, mink.result.max() / size))
+    return entry, [(name, *row) for row in rows]
+
+
+def limbs(motion: Any) -> None:
+    """Elbow/knee handles on the critter: tracking and smoothness for limb weights 0, 0.1, 0.3."""
+    rig = characters.rig("critter")
+    model: mujoco.MjModel = ik_model(rig)
+    print("\nelbow/knee handles on the critter (the hands, feet and head are the first 5 handles):")
+    print(f"{'limb weight':>11} {'median %':>9} {'max %':>7} {'not conv.':>9} {'change deg':>10} {'frames/s':>9}")
+    for weight in (0.0, 0.1, 0.3):
+        start = time.perf_counter()
+        q = retarget(rig, motion, limb_weight=weight, model=model).quality
+        rate = q.frames / (time.perf_counter() - start)
+        print(
+            f"{weight:>11g} {100 * q.median[:5].max():>9.4f} {100 * q.max[:5].max():>7.2f} {q.not_converged:>9} "
+            f"{q.max_change_smooth_deg:>10.1f} {rate:>9.0f}"
+        )
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="tools/bench.py retarget", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--json", action="store_true", help="print only the summary object")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per character and solver; the fastest is kept")
+    parser.add_argument("--no-mink", action="store_true", help="skip the mink peer")
+    parser.add_argument("--limbs", action="store_true", help="also measure elbow/knee handles on the critter")
+    parser.add_argument("--bvh", type=Path, default=WALK)
+    args = parser.parse_args(argv)
+    motion = read_bvh(args.bvh)
+    summary: dict[str, dict[str, Any]] = {}
+    rows = []
+    for name, rig, mapping in cast():
+        summary[name], character_rows = measure(name, rig, mapping, motion, args)
+        rows += character_rows
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"{motion.path.name}: {motion.num_frames} frames at {motion.fps:g} fps; errors as % of the character's size")
+    print(f"{'character':<10} {'solver':<7} {'frames/s':>9} {'median %':>9} {'max %':>7}")
+    for name, solver, rate, median, largest in rows:
+        print(f"{name:<10} {solver:<7} {rate:>9.0f} {100 * median:>9.4f} {100 * largest:>7.2f}")
+    for name, entry in summary.items():
+        if "speedup_vs_mink" in entry:
+            print(
+                f"{name}: whole retarget {entry['speedup_vs_mink']:.1f}x mink's IK loop; kinrig's IK loop alone "
+                f"{entry['ik_frames_per_s']:.0f} frames/s, {entry['ik_speedup_vs_mink']:.1f}x"
+            )
+    if args.limbs:
+        limbs(motion)
+    return 0
+
+
+def table(result: dict[str, Any]) -> Table:
+    rows = [
+        [
+            name,
+            cell(e["frames_per_s"], 0),
+            cell(e["ik_frames_per_s"], 0),
+            cell(e.get("mink_frames_per_s"), 0),
+            ratio(e.get("speedup_vs_mink")),
+            ratio(e.get("ik_speedup_vs_mink")),
+        ]
+        for name, e in result.items()
+    ]
+    return Table(
+        ["character", "retarget frames/s", "IK loop frames/s", "mink frames/s", "retarget / mink", "IK loop / mink"],
+        rows,
+        "The CMU walk (524 frames), fastest of 3 runs each. Goals: 10× mink, and 10× real time (1,200 frames/s).",
+    )
+
+
+def headline(result: dict[str, Any]) -> dict[str, float]:
+    return pick(result, "speedup_vs_mink", "ik_speedup_vs_mink", "frames_per_s", "ik_frames_per_s")
