@@ -51,11 +51,15 @@ def seeded_qpos(model: mujoco.MjModel, count: int, spread: float, seed: int) -> 
     return [rest + rng.uniform(-spread, spread, model.nq) for _ in range(count)]
 
 
-def circle(rest: np.ndarray, radius: float, t: float) -> np.ndarray:
-    """The targets ``rest`` with the first one moved along a vertical circle: radius ``radius``, one turn a
-    second, starting (t = 0) at its rest position: what a drag in the viewer does, without a mouse."""
+#: the circling target's radius, as a share of the character's size
+CIRCLE_RADIUS = 0.05
+
+
+def circle(rest: np.ndarray, size: float, t: float) -> np.ndarray:
+    """The targets ``rest`` with the first one moved along a vertical circle of radius CIRCLE_RADIUS × ``size``,
+    one turn a second, starting (t = 0) at its rest position: what a drag in the viewer does, without a mouse."""
     targets = rest.copy()
-    targets[0] += radius * np.array([np.cos(2 * np.pi * t) - 1.0, 0.0, np.sin(2 * np.pi * t)])
+    targets[0] += CIRCLE_RADIUS * size * np.array([np.cos(2 * np.pi * t) - 1.0, 0.0, np.sin(2 * np.pi * t)])
     return targets
 
 

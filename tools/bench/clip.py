@@ -39,17 +39,15 @@ from kinrig.scene.character import Character
 from kinrig.scene.session import Session
 from kinrig.scene.stage import upright_turn
 
-RADIUS = 0.05  # of the character's size: the target's circle, as in ``view``
-
 
 def pipeline(character: Character, seconds: float, recorder: ClipRecorder | None) -> float:
     """Poses/s of Session.step for ``seconds`` (each pose appended to ``recorder`` if given)."""
     session = Session(character)
     data = session.new_data()
-    rest, radius = session.rest_targets(), RADIUS * character.size()
+    rest, size = session.rest_targets(), character.size()
 
     def step(t: float) -> None:
-        frame = session.step(data, characters.circle(rest, radius, t))
+        frame = session.step(data, characters.circle(rest, size, t))
         if recorder is not None:
             recorder.append(time.perf_counter(), frame.qpos)  # one clock across the three runs
 
@@ -69,10 +67,10 @@ def make_clip(character: Character, frames: int) -> Clip:
     """``frames`` poses of the circle at 15 fps, solved by the pipeline."""
     session = Session(character)
     data = session.new_data()
-    rest, radius = session.rest_targets(), RADIUS * character.size()
+    rest, size = session.rest_targets(), character.size()
     recorder = ClipRecorder(character.model)
     for k in range(frames):
-        targets = characters.circle(rest, radius, k / 15.0)
+        targets = characters.circle(rest, size, k / 15.0)
         recorder.append(k / 15.0, session.step(data, targets, skin=False).qpos)
     return recorder.clip(character=Path(character.source).resolve())
 

@@ -95,12 +95,16 @@ def show(value: float | None) -> str:
 
 
 def print_summary(rows: dict[str, dict[str, Any]]) -> None:
-    width = max([len(key) for key in rows] + [6])
-    print(f"{'figure':<{width}}  {'base: median [rounds]':<34}{'head: median [rounds]':<34}head / base")
-    for key, row in rows.items():
-        cells = [f"{show(row[s]):>8} [{' '.join(show(v) for v in row[f'{s}_rounds'])}]" for s in SIDES]
-        ratio = row["head_over_base"]
-        print(f"{key:<{width}}  {cells[0]:<34}{cells[1]:<34}{'–' if ratio is None else f'{ratio:.2f}'}")
+    cells = {
+        key: [f"{show(row[s])} [{' '.join(show(v) for v in row[f'{s}_rounds'])}]" for s in SIDES]
+        + ["–" if row["head_over_base"] is None else f"{row['head_over_base']:.2f}"]
+        for key, row in rows.items()
+    }
+    lines = [["figure", "base: median [rounds]", "head: median [rounds]", "head / base"]]
+    lines += [[key, *texts] for key, texts in cells.items()]
+    widths = [max(len(line[i]) for line in lines) for i in range(4)]
+    for line in lines:
+        print("  ".join(text.ljust(width) for text, width in zip(line, widths, strict=True)).rstrip())
 
 
 def main(argv: list[str]) -> int:

@@ -42,18 +42,17 @@ from kinrig.scene.character import Character, load_character
 from kinrig.scene.session import Session
 
 CHARACTERS = f"{DEFAULT_CHARACTER},armadillo,dragon"
-RADIUS = 0.05  # of the character's size: the target's circle
 
 
 def pipeline_rate(character: Character, seconds: float) -> dict[str, float]:
     session = Session(character)
     data = session.new_data()
-    rest, radius = session.rest_targets(), RADIUS * character.size()
+    rest, size = session.rest_targets(), character.size()
     ik: list[float] = []
     skin: list[float] = []
 
     def step(t: float) -> None:
-        frame = session.step(data, circle(rest, radius, t))
+        frame = session.step(data, circle(rest, size, t))
         ik.append(frame.ik_seconds)
         skin.append(frame.skin_seconds)
 
@@ -68,12 +67,12 @@ def offscreen_rate(character: Character, seconds: float) -> float:
 
     session = Session(character)
     data = session.new_data()
-    rest, radius = session.rest_targets(), RADIUS * character.size()
+    rest, size = session.rest_targets(), character.size()
     renderer = FrameRenderer(character)
     frames = [0]
 
     def frame(_: float) -> None:
-        targets = circle(rest, radius, frames[0] / 15.0)
+        targets = circle(rest, size, frames[0] / 15.0)
         data.mocap_pos[session.target_mocap] = targets
         posed = session.step(data, targets)
         assert posed.positions is not None
@@ -92,7 +91,7 @@ def viewer_rates(character: Character, seconds: float) -> dict[str, float]:
     from kinrig.viewer.app import InteractiveViewer, ViewerOptions
 
     app = InteractiveViewer(character, ViewerOptions(handle_signals=False))
-    rest, radius = app.session.rest_targets(), RADIUS * character.size()
+    rest, size = app.session.rest_targets(), character.size()
     plain_tick = app.tick
     samples: dict[str, float] = {}
     started: list[float] = []
@@ -101,7 +100,7 @@ def viewer_rates(character: Character, seconds: float) -> dict[str, float]:
         now = time.perf_counter()
         started[:] = started or [now]
         with viewer.lock():
-            app.data.mocap_pos[app.session.target_mocap] = circle(rest, radius, now - started[0])
+            app.data.mocap_pos[app.session.target_mocap] = circle(rest, size, now - started[0])
         plain_tick(viewer)
         if now - started[0] >= seconds:  # rates over the last second, at the end of the run
             samples.update(app.rates())
@@ -123,7 +122,7 @@ def inline_rate(character: Character, seconds: float) -> float:
 
     session = Session(character)
     data, work = session.new_data(), session.new_data()
-    rest, radius = session.rest_targets(), RADIUS * character.size()
+    rest, size = session.rest_targets(), character.size()
     skin = SkinDisplay(character.model)
     style = SkeletonStyle(character.model, character.index, character.rig.parents)
     viewer = mujoco.viewer.launch_passive(character.model, data, show_left_ui=False, show_right_ui=False)
@@ -135,7 +134,7 @@ def inline_rate(character: Character, seconds: float) -> float:
     loops, start = 0, time.perf_counter()
     try:
         while viewer.is_running() and (now := time.perf_counter()) - start < seconds:
-            frame = session.step(work, circle(rest, radius, now - start))
+            frame = session.step(work, circle(rest, size, now - start))
             with viewer.lock():
                 data.qpos[:] = frame.qpos
                 data.mocap_pos[session.target_mocap] = frame.targets
