@@ -64,7 +64,8 @@ def block(record: Record) -> str:
     module = section_module(record.section)
     lead = markdown(" ".join((module.__doc__ or record.section).split("\n\n")[0].split()))
     title, _, lead = lead.partition(": ")
-    lead = lead[:1].upper() + lead[1:]
+    if not lead.startswith("kinrig"):  # kinrig is written in lower case
+        lead = lead[:1].upper() + lead[1:]
     table = module.table(record.result).markdown()
     return (
         f"<!-- bench:{record.section} -->\n## {title}\n\n{lead}\n\n*{record.line()}*\n\n{table}\n"
