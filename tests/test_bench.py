@@ -123,6 +123,15 @@ def test_compare_refuses_what_is_not_a_checkout(tmp_path: Path) -> None:
         assert done.returncode == 2 and message in done.stderr and len(done.stderr.strip().splitlines()) == 1
 
 
+def test_compare_measures_only_the_checkout_given_never_a_mix_with_the_installed_kinrig(tmp_path: Path) -> None:
+    """A checkout without the modules the benchmark imports fails; an installed kinrig must not fill them in."""
+    (tmp_path / "kinrig").mkdir()
+    (tmp_path / "kinrig" / "__init__.py").write_text('"""a kinrig without its subpackages"""\n')
+    done = bench("compare", "retarget", "--base", str(tmp_path), "--rounds", "1", "--", "--repeat", "1", "--no-mink")
+    assert done.returncode == 1
+    assert f"kinrig.core is not in {tmp_path.resolve()}" in done.stderr and "--harness each" in done.stderr
+
+
 @pytest.mark.skipif(shutil.which("git") is None or not (ROOT / ".git").exists(), reason="not a git checkout")
 def test_compare_runs_a_section_on_an_exported_revision_and_on_this_checkout() -> None:
     course = find_course_data()

@@ -31,7 +31,10 @@ each headline figure for both (median over the rounds, every round's value) and 
 (and ``--head``, default this checkout with its uncommitted changes) is a folder or a git revision of this
 repository (exported to a temporary folder with ``git archive``). The benchmark code is this checkout's by
 default, so that only kinrig differs; ``--harness each`` runs each checkout's own ``tools/bench.py`` instead
-(for a change that moves what a benchmark imports). Arguments after ``--`` go to the section::
+(for a change that moves what a benchmark imports). In a subprocess started for a checkout (``$KINRIG_BENCH_TREE``
+set), kinrig and every submodule must come from that checkout: an installed kinrig's import hook (an editable
+install's finder) would otherwise supply the modules the checkout lacks, and measure a mix of two trees.
+Arguments after ``--`` go to the section::
 
     tools/bench.py compare ik --base main -- --cases 20 --repeat 3
     tools/bench.py compare skin --base ../base-checkout --rounds 4 -- --only armadillo
@@ -39,12 +42,39 @@ default, so that only kinrig differs; ``--harness each`` runs each checkout's ow
 
 from __future__ import annotations
 
+import importlib.abc
+import importlib.machinery
 import importlib.util
+import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from types import ModuleType
 
 #: the sections, in the report's order
 SECTIONS = ("ik", "skin", "retarget", "servo", "view", "weights", "clip")
+#: the checkout a benchmark subprocess measures (set by ``report`` and ``compare``)
+TREE_VARIABLE = "KINRIG_BENCH_TREE"
 
-if importlib.util.find_spec("kinrig") is None:  # a plain checkout: kinrig from it, after PYTHONPATH's
+
+class OneTree(importlib.abc.MetaPathFinder):
+    """Finds kinrig and its submodules on sys.path only, and only inside ``tree``; ModuleNotFoundError else."""
+
+    def __init__(self, tree: Path) -> None:
+        self.tree = tree.resolve()
+
+    def find_spec(
+        self, fullname: str, path: Sequence[str] | None, target: ModuleType | None = None
+    ) -> importlib.machinery.ModuleSpec | None:
+        if fullname != "kinrig" and not fullname.startswith("kinrig."):
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(fullname, path)
+        if spec is None or spec.origin is None or not Path(spec.origin).resolve().is_relative_to(self.tree):
+            raise ModuleNotFoundError(f"{fullname} is not in {self.tree}, the checkout measured", name=fullname)
+        return spec
+
+
+if os.environ.get(TREE_VARIABLE):
+    sys.meta_path.insert(0, OneTree(Path(os.environ[TREE_VARIABLE])))
+elif importlib.util.find_spec("kinrig") is None:  # a plain checkout: kinrig from it, after PYTHONPATH's
     sys.path.append(str(Path(__file__).resolve().parents[2]))

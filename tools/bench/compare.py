@@ -137,7 +137,8 @@ def main(argv: list[str]) -> int:
                     harness = trees[side] if args.harness == "each" else ROOT
                     runs[side].append(run(args.section, section_args, trees[side], harness))
         except RunError as error:
-            print(f"compare: {error}", file=sys.stderr)
+            hint = "; if that checkout lacks what this benchmark code imports, try --harness each"
+            print(f"compare: {error}{hint if args.harness == 'this' else ''}", file=sys.stderr)
             return 1
         rows = summary(args.section, runs, args.all)
         names = {side: describe(tree) for side, tree in trees.items()}

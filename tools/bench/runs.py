@@ -1,7 +1,8 @@
 """One benchmark run in a subprocess, as a :class:`Record`: what ran, when, on what machine, on which kinrig.
 
-The subprocess is ``python HARNESS/tools/bench.py SECTION --json ARGS`` with ``PYTHONPATH`` set to the
-checkout measured (kinrig is imported from there: :func:`kinrig_origin` checks it) and
+The subprocess is ``python HARNESS/tools/bench.py SECTION --json ARGS`` with ``PYTHONPATH`` and
+``$KINRIG_BENCH_TREE`` set to the checkout measured (kinrig is imported from there: :func:`kinrig_origin`
+checks it, and :class:`bench.OneTree` keeps every submodule to it) and
 ``$KINRIG_COURSE_DATA`` set to the course bundles this process finds, so that every checkout, a temporary
 export too, reads the same bundles. Its stderr passes through (progress, the viewer's banner).
 """
@@ -19,6 +20,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from bench import TREE_VARIABLE
 from bench.characters import ROOT
 from kinrig.io.paths import COURSE_DATA_VARIABLE, find_course_data
 
@@ -95,7 +97,7 @@ def cpu_model() -> str:
 
 def environment(tree: Path) -> dict[str, str]:
     """This process's environment with kinrig imported from ``tree`` and the course bundles found here."""
-    env = dict(os.environ)
+    env = dict(os.environ, **{TREE_VARIABLE: str(tree)})
     env["PYTHONPATH"] = os.pathsep.join([str(tree), *filter(None, [env.get("PYTHONPATH")])])
     course = find_course_data()
     if course is not None:
