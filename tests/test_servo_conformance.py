@@ -394,7 +394,9 @@ def test_velocity_mode_turns_at_goal_velocity_with_its_acceleration_and_stops_at
     assert write(port, 1, m.GOAL_VELOCITY, 266) == (sdk.COMM_SUCCESS, 6)  # beyond Velocity Limit: Data Limit
     assert write(port, 1, m.GOAL_VELOCITY, 100) == OK
     _, accel = rates(port, 1, 300)
-    assert 0 < accel <= 2 * 214.577 / 60 / 0.229 * 1.05  # never faster than Profile Acceleration
+    # never faster than Profile Acceleration; Present Velocity is whole units, so over the >= 0.3 s span one
+    # unit of rounding adds up to 1 / 0.3 units/s (10 units in 0.301 s read 33.2 against 31.2 nominal)
+    assert 0 < accel <= 2 * 214.577 / 60 / 0.229 * 1.05 + 1 / 0.3
     until(lambda: read(port, 1, m.PRESENT_VELOCITY) == 100, "Goal Velocity")
     speed, _ = rates(port, 1)
     assert speed == pytest.approx(units_to_ticks(100), rel=0.02) and read(port, 1, m.MOVING) == 1
