@@ -1,13 +1,25 @@
 """Turn a :class:`~kinrig.rig.Rig` into an MJCF model (the one place that does; contract in
 :mod:`kinrig.naming`).
 
-We write the XML text ourselves with full-precision numbers (``repr``) and parse it into an ``MjSpec``:
-``MjSpec.to_xml`` rounds to 6 significant digits, which moves the armadillo's joints by ~1e-5. The mesh is
-inlined, so the file needs no other file and opens from wherever it is written.
+We write the XML text ourselves and parse it into an ``MjSpec`` (``MjSpec.to_xml`` rounds to 6 significant
+digits, which moves the armadillo's joints by ~1e-5, and the digits would be MuJoCo's, not ours). Numbers the rig
+holds (translations, angles and limits in radians, vertices, stiffness) are written at full precision
+(``repr``). Numbers kinrig computes from them are rounded, because their last bits depend on the machine (the
+BLAS kernel and SIMD maths numpy picks for the CPU):
+
+- the rig's size to 6 significant digits (the visual radii and the tiny inertia are exact products of it);
+- joint-orient quaternions to 11 decimals, first non-zero component positive (MuJoCo renormalises; a turn
+  moves by at most ~2e-11 rad);
+- the targets' rest positions (forward kinematics) to 11 significant digits at the scale of the size.
+
+So a rig gives the same bytes on any machine and with any MuJoCo, unless a value lies within a few units in the
+last place of a rounding boundary. The mesh is inlined, so the file needs no other file and opens from wherever
+it is written.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -32,16 +44,33 @@ from kinrig.rotations import euler_matrix, hinge_axis_sequence, matrix_to_quat
 
 AXIS_VECTORS = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 OFFSCREEN_SIZE = (1600, 1200)  # two 800x600 frames side by side fit, and 800x600 needs at least this much
+SIZE_DIGITS = 6  # significant digits of the rig's size
+QUAT_DECIMALS = 11  # decimals of a joint orient's quaternion components
+POSITION_DIGITS = 11  # significant digits, at the size's scale, of a world position kinrig computes
 
 
 def _numbers(values: Iterable[float]) -> str:
     return " ".join(repr(float(v)) for v in values)
 
 
+def _rounded(values: Iterable[float], decimals: int) -> str:
+    """:func:`_numbers` of ``values`` rounded to ``decimals`` places (−0.0 written as 0.0)."""
+    return _numbers(np.round(np.fromiter(values, dtype=np.float64), decimals) + 0.0)
+
+
+def _quat(quat: np.ndarray) -> str:
+    """A unit quaternion rounded to QUAT_DECIMALS, signed so that its first non-zero component is positive (q and
+    −q are one turn; for a half turn w is ±1e-17 or so, and its sign is noise)."""
+    q = np.round(quat, QUAT_DECIMALS)
+    return _numbers((q if q[np.flatnonzero(q)[0]] > 0 else -q) + 0.0)  # + 0.0: no -0.0
+
+
 def mjcf_xml(rig: Rig, *, mesh: bool = True, model_name: str = "kinrig") -> str:
     """The MJCF text of ``rig``: a body per joint, three hinges per body in the rotate order, sites,
     mocap targets, a ``rest`` keyframe, visual-only bone geoms and (if ``mesh``) the rest mesh."""
-    size = rig.size()
+    size = float(f"{rig.size():.{SIZE_DIGITS}g}")
+    # decimals that keep POSITION_DIGITS significant digits of a length of about the size
+    position_decimals = POSITION_DIGITS - 1 - (math.floor(math.log10(size)) if size > 0 else 0)
     rest_world = rig.global_transforms()
     bone_radius, site_radius, target_radius = 0.006 * size, 0.01 * size, 0.016 * size
     # qpos and mpos of the rest keyframe, in the order the bodies and hinges are written
@@ -79,8 +108,7 @@ def mjcf_xml(rig: Rig, *, mesh: bool = True, model_name: str = "kinrig") -> str:
         name = rig.joint_name(joint)
         orient = matrix_to_quat(euler_matrix(np.radians(rig.joint_orients_deg[joint]), "xyz"))
         lines.append(
-            f'{pad}<body name={quoteattr(name)} pos="{_numbers(rig.rest_translations[joint])}" '
-            f'quat="{_numbers(orient)}">'
+            f'{pad}<body name={quoteattr(name)} pos="{_numbers(rig.rest_translations[joint])}" quat="{_quat(orient)}">'
         )
         tiny = 1e-6 * size**2
         lines.append(f'{pad}  <inertial pos="0 0 0" mass="0.001" diaginertia="{tiny!r} {tiny!r} {tiny!r}"/>')
@@ -107,13 +135,13 @@ def mjcf_xml(rig: Rig, *, mesh: bool = True, model_name: str = "kinrig") -> str:
         # The explicit inertial frame at the body's origin: MuJoCo's compiler would put a massless body's
         # frame at its pos (far off the body), and its rotate gesture turns a mocap body about that frame.
         lines.append(
-            f'    <body name="{target_name(k)}" mocap="true" pos="{_numbers(position)}">'
+            f'    <body name="{target_name(k)}" mocap="true" pos="{_rounded(position, position_decimals)}">'
             '<inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/>'
             f'<geom class="target" size="{target_radius!r}"/></body>'
         )
     lines.append("  </worldbody>")
     joint_names = " ".join(rig.joint_name(i) for i in range(rig.num_joints))
-    mpos = f' mpos="{_numbers(np.ravel(targets))}"' if targets else ""
+    mpos = f' mpos="{_rounded(np.ravel(targets), position_decimals)}"' if targets else ""
     lines += [
         "  <keyframe>",
         f'    <key name="{REST_KEY}" qpos="{_numbers(rest_qpos)}"{mpos}/>',

@@ -19,325 +19,325 @@
   <worldbody>
     <light pos="0 0 10" dir="0 0 -1" directional="true" diffuse="0.4 0.4 0.4"/>
     <geom name="skin" class="skin" mesh="skin"/>
-    <body name="pelvis" pos="0.0 0.005 0.41" quat="0.0803909575550903 0.6864559927105838 0.030058137527994765 0.7220886180957646">
-      <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+    <body name="pelvis" pos="0.0 0.005 0.41" quat="0.08039095756 0.68645599271 0.03005813753 0.7220886181">
+      <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
       <joint name="pelvis_z" type="hinge" axis="0.0 0.0 1.0"/>
       <joint name="pelvis_y" type="hinge" axis="0.0 1.0 0.0"/>
       <joint name="pelvis_x" type="hinge" axis="1.0 0.0 0.0"/>
-      <site name="pelvis" size="0.015462923833897005"/>
-      <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.100125 0.0 0.0"/>
-      <geom class="bone" size="0.009277754300338203" fromto="0 0 0 -0.025218 0.003745 0.078"/>
-      <geom class="bone" size="0.009277754300338203" fromto="0 0 0 -0.025218 0.003745 -0.078"/>
-      <geom class="bone" size="0.009277754300338203" fromto="0 0 0 -0.021473 -0.071161 0.0"/>
-      <body name="spine" pos="0.100125 0.0 0.0" quat="0.9994498486097837 -0.017212804080735014 -0.009187589956324226 0.02681991201240731">
-        <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+      <site name="pelvis" size="0.0154629"/>
+      <geom class="bone" size="0.00927774" fromto="0 0 0 0.100125 0.0 0.0"/>
+      <geom class="bone" size="0.00927774" fromto="0 0 0 -0.025218 0.003745 0.078"/>
+      <geom class="bone" size="0.00927774" fromto="0 0 0 -0.025218 0.003745 -0.078"/>
+      <geom class="bone" size="0.00927774" fromto="0 0 0 -0.021473 -0.071161 0.0"/>
+      <body name="spine" pos="0.100125 0.0 0.0" quat="0.99944984861 -0.01721280408 -0.00918758996 0.02681991201">
+        <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
         <joint name="spine_y" type="hinge" axis="0.0 1.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
         <joint name="spine_x" type="hinge" axis="1.0 0.0 0.0" range="-0.4363323129985824 0.4363323129985824"/>
         <joint name="spine_z" type="hinge" axis="0.0 0.0 1.0" range="-0.3490658503988659 0.6108652381980153"/>
-        <site name="spine" size="0.015462923833897005"/>
-        <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.110454 0.0 0.0"/>
-        <geom class="bone" size="0.009277754300338203" fromto="0 0 0 -0.001811 0.090536 0.0"/>
-        <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.004527 -0.060659 0.0"/>
-        <body name="chest" pos="0.110454 0.0 0.0" quat="0.9987796035199455 0.018521530514975577 -0.01815480010311612 -0.04203165156330694">
-          <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+        <site name="spine" size="0.0154629"/>
+        <geom class="bone" size="0.00927774" fromto="0 0 0 0.110454 0.0 0.0"/>
+        <geom class="bone" size="0.00927774" fromto="0 0 0 -0.001811 0.090536 0.0"/>
+        <geom class="bone" size="0.00927774" fromto="0 0 0 0.004527 -0.060659 0.0"/>
+        <body name="chest" pos="0.110454 0.0 0.0" quat="0.99877960352 0.01852153051 -0.0181548001 -0.04203165156">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
           <joint name="chest_x" type="hinge" axis="1.0 0.0 0.0" range="-0.4363323129985824 0.4363323129985824"/>
           <joint name="chest_z" type="hinge" axis="0.0 0.0 1.0" range="-0.3490658503988659 0.5235987755982988"/>
           <joint name="chest_y" type="hinge" axis="0.0 1.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
-          <site name="chest" size="0.015462923833897005"/>
-          <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.090554 0.0 0.0"/>
-          <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.034786 -0.003865 0.025"/>
-          <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.034786 -0.003865 -0.025"/>
-          <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.011595 0.059081 0.0"/>
-          <body name="neck" pos="0.090554 0.0 0.0" quat="0.9947814425114474 -0.027839923117015223 0.018478098124848037 0.09640217946380174">
-            <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+          <site name="chest" size="0.0154629"/>
+          <geom class="bone" size="0.00927774" fromto="0 0 0 0.090554 0.0 0.0"/>
+          <geom class="bone" size="0.00927774" fromto="0 0 0 0.034786 -0.003865 0.025"/>
+          <geom class="bone" size="0.00927774" fromto="0 0 0 0.034786 -0.003865 -0.025"/>
+          <geom class="bone" size="0.00927774" fromto="0 0 0 0.011595 0.059081 0.0"/>
+          <body name="neck" pos="0.090554 0.0 0.0" quat="0.99478144251 -0.02783992312 0.01847809812 0.09640217946">
+            <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
             <joint name="neck_y" type="hinge" axis="0.0 1.0 0.0" range="-0.4363323129985824 0.4363323129985824"/>
             <joint name="neck_z" type="hinge" axis="0.0 0.0 1.0" range="-0.5235987755982988 0.6981317007977318"/>
             <joint name="neck_x" type="hinge" axis="1.0 0.0 0.0" range="-0.6981317007977318 0.6981317007977318"/>
-            <site name="neck" size="0.015462923833897005"/>
-            <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.060828 0.0 0.0"/>
-            <body name="head" pos="0.060828 0.0 0.0" quat="0.9900795020897597 0.03589389847923451 -0.024762195998506882 -0.13357036064556965">
-              <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+            <site name="neck" size="0.0154629"/>
+            <geom class="bone" size="0.00927774" fromto="0 0 0 0.060828 0.0 0.0"/>
+            <body name="head" pos="0.060828 0.0 0.0" quat="0.99007950209 0.03589389848 -0.024762196 -0.13357036065">
+              <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
               <joint name="head_z" type="hinge" axis="0.0 0.0 1.0" range="-0.6108652381980153 0.6108652381980153"/>
               <joint name="head_x" type="hinge" axis="1.0 0.0 0.0" range="-0.8726646259971648 0.8726646259971648"/>
               <joint name="head_y" type="hinge" axis="0.0 1.0 0.0" range="-0.5235987755982988 0.5235987755982988"/>
-              <site name="head" size="0.015462923833897005"/>
-              <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.215523 0.0 0.0"/>
-              <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.10514 0.185131 0.0"/>
-              <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.178172 -0.032479 0.075"/>
-              <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.178172 -0.032479 -0.075"/>
+              <site name="head" size="0.0154629"/>
+              <geom class="bone" size="0.00927774" fromto="0 0 0 0.215523 0.0 0.0"/>
+              <geom class="bone" size="0.00927774" fromto="0 0 0 0.10514 0.185131 0.0"/>
+              <geom class="bone" size="0.00927774" fromto="0 0 0 0.178172 -0.032479 0.075"/>
+              <geom class="bone" size="0.00927774" fromto="0 0 0 0.178172 -0.032479 -0.075"/>
               <body name="head_top" pos="0.215523 0.0 0.0" quat="1.0 0.0 0.0 0.0">
-                <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+                <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                 <joint name="head_top_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="head_top_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="head_top_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
-                <site name="head_top" size="0.015462923833897005"/>
+                <site name="head_top" size="0.0154629"/>
               </body>
-              <body name="nose" pos="0.10514 0.185131 0.0" quat="5.291971401029732e-17 0.8642445160048119 0.5030719794975752 3.080427447162142e-17">
-                <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+              <body name="nose" pos="0.10514 0.185131 0.0" quat="0.0 0.864244516 0.5030719795 0.0">
+                <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                 <joint name="nose_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="nose_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="nose_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
-                <site name="nose" size="0.015462923833897005"/>
+                <site name="nose" size="0.0154629"/>
               </body>
-              <body name="ear_L" pos="0.178172 -0.032479 0.075" quat="0.0013959297336861769 0.9650138165388801 -0.22203547328286238 0.1394511881387128">
-                <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+              <body name="ear_L" pos="0.178172 -0.032479 0.075" quat="0.00139592973 0.96501381654 -0.22203547328 0.13945118814">
+                <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                 <joint name="ear_L_x" type="hinge" axis="1.0 0.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
                 <joint name="ear_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.4363323129985824 0.4363323129985824"/>
                 <joint name="ear_L_z" type="hinge" axis="0.0 0.0 1.0" range="-0.6981317007977318 0.5235987755982988"/>
-                <site name="ear_L" size="0.015462923833897005"/>
-                <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.177006 0.0 0.0"/>
+                <site name="ear_L" size="0.0154629"/>
+                <geom class="bone" size="0.00927774" fromto="0 0 0 0.177006 0.0 0.0"/>
                 <body name="ear_tip_L" pos="0.177006 0.0 0.0" quat="1.0 0.0 0.0 0.0">
-                  <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+                  <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                   <joint name="ear_tip_L_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
                   <joint name="ear_tip_L_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                   <joint name="ear_tip_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
-                  <site name="ear_tip_L" size="0.015462923833897005"/>
+                  <site name="ear_tip_L" size="0.0154629"/>
                 </body>
               </body>
-              <body name="ear_R" pos="0.178172 -0.032479 -0.075" quat="0.0013959297336861769 -0.9650138165388801 0.22203547328286238 0.1394511881387128">
-                <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+              <body name="ear_R" pos="0.178172 -0.032479 -0.075" quat="0.00139592973 -0.96501381654 0.22203547328 0.13945118814">
+                <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                 <joint name="ear_R_x" type="hinge" axis="1.0 0.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
                 <joint name="ear_R_y" type="hinge" axis="0.0 1.0 0.0" range="-0.4363323129985824 0.4363323129985824"/>
                 <joint name="ear_R_z" type="hinge" axis="0.0 0.0 1.0" range="-0.6981317007977318 0.5235987755982988"/>
-                <site name="ear_R" size="0.015462923833897005"/>
-                <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.177006 0.0 0.0"/>
+                <site name="ear_R" size="0.0154629"/>
+                <geom class="bone" size="0.00927774" fromto="0 0 0 0.177006 0.0 0.0"/>
                 <body name="ear_tip_R" pos="0.177006 0.0 0.0" quat="1.0 0.0 0.0 0.0">
-                  <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+                  <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                   <joint name="ear_tip_R_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
                   <joint name="ear_tip_R_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                   <joint name="ear_tip_R_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
-                  <site name="ear_tip_R" size="0.015462923833897005"/>
+                  <site name="ear_tip_R" size="0.0154629"/>
                 </body>
               </body>
             </body>
           </body>
-          <body name="clavicle_L" pos="0.034786 -0.003865 0.025" quat="0.4463160287931174 -0.5378182609506154 -0.49559349220189564 -0.5156943000630576">
-            <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+          <body name="clavicle_L" pos="0.034786 -0.003865 0.025" quat="0.44631602879 -0.53781826095 -0.4955934922 -0.51569430006">
+            <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
             <joint name="clavicle_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
             <joint name="clavicle_L_z" type="hinge" axis="0.0 0.0 1.0" range="-0.2617993877991494 0.5235987755982988"/>
             <joint name="clavicle_L_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
-            <site name="clavicle_L" size="0.015462923833897005"/>
-            <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.090934 0.0 0.0"/>
-            <body name="upper_arm_L" pos="0.090934 0.0 0.0" quat="0.5836570423604739 0.5175073395831459 -0.40608527016902757 -0.47605184983607246">
-              <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+            <site name="clavicle_L" size="0.0154629"/>
+            <geom class="bone" size="0.00927774" fromto="0 0 0 0.090934 0.0 0.0"/>
+            <body name="upper_arm_L" pos="0.090934 0.0 0.0" quat="0.58365704236 0.51750733958 -0.40608527017 -0.47605184984">
+              <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
               <joint name="upper_arm_L_x" type="hinge" axis="1.0 0.0 0.0" range="-1.3962634015954636 1.3962634015954636"/>
               <joint name="upper_arm_L_z" type="hinge" axis="0.0 0.0 1.0" range="-1.0471975511965976 1.7453292519943295"/>
               <joint name="upper_arm_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.6981317007977318 1.7453292519943295"/>
-              <site name="upper_arm_L" size="0.015462923833897005"/>
-              <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.151819 0.0 0.0"/>
-              <body name="forearm_L" pos="0.151819 0.0 0.0" quat="0.9830227684783067 0.08674525476590417 -0.13505585058034938 -0.08888990186102219">
-                <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+              <site name="upper_arm_L" size="0.0154629"/>
+              <geom class="bone" size="0.00927774" fromto="0 0 0 0.151819 0.0 0.0"/>
+              <body name="forearm_L" pos="0.151819 0.0 0.0" quat="0.98302276848 0.08674525477 -0.13505585058 -0.08888990186">
+                <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                 <joint name="forearm_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="forearm_L_x" type="hinge" axis="1.0 0.0 0.0" range="-1.3962634015954636 1.3962634015954636"/>
                 <joint name="forearm_L_z" type="hinge" axis="0.0 0.0 1.0" range="0.0 2.6179938779914944"/>
-                <site name="forearm_L" size="0.015462923833897005"/>
-                <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.143475 0.0 0.0"/>
-                <body name="hand_L" pos="0.143475 0.0 0.0" quat="0.9925439172878776 -0.05426224689254048 -0.007883814683172757 -0.1088578260073623">
-                  <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+                <site name="forearm_L" size="0.0154629"/>
+                <geom class="bone" size="0.00927774" fromto="0 0 0 0.143475 0.0 0.0"/>
+                <body name="hand_L" pos="0.143475 0.0 0.0" quat="0.99254391729 -0.05426224689 -0.00788381468 -0.10885782601">
+                  <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                   <joint name="hand_L_z" type="hinge" axis="0.0 0.0 1.0" range="-1.2217304763960306 1.2217304763960306"/>
                   <joint name="hand_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.5235987755982988 0.5235987755982988"/>
                   <joint name="hand_L_x" type="hinge" axis="1.0 0.0 0.0" range="-1.0471975511965976 1.0471975511965976"/>
-                  <site name="hand_L" size="0.015462923833897005"/>
-                  <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.086076 0.0 0.0"/>
+                  <site name="hand_L" size="0.0154629"/>
+                  <geom class="bone" size="0.00927774" fromto="0 0 0 0.086076 0.0 0.0"/>
                   <body name="hand_tip_L" pos="0.086076 0.0 0.0" quat="1.0 0.0 0.0 0.0">
-                    <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+                    <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                     <joint name="hand_tip_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                     <joint name="hand_tip_L_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                     <joint name="hand_tip_L_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
-                    <site name="hand_tip_L" size="0.015462923833897005"/>
+                    <site name="hand_tip_L" size="0.0154629"/>
                   </body>
                 </body>
               </body>
             </body>
           </body>
-          <body name="clavicle_R" pos="0.034786 -0.003865 -0.025" quat="0.4463160287931174 0.5378182609506154 0.49559349220189564 -0.5156943000630576">
-            <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+          <body name="clavicle_R" pos="0.034786 -0.003865 -0.025" quat="0.44631602879 0.53781826095 0.4955934922 -0.51569430006">
+            <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
             <joint name="clavicle_R_y" type="hinge" axis="0.0 1.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
             <joint name="clavicle_R_z" type="hinge" axis="0.0 0.0 1.0" range="-0.2617993877991494 0.5235987755982988"/>
             <joint name="clavicle_R_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
-            <site name="clavicle_R" size="0.015462923833897005"/>
-            <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.090934 0.0 0.0"/>
-            <body name="upper_arm_R" pos="0.090934 0.0 0.0" quat="0.5836570423604739 -0.5175073395831459 0.40608527016902757 -0.47605184983607246">
-              <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+            <site name="clavicle_R" size="0.0154629"/>
+            <geom class="bone" size="0.00927774" fromto="0 0 0 0.090934 0.0 0.0"/>
+            <body name="upper_arm_R" pos="0.090934 0.0 0.0" quat="0.58365704236 -0.51750733958 0.40608527017 -0.47605184984">
+              <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
               <joint name="upper_arm_R_x" type="hinge" axis="1.0 0.0 0.0" range="-1.3962634015954636 1.3962634015954636"/>
               <joint name="upper_arm_R_z" type="hinge" axis="0.0 0.0 1.0" range="-1.0471975511965976 1.7453292519943295"/>
               <joint name="upper_arm_R_y" type="hinge" axis="0.0 1.0 0.0" range="-1.7453292519943295 0.6981317007977318"/>
-              <site name="upper_arm_R" size="0.015462923833897005"/>
-              <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.151819 0.0 0.0"/>
-              <body name="forearm_R" pos="0.151819 0.0 0.0" quat="0.9830227684783067 -0.08674525476590417 0.13505585058034938 -0.08888990186102219">
-                <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+              <site name="upper_arm_R" size="0.0154629"/>
+              <geom class="bone" size="0.00927774" fromto="0 0 0 0.151819 0.0 0.0"/>
+              <body name="forearm_R" pos="0.151819 0.0 0.0" quat="0.98302276848 -0.08674525477 0.13505585058 -0.08888990186">
+                <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                 <joint name="forearm_R_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="forearm_R_x" type="hinge" axis="1.0 0.0 0.0" range="-1.3962634015954636 1.3962634015954636"/>
                 <joint name="forearm_R_z" type="hinge" axis="0.0 0.0 1.0" range="0.0 2.6179938779914944"/>
-                <site name="forearm_R" size="0.015462923833897005"/>
-                <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.143475 0.0 0.0"/>
-                <body name="hand_R" pos="0.143475 0.0 0.0" quat="0.9925439172878776 0.05426224689254048 0.007883814683172757 -0.1088578260073623">
-                  <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+                <site name="forearm_R" size="0.0154629"/>
+                <geom class="bone" size="0.00927774" fromto="0 0 0 0.143475 0.0 0.0"/>
+                <body name="hand_R" pos="0.143475 0.0 0.0" quat="0.99254391729 0.05426224689 0.00788381468 -0.10885782601">
+                  <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                   <joint name="hand_R_z" type="hinge" axis="0.0 0.0 1.0" range="-1.2217304763960306 1.2217304763960306"/>
                   <joint name="hand_R_y" type="hinge" axis="0.0 1.0 0.0" range="-0.5235987755982988 0.5235987755982988"/>
                   <joint name="hand_R_x" type="hinge" axis="1.0 0.0 0.0" range="-1.0471975511965976 1.0471975511965976"/>
-                  <site name="hand_R" size="0.015462923833897005"/>
-                  <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.086076 0.0 0.0"/>
+                  <site name="hand_R" size="0.0154629"/>
+                  <geom class="bone" size="0.00927774" fromto="0 0 0 0.086076 0.0 0.0"/>
                   <body name="hand_tip_R" pos="0.086076 0.0 0.0" quat="1.0 0.0 0.0 0.0">
-                    <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+                    <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                     <joint name="hand_tip_R_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                     <joint name="hand_tip_R_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                     <joint name="hand_tip_R_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
-                    <site name="hand_tip_R" size="0.015462923833897005"/>
+                    <site name="hand_tip_R" size="0.0154629"/>
                   </body>
                 </body>
               </body>
             </body>
           </body>
-          <body name="breast" pos="0.011595 0.059081 0.0" quat="4.728365123628574e-17 0.7722006258327947 0.635378779519304 3.8905729429223376e-17">
-            <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+          <body name="breast" pos="0.011595 0.059081 0.0" quat="0.0 0.77220062583 0.63537877952 0.0">
+            <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
             <joint name="breast_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
             <joint name="breast_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
             <joint name="breast_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
-            <site name="breast" size="0.015462923833897005"/>
+            <site name="breast" size="0.0154629"/>
           </body>
         </body>
-        <body name="belly" pos="-0.001811 0.090536 0.0" quat="4.286272535685287e-17 0.7000014271330407 0.7141414439813071 4.3728551675508823e-17">
-          <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+        <body name="belly" pos="-0.001811 0.090536 0.0" quat="0.0 0.70000142713 0.71414144398 0.0">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
           <joint name="belly_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
           <joint name="belly_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
           <joint name="belly_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
-          <site name="belly" size="0.015462923833897005"/>
+          <site name="belly" size="0.0154629"/>
         </body>
-        <body name="back" pos="0.004527 -0.060659 0.0" quat="0.7329460824627879 0.0 0.0 -0.6802867338133622">
-          <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+        <body name="back" pos="0.004527 -0.060659 0.0" quat="0.73294608246 0.0 0.0 -0.68028673381">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
           <joint name="back_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
           <joint name="back_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
           <joint name="back_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
-          <site name="back" size="0.015462923833897005"/>
+          <site name="back" size="0.0154629"/>
         </body>
       </body>
-      <body name="thigh_L" pos="-0.025218 0.003745 0.078" quat="0.00019740397992368163 0.04230720374902091 -0.9986357023604354 0.030607115409450745">
-        <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+      <body name="thigh_L" pos="-0.025218 0.003745 0.078" quat="0.00019740398 0.04230720375 -0.99863570236 0.03060711541">
+        <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
         <joint name="thigh_L_z" type="hinge" axis="0.0 0.0 1.0" range="-0.6981317007977318 1.9198621771937625"/>
         <joint name="thigh_L_x" type="hinge" axis="1.0 0.0 0.0" range="-0.6981317007977318 0.6981317007977318"/>
         <joint name="thigh_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.3490658503988659 1.0471975511965976"/>
-        <site name="thigh_L" size="0.015462923833897005"/>
-        <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.171523 0.0 0.0"/>
-        <body name="shin_L" pos="0.171523 0.0 0.0" quat="0.01918445980713652 0.9989888075807243 -0.02965656827658286 0.027817382846119978">
-          <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+        <site name="thigh_L" size="0.0154629"/>
+        <geom class="bone" size="0.00927774" fromto="0 0 0 0.171523 0.0 0.0"/>
+        <body name="shin_L" pos="0.171523 0.0 0.0" quat="0.01918445981 0.99898880758 -0.02965656828 0.02781738285">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
           <joint name="shin_L_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
           <joint name="shin_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.08726646259971647 0.08726646259971647"/>
           <joint name="shin_L_z" type="hinge" axis="0.0 0.0 1.0" range="0.0 2.443460952792061"/>
-          <site name="shin_L" size="0.015462923833897005"/>
-          <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.142004 0.0 0.0"/>
-          <body name="foot_L" pos="0.142004 0.0 0.0" quat="0.8436720311248144 -0.05962453491017594 -0.009796434138292535 -0.5334476999787792">
-            <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+          <site name="shin_L" size="0.0154629"/>
+          <geom class="bone" size="0.00927774" fromto="0 0 0 0.142004 0.0 0.0"/>
+          <body name="foot_L" pos="0.142004 0.0 0.0" quat="0.84367203112 -0.05962453491 -0.00979643414 -0.53344769998">
+            <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
             <joint name="foot_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.4363323129985824 0.4363323129985824"/>
             <joint name="foot_L_z" type="hinge" axis="0.0 0.0 1.0" range="-0.6981317007977318 0.8726646259971648"/>
             <joint name="foot_L_x" type="hinge" axis="1.0 0.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
-            <site name="foot_L" size="0.015462923833897005"/>
-            <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.100802 0.0 0.0"/>
-            <body name="toe_L" pos="0.100802 0.0 0.0" quat="0.9611794420361596 0.002423676161398301 0.020621007526368418 -0.2751417453777581">
-              <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+            <site name="foot_L" size="0.0154629"/>
+            <geom class="bone" size="0.00927774" fromto="0 0 0 0.100802 0.0 0.0"/>
+            <body name="toe_L" pos="0.100802 0.0 0.0" quat="0.96117944204 0.00242367616 0.02062100753 -0.27514174538">
+              <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
               <joint name="toe_L_x" type="hinge" axis="1.0 0.0 0.0" range="-0.08726646259971647 0.08726646259971647"/>
               <joint name="toe_L_z" type="hinge" axis="0.0 0.0 1.0" range="-0.8726646259971648 0.6981317007977318"/>
               <joint name="toe_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.08726646259971647 0.08726646259971647"/>
-              <site name="toe_L" size="0.015462923833897005"/>
-              <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.050249 0.0 0.0"/>
+              <site name="toe_L" size="0.0154629"/>
+              <geom class="bone" size="0.00927774" fromto="0 0 0 0.050249 0.0 0.0"/>
               <body name="toe_tip_L" pos="0.050249 0.0 0.0" quat="1.0 0.0 0.0 0.0">
-                <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+                <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                 <joint name="toe_tip_L_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="toe_tip_L_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="toe_tip_L_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
-                <site name="toe_tip_L" size="0.015462923833897005"/>
+                <site name="toe_tip_L" size="0.0154629"/>
               </body>
             </body>
           </body>
         </body>
       </body>
-      <body name="thigh_R" pos="-0.025218 0.003745 -0.078" quat="0.00019740397992368163 -0.04230720374902091 0.9986357023604354 0.030607115409450745">
-        <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+      <body name="thigh_R" pos="-0.025218 0.003745 -0.078" quat="0.00019740398 -0.04230720375 0.99863570236 0.03060711541">
+        <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
         <joint name="thigh_R_z" type="hinge" axis="0.0 0.0 1.0" range="-0.6981317007977318 1.9198621771937625"/>
         <joint name="thigh_R_x" type="hinge" axis="1.0 0.0 0.0" range="-0.6981317007977318 0.6981317007977318"/>
         <joint name="thigh_R_y" type="hinge" axis="0.0 1.0 0.0" range="-1.0471975511965976 0.3490658503988659"/>
-        <site name="thigh_R" size="0.015462923833897005"/>
-        <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.171523 0.0 0.0"/>
-        <body name="shin_R" pos="0.171523 0.0 0.0" quat="0.01918445980713652 -0.9989888075807243 0.02965656827658286 0.027817382846119978">
-          <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+        <site name="thigh_R" size="0.0154629"/>
+        <geom class="bone" size="0.00927774" fromto="0 0 0 0.171523 0.0 0.0"/>
+        <body name="shin_R" pos="0.171523 0.0 0.0" quat="0.01918445981 -0.99898880758 0.02965656828 0.02781738285">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
           <joint name="shin_R_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
           <joint name="shin_R_y" type="hinge" axis="0.0 1.0 0.0" range="-0.08726646259971647 0.08726646259971647"/>
           <joint name="shin_R_z" type="hinge" axis="0.0 0.0 1.0" range="0.0 2.443460952792061"/>
-          <site name="shin_R" size="0.015462923833897005"/>
-          <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.142004 0.0 0.0"/>
-          <body name="foot_R" pos="0.142004 0.0 0.0" quat="0.8436720311248144 0.05962453491017594 0.009796434138292535 -0.5334476999787792">
-            <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+          <site name="shin_R" size="0.0154629"/>
+          <geom class="bone" size="0.00927774" fromto="0 0 0 0.142004 0.0 0.0"/>
+          <body name="foot_R" pos="0.142004 0.0 0.0" quat="0.84367203112 0.05962453491 0.00979643414 -0.53344769998">
+            <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
             <joint name="foot_R_y" type="hinge" axis="0.0 1.0 0.0" range="-0.4363323129985824 0.4363323129985824"/>
             <joint name="foot_R_z" type="hinge" axis="0.0 0.0 1.0" range="-0.6981317007977318 0.8726646259971648"/>
             <joint name="foot_R_x" type="hinge" axis="1.0 0.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
-            <site name="foot_R" size="0.015462923833897005"/>
-            <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.100802 0.0 0.0"/>
-            <body name="toe_R" pos="0.100802 0.0 0.0" quat="0.9611794420361596 -0.002423676161398301 -0.020621007526368418 -0.2751417453777581">
-              <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+            <site name="foot_R" size="0.0154629"/>
+            <geom class="bone" size="0.00927774" fromto="0 0 0 0.100802 0.0 0.0"/>
+            <body name="toe_R" pos="0.100802 0.0 0.0" quat="0.96117944204 -0.00242367616 -0.02062100753 -0.27514174538">
+              <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
               <joint name="toe_R_x" type="hinge" axis="1.0 0.0 0.0" range="-0.08726646259971647 0.08726646259971647"/>
               <joint name="toe_R_z" type="hinge" axis="0.0 0.0 1.0" range="-0.8726646259971648 0.6981317007977318"/>
               <joint name="toe_R_y" type="hinge" axis="0.0 1.0 0.0" range="-0.08726646259971647 0.08726646259971647"/>
-              <site name="toe_R" size="0.015462923833897005"/>
-              <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.050249 0.0 0.0"/>
+              <site name="toe_R" size="0.0154629"/>
+              <geom class="bone" size="0.00927774" fromto="0 0 0 0.050249 0.0 0.0"/>
               <body name="toe_tip_R" pos="0.050249 0.0 0.0" quat="1.0 0.0 0.0 0.0">
-                <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+                <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                 <joint name="toe_tip_R_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="toe_tip_R_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="toe_tip_R_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
-                <site name="toe_tip_R" size="0.015462923833897005"/>
+                <site name="toe_tip_R" size="0.0154629"/>
               </body>
             </body>
           </body>
         </body>
       </body>
-      <body name="tail_1" pos="-0.021473 -0.071161 0.0" quat="0.39435963758919046 -0.0320675070683173 -0.013771342001101295 -0.9182932545600204">
-        <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+      <body name="tail_1" pos="-0.021473 -0.071161 0.0" quat="0.39435963759 -0.03206750707 -0.013771342 -0.91829325456">
+        <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
         <joint name="tail_1_x" type="hinge" axis="1.0 0.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
         <joint name="tail_1_y" type="hinge" axis="0.0 1.0 0.0" range="-0.7853981633974483 0.7853981633974483"/>
         <joint name="tail_1_z" type="hinge" axis="0.0 0.0 1.0" range="-0.6981317007977318 1.0471975511965976"/>
-        <site name="tail_1" size="0.015462923833897005"/>
-        <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.115109 0.0 0.0"/>
-        <body name="tail_2" pos="0.115109 0.0 0.0" quat="0.9699556833677996 0.007663076889987668 -0.01568004254598263 0.24265486976535042">
-          <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+        <site name="tail_1" size="0.0154629"/>
+        <geom class="bone" size="0.00927774" fromto="0 0 0 0.115109 0.0 0.0"/>
+        <body name="tail_2" pos="0.115109 0.0 0.0" quat="0.96995568337 0.00766307689 -0.01568004255 0.24265486977">
+          <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
           <joint name="tail_2_z" type="hinge" axis="0.0 0.0 1.0" range="-0.6981317007977318 1.0471975511965976"/>
           <joint name="tail_2_y" type="hinge" axis="0.0 1.0 0.0" range="-0.7853981633974483 0.7853981633974483"/>
           <joint name="tail_2_x" type="hinge" axis="1.0 0.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
-          <site name="tail_2" size="0.015462923833897005"/>
-          <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.100499 0.0 0.0"/>
-          <body name="tail_3" pos="0.100499 0.0 0.0" quat="0.9678475692781245 0.0 0.0 0.2515374378545385">
-            <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+          <site name="tail_2" size="0.0154629"/>
+          <geom class="bone" size="0.00927774" fromto="0 0 0 0.100499 0.0 0.0"/>
+          <body name="tail_3" pos="0.100499 0.0 0.0" quat="0.96784756928 0.0 0.0 0.25153743785">
+            <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
             <joint name="tail_3_x" type="hinge" axis="1.0 0.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
             <joint name="tail_3_z" type="hinge" axis="0.0 0.0 1.0" range="-0.6981317007977318 1.0471975511965976"/>
             <joint name="tail_3_y" type="hinge" axis="0.0 1.0 0.0" range="-0.7853981633974483 0.7853981633974483"/>
-            <site name="tail_3" size="0.015462923833897005"/>
-            <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.109659 0.0 0.0"/>
-            <body name="tail_4" pos="0.109659 0.0 0.0" quat="0.9819900825607518 -0.0032837283201370376 0.017140700649963668 0.188124669466489">
-              <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+            <site name="tail_3" size="0.0154629"/>
+            <geom class="bone" size="0.00927774" fromto="0 0 0 0.109659 0.0 0.0"/>
+            <body name="tail_4" pos="0.109659 0.0 0.0" quat="0.98199008256 -0.00328372832 0.01714070065 0.18812466947">
+              <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
               <joint name="tail_4_y" type="hinge" axis="0.0 1.0 0.0" range="-0.7853981633974483 0.7853981633974483"/>
               <joint name="tail_4_x" type="hinge" axis="1.0 0.0 0.0" range="-0.3490658503988659 0.3490658503988659"/>
               <joint name="tail_4_z" type="hinge" axis="0.0 0.0 1.0" range="-0.6981317007977318 1.0471975511965976"/>
-              <site name="tail_4" size="0.015462923833897005"/>
-              <geom class="bone" size="0.009277754300338203" fromto="0 0 0 0.121655 0.0 0.0"/>
+              <site name="tail_4" size="0.0154629"/>
+              <geom class="bone" size="0.00927774" fromto="0 0 0 0.121655 0.0 0.0"/>
               <body name="tail_tip" pos="0.121655 0.0 0.0" quat="1.0 0.0 0.0 0.0">
-                <inertial pos="0 0 0" mass="0.001" diaginertia="2.391020134929e-06 2.391020134929e-06 2.391020134929e-06"/>
+                <inertial pos="0 0 0" mass="0.001" diaginertia="2.3910127640999996e-06 2.3910127640999996e-06 2.3910127640999996e-06"/>
                 <joint name="tail_tip_z" type="hinge" axis="0.0 0.0 1.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="tail_tip_x" type="hinge" axis="1.0 0.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
                 <joint name="tail_tip_y" type="hinge" axis="0.0 1.0 0.0" range="-0.17453292519943295 0.17453292519943295"/>
-                <site name="tail_tip" size="0.015462923833897005"/>
+                <site name="tail_tip" size="0.0154629"/>
               </body>
             </body>
           </body>
         </body>
       </body>
     </body>
-    <body name="target_0" mocap="true" pos="0.3180001404194036 -0.04500020008262638 0.4620002980600901"><inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/><geom class="target" size="0.02474067813423521"/></body>
-    <body name="target_1" mocap="true" pos="-0.3180001381262953 -0.0450002038084682 0.462000296261326"><inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/><geom class="target" size="0.02474067813423521"/></body>
-    <body name="target_2" mocap="true" pos="0.0980000498992365 0.005000380642262367 0.07499960443201334"><inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/><geom class="target" size="0.02474067813423521"/></body>
-    <body name="target_3" mocap="true" pos="-0.09800004966852932 0.005000381061952604 0.07499960436452333"><inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/><geom class="target" size="0.02474067813423521"/></body>
-    <body name="target_4" mocap="true" pos="-4.574544133545779e-09 -0.03500013321048756 0.9850013622151358"><inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/><geom class="target" size="0.02474067813423521"/></body>
+    <body name="target_0" mocap="true" pos="0.3180001404 -0.0450002001 0.4620002981"><inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/><geom class="target" size="0.02474064"/></body>
+    <body name="target_1" mocap="true" pos="-0.3180001381 -0.0450002038 0.4620002963"><inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/><geom class="target" size="0.02474064"/></body>
+    <body name="target_2" mocap="true" pos="0.0980000499 0.0050003806 0.0749996044"><inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/><geom class="target" size="0.02474064"/></body>
+    <body name="target_3" mocap="true" pos="-0.0980000497 0.0050003811 0.0749996044"><inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/><geom class="target" size="0.02474064"/></body>
+    <body name="target_4" mocap="true" pos="-4.6e-09 -0.0350001332 0.9850013622"><inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/><geom class="target" size="0.02474064"/></body>
   </worldbody>
   <keyframe>
-    <key name="rest" qpos="0.10471975511965978 -0.05235987755982989 0.06981317007977318 0.017453292519943295 0.03490658503988659 0.08726646259971647 -0.03490658503988659 0.10471975511965978 0.03490658503988659 -0.03490658503988659 -0.13962634015954636 0.05235987755982989 0.17453292519943295 -0.06981317007977318 0.05235987755982989 0.0 0.0 0.0 0.0 0.0 0.0 0.10471975511965978 0.13962634015954636 -0.20943951023931956 0.0 0.0 0.0 -0.10471975511965978 -0.13962634015954636 -0.20943951023931956 0.0 0.0 0.0 0.06981317007977318 0.17453292519943295 0.0 0.17453292519943295 0.08726646259971647 0.5235987755982988 0.03490658503988659 -0.17453292519943295 0.3490658503988659 0.17453292519943295 -0.10471975511965978 0.08726646259971647 0.0 0.0 0.0 -0.06981317007977318 0.17453292519943295 0.0 -0.17453292519943295 0.08726646259971647 -0.5235987755982988 -0.03490658503988659 0.17453292519943295 0.3490658503988659 0.17453292519943295 0.10471975511965978 -0.08726646259971647 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.13962634015954636 -0.05235987755982989 0.08726646259971647 0.03490658503988659 -0.017453292519943295 0.20943951023931956 0.05235987755982989 -0.13962634015954636 0.017453292519943295 0.0 0.17453292519943295 -0.03490658503988659 0.0 0.0 0.0 0.13962634015954636 0.05235987755982989 -0.08726646259971647 -0.03490658503988659 0.017453292519943295 0.20943951023931956 -0.05235987755982989 -0.13962634015954636 -0.017453292519943295 0.0 0.17453292519943295 0.03490658503988659 0.0 0.0 0.0 0.0 0.06981317007977318 0.20943951023931956 0.20943951023931956 0.03490658503988659 0.0 0.0 0.20943951023931956 0.0 -0.03490658503988659 0.0 0.20943951023931956 0.0 0.0 0.0" mpos="0.3180001404194036 -0.04500020008262638 0.4620002980600901 -0.3180001381262953 -0.0450002038084682 0.462000296261326 0.0980000498992365 0.005000380642262367 0.07499960443201334 -0.09800004966852932 0.005000381061952604 0.07499960436452333 -4.574544133545779e-09 -0.03500013321048756 0.9850013622151358"/>
+    <key name="rest" qpos="0.10471975511965978 -0.05235987755982989 0.06981317007977318 0.017453292519943295 0.03490658503988659 0.08726646259971647 -0.03490658503988659 0.10471975511965978 0.03490658503988659 -0.03490658503988659 -0.13962634015954636 0.05235987755982989 0.17453292519943295 -0.06981317007977318 0.05235987755982989 0.0 0.0 0.0 0.0 0.0 0.0 0.10471975511965978 0.13962634015954636 -0.20943951023931956 0.0 0.0 0.0 -0.10471975511965978 -0.13962634015954636 -0.20943951023931956 0.0 0.0 0.0 0.06981317007977318 0.17453292519943295 0.0 0.17453292519943295 0.08726646259971647 0.5235987755982988 0.03490658503988659 -0.17453292519943295 0.3490658503988659 0.17453292519943295 -0.10471975511965978 0.08726646259971647 0.0 0.0 0.0 -0.06981317007977318 0.17453292519943295 0.0 -0.17453292519943295 0.08726646259971647 -0.5235987755982988 -0.03490658503988659 0.17453292519943295 0.3490658503988659 0.17453292519943295 0.10471975511965978 -0.08726646259971647 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.13962634015954636 -0.05235987755982989 0.08726646259971647 0.03490658503988659 -0.017453292519943295 0.20943951023931956 0.05235987755982989 -0.13962634015954636 0.017453292519943295 0.0 0.17453292519943295 -0.03490658503988659 0.0 0.0 0.0 0.13962634015954636 0.05235987755982989 -0.08726646259971647 -0.03490658503988659 0.017453292519943295 0.20943951023931956 -0.05235987755982989 -0.13962634015954636 -0.017453292519943295 0.0 0.17453292519943295 0.03490658503988659 0.0 0.0 0.0 0.0 0.06981317007977318 0.20943951023931956 0.20943951023931956 0.03490658503988659 0.0 0.0 0.20943951023931956 0.0 -0.03490658503988659 0.0 0.20943951023931956 0.0 0.0 0.0" mpos="0.3180001404 -0.0450002001 0.4620002981 -0.3180001381 -0.0450002038 0.4620002963 0.0980000499 0.0050003806 0.0749996044 -0.0980000497 0.0050003811 0.0749996044 -4.6e-09 -0.0350001332 0.9850013622"/>
   </keyframe>
   <custom>
     <text name="kinrig_joints" data="pelvis spine chest neck head head_top nose ear_L ear_tip_L ear_R ear_tip_R clavicle_L upper_arm_L forearm_L hand_L hand_tip_L clavicle_R upper_arm_R forearm_R hand_R hand_tip_R thigh_L shin_L foot_L toe_L toe_tip_L thigh_R shin_R foot_R toe_R toe_tip_R tail_1 tail_2 tail_3 tail_4 tail_tip belly breast back"/>

@@ -84,3 +84,39 @@ def random_poses(model: mujoco.MjModel, count: int, seed: int = 0, spread_deg: f
             a = model.jnt_qposadr[j]
             low[a], high[a] = max(low[a], model.jnt_range[j, 0]), min(high[a], model.jnt_range[j, 1])
     return rng.uniform(low, high, (count, model.nq))
+
+
+def model_differences(actual: mujoco.MjModel, expected: mujoco.MjModel, tolerance: float = 1e-9) -> list[str]:
+    """Where two compiled models differ: every array and setting of ``MjModel`` (and of its ``opt``, ``vis``,
+    ``stat``), integers, names and texts exactly, floats to ``tolerance`` (absolute and relative). Empty: the
+    same model, whatever digits the files it came from were printed with."""
+    found: list[str] = []
+
+    def walk(a: object, b: object, path: str, depth: int) -> None:
+        for name in dir(a):
+            if name.startswith("_"):
+                continue
+            x, y, where = getattr(a, name), getattr(b, name), f"{path}{name}"
+            if callable(x):
+                continue
+            if isinstance(x, np.ndarray):
+                y = np.asarray(y)
+                if x.shape != y.shape:
+                    found.append(f"{where}: shape {x.shape} != {y.shape}")
+                elif x.dtype.kind in "fc":
+                    if not np.allclose(x, y, rtol=tolerance, atol=tolerance, equal_nan=True):
+                        worst = float(np.nanmax(np.abs(x - y)))
+                        found.append(f"{where}: differs by up to {worst:.3g}")
+                elif not np.array_equal(x, y):
+                    found.append(f"{where}: differs")
+            elif isinstance(x, float):
+                if not math.isclose(x, y, rel_tol=tolerance, abs_tol=tolerance):
+                    found.append(f"{where}: {x!r} != {y!r}")
+            elif isinstance(x, (bool, int, str, bytes)):
+                if x != y:
+                    found.append(f"{where}: differs")
+            elif type(x).__module__.startswith("mujoco") and depth < 3:  # MjOption, MjVisual and its parts, ...
+                walk(x, y, f"{where}.", depth + 1)
+
+    walk(actual, expected, "", 0)
+    return found

@@ -1,18 +1,20 @@
-"""The bundled character "critter": tools/make_character.py regenerates the committed files byte for byte, and
-the committed bundle is a well-formed rig that exercises the converter (mixed rotate orders, non-trivial
-orients and rest angles, limits, a closed outward-facing mesh with the skeleton inside).
+"""The bundled character "critter": tools/make_character.py regenerates the committed files (the bundle byte for
+byte, the MJCF as the same compiled model), and the committed bundle is a well-formed rig that exercises the
+converter (mixed rotate orders, non-trivial orients and rest angles, limits, a closed outward-facing mesh with
+the skeleton inside).
 """
 
 from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, model_differences
 from scipy.spatial import cKDTree
 
 from kinrig.bundle import load_bundle
@@ -45,10 +47,17 @@ def test_committed_files_are_what_the_generator_writes(tmp_path: Path) -> None:
     generate(second)
     written = sorted(str(p.relative_to(first)) for p in first.rglob("*") if p.is_file())
     assert written == sorted(FILES)
+    stale = f"is stale: run python {GENERATOR.relative_to(ROOT)}"
     for name in FILES:
         fresh = (first / name).read_bytes()
         assert fresh == (second / name).read_bytes(), f"{name} differs between two runs"
-        assert fresh == (ROOT / name).read_bytes(), f"{name} is stale: run python {GENERATOR.relative_to(ROOT)}"
+        if name.endswith(".xml"):  # the model is what counts, not how its numbers were printed
+            differences = model_differences(
+                mujoco.MjModel.from_xml_path(str(first / name)), mujoco.MjModel.from_xml_path(str(ROOT / name))
+            )
+            assert not differences, f"{name} {stale}: {'; '.join(differences[:5])}"
+        else:  # kinrig prints these numbers itself, rounded (the generator's docstring)
+            assert fresh == (ROOT / name).read_bytes(), f"{name} {stale}"
 
 
 def test_generator_refuses_a_bad_spacing(tmp_path: Path) -> None:
@@ -163,8 +172,8 @@ def test_weights_are_automatic_and_normalised(rig: Rig) -> None:
 
 
 def test_bundle_converts_to_the_committed_model(rig: Rig) -> None:
-    assert mjcf_xml(rig) == MODEL.read_text(encoding="utf-8")
     model = mujoco.MjModel.from_xml_path(str(MODEL))
+    assert model_differences(build_model(rig), model) == []
     index = RigIndex.from_model(model)
     assert index.names == rig.names and index.handles == rig.handles
     assert model.mesh_vertnum[index.mesh] == rig.vertices.shape[0]
@@ -172,4 +181,13 @@ def test_bundle_converts_to_the_committed_model(rig: Rig) -> None:
     world = rig.global_transforms()
     np.testing.assert_allclose(positions, world[:, :3, 3], atol=1e-9)
     np.testing.assert_allclose(rotations, world[:, :3, :3], atol=1e-9)
-    assert build_model(rig).njnt == 3 * rig.num_joints
+    assert model.njnt == 3 * rig.num_joints
+
+
+def test_last_bits_of_what_kinrig_computes_do_not_reach_the_file(rig: Rig) -> None:
+    """The orients' quaternions, the targets' rest positions and the size come out of sines, cosines and BLAS
+    products whose last bits differ between machines; the MJCF writes them rounded, so an orient one unit in
+    the last place away (which moves all three by a few units in the last place) writes the same text."""
+    nudged = replace(rig, joint_orients_deg=np.nextafter(rig.joint_orients_deg, np.inf))
+    assert not np.array_equal(nudged.global_transforms(), rig.global_transforms())
+    assert mjcf_xml(nudged) == mjcf_xml(rig)
