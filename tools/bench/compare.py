@@ -57,7 +57,12 @@ def checkout(spec: str, flag: str, stack: contextlib.ExitStack) -> Path:
     )
     export = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="kinrig-compare-")))
     with tarfile.open(fileobj=io.BytesIO(archive.stdout)) as tar:
-        tar.extractall(export, filter="data")  # relative symlinks (kinrig/_data/*) stay inside
+        # relative symlinks (kinrig/_data/*) stay inside; Python before 3.11.4 (Debian 12's 3.11.2) has no
+        # filters, and the archive is this repository's own
+        if hasattr(tarfile, "data_filter"):
+            tar.extractall(export, filter="data")
+        else:
+            tar.extractall(export)
     named = "" if commit.startswith(spec) else f" ({spec})"
     (export / ".bench-revision").write_text(f"{commit[:7]}{named}\n")
     return export
