@@ -8,12 +8,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from conftest import load_course, synthetic_rig
+from conftest import course_config, load_course, synthetic_rig
 
 from kinrig.core.mjcf import build_model
 from kinrig.core.pose import reset_to_rest, rest_qpos
 from kinrig.ik import IKSolver
 from kinrig.ik.stiffness import GROWTH, default_stiffness, limb
+from kinrig.io.paths import default_bundle
 from kinrig.scene.character import load_character
 from kinrig.scene.session import MAX_SUBSTEP, POSTURE
 
@@ -117,9 +118,7 @@ def test_the_default_rule_grows_with_the_handles_a_joint_moves() -> None:
 def test_a_one_limb_drag_moves_that_limb(name: str) -> None:
     """The collateral share (joint motion outside the dragged limb) of a (0.05, 0, 0.08) × size drag with the
     viewer's settings: ≤ 0.15 with the default stiffness wherever the limb alone can reach (K = 1: 0.3–0.6)."""
-    from kinrig.io.paths import character_bundle
-
-    character = load_character(character_bundle(name), verbose=False)
+    character = load_character(course_config(name) if name != "critter" else default_bundle(), verbose=False)
     rig, model, index = character.rig, character.model, character.index
     size = rig.size()
     checked = 0

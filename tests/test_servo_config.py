@@ -16,6 +16,7 @@ from servo_testing import config_text
 from kinrig.core.errors import InputError
 from kinrig.core.mjcf import build_model
 from kinrig.io.bundle import load_bundle
+from kinrig.io.paths import find_course_data
 from kinrig.servo import load_puppet_config, write_zero_offsets
 from kinrig.servo.config import PuppetConfig, parse_puppet_config
 from kinrig.servo.worker import dof_addresses
@@ -189,4 +190,6 @@ def test_safety_defaults_and_the_shipped_tables() -> None:
     default = parse_puppet_config(config_text([_servo()]), Path("x.toml")).safety
     assert default == SafetyConfig() and default.bus_watchdog_ms == 100
     for path in SHIPPED:  # the shipped configs spell the defaults out
+        if "course:" in path.read_text() and find_course_data() is None:
+            continue  # its character is a course bundle, not here (test_shipped_config_binds… skips it too)
         assert load_puppet_config(path).safety == SafetyConfig(), path.name
