@@ -6,15 +6,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from kinrig.servo import config as servo_config
 from kinrig.servo.config import PuppetConfig, load_puppet_config
-
-
-def _toml(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    return repr(value)
 
 
 def config_text(
@@ -28,19 +21,13 @@ def config_text(
     """A puppet config: ``servos`` are [[servo]] tables (id, dof, … ; model defaults to XL430-W250 and
     zero_offset to 2048), ``bus`` the [bus] table (latency_ms defaults to 1: the emulator adds no USB delay),
     ``safety`` the [safety] table (if any)."""
-    lines = [f"name = {_toml(name)}"]
-    if character:
-        lines.append(f"character = {_toml(character)}")
-    lines += ["", "[bus]"]
-    for key, value in {"latency_ms": 1.0, **(bus or {})}.items():
-        lines.append(f"{key} = {_toml(value)}")
-    if safety:
-        lines += ["", "[safety]"] + [f"{key} = {_toml(value)}" for key, value in safety.items()]
-    for servo in servos:
-        lines += ["", "[[servo]]"]
-        for key, value in {"model": "XL430-W250", "zero_offset": 2048, **servo}.items():
-            lines.append(f"{key} = {_toml(value)}")
-    return "\n".join(lines) + "\n"
+    return servo_config.config_text(
+        [{"model": "XL430-W250", "zero_offset": 2048, **servo} for servo in servos],
+        {"latency_ms": 1.0, **(bus or {})},
+        name=name,
+        character=character,
+        safety=safety or None,
+    )
 
 
 def write_config(path: str | Path, servos: Sequence[dict[str, Any]], **kwargs: Any) -> PuppetConfig:

@@ -87,7 +87,7 @@ def _error(tmp_path: Path, text: str) -> InputError:
         (_servo(max_angle=200.0), "max_angle", "outside the XL430-W250's 0…4095"),
         (_servo(min_angle=10.0, max_angle=5.0), "min_angle", "must be below max_angle"),
         (_servo(zero_offset=5000), "zero_offset", "must be 0…4095"),
-        (_servo(dof="elbow"), "dof", "must be joint_<i>_<x|y|z>"),
+        (_servo(dof="left elbow"), "dof", "must name a hinge"),
         (_servo(max_speed="fast"), "max_speed", "must be float"),
         (_servo(speed=3.0), "speed", "unknown key 'speed'"),
     ],

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import re
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,7 +29,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-HINGE_PATTERN = re.compile(r"[A-Za-z0-9_.\-]+_[xyz]")  # or a hinge's own name (a named joint's <name>_<axis>)
+#: A DOF name: a hinge's own name in the model (a robot's joint name, a named rig joint's ``<name>_<axis>``) or
+#: ``joint_<i>_<axis>`` (rig joint i; :func:`kinrig.core.naming.dof_hinge` resolves both when the model is bound).
+HINGE_PATTERN = re.compile(r"\S+")
 BAUD_RATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)  # X-series rates the SDK accepts
 COURSE_PREFIX = "course:"
 
@@ -304,7 +306,7 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
         check(0 <= values["id"] <= 252, "id", f"must be 0…252, got {values['id']}")
         check(values["id"] not in {s.id for s in servos}, "id", f"{values['id']} is used twice")
         dof_ok = HINGE_PATTERN.fullmatch(values["dof"]) is not None
-        check(dof_ok, "dof", "must be joint_<i>_<x|y|z> (or a hinge name <name>_<axis>)")
+        check(dof_ok, "dof", "must name a hinge: joint_<i>_<x|y|z>, or the hinge's own name (a robot's joint name)")
         try:
             values["model"] = model_by_name(values["model"])
         except KinrigError as err:
@@ -341,6 +343,42 @@ def parse_puppet_config(text: str, path: Path) -> PuppetConfig:
         servos=servos,
         safety=safety,
     )
+
+
+def toml_value(value: Any) -> str:
+    """``value`` (bool, int, float, str) as a TOML value (floats as ``repr``: they read back exactly)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return repr(value)
+
+
+def config_text(
+    servos: Sequence[Mapping[str, Any]],
+    bus: Mapping[str, Any] | None = None,
+    *,
+    name: str,
+    character: str | None = None,
+    safety: Mapping[str, Any] | None = None,
+    comments: Sequence[str] = (),
+    servo_comments: Sequence[str] | None = None,
+) -> str:
+    """The text of a puppet config: ``comments`` (``#`` lines first), ``name``, ``character``, the ``[bus]`` and
+    ``[safety]`` tables (when given) and one ``[[servo]]`` table per entry of ``servos`` (keys in their order),
+    its header followed by ``# servo_comments[k]`` when given. Not validated: :func:`parse_puppet_config` it."""
+    lines = [f"# {line}".rstrip() for line in comments]
+    lines.append(f"name = {toml_value(name)}")
+    if character:
+        lines.append(f"character = {toml_value(character)}")
+    for table, values in (("bus", bus), ("safety", safety)):
+        if values is not None:
+            lines += ["", f"[{table}]"] + [f"{key} = {toml_value(value)}" for key, value in values.items()]
+    for k, servo in enumerate(servos):
+        note = servo_comments[k] if servo_comments is not None else ""
+        lines += ["", "[[servo]]" + (f"  # {note}" if note else "")]
+        lines += [f"{key} = {toml_value(value)}" for key, value in servo.items()]
+    return "\n".join(lines) + "\n"
 
 
 def load_puppet_config(path: str | Path) -> PuppetConfig:
