@@ -37,12 +37,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--config",
         type=puppet_config_argument,
-        help="emulate this puppet config's servos (ids, models, at rest); a path or a bundled name (critter)",
+        help="emulate this puppet config's servos (ids, models, baud rate, at rest); a path or a bundled name "
+        "(critter); --baud overrides its baud rate",
     )
     parser.add_argument("--faults", default="", help="fault injection, e.g. drop=0.1,corrupt=0.05,alert=3@2")
     parser.add_argument("--link", type=Path, help="also make this symlink to the pty (stable across unplug)")
     parser.add_argument("--position", type=float, help="initial present position of every servo (ticks)")
-    parser.add_argument("--baud", type=int, default=1_000_000, help="the servos' baud rate at start (default 1000000)")
+    parser.add_argument("--baud", type=int, help="the servos' baud rate at start (default: the config's, else 1000000)")
     parser.add_argument(
         "--wire-baud", type=int, metavar="BAUD", help="delay replies by the time the bytes take on a wire at BAUD"
     )
@@ -52,13 +53,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from kinrig.servo.config import load_puppet_config
     from kinrig.servo.emulator import Emulator, parse_faults, parse_ids, parse_models, serve
+    from kinrig.servo.emulator.spec import PuppetBus
 
     model = parse_models(args.model)
     positions: dict[int, float] | None = None
+    baudrate = 1_000_000
     if args.config:
-        config = load_puppet_config(args.config)
-        ids, model = config.ids, {s.id: s.model.name for s in config.servos}
-        positions = {s.id: float(s.zero_offset) for s in config.servos}
+        bus = PuppetBus.of(load_puppet_config(args.config))
+        ids, model, positions, baudrate = bus.ids, bus.models, bus.positions, bus.baudrate
     else:
         ids = parse_ids(args.ids)
         if args.position is not None:
@@ -73,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         positions=positions,
         log_limit=10_000,
         wire_baud=args.wire_baud,
-        baudrate=args.baud,
+        baudrate=args.baud if args.baud is not None else baudrate,
     )
     banner = f"kinrig servo-sim: {len(ids)} servos (ids {ids[0]}…{ids[-1]}); Ctrl-C to stop"
     return serve(emulator, banner=banner)

@@ -24,7 +24,7 @@ from typing import Any
 from kinrig.core.errors import KinrigError
 from kinrig.servo.config import PuppetConfig
 from kinrig.servo.emulator.bus import Emulator
-from kinrig.servo.emulator.spec import DEFAULT_MODEL, Faults, format_faults, parse_faults
+from kinrig.servo.emulator.spec import DEFAULT_MODEL, Faults, PuppetBus, format_faults, parse_faults
 
 
 def serve(emulator: Emulator, *, banner: str | None = None) -> int:
@@ -120,15 +120,9 @@ class EmulatedBus:
     def for_config(
         cls, config: PuppetConfig, faults: Faults | str | None = None, *, process: bool = False
     ) -> EmulatedBus:
-        """The puppet of ``config``, emulated: its ids and models, every servo at its zero offset (rest)."""
-        return cls(
-            config.ids,
-            faults,
-            model={s.id: s.model.name for s in config.servos},
-            process=process,
-            positions={s.id: float(s.zero_offset) for s in config.servos},
-            baudrate=config.bus.baudrate,
-        )
+        """The puppet of ``config``, emulated (:class:`~kinrig.servo.emulator.spec.PuppetBus`)."""
+        bus = PuppetBus.of(config)
+        return cls(bus.ids, faults, model=bus.models, process=process, positions=bus.positions, baudrate=bus.baudrate)
 
     @property
     def port(self) -> str:

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from kinrig.core.errors import KinrigError
 from kinrig.servo import models as m
 from kinrig.servo import protocol as p
+from kinrig.servo.config import PuppetConfig
 
 DEFAULT_MODEL = "XL430-W250"
 _EVENT = r"(\d+)@([\d.]+)"
@@ -160,6 +161,26 @@ def parse_models(text: str) -> str | dict[int, str]:
 
 def format_models(model: str | Mapping[int, str]) -> str:
     return model if isinstance(model, str) else ",".join(f"{i}={name}" for i, name in sorted(model.items()))
+
+
+@dataclass(frozen=True)
+class PuppetBus:
+    """What emulates a puppet config: one servo per entry (its id and model), each at its zero offset (the
+    rest pose), all at the config's baud rate (``EmulatedBus.for_config``, ``kinrig servo-sim --config``)."""
+
+    ids: list[int]
+    models: dict[int, str]
+    positions: dict[int, float]
+    baudrate: int
+
+    @classmethod
+    def of(cls, config: PuppetConfig) -> PuppetBus:
+        return cls(
+            ids=config.ids,
+            models={s.id: s.model.name for s in config.servos},
+            positions={s.id: float(s.zero_offset) for s in config.servos},
+            baudrate=config.bus.baudrate,
+        )
 
 
 def parse_ids(text: str) -> list[int]:
