@@ -10,17 +10,16 @@ import time
 from pathlib import Path
 from types import FrameType
 
-from kinrig.commands import puppet_config_argument
 from kinrig.core.errors import KinrigError
 from kinrig.io.paths import puppet_config
 
-ACTIONS = ("calibrate", "scan", "reset")
+ACTIONS = ("init", "calibrate", "scan", "reset")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "puppet",
-        help="drive, calibrate, scan or reset the Dynamixel servo puppet",
+        help="drive, calibrate, scan or reset the Dynamixel servo puppet, or make its config from a robot model",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Drive the Dynamixel servo puppet described by a puppet config (hardware/*.toml).\n\n"
         "  kinrig puppet CONFIG --port PORT --play CLIP   play a clip (CSV: t,joint_<i>_<axis>,... in seconds\n"
@@ -32,8 +31,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "                                                 ticks become the config's zero offsets (atomic write)\n"
         "  kinrig puppet scan --port PORT [--baud B]      list the servo ids and models on the bus\n"
         "  kinrig puppet reset CONFIG --port PORT         clear the servos a killed run left stopped by their\n"
-        "                                                 Bus Watchdog (a start refuses until then)\n\n"
-        "CONFIG is a path or the name of a bundled config (critter: hardware/critter.toml).\n"
+        "                                                 Bus Watchdog (a start refuses until then)\n"
+        "  kinrig puppet init ROBOT.xml -o CONFIG [--model M] [--ids 1-20] [--baud B]\n"
+        "                                                 write a config for a robot model (MJCF): one servo per\n"
+        "                                                 actuator driving a hinge (else per hinge), ids in that\n"
+        "                                                 order, dof = the hinge's name, limits = the joint's range\n"
+        "                                                 (none in the file: the servo's full turn), zero offsets\n"
+        "                                                 and directions uncalibrated (the servo's middle, +1),\n"
+        "                                                 max_speed = the model's no-load speed; --model M (default\n"
+        "                                                 XM430-W350) or per id 1-8=XM430-W350,9-20=XL430-W250\n\n"
+        "CONFIG is a path or the name of a bundled config (critter: hardware/critter.toml). Its character is a\n"
+        "skin.config or a MuJoCo model (.xml); clips name a robot's DOFs by its joint names (degrees).\n"
         "Goals never leave the configured angle limits and move at most max_speed; torque goes off on exit,\n"
         "Ctrl-C and SIGTERM unless --hold. Each servo's Bus Watchdog stops it when this program dies; stall and\n"
         "heat guards freeze, slow down or turn off servos ([safety] in the config; hardware/README.md).\n"
@@ -41,30 +49,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument(
         "target",
-        metavar="CONFIG|calibrate|scan|reset",
+        metavar="CONFIG|init|calibrate|scan|reset",
         help="a puppet config (a path, or a bundled name: critter), or an action",
     )
-    parser.add_argument(
-        "config", nargs="?", type=puppet_config_argument, help="the puppet config (after calibrate or reset)"
-    )
+    parser.add_argument("config", nargs="?", help="the puppet config (after calibrate or reset); init: ROBOT.xml")
+    parser.add_argument("-o", "--output", type=Path, metavar="CONFIG", help="init: the config to write")
+    parser.add_argument("--model", help="init: servo model of every servo (default XM430-W350), or per id")
+    parser.add_argument("--ids", help="init: the servos' ids in order, e.g. 1-20 or 1,3,5-7 (default 1…N)")
+    parser.add_argument("--force", action="store_true", help="init: overwrite an existing CONFIG")
     parser.add_argument("--port", help="serial port (default: [bus] port of the config)")
     parser.add_argument("--play", type=Path, metavar="CLIP", help="clip (pose sequence CSV) to play")
     parser.add_argument("--fit", action="store_true", help="slow the clip down until every servo can follow it")
     parser.add_argument("--loop", type=int, default=1, metavar="N", help="play the clip N times (default 1)")
     parser.add_argument("--rate", type=float, metavar="HZ", help="mirror rate (default: [bus] rate_hz, 100)")
     parser.add_argument("--hold", action="store_true", help="keep torque on when the program ends")
-    parser.add_argument("--bundle", type=Path, help="character skin.config (default: the config's 'character')")
+    parser.add_argument(
+        "--bundle", type=Path, help="character skin.config or MODEL.xml (default: the config's 'character')"
+    )
     parser.add_argument("--yes", action="store_true", help="calibrate: do not wait for Enter")
-    parser.add_argument("--baud", type=int, default=1_000_000, help="scan: baud rate (default 1000000)")
+    parser.add_argument("--baud", type=int, default=1_000_000, help="scan, init: baud rate (default 1000000)")
     parser.add_argument("--latency-ms", type=float, default=16.0, help="scan: USB latency timer in ms (default 16)")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.target == "init":
+        return _init(args)
     if args.target in ("calibrate", "reset") and args.config is None:
         raise KinrigError(
             f"puppet {args.target}: give the puppet config: kinrig puppet {args.target} CONFIG --port PORT"
         )
+    if args.config is not None and args.target in ("calibrate", "reset"):
+        args.config = puppet_config(args.config)
     if args.target == "scan":
         return _scan(args)
     if args.target == "calibrate":
@@ -76,6 +92,32 @@ def run(args: argparse.Namespace) -> int:
     if args.fit and args.play is None:
         raise KinrigError("puppet: --fit needs --play CLIP")
     return _mirror(args, puppet_config(args.target))
+
+
+def _init(args: argparse.Namespace) -> int:
+    from kinrig.io.robot import load_robot
+    from kinrig.servo.config import BAUD_RATES
+    from kinrig.servo.emulator.spec import parse_ids, parse_models
+    from kinrig.servo.robot import DEFAULT_MODEL, write_robot_config
+
+    if args.config is None or args.output is None:
+        raise KinrigError("puppet init: give the robot and the config to write: kinrig puppet init ROBOT.xml -o CONFIG")
+    if args.output.exists() and not args.force:
+        raise KinrigError(f"{args.output}: exists (a calibrated config?): give another -o, or --force to replace it")
+    if args.baud not in BAUD_RATES:
+        raise KinrigError(f"--baud must be one of {BAUD_RATES}, got {args.baud}")
+    ids = parse_ids(args.ids) if args.ids else None
+    try:
+        model = parse_models(args.model) if args.model else DEFAULT_MODEL
+    except KinrigError as err:
+        raise KinrigError(f"--model: {err}") from None
+    robot = load_robot(args.config)
+    config = write_robot_config(robot, args.output, ids=ids, model=model, baudrate=args.baud)
+    print(f"wrote {args.output}: {len(config.servos)} servos (ids {config.ids[0]}…{config.ids[-1]}) for {robot.path}")
+    for servo in config.servos:
+        print(f"  {servo.label}: {servo.model.name}, {servo.min_angle:g}…{servo.max_angle:g}°, {servo.max_speed:g}°/s")
+    print(f"next: kinrig servo-sim --config {args.output}   (or kinrig puppet calibrate {args.output} --port PORT)")
+    return 0
 
 
 def _sigterm(signum: int, frame: FrameType | None) -> None:
@@ -147,6 +189,7 @@ def _mirror(args: argparse.Namespace, config_path: Path) -> int:
     from kinrig.io.bundle import load_bundle
     from kinrig.io.clip import read_clip
     from kinrig.io.paths import default_bundle
+    from kinrig.io.robot import compile_robot
     from kinrig.servo.config import load_puppet_config
     from kinrig.servo.mirror import Mirror
     from kinrig.servo.play import fit_to_servos
@@ -155,8 +198,13 @@ def _mirror(args: argparse.Namespace, config_path: Path) -> int:
     config = load_puppet_config(config_path)
     if args.loop < 1:
         raise KinrigError(f"--loop must be ≥ 1, got {args.loop}")
-    bundle = args.bundle or config.character or default_bundle()
-    model = build_model(load_bundle(bundle), mesh=False)
+    character = args.bundle or config.character or default_bundle()
+    # a MuJoCo model (a robot, or a MODEL.xml kinrig wrote) is used as it is; a bundle is built into one
+    model = (
+        compile_robot(character)
+        if character.suffix.lower() == ".xml"
+        else build_model(load_bundle(character), mesh=False)
+    )
     rest = rest_qpos(model)
     sequence = None
     if args.play:
