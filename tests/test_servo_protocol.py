@@ -200,3 +200,9 @@ def test_the_drivers_packets_are_the_protocols(servo_id: int, params: bytes) -> 
     reply = handler.removeStuffing(list(p.status(servo_id, 0x80, params)))
     assert reply[p.PKT_LENGTH] | reply[p.PKT_LENGTH + 1] << 8 == len(params) + 4
     assert bytes(reply[p.PKT_DATA : -2]) == params and len(reply) == 11 + len(params)
+
+
+def test_a_mirror_cycle_on_the_wire() -> None:
+    # 12 servos: a sync write of 4-byte goals is 74 bytes, its sync read request 26, each status reply 15
+    assert p.mirror_cycle_bytes(list(range(1, 13))) == 74 + 26 + 12 * 15
+    assert p.mirror_cycle_bytes(list(range(1, 21))) == (14 + 20 * 5) + (14 + 20) + 20 * 15

@@ -20,6 +20,7 @@ from kinrig.cli import main
 from kinrig.io.clip import read_clip
 from kinrig.io.robot import compile_robot, load_robot
 from kinrig.servo import EmulatedBus, load_puppet_config
+from kinrig.servo import models as m
 from kinrig.servo.worker import dof_addresses
 
 ROBOTS = ROOT.parent / "shared" / "data" / "robots"
@@ -43,6 +44,8 @@ def test_init_op3_gives_20_servos_at_their_full_turn(tmp_path: Path) -> None:
     assert config.ids == list(range(1, 21))
     assert [s.dof for s in config.servos] == [j.name for j in robot.joints]  # one per actuator, in order
     assert config.character == OP3.resolve()
+    # 20 replies after 500 µs each would not fit a 100 Hz cycle: the servos are told to reply at once
+    assert config.bus.return_delay_us == 0
     for servo in config.servos:
         # OP3's joints have no range: the servo's full turn, 0…4095 from its middle tick
         assert servo.model.name == "XM430-W350" and servo.zero_offset == 2048 and servo.direction == 1
@@ -164,6 +167,7 @@ def test_a_clip_on_20_servos_plays_within_their_limits_and_speeds(
         )
         log = list(bus.emulator.goal_log)
         present = {i: bus.emulator.present(i) for i in config.ids}
+        delays = {bus.emulator.value(i, m.RETURN_DELAY_TIME) for i in config.ids}
     assert done.returncode == 0, done.stderr
     assert "fitted" in done.stdout and "mirroring 20 servos" in done.stdout and "faults: none" in done.stdout
     # every Goal Position the bus received: inside the limits, no faster than max_speed from one cycle to the next
@@ -189,3 +193,4 @@ def test_a_clip_on_20_servos_plays_within_their_limits_and_speeds(
         assert abs(min(goals[servo.id]) - min(wanted)) <= slack and abs(max(goals[servo.id]) - max(wanted)) <= slack
         assert abs(present[servo.id] - wanted[-1]) <= 1.5, (servo.label, present[servo.id], wanted[-1])
     assert max(goals[1]) == 4095  # head_pan was held at its limit, not sent past it
+    assert delays == {0}  # the config's return_delay_us reached every servo (the factory value is 250: 500 µs)

@@ -252,6 +252,15 @@ def sync_read_packet(address: int, size: int, ids: list[int]) -> bytes:
     return frame(BROADCAST_ID, SYNC_READ, u16(address) + u16(size) + bytes(ids))
 
 
+def mirror_cycle_bytes(ids: list[int]) -> int:
+    """Bytes on the wire in one mirror cycle of ``ids``: a sync write of 4-byte goals, a sync read request of
+    4-byte present positions and one status reply of 4 bytes from each id (280 for 12 servos, 448 for 20)."""
+    values = {i: 0 for i in ids}
+    return (
+        len(sync_write_packet(0, 4, values)) + len(sync_read_packet(0, 4, ids)) + len(ids) * len(status(1, 0, u32(0)))
+    )
+
+
 def wire_ms(num_bytes: int, baudrate: int) -> float:
     """Time ``num_bytes`` take on a UART at ``baudrate`` (8N1: 10 bits a byte), in milliseconds."""
     return num_bytes * 10.0 * 1000.0 / baudrate

@@ -16,6 +16,15 @@ servo's middle tick N/2 and the direction +1, what an uncalibrated servo mounted
 means: ``kinrig puppet calibrate`` measures the offsets of the built puppet, and a servo that turns the
 other way needs ``direction = -1``. ``max_speed`` is the model's no-load speed (6 · rpm °/s; a loaded joint
 is slower: lower it there), ``gear_ratio`` 1.
+
+The bus: a mirror cycle (:func:`~kinrig.servo.protocol.mirror_cycle_bytes` at the baud rate) waits besides for
+each servo's Return Delay Time before its reply, d per reply (the factory value, 500 µs on the X-series):
+
+    t_cycle = wire time + N_servos · d
+
+When t_cycle with the factory d exceeds half the mirror's period (100 Hz), the config sets
+``return_delay_us = 0`` (written to each servo at connect): 20 servos at 1 Mbaud take 4.5 ms of wire and
+10 ms of delays, more than a whole period. Fewer servos, or a faster line, leave the servos' own value alone.
 """
 
 from __future__ import annotations
@@ -34,12 +43,21 @@ from kinrig.core.naming import REST_KEY
 from kinrig.core.pose import rest_qpos
 from kinrig.io.atomic import write_text_atomic
 from kinrig.io.robot import Robot, RobotJoint
-from kinrig.servo.config import PuppetConfig, config_text, parse_puppet_config
+from kinrig.servo import models as m
+from kinrig.servo.config import BusConfig, PuppetConfig, config_text, parse_puppet_config
 from kinrig.servo.models import ServoModel, model_by_name
+from kinrig.servo.protocol import mirror_cycle_bytes, wire_ms
 
 #: The servo model ``kinrig puppet init`` assumes when none is given (OP3's).
 DEFAULT_MODEL = "XM430-W350"
 _DIGITS = 6  # decimals of a file range's degrees (rounded inwards: a limit never widens)
+
+
+def needs_no_return_delay(ids: Sequence[int], models: Sequence[ServoModel], baudrate: int, rate_hz: float) -> bool:
+    """Whether the factory Return Delay Time would take a mirror cycle past half its period (module docstring)."""
+    delays_ms = sum(2 * (model.table.by_address[m.RETURN_DELAY_TIME.address].initial or 0) for model in models)
+    cycle_ms = wire_ms(mirror_cycle_bytes(list(ids)), baudrate) + delays_ms / 1000.0
+    return cycle_ms > 0.5 * 1000.0 / rate_hz
 
 
 @dataclass(frozen=True)
@@ -169,9 +187,16 @@ def robot_config_text(
         "other way. max_speed is the servo's no-load speed: lower it for loaded joints. Schema: kinrig's",
         f"hardware/README.md. Without hardware: kinrig servo-sim --config {output.name}",
     ]
+    bus: dict[str, Any] = {"baudrate": baudrate}
+    if needs_no_return_delay(ids, models, baudrate, BusConfig.rate_hz):
+        bus["return_delay_us"] = 0
+        comments += [
+            f"return_delay_us = 0 (written to the servos at connect): {len(ids)} replies, each after the factory",
+            f"Return Delay Time of 500 µs, would not fit a {BusConfig.rate_hz:g} Hz cycle at {baudrate} baud.",
+        ]
     text = config_text(
         tables,
-        {"baudrate": baudrate},
+        bus,
         name=robot.path.stem,
         character=character,
         comments=comments,

@@ -179,11 +179,7 @@ def main(argv: list[str]) -> int:
                     runs["wait"].append(viewer_with_mirror(bus.port, slow, model, seconds, wait_s=0.002))
                     runs["spin"].append(viewer_with_mirror(bus.port, slow, model, seconds, wait_s=0.0))
             viewer = {k: tuple(float(np.median(c)) for c in zip(*v, strict=True)) for k, v in runs.items()}
-    cycle_bytes = (
-        len(p.sync_write_packet(m.GOAL_POSITION.address, 4, {i: 2048 for i in ids}))
-        + len(p.sync_read_packet(m.PRESENT_POSITION.address, 4, ids))
-        + len(ids) * len(p.status(1, 0, p.u32(2048)))
-    )
+    cycle_bytes = p.mirror_cycle_bytes(list(ids))
     median = statistics.median(times) * 1000.0
     sdk_median = statistics.median(bare) * 1000.0
     figures = {
