@@ -110,6 +110,26 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path: Path, capsys: pytest
     assert _init(tmp_path, TODDLERBOT, "--force")[0] == 0 and len(load_puppet_config(output).servos) == 22
 
 
+def test_calibrating_keeps_a_full_turn_servo_at_its_full_turn(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _, output = _init(tmp_path, OP3)
+    config = load_puppet_config(output)
+    text = output.read_text()
+    posed = {i: 2048 + 45 * (i - 10) for i in config.ids}  # where the limp puppet was posed at rest
+    with EmulatedBus(config.ids, model="XM430-W350", positions={i: float(t) for i, t in posed.items()}) as bus:
+        assert main(["puppet", "calibrate", str(output), "--port", bus.port, "--yes"]) == 0
+    calibrated = load_puppet_config(output)
+    for servo in calibrated.servos:
+        # its whole turn, 0…4095, now about the measured offset (the old angles would leave it: -180° from 1643)
+        assert servo.zero_offset == posed[servo.id] and servo.tick_limits == (0, 4095)
+        assert servo.min_angle == -posed[servo.id] * 360 / 4096
+        assert servo.max_angle == (4095 - posed[servo.id]) * 360 / 4096
+    changed = [(a, b) for a, b in zip(text.splitlines(), output.read_text().splitlines(), strict=True) if a != b]
+    assert {a.split("=")[0].strip() for a, _ in changed} == {"zero_offset", "min_angle", "max_angle"}
+    assert "wrote 20 zero offsets" in capsys.readouterr().out
+
+
 def test_servo_sim_serves_the_config_at_its_baud_rate(tmp_path: Path) -> None:
     _, output = _init(tmp_path, OP3, "--baud", "2000000")
     sim = subprocess.Popen(

@@ -387,8 +387,24 @@ def load_puppet_config(path: str | Path) -> PuppetConfig:
     return parse_puppet_config(read_text(path, "puppet config"), path)
 
 
+def full_turn(model: ServoModel, zero_offset: int, direction: int = 1, gear_ratio: float = 1.0) -> tuple[float, float]:
+    """(min_angle, max_angle) in degrees from rest of the servo's whole turn: the angles of ticks 0 and
+    resolution − 1 about ``zero_offset``, θ = (tick − zero_offset) · 360° / (direction · gear_ratio · resolution)."""
+    per_degree = direction * gear_ratio * model.resolution / 360.0
+    ends = ((0 - zero_offset) / per_degree, (model.max_position - zero_offset) / per_degree)
+    return min(ends), max(ends)
+
+
+def _is_full_turn(servo: ServoConfig) -> bool:
+    return servo.tick_limits == (0, servo.model.max_position)
+
+
 def with_zero_offsets(text: str, path: Path, offsets: Mapping[int, int]) -> str:
-    """``text`` with ``zero_offset`` of each servo id in ``offsets`` replaced, comments and layout kept."""
+    """``text`` with ``zero_offset`` of each servo id in ``offsets`` replaced, comments and layout kept.
+
+    A servo whose limits are its whole turn (ticks 0 … resolution − 1, as ``kinrig puppet init`` gives a joint
+    without a range) keeps its whole turn: its ``min_angle``/``max_angle`` become :func:`full_turn` about the
+    new offset. Any other servo keeps its angle limits (InputError if they then leave the servo's ticks)."""
     config = parse_puppet_config(text, path)
     unknown = set(offsets) - set(config.ids)
     if unknown:
@@ -403,6 +419,13 @@ def with_zero_offsets(text: str, path: Path, offsets: Mapping[int, int]) -> str:
         assert number is not None and number != start  # parse_puppet_config requires zero_offset
         old = lines[number - 1]
         lines[number - 1] = re.sub(r"(zero_offset\s*=\s*)[-+0-9_]+", rf"\g<1>{int(offsets[servo.id])}", old, count=1)
+        if _is_full_turn(servo):
+            turn = full_turn(servo.model, int(offsets[servo.id]), servo.direction, servo.gear_ratio)
+            for key, value in zip(("min_angle", "max_angle"), turn, strict=True):
+                number = _key_line(text, start, key)
+                if number is not None and number != start:
+                    pattern = rf"({key}\s*=\s*)[-+0-9_.eE]+"
+                    lines[number - 1] = re.sub(pattern, rf"\g<1>{value!r}", lines[number - 1], count=1)
     new_text = "".join(lines)
     # the edit must change exactly the offsets: re-parse and compare
     updated = parse_puppet_config(new_text, path)
@@ -410,13 +433,16 @@ def with_zero_offsets(text: str, path: Path, offsets: Mapping[int, int]) -> str:
         expected = offsets.get(before.id, before.zero_offset)
         if after.zero_offset != expected or after.id != before.id or after.dof != before.dof:
             raise KinrigError(f"{path}: could not rewrite zero_offset of servo {before.id}")
+        if _is_full_turn(before) and before.id in offsets and not _is_full_turn(after):
+            raise KinrigError(f"{path}: could not keep the whole turn of servo {before.id} (min_angle, max_angle)")
     return new_text
 
 
 def write_zero_offsets(path: str | Path, offsets: Mapping[int, int]) -> PuppetConfig:
     """Write new zero offsets (id → tick) into the config file atomically; returns the new config.
 
-    Raises InputError (and leaves the file alone) if a new offset makes a servo's limits leave 0…4095.
+    Raises InputError (and leaves the file alone) if a new offset makes a servo's limits leave 0…4095 (a servo
+    given its whole turn keeps its whole turn: :func:`with_zero_offsets`).
     """
     path = Path(path)
     text = with_zero_offsets(read_text(path, "puppet config"), path, offsets)

@@ -44,7 +44,7 @@ from kinrig.core.pose import rest_qpos
 from kinrig.io.atomic import write_text_atomic
 from kinrig.io.robot import Robot, RobotJoint
 from kinrig.servo import models as m
-from kinrig.servo.config import BusConfig, PuppetConfig, config_text, parse_puppet_config
+from kinrig.servo.config import BusConfig, PuppetConfig, config_text, full_turn, parse_puppet_config
 from kinrig.servo.models import ServoModel, model_by_name
 from kinrig.servo.protocol import mirror_cycle_bytes, wire_ms
 
@@ -104,8 +104,7 @@ def robot_servos(robot: Robot, models: Sequence[ServoModel]) -> list[RobotServo]
     rest = rest_qpos(robot.model)
     servos = []
     for (joint, source), model in zip(chosen, models, strict=True):
-        zero = model.resolution // 2
-        reach = (-zero * 360.0 / model.resolution, (model.max_position - zero) * 360.0 / model.resolution)
+        reach = full_turn(model, model.resolution // 2)
         r = float(rest[robot.model.jnt_qposadr[joint.id]])
         if joint.range is None:
             low, high = reach
