@@ -75,6 +75,46 @@ def test_init_toddlerbot_takes_the_ranges_from_its_file(tmp_path: Path) -> None:
             assert abs(servo.max_angle - high) <= 1e-6
 
 
+ARM = """<mujoco><worldbody><body name="base"><geom size="0.05"/>
+  <body name="upper"><joint name="shoulder" axis="0 1 0" range="-30 60"/><geom size="0.05"/>
+    <body name="lower" pos="0 0 0.3"><joint name="elbow" axis="1 0 0"/><geom size="0.05"/>
+      <body name="hand" pos="0 0 0.3"><joint name="wrist" axis="0 0 1" range="-200 200"/><geom size="0.05"/>
+        <body name="finger" pos="0 0 0.1"><joint name="slider" type="slide"/><geom size="0.02"/></body>
+      </body></body></body></body></worldbody>
+  <keyframe><key name="rest" qpos="0.5 0 0 0"/></keyframe>
+  ACTUATORS
+</mujoco>"""
+
+
+@pytest.mark.parametrize(
+    ("actuators", "dofs"),
+    [
+        # a position and a velocity actuator on the elbow, one on the shoulder, none on the wrist: actuator order
+        (
+            '<actuator><position joint="elbow"/><velocity joint="elbow"/><motor joint="shoulder"/>'
+            '<motor joint="slider"/></actuator>',
+            ["elbow", "shoulder"],
+        ),
+        ("", ["shoulder", "elbow", "wrist"]),  # no actuator: every hinge, in joint order
+    ],
+)
+def test_init_puts_a_servo_on_each_actuated_hinge(tmp_path: Path, actuators: str, dofs: list[str]) -> None:
+    robot = tmp_path / "arm.xml"
+    robot.write_text(ARM.replace("ACTUATORS", actuators))
+    status, output = _init(tmp_path, robot)
+    assert status == 0
+    config = load_puppet_config(output)
+    assert [s.dof for s in config.servos] == dofs and config.ids == list(range(1, len(dofs) + 1))
+    servos = {s.dof: s for s in config.servos}
+    # angles from the keyframe rest (shoulder at 0.5 rad): the file's -30…60° less 28.65°
+    shoulder = servos["shoulder"]
+    assert abs(shoulder.min_angle - (-30 - math.degrees(0.5))) <= 1e-6
+    assert abs(shoulder.max_angle - (60 - math.degrees(0.5))) <= 1e-6
+    assert servos["elbow"].tick_limits == (0, 4095)  # no range: the full turn
+    if "wrist" in servos:  # ±200° is more than a servo turns: cut to its turn
+        assert servos["wrist"].tick_limits == (0, 4095) and servos["wrist"].min_angle == -180.0
+
+
 def _one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("kinrig: error: ") and "Traceback" not in err

@@ -174,7 +174,7 @@ def robot_config_text(
         )
         notes.append(f"{servo.joint.name} ({servo.source}): {servo.note}")
     character = os.path.relpath(robot.path.resolve(), output.resolve().parent)
-    names = sorted({m.name for m in models})
+    names = sorted({s.name for s in models})
     span = f"{ids[0]}-{ids[-1]}" if ids == list(range(ids[0], ids[0] + len(ids))) else ", ".join(map(str, ids))
     has_rest = mujoco.mj_name2id(robot.model, mujoco.mjtObj.mjOBJ_KEY, REST_KEY) >= 0
     comments = [
