@@ -72,7 +72,7 @@ def test_pinned_joints_never_move(armadillo_skeleton: mujoco.MjModel, method: st
     model = armadillo_skeleton
     pinned = [0, 9, 10, 16]  # root, spine, one upper arm
     solver = IKSolver(model, method=method, posture_weight=0.05, pinned=pinned, max_substep=0.05)
-    dofs = solver.index.dof[pinned].ravel()
+    dofs = solver.rig_index.dof[pinned].ravel()
     data = mujoco.MjData(model)
     rng = np.random.default_rng(3)
     for _ in range(4):
@@ -93,7 +93,7 @@ def test_pinning_is_switched_at_run_time(armadillo_skeleton: mujoco.MjModel) -> 
     targets = solver.positions(data) + [0.05 * solver.size, 0, 0]  # every handle sideways: the root helps
     solver.pin(0)
     assert solver.pinned == {0}
-    root = solver.index.dof[0]
+    root = solver.rig_index.dof[0]
     assert solver.solve(data, targets).converged and np.array_equal(data.qpos[root], rest_qpos(model)[root])
     solver.unpin(0)
     solver.stiffness = 1.0
@@ -158,7 +158,7 @@ def test_joint_info_stiffness_reaches_the_solver_through_the_model(tmp_path: Pat
     expected = rule.copy()
     expected[[0, 2]] = [500.0, 0.5]
     assert np.array_equal(joint_stiffness(solver.index, solver.handles), expected)
-    assert np.array_equal(solver.stiffness[solver.index.dof[2]], [0.5] * 3)
+    assert np.array_equal(solver.stiffness[solver.rig_index.dof[2]], [0.5] * 3)
     assert solver.index.orient == [5]
     assert np.array_equal(IKSolver(model, stiffness=2.0).stiffness, np.full(model.nv, 2.0))  # explicit wins
 

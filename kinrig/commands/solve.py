@@ -229,7 +229,7 @@ def run(args: argparse.Namespace) -> int:
     for row, quat in orientations.items():
         quats[row] = quat
     result = solver.solve(data, targets, quats)
-    euler = np.degrees(solver.index.euler(data.qpos))
+    euler = np.degrees(solver.rig_index.euler(data.qpos))
     text = format_rest_transforms(rig, euler) if args.full else format_euler(euler)
     if args.output:
         write_text_atomic(args.output, text)

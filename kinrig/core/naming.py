@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from kinrig.core.index import ROBOT_HANDLES_TEXT, KinematicIndex, custom_text
 from kinrig.core.rotations import AXES
 
 SKIN_MESH = "skin"
@@ -39,14 +40,6 @@ def target_name(k: int) -> str:
     return f"target_{k}"
 
 
-def _custom_text(model: mujoco.MjModel, name: str) -> str | None:
-    index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXT, name)
-    if index < 0:
-        return None
-    start, size = model.text_adr[index], model.text_size[index]
-    return bytes(model.text_data[start : start + size - 1]).decode()
-
-
 def _custom_numeric(model: mujoco.MjModel, name: str) -> NDArray[np.float64] | None:
     index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, name)
     if index < 0:
@@ -56,28 +49,18 @@ def _custom_numeric(model: mujoco.MjModel, name: str) -> NDArray[np.float64] | N
 
 
 @dataclass(frozen=True)
-class RigIndex:
-    """Ids of a rig's bodies, hinges, sites and targets in a compiled model (joint order = rig order)."""
+class RigIndex(KinematicIndex):
+    """Ids of a rig's bodies, hinges, sites and targets in a compiled model (joint order = rig order): the
+    :class:`~kinrig.core.index.KinematicIndex` of a kinrig rig, whose joints have three hinges each (so their
+    qpos and DOF addresses are (n, 3) arrays too) and no free root."""
 
-    names: list[str]
-    handles: list[int]
-    body: NDArray[np.int64]  # (n,) body id of each joint
     qpos: NDArray[np.int64]  # (n, 3) qpos address of the x, y, z hinge of each joint
     dof: NDArray[np.int64]  # (n, 3) dof address of the x, y, z hinge
-    site: NDArray[np.int64]  # (n,) site id at each joint origin
-    mocap: NDArray[np.int64]  # (k,) mocap index of target_k
     mesh: int  # mesh id of the skin mesh, -1 if the model has none
-    parents: NDArray[np.int64]  # (n,) parent joint of each joint, -1 for the root
-    stiffness: NDArray[np.float64] | None  # (n,) IK stiffness per joint (0: not given), None if the model has none
-    orient: list[int]  # handle joint ids that take orientation by default
-
-    @property
-    def num_joints(self) -> int:
-        return len(self.names)
 
     @staticmethod
     def from_model(model: mujoco.MjModel) -> RigIndex:
-        listed = _custom_text(model, JOINTS_TEXT)
+        listed = custom_text(model, JOINTS_TEXT)
         if listed is not None:
             names = listed.split()
         else:  # a model written by someone else: take the joint_<i> bodies
@@ -89,7 +72,7 @@ class RigIndex:
             names = [numbered[i] for i in sorted(numbered)]
         if not names:
             raise ValueError("the model has no kinrig joint bodies (joint_<i>)")
-        handles_text = _custom_text(model, HANDLES_TEXT)
+        handles_text = custom_text(model, HANDLES_TEXT)
         handles = [int(h) for h in handles_text.split()] if handles_text else []
 
         def lookup(kind: mujoco.mjtObj, name: str) -> int:
@@ -117,19 +100,24 @@ class RigIndex:
         stiffness = _custom_numeric(model, STIFFNESS_NUMERIC)
         if stiffness is not None and stiffness.shape != (len(names),):
             raise ValueError(f"custom numeric {STIFFNESS_NUMERIC} has {stiffness.size} values for {len(names)} joints")
-        orient_text = _custom_text(model, ORIENT_TEXT)
+        orient_text = custom_text(model, ORIENT_TEXT)
+        dof = model.jnt_dofadr[hinges].astype(np.int64)
+        dof_joint = np.full(model.nv, -1, dtype=np.int64)
+        dof_joint[dof] = np.arange(len(names))[:, None]
         return RigIndex(
             names=names,
             handles=handles,
             body=body,
             qpos=model.jnt_qposadr[hinges].astype(np.int64),
-            dof=model.jnt_dofadr[hinges].astype(np.int64),
+            dof=dof,
             site=site,
             mocap=mocap,
             mesh=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MESH, SKIN_MESH),
             parents=parents,
             stiffness=stiffness,
             orient=[int(h) for h in orient_text.split()] if orient_text else [],
+            dof_joint=dof_joint,
+            root=-1,
         )
 
     def euler(self, qpos: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -139,6 +127,15 @@ class RigIndex:
     def set_euler(self, qpos: NDArray[np.float64], euler: NDArray[np.float64]) -> None:
         """Write (n, 3) Euler angles (radians) into a qpos vector, in place."""
         qpos[self.qpos] = euler
+
+
+def model_index(model: mujoco.MjModel) -> KinematicIndex:
+    """The index of any model the IK can solve on: a robot prepared by :mod:`kinrig.io.robot_rig` (it carries
+    the ``kinrig_robot_handles`` text) gives a :class:`~kinrig.core.index.KinematicIndex`, anything else is read
+    as a kinrig rig (:class:`RigIndex`; ValueError saying what is missing)."""
+    if custom_text(model, ROBOT_HANDLES_TEXT) is not None:
+        return KinematicIndex.from_model(model)
+    return RigIndex.from_model(model)
 
 
 #: A DOF named by the contract: rig joint i's hinge about an axis.

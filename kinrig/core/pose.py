@@ -10,7 +10,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from kinrig.core.naming import REST_KEY, RigIndex
+from kinrig.core.index import KinematicIndex
+from kinrig.core.naming import REST_KEY
 
 
 def rest_qpos(model: mujoco.MjModel) -> NDArray[np.float64]:
@@ -29,12 +30,12 @@ def reset_to_rest(model: mujoco.MjModel, data: mujoco.MjData) -> None:
     mujoco.mj_kinematics(model, data)
 
 
-def joint_rotations(data: mujoco.MjData, index: RigIndex) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def joint_rotations(data: mujoco.MjData, index: KinematicIndex) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(R (n,3,3), t (n,3)): world rotation and position of each joint body (after ``mj_kinematics``)."""
     return data.xmat[index.body].reshape(-1, 3, 3), data.xpos[index.body]
 
 
-def rest_frames(model: mujoco.MjModel, index: RigIndex) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def rest_frames(model: mujoco.MjModel, index: KinematicIndex) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(R (n,3,3), t (n,3)) of each joint body at the rest keyframe."""
     data = mujoco.MjData(model)
     reset_to_rest(model, data)
@@ -44,7 +45,7 @@ def rest_frames(model: mujoco.MjModel, index: RigIndex) -> tuple[NDArray[np.floa
 
 def skin_transforms(
     data: mujoco.MjData,
-    index: RigIndex,
+    index: KinematicIndex,
     rest_rotations: NDArray[np.float64],
     rest_positions: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from kinrig.core.arrays import FloatArray
-from kinrig.core.naming import RigIndex
+from kinrig.core.index import KinematicIndex
 from kinrig.core.pose import rest_frames, skin_transforms
 from kinrig.core.rig import Rig, SkinWeights
 
@@ -99,7 +99,7 @@ def describe(handle: Handle) -> str:
 class HandleSet:
     """Positions (k, 3) and stacked Jacobian (3k, nv) of k handles, rows 3h..3h+2 for handle h."""
 
-    def __init__(self, model: mujoco.MjModel, index: RigIndex, handles: Sequence[Handle]) -> None:
+    def __init__(self, model: mujoco.MjModel, index: KinematicIndex, handles: Sequence[Handle]) -> None:
         if len(handles) == 0:
             raise ValueError("handles must name at least one handle")
         self.model = model

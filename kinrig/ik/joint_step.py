@@ -12,7 +12,10 @@ alone, so it never moves. K = I skips the scaling: the step is then exactly the 
 **Posture.** With ``posture`` β_p > 0 the step also pulls towards the rest pose θ_r, inside the null space of
 the handle task only (it does not fight the handles)::
 
-    m = β_p (θ_r − θ),    Δθ = m + rule(J_w, r − J_w m)
+    m = β_p (θ_r ⊖ θ),    Δθ = m + rule(J_w, r − J_w m)
+
+(θ_r ⊖ θ = θ_r − θ on hinges and slides; on balls and free joints the step between the poses,
+:mod:`kinrig.ik.coordinates`)
 
 (for ``pinv`` exactly m + J⁺(r − J m) = J⁺ r + (I − J⁺J) m).
 
@@ -29,18 +32,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kinrig.core.arrays import FloatArray, IntArray
+from kinrig.ik.coordinates import Coordinates
 from kinrig.ik.limits import HOLD_ROUNDS, JointLimits
 from kinrig.ik.steps import DampedLeastSquares, StepRule
 
 
 class JointStep:
-    """Δθ into :attr:`step` (nv,), for a model of ``nv`` DOFs with ranges ``limits`` and rest pose ``rest``.
+    """Δθ into :attr:`step` (nv,), for a model of ``coordinates`` (its nv DOFs) with ranges ``limits`` and rest
+    pose ``rest`` (qpos).
 
     Set by the solver: :attr:`rule` (:meth:`set_rule`), :attr:`posture` β_p, :attr:`max_step`, and the
     stiffness scale (:meth:`set_stiffness`)."""
 
-    def __init__(self, nv: int, limits: JointLimits, rest: FloatArray) -> None:
-        self.limits, self.rest = limits, rest
+    def __init__(self, coordinates: Coordinates, limits: JointLimits, rest: FloatArray) -> None:
+        nv = coordinates.model.nv
+        self.coordinates, self.limits, self.rest = coordinates, limits, rest
         self.posture, self.max_step = 0.0, 1.0
         self.step = np.zeros(nv)
         self._pull = np.zeros(nv)
@@ -122,9 +128,10 @@ class JointStep:
         self.posture_step(qpos, jac, residual, damping, None, shrink, scaling, pulling)
         if not limits.active:
             return False
-        bad = limits.violations(qpos, step)
+        position = self.coordinates.position(qpos)  # (qpos itself on hinge models)
+        bad = limits.violations(position, step)
         if not bad.size:
-            return True  # the common case: inside every range
+            return not limits.balls  # the common case: inside every range (a ball's cone is checked after the step)
         fixed, held, work = self._fixed, self._held, self._work  # preallocated: this runs on most retarget frames
         newly, keep, bounded, to_bound = self._newly, self._keep, self._bounded, self._to_bound
         # whole-vector operations with masks (no fancy indexing: cheaper on these small arrays)
@@ -133,9 +140,9 @@ class JointStep:
         np.copyto(work, residual)
         np.copyto(newly, limits.mask(bad))
         for _ in range(HOLD_ROUNDS):
-            np.add(qpos, step, out=bounded)
+            np.add(position, step, out=bounded)
             limits.clip(bounded)
-            np.subtract(bounded, qpos, out=to_bound)  # each DOF's step to its bound (its step if inside)
+            np.subtract(bounded, position, out=to_bound)  # each DOF's step to its bound (its step if inside)
             to_bound *= newly
             fixed += to_bound
             held |= newly
@@ -146,9 +153,9 @@ class JointStep:
             self.posture_step(qpos, jac, work, damping, held, shrink, scaling, pulling)
             step *= keep
             step += fixed
-            if not limits.outside(qpos, step, newly):  # newly: the free DOFs that now leave their range
+            if not limits.outside(position, step, newly):  # newly: the free DOFs that now leave their range
                 break
-        limits.clip_step(qpos, step)
+        limits.clip_step(position, step)
         return False
 
     def posture_step(
@@ -162,7 +169,7 @@ class JointStep:
         scaling: bool,
         pulling: bool,
     ) -> None:
-        """:attr:`step` = m + rule(J, r − J m) with m = β_p (θ_r − θ) (0 on held DOFs), or rule(J, r) (not
+        """:attr:`step` = m + rule(J, r − J m) with m = β_p (θ_r ⊖ θ) (0 on held DOFs), or rule(J, r) (not
         ``pulling``); the rule on J S if ``scaling`` (the stiffness); then capped and shortened by ``shrink``
         (< 1 only for the undamped rules, see :meth:`shorten`)."""
         rule = self.scaled_rule if scaling else self.rule
@@ -171,7 +178,7 @@ class JointStep:
             rule(jac, residual, damping, step)
         else:
             pull = self._pull
-            np.subtract(self.rest, qpos, out=pull)
+            self.coordinates.difference(pull, qpos, self.rest)
             pull *= self.posture
             if held is not None:
                 pull[held] = 0.0

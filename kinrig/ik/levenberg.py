@@ -2,7 +2,8 @@
 
 Each iteration runs ``mj_kinematics`` (handle positions p), stops when every handle is within ``tol`` of its
 target (and every oriented one within ``orientation_tol``), else runs ``mj_comPos``, stacks the rows
-(:mod:`kinrig.ik.rows`: r = W^½ (t − p), J_w = W^½ J) and steps θ ← θ + Δθ by the rule
+(:mod:`kinrig.ik.rows`: r = W^½ (t − p), J_w = W^½ J) and steps θ ← θ + Δθ (θ ⊕ Δθ where the model has balls
+or a free joint: :mod:`kinrig.ik.coordinates`) by the rule
 (:mod:`kinrig.ik.steps`, with stiffness, posture and ranges: :mod:`kinrig.ik.joint_step`) with the damping
 
     λ = α + β_e · ‖r‖²
@@ -120,7 +121,8 @@ def piece_solver(
     last = settings.max_iters
     saved = np.zeros(model.nq)  # the pose with the lowest error so far in a piece
     kinematics, com_pos = mujoco.mj_kinematics, mujoco.mj_comPos
-    dot, multiply, copyto, clip = np.dot, np.multiply, np.copyto, limits.clip
+    dot, multiply, copyto, clip = np.dot, np.multiply, np.copyto, limits.clip_pose
+    summed, integrate = joint_step.coordinates.flat, joint_step.coordinates.integrate  # θ ⊕ Δθ: kinrig.ik.coordinates
     rot_share = 1.0 - ORIENTATION_DAMPING
     views: tuple = (None,)  # (data, its qpos, rows.measurer(data)) of the last piece
 
@@ -219,7 +221,10 @@ def piece_solver(
                 elif damped and total * bound2 <= 4.0 * damping * cap2:
                     # ‖S J̃ᵀ(J̃J̃ᵀ + λI)⁻¹r‖ ≤ max(s) ‖r‖ / (2√λ) (each singular value σ of J̃ = JS maps to
                     # σ/(σ² + λ) ≤ 1/(2√λ)): within max_step, so no check is needed (finite r, λ > 0 ⇒ finite)
-                    qpos += step
+                    if summed:
+                        qpos += step
+                    else:
+                        integrate(qpos, step)
                     continue
             length2 = float(dot(step, step))
             if not length2 <= cap2:
@@ -227,7 +232,10 @@ def piece_solver(
                     evaluate(data, goal)  # never write a non-finite step into qpos
                     return iteration, _NON_FINITE
                 multiply(step, max_step / math.sqrt(length2), out=step)
-            qpos += step
+            if summed:
+                qpos += step
+            else:
+                integrate(qpos, step)
             if limited and not inside:
                 # θ + (clip(θ + Δθ) − θ) can round past a bound by an ulp. Inside: θ + Δθ was in range as
                 # computed, and θ + sΔθ (s < 1, the cap) lies between θ and it (rounding is monotone)

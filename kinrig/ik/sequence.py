@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from kinrig.core.arrays import FloatArray, IntArray
+from kinrig.ik.coordinates import Coordinates
 from kinrig.ik.frames import angle_between, slerp, unit_quaternions
 from kinrig.ik.levenberg import STALL, PieceSolver
 from kinrig.ik.limits import JointLimits
@@ -71,6 +72,7 @@ class Sequencer:
         build: Callable[[], PieceSolver],
     ) -> None:
         self.model, self.rows, self.limits, self.size = model, rows, limits, size
+        self.coordinates = Coordinates(model)
         self.mocap, self.rest_orientations, self.start, self.build = mocap, rest_orientations, start, build
         self.settings = IKSettings().resolved(size)
         self.piece: PieceSolver | None = None
@@ -109,7 +111,7 @@ class Sequencer:
         warm = self._warm(data)
         start_pose = qpos.tobytes()
         if not warm and self.limits.active:  # (a pose a solve left is inside the ranges)
-            self.limits.clip(qpos)
+            self.limits.clip_pose(qpos)
             start_pose = qpos.tobytes()
         held = start_pose == self._last_qpos and key == self._last_goal
         stall = STALL * settings.tol if held else 0.0  # type: ignore[operator]
@@ -196,13 +198,14 @@ class Sequencer:
         qpos = data.qpos
         warm = self._warm(data)
         if not warm and self.limits.active:
-            self.limits.clip(qpos)
+            self.limits.clip_pose(qpos)
         poses = np.empty((frames, model.nq))
         triples = np.empty((frames, *rows.triples.shape))
         iterations: list[int] = []
         statuses: list[Status] = []
         pose_rows, triple_rows, goal_rows = list(poses), list(triples), list(goals)  # row views: cheap per frame
-        step, subtract, dot = np.empty(model.nv), np.subtract, np.dot
+        step, dot = np.empty(model.nv), np.dot
+        difference, integrate, flat = self.coordinates.difference, self.coordinates.integrate, self.coordinates.flat
         stall = STALL * self.settings.tol  # type: ignore[operator]
         previous_pose = qpos.copy()
         previous_goal = self._last_goal if warm else b""  # held: the same targets again
@@ -215,11 +218,15 @@ class Sequencer:
             warm, previous_goal = True, key
             pose[:] = qpos
             if limit != math.inf:
-                subtract(pose, previous_pose, out=step)
+                difference(step, previous_pose, pose)
                 if not (limit >= 0 and float(dot(step, step)) <= limit * limit):  # max|Δθ| ≤ ‖Δθ‖₂ ≤ c: common
                     largest = float(np.abs(step).max())
                     if largest > limit:
-                        pose[:] = previous_pose + step * (max(limit, 0.0) / largest)
+                        if flat:
+                            pose[:] = previous_pose + step * (max(limit, 0.0) / largest)
+                        else:  # θ_prev ⊕ (c / max|Δθ|)·Δθ
+                            pose[:] = previous_pose
+                            integrate(pose, step * (max(limit, 0.0) / largest))
                         qpos[:] = pose
                         rows.evaluate(data, goal)
                         status, previous_goal = _CAPPED, b""  # (not the pose the solve left: no held next frame)

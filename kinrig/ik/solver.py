@@ -27,8 +27,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from kinrig.core.arrays import FloatArray
-from kinrig.core.naming import RigIndex
+from kinrig.core.naming import RigIndex, model_index
 from kinrig.core.pose import reset_to_rest, rest_qpos
+from kinrig.ik.coordinates import Coordinates
 from kinrig.ik.handles import Handle, HandleSet, VertexHandle
 from kinrig.ik.joint_step import JointStep
 from kinrig.ik.levenberg import (
@@ -89,10 +90,13 @@ class _Setting(Generic[T]):
 
 
 class IKSolver:
-    """Damped-least-squares / pseudoinverse / Jacobian-transpose IK on a kinrig MJCF model.
+    """Damped-least-squares / pseudoinverse / Jacobian-transpose IK on a kinrig rig's model or on a robot model
+    loaded by :func:`kinrig.io.robot_rig.load_robot_rig` (the joints and DOFs the solver sees:
+    :mod:`kinrig.core.index`, :attr:`index`; hinges with any axis, slides, balls and a free root).
 
-    ``handles``: rig joint ids (ints: the site ``joint_<i>``) and/or :class:`~kinrig.ik.VertexHandle`\\ s;
-    default: the model's IK handles (``RigIndex.handles``). The scalar settings — ``method``, ``alpha``,
+    ``handles``: joint ids of the index (ints: the site at that joint's body; a rig's joint ``i`` is body
+    ``joint_<i>``), joint body names (str), and/or :class:`~kinrig.ik.VertexHandle`\\ s; default: the model's
+    IK handles (``index.handles``). The scalar settings — ``method``, ``alpha``,
     ``max_iters``, ``tol``, ``max_substep``, ``posture_weight``, ``error_damping``, ``max_step``, ``max_error``,
     ``orientation_length``, ``orientation_tol`` — are those of :class:`~kinrig.ik.settings.IKSettings` (their
     meaning there; ``None`` for ``alpha``, ``tol``, ``max_error``, ``orientation_length``: scaled to the model's
@@ -124,7 +128,7 @@ class IKSolver:
     def __init__(
         self,
         model: mujoco.MjModel,
-        handles: Sequence[Handle] | None = None,
+        handles: Sequence[Handle | str] | None = None,
         method: str = "dls",
         alpha: float | None = None,
         max_iters: int = 50,
@@ -142,9 +146,6 @@ class IKSolver:
         orientation_length: float | None = None,
         orientation_tol: float = TOL_SCALE,
     ) -> None:
-        kinds = set(model.jnt_type.tolist())
-        if not kinds <= {int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)}:
-            raise ValueError("model: IKSolver supports hinge and slide joints only (kinrig models have hinges)")
         requested = IKSettings(
             method=method,
             alpha=alpha,
@@ -159,12 +160,13 @@ class IKSolver:
             orientation_tol=orientation_tol,
         )
         self.model = model
-        self.index = RigIndex.from_model(model)
+        self.index = model_index(model)
         if handles is None:
             handles = self.index.handles
             if any(h < 0 for h in handles):
                 raise ValueError("handles: the model does not list its IK handles; pass handles=[joint ids]")
-        self.handle_set = HandleSet(model, self.index, list(handles))
+        chosen = [self._joint_named(h) if isinstance(h, str) else h for h in handles]
+        self.handle_set = HandleSet(model, self.index, chosen)
         self.handles = self.handle_set.handles
         self.count = self.handle_set.count
         rest_data = mujoco.MjData(model)  # the one MjData of the set-up; see new_data
@@ -183,7 +185,7 @@ class IKSolver:
         )
         self._rest_data: mujoco.MjData | None = rest_data  # handed out by the first new_data()
         self._rows = Rows(model, self.handle_set, self._frame_bodies)
-        self._joint_step = JointStep(model.nv, self.limits, self.rest)
+        self._joint_step = JointStep(Coordinates(model), self.limits, self.rest)
         mocap = self.index.mocap if self.index.mocap.size == self.count else None
         self._sequence = Sequencer(
             model, self._rows, self.limits, self.size, mocap, self.rest_orientations, self._start, self._build_piece
@@ -198,6 +200,20 @@ class IKSolver:
         self._stiffness = dof_stiffness(model, self.index, self.handles, stiffness)
         self.pinned = pinned  # type: ignore[assignment]
         self._apply_settings()
+
+    def _joint_named(self, name: str) -> int:
+        try:
+            return self.index.joint_of(name)
+        except ValueError as err:
+            raise ValueError(f"handles: {err}") from None
+
+    @property
+    def rig_index(self) -> RigIndex:
+        """:attr:`index` as a kinrig rig's :class:`~kinrig.core.naming.RigIndex` (three hinges per joint: Euler
+        angles); ValueError on a robot model."""
+        if not isinstance(self.index, RigIndex):
+            raise ValueError("the model is not a kinrig rig (its joints are not three hinges each)")
+        return self.index
 
     # -- settings ------------------------------------------------------------------------------------------
 
@@ -236,7 +252,7 @@ class IKSolver:
     @property
     def stiffness(self) -> FloatArray:
         """Per-DOF stiffness K (nv,) of the step (:mod:`kinrig.ik.joint_step`), a copy. Set it to an (nv,)
-        array (per DOF), an (n,) array (per rig joint, for its three hinges), a number, or None: the model's
+        array (per DOF), an (n,) array (per joint of the index, for all its DOFs), a number, or None: the model's
         own (:func:`kinrig.ik.stiffness.model_stiffness`: its ``kinrig_stiffness`` numeric, else the default
         rule from the handles). Positive and finite; pinning (infinite stiffness) is :attr:`pinned`."""
         return self._stiffness.copy()
@@ -248,7 +264,7 @@ class IKSolver:
 
     @property
     def pinned(self) -> frozenset[int]:
-        """Rig joint ids whose DOFs are frozen (stiffness ∞): no solve moves them. Assign any iterable of
+        """Joint ids (of :attr:`index`) whose DOFs are frozen (stiffness ∞): no solve moves them. Assign any iterable of
         joint ids, or use :meth:`pin` / :meth:`unpin`; takes effect at the next solve, no rebuild."""
         return self._pinned
 
@@ -270,7 +286,7 @@ class IKSolver:
 
     def _update_scale(self) -> None:
         frozen = np.array(sorted(self._pinned), dtype=np.int64)
-        self._joint_step.set_stiffness(self._stiffness, self.index.dof[frozen].reshape(-1))
+        self._joint_step.set_stiffness(self._stiffness, self.index.dofs(frozen))
         self._sequence.forget()
 
     @property

@@ -4,7 +4,8 @@ The damped step of :mod:`kinrig.ik.joint_step` is ``(JᵀJ + λK) Δθ = Jᵀr``
 Tikhonov term with a weight per DOF: a DOF of stiffness k moves as if the damping were k times larger, so
 stiff joints (the trunk) leave the work to light ones (the limb being dragged). K = I is the course's rule.
 
-**Where K comes from** (per rig joint, for its three hinges): an explicit ``stiffness=`` argument; else the
+**Where K comes from** (per joint of the index, for all its DOFs: a rig joint's three hinges, a robot body's
+joints): an explicit ``stiffness=`` argument; else the
 model's custom numeric ``kinrig_stiffness`` (the converter writes it from ``jointInfo.txt``'s ``stiffness K``
 entries), where it is > 0; else the default rule
 
@@ -31,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from kinrig.core.arrays import FloatArray, IntArray
-from kinrig.core.naming import RigIndex
+from kinrig.core.index import KinematicIndex
 from kinrig.ik.handles import Handle, VertexHandle
 
 GROWTH = 100.0
@@ -67,7 +68,7 @@ def default_stiffness(parents: IntArray, handles: Sequence[Handle]) -> FloatArra
     return np.asarray(np.minimum(GROWTH ** np.maximum(count - 1.0, 0.0), MAX_STIFFNESS), dtype=np.float64)
 
 
-def joint_stiffness(index: RigIndex, handles: Sequence[Handle]) -> FloatArray:
+def joint_stiffness(index: KinematicIndex, handles: Sequence[Handle]) -> FloatArray:
     """(n,) the model's stiffness per rig joint: its ``kinrig_stiffness`` where > 0, else the default rule."""
     rule = default_stiffness(index.parents, handles)
     if index.stiffness is None:
@@ -76,7 +77,7 @@ def joint_stiffness(index: RigIndex, handles: Sequence[Handle]) -> FloatArray:
 
 
 def dof_stiffness(
-    model: mujoco.MjModel, index: RigIndex, handles: Sequence[Handle], value: ArrayLike | None
+    model: mujoco.MjModel, index: KinematicIndex, handles: Sequence[Handle], value: ArrayLike | None
 ) -> FloatArray:
     """(nv,) per-DOF stiffness from ``value``: None (the model's, :func:`joint_stiffness`), a number, an (n,)
     array per rig joint or an (nv,) array per DOF. Raises ValueError unless positive and finite."""
@@ -84,8 +85,9 @@ def dof_stiffness(
     if per_joint.ndim == 0:
         per_joint = np.full(index.num_joints, float(per_joint))
     if per_joint.shape == (index.num_joints,):
-        given = np.ones(model.nv)
-        given[index.dof] = per_joint[:, None]
+        given = np.ones(model.nv)  # (a DOF of no joint of the index keeps 1)
+        owned = index.dof_joint >= 0
+        given[owned] = per_joint[index.dof_joint[owned]]
     else:
         given = per_joint
     if given.shape != (model.nv,):
