@@ -94,16 +94,22 @@ def mujoco_message(err: BaseException) -> str:
     return "; ".join(lines) or type(err).__name__
 
 
-def compile_robot(path: str | Path) -> mujoco.MjModel:
-    """``MjSpec.from_file(path).compile()``; a missing file or MuJoCo's complaint as one InputError line."""
+def read_spec(path: str | Path) -> tuple[mujoco.MjSpec, mujoco.MjModel]:
+    """``MjSpec.from_file(path)`` and its compiled model; a missing file or MuJoCo's complaint as one InputError
+    line."""
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "no such file" if not path.exists() else "not a file")
     try:
         spec = mujoco.MjSpec.from_file(str(path))
-        return spec.compile()
+        return spec, spec.compile()
     except (ValueError, mujoco.FatalError) as err:
         raise InputError(path, f"MuJoCo cannot load it: {mujoco_message(err)}") from None
+
+
+def compile_robot(path: str | Path) -> mujoco.MjModel:
+    """``MjSpec.from_file(path).compile()`` (:func:`read_spec`)."""
+    return read_spec(path)[1]
 
 
 def describe(path: str | Path, model: mujoco.MjModel) -> Robot:
