@@ -12,11 +12,13 @@ import mujoco
 import numpy as np
 import pytest
 
+from kinrig.cli import main
 from kinrig.core.errors import InputError
 from kinrig.core.index import KinematicIndex
 from kinrig.core.naming import model_index
 from kinrig.core.pose import rest_qpos
 from kinrig.ik import IKSolver
+from kinrig.io.clip import read_clip
 from kinrig.io.robot import load_robot
 from kinrig.io.robot_rig import load_robot_rig
 
@@ -282,3 +284,51 @@ def test_the_shared_robots_reach_their_own_random_poses(path: Path) -> None:
     round_trip(rig.model, range(6))
     by_name = IKSolver(rig.model, handles=rig.index.handle_names[:2])  # handles named by body
     assert by_name.handle_set.handles == rig.index.handles[:2]
+
+
+# -- kinrig solve ROBOT.xml --------------------------------------------------------------------------------
+
+
+@shared
+@pytest.mark.parametrize("named", [False, True], ids=["x-y-z-lines", "body-lines"])
+def test_kinrig_solve_poses_a_robot_and_writes_its_hinges_by_name(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], named: bool
+) -> None:
+    rig = load_robot_rig(OP3)
+    solver = IKSolver(rig.model)
+    goal = random_pose(rig.model, solver.rest, seed=3)
+    goal[:7] = solver.rest[:7]  # the command holds the free root at the posture
+    targets = handle_positions(rig.model, rig.index, goal)
+    prefixes = [f"{hit.body} " if named else "" for hit in rig.found]
+    lines = [prefix + " ".join(map(repr, point)) for prefix, point in zip(prefixes, targets.tolist(), strict=True)]
+    (tmp_path / "targets.txt").write_text("# op3's handles\n" + "\n".join(lines) + "\n")
+    out = tmp_path / "pose.csv"
+    assert main(["solve", str(OP3), "--targets", str(tmp_path / "targets.txt"), "-o", str(out)]) == 0
+    assert "converged" in capsys.readouterr().err
+    clip = read_clip(out, rig.model)
+    assert clip.dofs == tuple(joint.name for joint in rig.robot.joints)  # the robot's own joint names
+    np.testing.assert_array_equal(clip.qpos[0][:7], solver.rest[:7])  # the root where the posture has it
+    reached = handle_positions(rig.model, rig.index, clip.qpos[0])
+    assert np.abs(reached - targets).max() <= solver.tol + 1e-6  # (+ the clip's 1e-6 degree rounding)
+
+
+@shared
+def test_kinrig_solve_on_a_robot_refuses_bad_input_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    targets = tmp_path / "targets.txt"
+    cases = [
+        (OP3, "l_el_link 0 0 0\nno_such_body 0 0 0\n", [], ":2: no body 'no_such_body'"),
+        (OP3, "0 0 0\n", [], "1 targets for the robot's 5 handles"),
+        (OP3, "l_el_link 0 0 0\nl_el_link 0 0 0\n", [], "a handle is given twice"),
+        (OP3, "l_el_link 0 0 0\n", ["--pin", "nope"], "--pin: no joint body 'nope'"),
+        (OP3, "l_el_link 0 0 0\n", ["--full"], "--full: a robot's pose is written as a clip"),
+        (write(tmp_path, WALKER), "left_foot 0 0 0\n", [], "ball joint 'left_hip': a clip holds named hinges only"),
+    ]
+    for robot, text, extra, message in cases:
+        targets.write_text(text)
+        out = tmp_path / "never.csv"
+        assert main(["solve", str(robot), "--targets", str(targets), "-o", str(out), *extra]) == 2, message
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err, err
+        assert not out.exists()

@@ -42,17 +42,28 @@ block replaced). Exit status 0 when every handle reached its target within the t
 closest reachable pose was written instead, 2 on bad input."""
 
 
+ROBOT_FORMAT = """\
+a robot (ROBOT.xml): handles are bodies. 'x y z' lines: one per handle kinrig finds (kinrig inspect
+ROBOT.xml lists them, in that order); 'BODY x y z' lines: those bodies are the handles (any body of the
+robot). --pin and --orient take body names. The IK starts from the robot's posture with its free root
+held there; the output is a kinrig clip of one frame (t = 0) naming each hinge by its joint name, in
+degrees (robots with ball or slide joints cannot be written that way yet)."""
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "solve",
-        help="pose a rig by IK from a targets file; write Euler angles in degrees",
+        help="pose a rig or a robot by IK from a targets file; write Euler angles (a robot: a clip) in degrees",
         description="Solve IK for a rig bundle from the rest pose: move IK handles (joint origins or mesh "
         "vertices) to target positions and write the resulting Euler angles of every joint, in degrees, in the "
-        "course's layout (the rest-Euler block of jointRestTransforms.txt). Written atomically.",
-        epilog=TARGETS_FORMAT,
+        "course's layout (the rest-Euler block of jointRestTransforms.txt). For a robot (ROBOT.xml) from its "
+        "posture, written as a one-frame clip of its hinges. Written atomically.",
+        epilog=f"{TARGETS_FORMAT}\n\n{ROBOT_FORMAT}",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("config", nargs="?", type=Path, help="skin.config (default: the bundled character)")
+    parser.add_argument(
+        "config", nargs="?", type=Path, help="skin.config or a robot's ROBOT.xml (default: the bundled character)"
+    )
     parser.add_argument("--targets", type=Path, required=True, metavar="FILE", help="targets file (format below)")
     parser.add_argument("-o", "--output", type=Path, help="file to write (default: print to stdout)")
     parser.add_argument("--full", action="store_true", help="write a whole jointRestTransforms.txt")
@@ -66,13 +77,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--pin",
         metavar="IDS",
         default="",
-        help="comma-separated rig joint ids to hold still (their angles stay at rest)",
+        help="comma-separated rig joint ids (a robot: body names) to hold still (their angles stay at rest)",
     )
     parser.add_argument(
         "--orient",
         metavar="IDS",
         default="",
-        help="comma-separated handle joint ids whose orientation is held too (at rest unless the line gives one)",
+        help="comma-separated handle joint ids (a robot: body names) whose orientation is held too (at rest "
+        "unless the line gives one)",
     )
     parser.add_argument(
         "--stiffness-one",
@@ -82,13 +94,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=run)
 
 
-def read_targets(path: Path, rig: Rig) -> tuple[list[Handle], np.ndarray, dict[int, np.ndarray]]:
-    """(handles, targets (k, 3), {row: orientation quaternion w x y z}) from a targets file; every defect is
-    an InputError with its line."""
+#: one target line: (line number, the HANDLE field or None, x y z, its orientation quaternion w x y z or None)
+TargetLine = tuple[int, str | None, list[float], np.ndarray | None]
+
+
+def target_lines(path: Path) -> list[TargetLine]:
+    """The lines of a targets file, every one 'x y z' or every one 'HANDLE x y z', each optionally followed by
+    an orientation; a malformed line is an InputError with its number."""
     text = read_text(path, "targets file")
-    handles: list[Handle] = []
-    targets: list[list[float]] = []
-    orientations: dict[int, np.ndarray] = {}
+    lines: list[TargetLine] = []
     width = None
     for number, raw in enumerate(text.splitlines(), start=1):
         fields = raw.split("#", 1)[0].split()
@@ -107,16 +121,30 @@ def read_targets(path: Path, rig: Rig) -> tuple[list[Handle], np.ndarray, dict[i
             raise InputError(path, f"coordinates {' '.join(fields[-3:])!r} are not numbers", number) from None
         if not np.isfinite(point).all():
             raise InputError(path, "coordinates must be finite", number)
-        if width == 4:
-            handles.append(_handle(path, number, fields[0], rig))
-        if turn:
-            if width == 4 and isinstance(handles[-1], VertexHandle):
-                raise InputError(path, "a vertex handle has no orientation", number)
-            orientations[len(targets)] = _orientation(path, number, turn)
-        targets.append(point)
-    if not targets:
+        lines.append(
+            (number, fields[0] if width == 4 else None, point, orientation(path, number, turn) if turn else None)
+        )
+    if not lines:
         raise InputError(path, "the targets file has no targets")
-    if width == 3:
+    return lines
+
+
+def read_targets(path: Path, rig: Rig) -> tuple[list[Handle], np.ndarray, dict[int, np.ndarray]]:
+    """(handles, targets (k, 3), {row: orientation quaternion w x y z}) from a targets file; every defect is
+    an InputError with its line."""
+    handles: list[Handle] = []
+    targets: list[list[float]] = []
+    orientations: dict[int, np.ndarray] = {}
+    lines = target_lines(path)
+    for number, token, point, turn in lines:
+        if token is not None:
+            handles.append(_handle(path, number, token, rig))
+        if turn is not None:
+            if token is not None and isinstance(handles[-1], VertexHandle):
+                raise InputError(path, "a vertex handle has no orientation", number)
+            orientations[len(targets)] = turn
+        targets.append(point)
+    if lines[0][1] is None:
         if not rig.handles:
             raise InputError(path, "'x y z' lines need the bundle's IKJointIDs, and it has none")
         if len(targets) != len(rig.handles):
@@ -130,7 +158,7 @@ def read_targets(path: Path, rig: Rig) -> tuple[list[Handle], np.ndarray, dict[i
     return handles, np.array(targets), orientations
 
 
-def _orientation(path: Path, line: int, fields: list[str]) -> np.ndarray:
+def orientation(path: Path, line: int, fields: list[str]) -> np.ndarray:
     """A unit quaternion (w, x, y, z) from 'quat qw qx qy qz' or 'euler ORDER a b c' (degrees)."""
     kind, values = fields[0], fields[1:]
     if kind == "euler":
@@ -200,6 +228,10 @@ def joint_ids(text: str, rig: Rig, option: str) -> list[int]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.config is not None and args.config.suffix.lower() == ".xml":
+        from kinrig.commands.solve_robot import run_robot
+
+        return run_robot(args)
     rig = load_bundle(args.config or default_bundle())
     pinned = joint_ids(args.pin, rig, "--pin")
     marked = set(joint_ids(args.orient, rig, "--orient")) | set(rig.orient)
