@@ -44,6 +44,20 @@ def course_has(name: str) -> bool:
     return course is not None and (course / name / "skin.config").is_file()
 
 
+#: the shared robots' MJCF files by name, relative to the shared robots folder
+ROBOT_FILES = {
+    "op3": "op3/op3.xml",
+    "toddlerbot": "toddlerbot/toddy_mocap.xml",
+    "gym_humanoid": "gym_humanoid/humanoid.xml",
+}
+
+
+def robot_path(name: str) -> Path | None:
+    """The shared robot ``name``'s MJCF (``../shared/data/robots`` beside the checkout), None when absent."""
+    path = ROOT.parent / "shared" / "data" / "robots" / ROBOT_FILES[name]
+    return path if path.is_file() else None
+
+
 def seeded_qpos(model: mujoco.MjModel, count: int, spread: float, seed: int) -> list[np.ndarray]:
     """``count`` poses: rest + uniform(−spread, spread) radians on every coordinate, from ``seed``."""
     rng = np.random.default_rng(seed)

@@ -12,6 +12,12 @@ Drags (:mod:`bench.ik_drag`): per character (critter, armadillo, hand) each hand
 (0.05, 0, 0.08) × size from rest with the viewer's settings: the share of joint motion outside the dragged
 limb (``collateral``), and the same drags timed beside mink (``collateral_timing``).
 
+Robots (``--robots``, default ``op3,toddlerbot``; the shared ``../shared/data/robots``, skipped when absent):
+the MJCF loaded as it is with kinrig's handles (:func:`kinrig.io.robot_rig.load_robot_rig`), targets = the
+handle sites after FK of seeded poses within ±25° of the posture on every hinge (clipped to its range; the free
+root at the posture); both solvers may move the free root; tolerance 1e-4 × the model's size L; mink with the
+same sites as tasks, the model's ranges as its limits.
+
 Timing: :func:`bench.timing.fastest_per_case` over ``--repeat`` rounds; ms per solve is the median over
 cases, µs per iteration the total time over the total number of iterations. ``--json`` prints the summary
 object, one per character keyed by name (the bare summary with a single character), beside the drag figures.
@@ -37,8 +43,10 @@ from kinrig.core.mjcf import build_model
 from kinrig.core.naming import RigIndex
 from kinrig.core.pose import rest_qpos
 from kinrig.ik import METHODS, IKSolver
+from kinrig.io.robot_rig import load_robot_rig
 
 CHARACTERS = "armadillo,critter"
+ROBOTS = "op3,toddlerbot"
 SPREAD_DEG = 25.0
 MAX_ITERS = 200
 TURN_TOL = 1e-4  # radians: the frames case's orientation tolerance
@@ -55,6 +63,63 @@ def cases(model: mujoco.MjModel, sites: np.ndarray, count: int, seed: int) -> li
         mujoco.mj_kinematics(model, data)
         out.append((data.site_xpos[sites].copy(), data.xquat[bodies].copy()))
     return out
+
+
+def robot_cases(model: mujoco.MjModel, sites: np.ndarray, count: int, seed: int) -> list[np.ndarray]:
+    """Seeded poses of a robot: every hinge and slide within ±SPREAD_DEG of the posture (clipped to its range),
+    balls and the free root at the posture; the handle sites' positions at each."""
+    rng = np.random.default_rng(seed)
+    rest = rest_qpos(model)
+    spread = np.radians(SPREAD_DEG)
+    data = mujoco.MjData(model)
+    scalar = [
+        j
+        for j in range(model.njnt)
+        if int(model.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    ]
+    address = model.jnt_qposadr[scalar]
+    low, high = rest[address] - spread, rest[address] + spread
+    ranged = model.jnt_limited[scalar].astype(bool)
+    low[ranged] = np.maximum(low[ranged], model.jnt_range[scalar][ranged, 0])
+    high[ranged] = np.minimum(high[ranged], model.jnt_range[scalar][ranged, 1])
+    out = []
+    for _ in range(count):
+        data.qpos[:] = rest
+        data.qpos[address] = rng.uniform(low, high)
+        mujoco.mj_kinematics(model, data)
+        out.append(data.site_xpos[sites].copy())
+    return out
+
+
+def bench_robot(args: argparse.Namespace, name: str) -> dict[str, Any] | None:
+    """One shared robot's position cases beside mink (None when the shared robots are absent)."""
+    path = characters.robot_path(name)
+    if path is None:
+        return None
+    rig = load_robot_rig(path)
+    model, index = rig.model, rig.index
+    sites = index.site[index.handles]
+    solver = kinrig_solver(model, "dls", 1.0)
+    tol = 1e-4 * solver.size
+    solver.tol = tol
+    positions = robot_cases(model, sites, args.cases, args.seed)
+    dls = timed(from_rest(solver), positions, args.repeat)
+    try:
+        peer = timed(mink_from_rest(MinkPeer(model, sites), rest_qpos(model), tol, MAX_ITERS), positions, args.repeat)
+    except ImportError:
+        peer = None
+    if not args.json:
+        print(
+            f"\nIK benchmark: robot {name} ({path.name}), handles {', '.join(index.handle_names)}, {args.cases} cases "
+            f"(±{SPREAD_DEG:g}° of the posture), tol {tol:.3g}, fastest of {args.repeat} per case"
+        )
+        print_rows({"kinrig dls": dls, "mink": peer}, peer, args.cases)
+    return {
+        "cases": args.cases,
+        "kinrig": {k: dls[k] for k in ("converged", "ms_per_solve", "us_per_iter")},
+        "mink": {k: peer[k] for k in ("converged", "ms_per_solve")} if peer else None,
+        "speedup_vs_mink": peer["ms_per_solve"] / dls["ms_per_solve"] if peer else None,
+    }
 
 
 def kinrig_solver(model: mujoco.MjModel, method: str, tol: float, **options: Any) -> IKSolver:
@@ -151,6 +216,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--plot", type=Path, help="PNG of error against iteration (default without --json: docs/…)")
     parser.add_argument("--no-plot", action="store_true")
     parser.add_argument("--characters", default=CHARACTERS, help=f"bundled critter or course bundles ({CHARACTERS})")
+    parser.add_argument("--robots", default=ROBOTS, help=f"shared robots, '' for none ({ROBOTS})")
     args = parser.parse_args(argv)
     if args.cases < 1 or args.repeat < 1:
         parser.error("--cases and --repeat must be at least 1")
@@ -158,6 +224,10 @@ def main(argv: list[str]) -> int:
     summaries = {}
     for number, name in enumerate(args.characters.split(",")):
         summaries[name] = bench_character(args, name, (args.plot or default_plot) if number == 0 else None)
+    for name in filter(None, args.robots.split(",")):
+        robot = bench_robot(args, name)
+        if robot is not None:
+            summaries[name] = robot
     output: dict[str, Any] = summaries if len(summaries) > 1 else next(iter(summaries.values()))
     output.update(ik_drag.measure(args.repeat, quiet=args.json))
     if args.json:
@@ -170,8 +240,11 @@ def table(result: dict[str, Any]) -> Table:
     summaries = {k: v for k, v in result.items() if isinstance(v, dict) and "kinrig" in v} or {"": result}
     rows = []
     for name, s in summaries.items():
-        peer, frames, count = s["mink"] or {}, s["frames"], s["cases"]
+        peer, count = s["mink"] or {}, s["cases"]
         rows.append(table_row(f"{name} positions", count, s["kinrig"], peer.get("ms_per_solve"), peer.get("converged")))
+        if "frames" not in s:
+            continue  # a robot: positions only
+        frames = s["frames"]
         mink_frames = (frames["mink_ms_per_solve"], frames["mink_converged"])
         rows.append(table_row(f"{name} frames (position + orientation)", count, frames, *mink_frames))
     for name, cost in result.get("collateral_timing", {}).items():
