@@ -19,8 +19,7 @@ from kinrig.core.naming import model_index
 from kinrig.core.pose import rest_qpos
 from kinrig.ik import IKSolver
 from kinrig.io.clip import read_clip
-from kinrig.io.robot import load_robot
-from kinrig.io.robot_rig import load_robot_rig
+from kinrig.io.robot_rig import RobotRig, load_robot_rig
 
 ROBOTS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "robots"
 OP3 = ROBOTS / "op3" / "op3.xml"
@@ -80,6 +79,12 @@ WALKER = """
   <keyframe><key name="home" qpos="0 0 0.95 1 0 0 0  1 0 0 0 0.3  1 0 0 0 0.3"/></keyframe>
 </mujoco>
 """
+
+
+@pytest.fixture(scope="module")
+def shared_rigs() -> dict[Path, RobotRig]:
+    """The shared robots, each loaded once for the module."""
+    return {path: load_robot_rig(path) for path in (OP3, TODDY, GYM)}
 
 
 def write(tmp_path: Path, text: str, name: str = "robot.xml") -> Path:
@@ -189,13 +194,12 @@ def test_loading_adds_nothing_that_collides_or_weighs_and_leaves_the_file_alone(
     np.testing.assert_allclose(solver.positions(solver.new_data()), at_rest)
 
 
-def test_the_shared_robots_load_with_their_handles_and_a_free_root() -> None:
-    if not GYM.exists():
-        pytest.skip("shared robot models not present")
+@shared
+def test_the_shared_robots_load_with_their_handles_and_a_free_root(shared_rigs: dict[Path, RobotRig]) -> None:
     for path, count in ((OP3, 5), (TODDY, 5), (GYM, 4)):
-        rig = load_robot_rig(path)
+        rig = shared_rigs[path]
         assert len(rig.index.handles) == count == rig.model.nmocap
-        assert rig.index.root >= 0 and rig.index.names[rig.index.root] == load_robot(path).model.body(1).name
+        assert rig.index.root >= 0 and rig.index.names[rig.index.root] == rig.robot.model.body(1).name
         movable = {int(b) for b in rig.robot.model.jnt_bodyid}
         assert movable <= set(rig.index.body.tolist())  # every body that moves is a joint of the index
 
@@ -224,8 +228,14 @@ def test_a_model_kinrig_cannot_pose_says_what_it_found_in_one_line(tmp_path: Pat
 
 def test_a_plain_mjcf_without_kinrig_additions_is_refused_by_the_solver() -> None:
     model = mujoco.MjModel.from_xml_string(ARM)
-    with pytest.raises(ValueError, match="no kinrig joint bodies"):
+    with pytest.raises(ValueError, match=r"no kinrig joint bodies \(joint_<i>\) and no kinrig sites.*load_robot_rig"):
         IKSolver(model)
+
+
+def test_a_model_kinrig_made_from_a_bundle_is_sent_back_to_its_bundle() -> None:
+    critter = Path(__file__).resolve().parents[1] / "models" / "critter.xml"
+    with pytest.raises(InputError, match="kinrig convert.*skin.config"):
+        load_robot_rig(critter)
 
 
 # -- solving -----------------------------------------------------------------------------------------------
@@ -243,6 +253,23 @@ def test_the_arm_keeps_its_ball_inside_its_cone_on_an_unreachable_target(tmp_pat
     for target in ([0.0, 0.0, 1.5], [0.0, -0.6, 0.4], [-0.5, 0.0, -0.3]):
         solver.solve(data, [target])
         assert_in_range(rig.model, data.qpos)
+
+
+def test_the_arm_reaches_orientations_through_its_ball(tmp_path: Path) -> None:
+    rig = load_robot_rig(write(tmp_path, ARM), handles=["hand"])
+    model = rig.model
+    solver = IKSolver(model, max_iters=200, orientation_weights=[1.0])  # 6 rows for the arm's 6 DOFs
+    hand = int(rig.index.body[rig.index.handles[0]])
+    for seed in range(6):
+        data = mujoco.MjData(model)
+        data.qpos[:] = random_pose(model, solver.rest, seed)
+        mujoco.mj_kinematics(model, data)
+        targets, turn = data.site_xpos[rig.index.site[rig.index.handles]].copy(), data.xquat[[hand]].copy()
+        start = solver.new_data()
+        result = solver.solve(start, targets, turn)
+        assert result.converged, (seed, result.status, result.errors, result.orientation_errors)
+        assert result.orientation_errors[0] <= solver.orientation_tol
+        assert_in_range(model, start.qpos)
 
 
 def test_the_walker_moves_its_free_root_and_ball_hips(tmp_path: Path) -> None:
@@ -279,8 +306,8 @@ def test_follow_caps_the_change_of_ball_and_free_dofs(tmp_path: Path) -> None:
 
 @shared
 @pytest.mark.parametrize("path", [OP3, TODDY, GYM], ids=["op3", "toddlerbot", "gym_humanoid"])
-def test_the_shared_robots_reach_their_own_random_poses(path: Path) -> None:
-    rig = load_robot_rig(path)
+def test_the_shared_robots_reach_their_own_random_poses(path: Path, shared_rigs: dict[Path, RobotRig]) -> None:
+    rig = shared_rigs[path]
     round_trip(rig.model, range(6))
     by_name = IKSolver(rig.model, handles=rig.index.handle_names[:2])  # handles named by body
     assert by_name.handle_set.handles == rig.index.handles[:2]
@@ -292,9 +319,9 @@ def test_the_shared_robots_reach_their_own_random_poses(path: Path) -> None:
 @shared
 @pytest.mark.parametrize("named", [False, True], ids=["x-y-z-lines", "body-lines"])
 def test_kinrig_solve_poses_a_robot_and_writes_its_hinges_by_name(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], named: bool
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], named: bool, shared_rigs: dict[Path, RobotRig]
 ) -> None:
-    rig = load_robot_rig(OP3)
+    rig = shared_rigs[OP3]
     solver = IKSolver(rig.model)
     goal = random_pose(rig.model, solver.rest, seed=3)
     goal[:7] = solver.rest[:7]  # the command holds the free root at the posture

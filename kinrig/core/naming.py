@@ -71,7 +71,10 @@ class RigIndex(KinematicIndex):
                     numbered[int(match.group(1))] = model.body(b).name
             names = [numbered[i] for i in sorted(numbered)]
         if not names:
-            raise ValueError("the model has no kinrig joint bodies (joint_<i>)")
+            raise ValueError(
+                "the model has no kinrig joint bodies (joint_<i>) and no kinrig sites: load a robot's MJCF with "
+                "kinrig.io.robot_rig.load_robot_rig"
+            )
         handles_text = custom_text(model, HANDLES_TEXT)
         handles = [int(h) for h in handles_text.split()] if handles_text else []
 

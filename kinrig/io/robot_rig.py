@@ -36,7 +36,7 @@ import numpy as np
 
 from kinrig.core.errors import InputError
 from kinrig.core.index import PREFIX, ROBOT_HANDLES_TEXT, KinematicIndex, robot_target_name, site_name
-from kinrig.core.naming import REST_KEY
+from kinrig.core.naming import JOINTS_TEXT, REST_KEY
 from kinrig.io.robot import Robot, describe, mujoco_message, read_spec
 from kinrig.io.robot_handles import Found, Missing, find_handles
 
@@ -64,6 +64,8 @@ def load_robot_rig(path: str | Path, handles: list[str] | None = None) -> RobotR
     path = Path(path)
     spec, plain = read_spec(path)
     robot = describe(path, plain)
+    if mujoco.mj_name2id(plain, mujoco.mjtObj.mjOBJ_TEXT, JOINTS_TEXT) >= 0:
+        raise InputError(path, "a model kinrig made from a bundle (kinrig convert): give the bundle's skin.config")
     clash = _kinrig_names(plain)
     if clash:
         raise InputError(path, f"the name {clash!r} starts with {PREFIX!r}, which kinrig keeps for its own additions")
