@@ -408,7 +408,8 @@ class IKSolver:
 
         ``max_change`` (radians; a number or (F,) per frame; None or inf: no cap): no DOF moves further than
         that from the previous frame's pose (``data``'s pose on entry for the first frame). A frame whose solve
-        would move one further is moved only part of the way, θ ← θ_prev + (c / max|Δθ|)·Δθ (a pose between
+        would move one further is moved only part of the way, θ ← θ_prev ⊕ (c / max|Δθ|)·Δθ (⊕: + on hinges and
+        slides, :mod:`kinrig.ik.coordinates`; a pose between
         two poses inside the joint ranges, so inside them too; c < 0 counts as 0), and is marked capped (status
         ``CHANGE_CAPPED``) and not converged; the next frames go on from there. On return ``data`` holds the
         last frame's pose with its kinematics run, and the next :meth:`solve` is warm-started from it."""
