@@ -195,6 +195,24 @@ def test_loading_adds_nothing_that_collides_or_weighs_and_leaves_the_file_alone(
 
 
 @shared
+def test_a_file_with_its_own_mocap_body_and_keyframes_keeps_them(tmp_path: Path) -> None:
+    prop = '<body name="prop" mocap="true" pos="1 0 0"><geom size="0.1" contype="0" conaffinity="0"/></body>'
+    text = ARM.replace("<worldbody>", f"<worldbody>{prop}").replace(
+        "</mujoco>", '<keyframe><key name="home" qpos="0.3 1 0 0 0 0.2 0.01" mpos="1 1 1"/></keyframe></mujoco>'
+    )
+    rig = load_robot_rig(write(tmp_path, text), handles=["hand"])
+    model = rig.model
+    home = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+    np.testing.assert_array_equal(model.key_mpos[home][:3], [1, 1, 1])  # the file's own keyframe, its prop
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "rest"))
+    mujoco.mj_kinematics(model, data)
+    np.testing.assert_array_equal(data.qpos, rig.robot.posture)  # 'rest' is the posture ('home')
+    np.testing.assert_allclose(data.mocap_pos[rig.index.mocap], handle_positions(model, rig.index, data.qpos))
+    assert IKSolver(model).solve(data, data.mocap_pos[rig.index.mocap] + [0.0, 0.02, 0.0]).converged
+
+
+@shared
 def test_the_shared_robots_load_with_their_handles_and_a_free_root(shared_rigs: dict[Path, RobotRig]) -> None:
     for path, count in ((OP3, 5), (TODDY, 5), (GYM, 4)):
         rig = shared_rigs[path]

@@ -96,11 +96,6 @@ def load_robot_rig(path: str | Path, handles: list[str] | None = None) -> RobotR
         if key.name == REST_KEY:
             spec.delete(key)
     spec.add_key(name=REST_KEY, qpos=robot.posture.tolist())
-    for key in spec.keys:  # a keyframe that places the file's own mocap bodies places kinrig's targets too
-        if len(key.mpos) and key.name != REST_KEY:
-            key.mpos = [*key.mpos, *np.ravel([posed.xpos[b] for b in handle_bodies]).tolist()]
-            if len(key.mquat):
-                key.mquat = [*key.mquat, *[1.0, 0.0, 0.0, 0.0] * len(handle_bodies)]
     try:
         model = spec.compile()
     except (ValueError, mujoco.FatalError) as err:
