@@ -334,7 +334,10 @@ def test_pelvis_stays_square_to_the_capture(critter: Rig, walk: Motion, walk_on_
     """The capture's hips turn through about 11° in the walk; held within ±15° of its facing, the critter's
     pelvis turns through less than 40°, while free it would swing the body round to make the stride."""
     held = pelvis_yaw_range(critter, walk_on_critter.qpos[1:])
-    free = pelvis_yaw_range(critter, retarget(critter, walk, root_span=None, frames=slice(1, None)).qpos)
+    # (without the feet held: held feet keep a free pelvis nearer square too, at 38°)
+    free = pelvis_yaw_range(
+        critter, retarget(critter, walk, root_span=None, frames=slice(1, None), contacts=False).qpos
+    )
     assert held < 40 < 60 < free
 
 
@@ -442,6 +445,6 @@ def test_kinrig_export_bvh_retargets_back_onto_the_critter(tmp_path: Path, critt
     assert main(["export", "--clip", str(clip), "-o", str(exported)]) == 0
     motion = read_bvh(exported)
     assert sorted(n for n, end in zip(motion.names, motion.end, strict=True) if not end) == sorted(critter.names or [])
-    again = retarget(critter, motion)
+    again = retarget(critter, motion, contacts=False)  # tracking alone (held feet leave the capture's path)
     assert [line.split(" <- ")[1] for line in again.mapping] == ["hand_L", "hand_R", "foot_L", "foot_R", "head_top"]
     assert (again.quality.max <= 0.005).all(), again.quality.lines()

@@ -62,9 +62,10 @@ def test_a_clip_of_the_post_sliding_in_is_deepest_at_its_last_frame() -> None:
     model = mujoco.MjModel.from_xml_string(CAPSULES)
     qpos = np.zeros((11, model.nq))
     qpos[:, model.jnt_qposadr[model.joint("slide").id]] = np.linspace(0.0, 0.08 - 0.5, 11)
-    found, frame = clip_self_penetration(model, qpos)
+    found, frame, count = clip_self_penetration(model, qpos)
     assert found is not None and frame == 10 and found.depth == pytest.approx(0.02, abs=1e-9)
-    assert clip_self_penetration(model, qpos[:3]) == (None, 0)
+    assert count == 1  # only the last frame brings the post within 0.1 of the arm
+    assert clip_self_penetration(model, qpos[:3]) == (None, 0, 0)
 
 
 def test_the_critters_geoms_are_visual_only() -> None:

@@ -24,10 +24,14 @@ from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import KinrigError
 from kinrig.core.mjcf import build_model
 from kinrig.core.names import parse_name
+from kinrig.core.naming import RigIndex
 from kinrig.core.rig import JointLimit, Rig
 from kinrig.io.bvh import Motion
 from kinrig.io.clip import Clip, clip_from_poses
 from kinrig.retarget.align import Alignment, align, handle_targets, root_path, turn_points
+from kinrig.retarget.artifacts import Artifacts, measure, rig_ranges, speed_limits
+from kinrig.retarget.contacts import plant, settle, smooth_facing
+from kinrig.retarget.feet import Stance, world_frames
 from kinrig.retarget.mapping import HandleMap, handle_label, map_handles
 from kinrig.retarget.solve import (
     MAX_CHANGE_DEG,
@@ -68,6 +72,11 @@ class Retargeted:
     mapping: list[str]  # 'hand_L (14) <- LeftHand' for each handle
     frames: slice  # the BVH frames used
     origin: FloatArray  # the character's root at rest
+    artifacts: Artifacts | None = None  # feet, limits, speeds, jitter (kinrig.retarget.artifacts)
+
+    def metrics(self) -> dict[str, float]:
+        """The artifact report as one flat ``{name: float}`` (names: :mod:`kinrig.retarget.artifacts`)."""
+        return {} if self.artifacts is None else self.artifacts.metrics()
 
     @property
     def source(self) -> FloatArray:
@@ -86,6 +95,7 @@ class Retargeted:
             f"scale: {a.scale:.6g}",
             *(f"handle: {line}" for line in self.mapping),
             *self.quality.lines(),
+            *(self.artifacts.lines() if self.artifacts is not None else []),
             *source_metadata(self.motion, self.frames, a.scale, a.rotation, self.origin),
         ]
         return clip_from_poses(
@@ -162,9 +172,15 @@ def retarget(
     max_change_deg: float | None = MAX_CHANGE_DEG,
     root_span: float | None = ROOT_SPAN_DEG,
     model: mujoco.MjModel | None = None,
+    contacts: bool = True,
+    ground: float | None = None,
+    max_speed: float | dict[str, float] | None = None,
 ) -> Retargeted:
     """Retarget ``motion`` onto ``rig`` (see the package and module docstrings). ``model``: the IK model,
-    default :func:`ik_model` (``rig`` with the root held within ``root_span`` degrees of rest)."""
+    default :func:`ik_model` (``rig`` with the root held within ``root_span`` degrees of rest). ``contacts``:
+    keep the capture's planted feet planted (:mod:`~kinrig.retarget.contacts`) on the ground at height
+    ``ground`` along up (default: the feet's lowest point at rest); ``max_speed``: the joint speed limit in
+    deg/s, one for every DOF or by DOF name, for the report's speed excess."""
     handle_map = map_handles(rig, motion, mapping, limb_weight, handles)
     positions, local = motion.positions_and_local(frames)
     out_fps = motion.fps if fps is None else float(fps)
@@ -183,10 +199,22 @@ def retarget(
         rig_parts[joint] = bvh_parts[source]  # the mapping says what a handle is, also on unnamed rigs
     pairs = list(zip(handle_map.joints, handle_map.sources, strict=True))
     alignment = align(positions, bvh_parts, rest, rig_parts, pairs, root, scale)
+    if contacts:
+        alignment = smooth_facing(alignment, out_fps)
     targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
     if model is None:
         model = ik_model(rig, root_span)
     turns = alignment.turns()
+    labels = [handle_label(rig, j) for j in handle_map.joints]
+    capture = alignment.scale * positions @ alignment.rotation.T
+    names = [rig.joint_name(j) for j in handle_map.joints]
+    stance = Stance.of(
+        rig, motion, handle_map.joints, handle_map.sources, names, capture, alignment.up, out_fps, ground
+    )
+    travel = rest[root] + root_path(positions, alignment)
+    plan = None
+    if contacts:
+        targets, travel, plan = plant(rig, stance, targets, travel, turns, rest, out_fps)
     qpos, errors, converged, capped = solve_frames(
         model,
         handle_map.joints,
@@ -200,13 +228,31 @@ def retarget(
         turn=RootTurn(rig, model, turns),
     )
     targets = rest[root] + turn_points(turns, targets - rest[root])  # world targets
-    travel = None if in_place else rest[root] + root_path(positions, alignment)
-    labels = [handle_label(rig, j) for j in handle_map.joints]
+    index = RigIndex.from_model(model)
+    euler = qpos[:, index.qpos]
+    frames_r, frames_p = world_frames(rig, euler, travel)
+    if plan is not None:
+        qpos[:, index.qpos] = settle(rig, plan, stance, euler, frames_r, frames_p)
     dof_names = [""] * model.nq
     for j, address in enumerate(model.jnt_qposadr.tolist()):
         dof_names[address] = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
     report = quality(
         rig, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, size, source_turns, capped, rest
+    )
+    artifacts = measure(
+        model,
+        qpos,
+        frames_r,
+        frames_p,
+        stance,
+        handle_map.joints,
+        handle_map.sources,
+        names,
+        out_fps,
+        dof_names,
+        rig_ranges(rig, index.qpos, model.nq),
+        speed_limits(model, max_speed),
+        skip=index.qpos[root].tolist(),
     )
     return Retargeted(
         motion,
@@ -215,7 +261,7 @@ def retarget(
         times,
         out_fps,
         qpos,
-        travel,
+        None if in_place else travel,
         targets,
         errors,
         positions,
@@ -223,4 +269,5 @@ def retarget(
         handle_map.describe(rig, motion),
         frames,
         rest[root].copy(),
+        artifacts,
     )

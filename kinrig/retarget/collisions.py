@@ -48,14 +48,16 @@ def self_penetration(model: mujoco.MjModel, data: mujoco.MjData) -> SelfContact 
     return SelfContact(float(depth[deepest]), (int(first[deepest]), int(second[deepest])))
 
 
-def clip_self_penetration(model: mujoco.MjModel, qpos: FloatArray) -> tuple[SelfContact | None, int]:
-    """(the deepest self-contact over the poses ``qpos`` (T, nq), the frame it is in); (None, 0) if none."""
+def clip_self_penetration(model: mujoco.MjModel, qpos: FloatArray) -> tuple[SelfContact | None, int, int]:
+    """(the deepest self-contact over the poses ``qpos`` (T, nq), the frame it is in, how many frames have
+    one); (None, 0, 0) if none."""
     data = mujoco.MjData(model)
     worst: SelfContact | None = None
-    frame = 0
+    frame = count = 0
     for k, row in enumerate(qpos):
         data.qpos[:] = row
         found = self_penetration(model, data)
+        count += found is not None
         if found is not None and (worst is None or found.depth > worst.depth):
             worst, frame = found, k
-    return worst, frame
+    return worst, frame, count

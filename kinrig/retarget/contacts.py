@@ -1,0 +1,240 @@
+"""Contact-aware retargeting: the feet stay where the capture plants them, on the ground.
+
+Three passes around the per-frame IK of :mod:`kinrig.retarget.solve`, each over all frames at once (numpy):
+
+1. **Facing.** The capture's facing ψ(t) (left − right of a pair of its joints, every frame) carries the
+   capture's sway and marker noise; it is smoothed by a centred Gaussian of σ = :data:`FACING_SIGMA_S` seconds
+   before the targets are made (the handles far from the root, hands and head, swing with every wobble of ψ).
+
+2. **Plant** (:func:`plant`, before IK). For each foot handle and each of the capture's contacts (the frames of
+   :func:`kinrig.retarget.feet.capture_contacts`), the foot's world target w(t) = r(t) + H(t)(target(t) − c_root)
+   (r the root's travel) is held at h = w(b) of the contact's first frame b, its height along up set to
+   g + o_f (g the ground, o_f the foot joint's height above the foot's lowest point at rest: a foot held level
+   touches the ground). The displacement δ(t) = h − w(t) inside a contact fades out after it and in before the
+   next one with quintic blends s(x) = 10x³ − 15x⁴ + 6x⁵ over R = min(:data:`BLEND_S`, half the gap) seconds,
+
+       δ(t) = s(1 − (t − e)/R)₊ δ(e) + s(1 − (b' − t)/R)₊ δ(b'),
+
+   e the last frame of the contact before t and b' the first of the one after (position and velocity
+   continuous, and zero acceleration at both ends). Then the root is lowered where a held foot would be out of
+   the leg's reach: with the hip at r(t) + H(t)(c_hip − c_root), v its height above the foot target and d the
+   horizontal distance, the drop is max(0, v − √(ℓ² − d²)), ℓ = :data:`REACH` × the summed bone lengths from
+   hip to foot; the largest over the feet, a running maximum over ±R and a Gaussian of σ = R/2 (no pops). The
+   other handles' targets keep their place relative to the root (the body drops with it, knees bend).
+
+3. **Settle** (:func:`settle`, after IK). In the contact frames the foot joint and the joints below it (toe) are
+   turned so that they are as level as at rest: the rotation Q taking R_w R_restᵀ·up to up (its smallest), by
+   the blend weight of the frame, is applied to the joint's world rotation R_w and the result written back as
+   the joint's Euler angles (within its limits). Turning a joint does not move it: the foot handle stays on
+   its target.
+
+``--no-contacts`` skips all three (the retargeting of kinrig before them).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+
+from kinrig.core.arrays import FloatArray
+from kinrig.core.rig import Rig
+from kinrig.core.rotations import euler_angles, euler_matrix
+from kinrig.retarget.align import Alignment, turn_points
+from kinrig.retarget.feet import Foot, Stance
+
+#: σ of the Gaussian on the capture's facing (seconds)
+FACING_SIGMA_S = 0.02
+#: the length of a contact's blend in and out (seconds)
+BLEND_S = 0.1
+#: a held foot is kept within this fraction of the leg's summed bone lengths from the hip
+REACH = 1.0
+#: the settle pass levels a foot whose lowest point is more than this far below the ground (leg lengths), by
+#: this many times the share a straight line through "as solved" and "level" says lifts it out
+SETTLE_TOLERANCE, SETTLE_MARGIN = 1e-4, 1.2
+
+
+def smooth_facing(alignment: Alignment, fps: float, sigma_s: float = FACING_SIGMA_S) -> Alignment:
+    """``alignment`` with its facing ψ(t) smoothed (module docstring, pass 1)."""
+    heading = gaussian_filter1d(alignment.heading, sigma_s * fps, mode="nearest")
+    return Alignment(alignment.rotation, alignment.scale, alignment.up, alignment.forward, heading)
+
+
+def quintic(x: FloatArray) -> FloatArray:
+    """s(x) = 10x³ − 15x⁴ + 6x⁵ on x clipped to [0, 1]."""
+    x = np.clip(x, 0.0, 1.0)
+    return np.asarray(x * x * x * (10.0 + x * (-15.0 + 6.0 * x)))
+
+
+@dataclass
+class Hold:
+    """One foot's plan: ``weight`` (T,) 1 in its contacts, blended to 0 between them; ``displacement`` δ (T, 3)."""
+
+    weight: FloatArray
+    displacement: FloatArray
+
+
+def hold(world: FloatArray, planted: np.ndarray, height: float, up: FloatArray, fps: float) -> Hold:
+    """The held displacement of one foot (module docstring, pass 2): ``world`` (T, 3) its world target,
+    ``planted`` (T,) its contacts, ``height`` g + o_f."""
+    frames = len(world)
+    index = np.arange(frames)
+    if not planted.any():
+        return Hold(np.zeros(frames), np.zeros((frames, 3)))
+    starts = np.flatnonzero(planted & ~np.concatenate([[False], planted[:-1]]))
+    run = np.cumsum(np.isin(index, starts)) - 1  # the contact each frame is in or after (-1: before the first)
+    held = world[starts].copy()
+    held += np.outer(height - held @ up, up)
+    inside = held[np.maximum(run, 0)] - world
+    delta = np.where(planted[:, None], inside, 0.0)
+    # the last contact frame at or before t, the first at or after t (−1 / frames: none)
+    last = np.maximum.accumulate(np.where(planted, index, -1))
+    first = np.minimum.accumulate(np.where(planted, index, frames)[::-1])[::-1]
+    gap = np.where((last >= 0) & (first < frames), first - last, np.inf)
+    ramp = np.maximum(np.minimum(BLEND_S * fps, gap / 2.0), 0.5)  # (inside a contact: not used)
+    after = np.where(last >= 0, quintic(1.0 - (index - last) / ramp), 0.0)
+    before = np.where(first < frames, quintic(1.0 - (first - index) / ramp), 0.0)
+    free = ~planted
+    contributions = after[:, None] * delta[np.maximum(last, 0)] + before[:, None] * delta[np.minimum(first, frames - 1)]
+    delta[free] = contributions[free]
+    weight = np.where(planted, 1.0, np.maximum(after, before))
+    return Hold(weight, delta)
+
+
+@dataclass
+class Plan:
+    """What :func:`plant` did: each foot's :class:`Hold` and the root's ``drop`` (T,) along up."""
+
+    feet: list[Foot]
+    holds: list[Hold]
+    drop: FloatArray
+    fps: float
+
+
+def plant(
+    rig: Rig,
+    stance: Stance,
+    targets: FloatArray,
+    travel: FloatArray,
+    turns: FloatArray,
+    rest: FloatArray,
+    fps: float,
+) -> tuple[FloatArray, FloatArray, Plan]:
+    """(targets, travel, plan): the IK targets (T, k, 3) (facing taken out, as
+    :func:`kinrig.retarget.align.handle_targets` makes them) with the feet held and the root's travel (T, 3)
+    lowered (module docstring, pass 2); ``rest`` the rig's rest joint positions."""
+    feet, planted, up, ground = stance.feet, stance.planted, stance.up, stance.ground
+    centre = rest[rig.root]
+    joints = [foot.handle for foot in feet]
+    world = travel[:, None] + turn_points(turns, targets[:, joints] - centre)  # (T, f, 3)
+    holds = []
+    for f, foot in enumerate(feet):
+        offset = float(rest[foot.joint] @ up) - foot.rest_lowest
+        holds.append(hold(world[:, f], planted[f], ground + offset, up, fps))
+    held = world + np.stack([h.displacement for h in holds], axis=1)
+    floors = np.array([ground + float(rest[foot.joint] @ up) - foot.rest_lowest for foot in feet])
+    held += np.maximum(floors - held @ up, 0.0)[..., None] * up  # no foot joint below its height on the ground
+    drops = np.zeros((len(travel), len(feet)))
+    for f, foot in enumerate(feet):
+        hip = foot.chain[0]
+        hip_world = travel + turn_points(turns, np.broadcast_to(rest[hip] - centre, (len(travel), 1, 3)))[:, 0]
+        reach = REACH * sum(
+            float(np.linalg.norm(rest[a] - rest[b])) for a, b in zip(foot.chain, foot.chain[1:], strict=False)
+        )
+        gap = hip_world - held[:, f]
+        height = gap @ up
+        across = np.linalg.norm(gap - np.outer(height, up), axis=1)
+        drops[:, f] = np.maximum(height - np.sqrt(np.maximum(reach**2 - across**2, 0.0)), 0.0) * holds[f].weight
+    drop = drops.max(axis=1) if len(feet) else np.zeros(len(travel))
+    span = max(1, round(BLEND_S * fps))
+    drop = gaussian_filter1d(maximum_filter1d(drop, 2 * span + 1, mode="nearest"), span / 2.0, mode="nearest")
+    travel = travel - np.outer(drop, up)
+    out = targets.copy()
+    out[:, joints] = centre + turn_points(turns, held - travel[:, None], inverse=True)
+    return out, travel, Plan(feet, holds, drop, fps)
+
+
+def settle(
+    rig: Rig, plan: Plan, stance: Stance, euler: FloatArray, rotations: FloatArray, positions: FloatArray
+) -> FloatArray:
+    """A copy of ``euler`` (T, n, 3) radians with the feet levelled (module docstring, pass 3); ``rotations``,
+    ``positions`` the poses' world frames (:func:`kinrig.retarget.feet.world_frames`), updated in place."""
+    out = euler.copy()
+    span = max(1, round(BLEND_S * plan.fps))
+    for foot, held in zip(plan.feet, plan.holds, strict=True):
+        weight = held.weight.copy()
+        low = _levelled(rig, foot, rotations, positions, out, weight, stance)[1]
+        below = low < stance.ground - SETTLE_TOLERANCE * stance.leg
+        if below.any():  # the share of levelling that lifts the foot out of the ground: one secant step
+            frames = np.flatnonzero(below)
+            full = weight.copy()
+            full[frames] = 1.0
+            depth = stance.ground - low[frames]  # > 0
+            left = stance.ground - _levelled(rig, foot, rotations, positions, out, full, stance, frames)[1]
+            share = np.where(left < depth, depth / np.maximum(depth - left, 1e-12), 1.0)  # d(λ) ≈ linear in λ
+            needed = np.zeros(len(weight))
+            needed[frames] = weight[frames] + (1.0 - weight[frames]) * np.minimum(SETTLE_MARGIN * share, 1.0)
+            needed = gaussian_filter1d(maximum_filter1d(needed, 2 * span + 1, mode="nearest"), span / 2.0)
+            weight = np.maximum(weight, np.minimum(needed, 1.0))
+        angles, _, world_r, world_p = _levelled(rig, foot, rotations, positions, out, weight, stance)
+        for joint, value in angles.items():
+            out[:, joint] = value
+        rotations[:, foot.joints], positions[:, foot.joints] = world_r[:, foot.joints], world_p[:, foot.joints]
+    return out
+
+
+def _levelled(
+    rig: Rig,
+    foot: Foot,
+    rotations: FloatArray,
+    positions: FloatArray,
+    euler: FloatArray,
+    weight: FloatArray,
+    stance: Stance,
+    frames: np.ndarray | None = None,
+) -> tuple[dict[int, FloatArray], FloatArray, FloatArray, FloatArray]:
+    """({joint: Euler angles (T', 3)}, the foot's lowest point (T',), world rotations and positions) with the
+    foot's joints levelled by ``weight`` (T,) in ``frames`` (default all); ``rotations``, ``positions`` the
+    poses' world frames."""
+    chosen = slice(None) if frames is None else frames
+    world_r, world_p = rotations[chosen].copy(), positions[chosen].copy()
+    share = weight[chosen]
+    up = stance.up
+    orients = rig.local_rotations(np.zeros((rig.num_joints, 3)))  # R_orient (n, 3, 3)
+    angles = {}
+    for joint in foot.joints:  # parents before children: a toe levels in its foot's new frame
+        parent = int(rig.parents[joint])
+        world_p[:, joint] = world_p[:, parent] + world_r[:, parent] @ rig.rest_translations[joint]
+        current = world_r[:, parent] @ orients[joint] @ euler_matrix(euler[chosen, joint], rig.rotate_orders[joint])
+        pointing = current @ stance.rest.rotations[joint].T @ up  # where the rest pose's up now points
+        axis = np.cross(pointing, up)
+        length = np.linalg.norm(axis, axis=1)
+        angle = np.arctan2(length, pointing @ up) * share
+        axis = np.where(length[:, None] > 1e-12, axis / np.maximum(length, 1e-12)[:, None], up)
+        levelled = turns_about(axis, angle) @ current
+        local = orients[joint].T @ world_r[:, parent].transpose(0, 2, 1) @ levelled
+        order = rig.rotate_orders[joint]
+        angles[joint] = _within_limits(rig, joint, euler_angles(local, order), euler[chosen, joint])
+        world_r[:, joint] = world_r[:, parent] @ orients[joint] @ euler_matrix(angles[joint], order)
+    return angles, foot.lowest(up, world_r, world_p, stance.rest), world_r, world_p
+
+
+def turns_about(axes: FloatArray, angles: FloatArray) -> FloatArray:
+    """(T, 3, 3) turns by ``angles`` (T,) about the unit vectors ``axes`` (T, 3) (Rodrigues, one axis a frame)."""
+    cross = np.zeros((len(axes), 3, 3))
+    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -axes[:, 2], axes[:, 1], -axes[:, 0]
+    cross -= cross.transpose(0, 2, 1)
+    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
+    return np.asarray(np.eye(3) + s * cross + (1 - c) * (cross @ cross))
+
+
+def _within_limits(rig: Rig, joint: int, angles: FloatArray, before: FloatArray) -> FloatArray:
+    """``angles`` (T, 3) radians shifted by whole turns to be nearest ``before`` and clipped to the joint's ranges."""
+    angles = angles - math.tau * np.round((angles - before) / math.tau)
+    for a, axis in enumerate("xyz"):
+        limit = rig.limit(joint, axis)
+        if limit is not None:
+            angles[:, a] = np.clip(angles[:, a], math.radians(limit.lower), math.radians(limit.upper))
+    return angles

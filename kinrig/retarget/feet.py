@@ -1,0 +1,220 @@
+"""The feet of a retargeted clip: which handles are feet, their joints' world paths, and their lowest points.
+
+A **foot handle** is a handle whose capture joint is a foot, toe or toe tip (by name, :mod:`kinrig.core.names`).
+Its **foot joints** on the rig are the handle's joint and every joint below it (toe, toe tip); on the capture,
+the BVH joint and the joints below it (End Sites included).
+
+**Lowest point** of a rig's foot in a pose: the lowest (along up) of the skin's vertices that belong to the
+foot (their largest weight is on a foot joint), each skinned by linear blend skinning,
+
+    v'(t) = Σ_j w_j (A_j(t) v + b_j(t)),    A_j = R_j(t) R_j,restᵀ,   b_j = p_j(t) − A_j p_j,rest,
+
+over all its weights (shin included); a rig without skin weights, or a foot without such vertices, falls back
+to the lowest of its foot joints. The **ground** is the lowest point of the feet in the rest pose, unless given.
+
+Poses come as Euler angles (T, n, 3) in radians (the IK model's qpos at :attr:`RigIndex.qpos`), the root's
+translation (T, 3) replaced by the clip's; world frames of every frame at once, one depth of the skeleton at a
+time (:func:`world_frames`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kinrig.core.arrays import FloatArray
+from kinrig.core.names import parse_name
+from kinrig.core.rig import Rig
+from kinrig.io.bvh import Motion
+from kinrig.retarget import metrics
+
+#: BVH parts that make a handle a foot
+FOOT_PARTS = ("foot", "toe", "toe_tip")
+
+
+def world_frames(rig: Rig, euler: FloatArray, root: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
+    """(R (T, n, 3, 3), p (T, n, 3)): every joint's world rotation and position for Euler angles ``euler``
+    (T, n, 3) radians; ``root`` (T, 3) the root's translation (default its rest translation)."""
+    local = rig.local_rotations(euler)  # (T, n, 3, 3)
+    offsets = np.broadcast_to(rig.rest_translations, euler.shape).copy()
+    if root is not None:
+        offsets[:, rig.root] = root
+    rotations = np.empty_like(local)
+    positions = np.empty(euler.shape)
+    first, *levels = rig._depth_levels()
+    rotations[:, first] = local[:, first]
+    positions[:, first] = offsets[:, first]
+    for level in levels:
+        parents = rig.parents[level]
+        rotations[:, level] = rotations[:, parents] @ local[:, level]
+        positions[:, level] = positions[:, parents] + np.einsum(
+            "tnij,tnj->tni", rotations[:, parents], offsets[:, level]
+        )
+    return rotations, positions
+
+
+@dataclass
+class Foot:
+    """One foot handle: ``handle`` its index among the handles, ``joint`` the rig joint, ``joints`` the rig's
+    foot joints, ``source`` the BVH joint and ``sources`` the capture's foot joints; ``vertices`` (V, 3) the
+    rest positions of its skin vertices, ``weights`` (V, m) their weights on the joints ``influences`` (m,)."""
+
+    label: str
+    handle: int
+    joint: int
+    joints: list[int]
+    source: int
+    sources: list[int]
+    vertices: FloatArray
+    weights: FloatArray
+    influences: list[int]
+    chain: list[int]  # the leg from the joint below the root down to ``joint``
+    rest_lowest: float = 0.0  # the lowest point's height at rest (set by :func:`find_feet`)
+    _folded: FloatArray | None = None  # (V, 3m) w_vm · v_v, made once
+
+    def lowest(self, up: FloatArray, rotations: FloatArray, positions: FloatArray, rest: RestFrames) -> FloatArray:
+        """(T,) the height along ``up`` of the foot's lowest point (module docstring) in the frames
+        (``rotations``, ``positions`` from :func:`world_frames`)."""
+        if not len(self.vertices):
+            return np.asarray((positions[:, self.joints] @ up).min(axis=1))
+        m = self.influences
+        # up · (A v + b) = (up·R Rrᵀ) v + up·p − (up·R Rrᵀ) p_r: one row vector a joint and frame, then two
+        # products over the vertices (weights folded into the rest positions once)
+        rows = np.einsum("tmj,mij->tmi", up @ rotations[:, m], rest.rotations[m])  # (T, m, 3)
+        shifts = positions[:, m] @ up - np.einsum("tmi,mi->tm", rows, rest.positions[m])  # (T, m)
+        if self._folded is None:
+            self._folded = (self.weights[:, :, None] * self.vertices[:, None, :]).reshape(len(self.vertices), -1)
+        # (einsum, not BLAS: a threaded matrix product of this size is slower on a busy machine)
+        heights = np.einsum("tk,vk->tv", rows.reshape(len(rows), -1), self._folded)
+        heights += np.einsum("tm,vm->tv", shifts, self.weights)  # (T, V)
+        return np.asarray(heights.min(axis=1))
+
+
+@dataclass
+class RestFrames:
+    """The rig's rest world rotations (n, 3, 3) and positions (n, 3)."""
+
+    rotations: FloatArray
+    positions: FloatArray
+
+    @staticmethod
+    def of(rig: Rig) -> RestFrames:
+        rotations, positions = world_frames(rig, np.radians(rig.rest_euler_deg)[None])
+        return RestFrames(rotations[0], positions[0])
+
+
+def find_feet(
+    rig: Rig, motion: Motion, joints: list[int], sources: list[int], labels: list[str], up: FloatArray
+) -> list[Foot]:
+    """The foot handles among the handles (rig ``joints[h]`` following BVH ``sources[h]``), with their skin."""
+    rest = RestFrames.of(rig)
+    weights = rig.weights.dense() if rig.weights is not None else None
+    dominant = rig.weights.dominant_joint() if rig.weights is not None else None
+    feet = []
+    for h, (joint, source) in enumerate(zip(joints, sources, strict=True)):
+        if parse_name(motion.names[source])[0] not in FOOT_PARTS:
+            continue
+        below = rig.descendants(joint)
+        vertices = np.zeros((0, 3))
+        foot_weights = np.zeros((0, 0))
+        influences: list[int] = []
+        if weights is not None and dominant is not None:
+            chosen = np.isin(dominant, below)
+            if chosen.any():
+                vertices = rig.vertices[chosen]
+                used = weights[chosen]
+                influences = np.flatnonzero(np.abs(used).sum(axis=0) > 0).tolist()
+                foot_weights = used[:, influences]
+        chain = [joint]
+        while rig.parents[chain[0]] >= 0 and rig.parents[rig.parents[chain[0]]] >= 0:
+            chain.insert(0, int(rig.parents[chain[0]]))
+        foot = Foot(
+            labels[h],
+            h,
+            joint,
+            below,
+            source,
+            bvh_descendants(motion, source),
+            vertices,
+            foot_weights,
+            influences,
+            chain,
+        )
+        foot.rest_lowest = float(foot.lowest(up, rest.rotations[None], rest.positions[None], rest)[0])
+        feet.append(foot)
+    return feet
+
+
+def bvh_descendants(motion: Motion, joint: int) -> list[int]:
+    """BVH joint ``joint`` and every joint below it (parents come before children in a BVH)."""
+    found = [joint]
+    for j in range(joint + 1, motion.num_joints):
+        if int(motion.parents[j]) in found:
+            found.append(j)
+    return found
+
+
+def rest_ground(feet: list[Foot], rest: FloatArray, up: FloatArray) -> float:
+    """The ground: the lowest point of the feet in the rest pose (the rest joints' lowest without feet;
+    ``rest`` the rest joint positions)."""
+    if not feet:
+        return float((rest @ up).min())
+    return min(foot.rest_lowest for foot in feet)
+
+
+def capture_contacts(
+    capture: FloatArray, feet: list[Foot], up: FloatArray, leg: float, fps: float
+) -> tuple[np.ndarray, float]:
+    """(planted (f, T), g_c): the capture's contacts of each foot (:func:`kinrig.retarget.metrics.contact_frames`)
+    and its ground, from its joints ``capture`` (T, J, 3) scaled and turned into the character's frame."""
+    heights = (
+        np.stack([(capture[:, foot.sources] @ up).min(axis=1) for foot in feet])
+        if feet
+        else np.zeros((0, len(capture)))
+    )
+    ground = float(heights.min()) if feet else 0.0
+    planted = np.zeros(heights.shape, dtype=bool)
+    for f, foot in enumerate(feet):
+        speed = metrics.horizontal_speed(capture[:, foot.source], up, fps)
+        planted[f] = metrics.contact_frames(heights[f] - ground, speed, leg, fps)
+    return planted, ground
+
+
+@dataclass
+class Stance:
+    """The feet of one retarget: the rig's ``feet``, the capture's joints ``capture`` (T, J, 3) scaled and turned
+    into the character's frame, its contacts ``planted`` (f, T) and ground ``capture_ground``, the character's
+    ``ground``, leg length ``leg`` (:func:`kinrig.retarget.metrics.leg_length`) and ``up``."""
+
+    feet: list[Foot]
+    capture: FloatArray
+    planted: np.ndarray
+    capture_ground: float
+    ground: float
+    leg: float
+    up: FloatArray
+    rest: RestFrames
+
+    @staticmethod
+    def of(
+        rig: Rig,
+        motion: Motion,
+        joints: list[int],
+        sources: list[int],
+        labels: list[str],
+        capture: FloatArray,
+        up: FloatArray,
+        fps: float,
+        ground: float | None = None,
+    ) -> Stance:
+        """The stance of handles ``joints`` following BVH ``sources``; ``capture`` as for the class."""
+        rest = RestFrames.of(rig)
+        feet = find_feet(rig, motion, joints, sources, labels, up)
+        feet_rest = rest.positions[[foot.joint for foot in feet]] if feet else rest.positions
+        leg = metrics.leg_length(rest.positions[rig.root], feet_rest, up)
+        if not leg > 0:
+            leg = rig.size(rest.positions)  # a rig whose "feet" are not below its root: its size instead
+        planted, capture_ground = capture_contacts(capture, feet, up, leg, fps)
+        floor = rest_ground(feet, rest.positions, up) if ground is None else float(ground)
+        return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest)
