@@ -440,11 +440,13 @@ def test_kinrig_export_bvh_retargets_back_onto_the_critter(tmp_path: Path, critt
     """A retargeted clip exported as BVH by ``kinrig export`` (the critter's own joint names, its rotate
     orders as channel orders) reads back and retargets onto the critter by name, tracking within 0.5 %."""
     clip = tmp_path / "walk.csv"
-    assert main(["retarget", str(WALK), "-o", str(clip), "--frames", "1:241", "--in-place", "--quiet"]) == 0
+    # (tracking alone: held feet leave the capture's path, and their bent knees change the leg ratio of the export)
+    command = ["retarget", str(WALK), "-o", str(clip), "--frames", "1:241", "--in-place", "--quiet", "--no-contacts"]
+    assert main(command) == 0
     exported = tmp_path / "walk.bvh"
     assert main(["export", "--clip", str(clip), "-o", str(exported)]) == 0
     motion = read_bvh(exported)
     assert sorted(n for n, end in zip(motion.names, motion.end, strict=True) if not end) == sorted(critter.names or [])
-    again = retarget(critter, motion, contacts=False)  # tracking alone (held feet leave the capture's path)
+    again = retarget(critter, motion, contacts=False)
     assert [line.split(" <- ")[1] for line in again.mapping] == ["hand_L", "hand_R", "foot_L", "foot_R", "head_top"]
     assert (again.quality.max <= 0.005).all(), again.quality.lines()

@@ -27,9 +27,19 @@ the pelvis held within --root-span of rest and turned with the capture's facing;
 by more than 20 deg between frames except where the capture itself jumps. The root's travel becomes the
 clip's root_tx/ty/tz columns (not with --in-place).
 
+contacts (default; --no-contacts: off): where the capture's foot is planted (its lowest point within 0.1 leg
+of the capture's ground, moving at most 0.3 leg/s), the foot's target is held where the contact began, on
+the ground (--ground Z, default the feet's lowest point at rest), blended in and out over 0.1 s; the root is
+lowered where a held foot is out of reach, and held feet are levelled by the foot and toe joints.
+
 report (printed, and written into the clip's header): frames; per handle, the median and largest distance
 between handle and target as a percentage of the character's size (bounding-box diagonal), also over the
-frames whose target is within reach; frames that did not converge; the largest joint change per frame."""
+frames whose target is within reach; frames that did not converge; the largest joint change per frame.
+Artifacts, in leg lengths L (root height above the feet at rest): per foot the contact frames, skate (its
+speed there, beside the capture's), floating (its lowest skinned point above the ground there), penetration
+(below it, any frame); joint range excess; the largest joint speed and its excess over --max-speed or the
+--puppet config's servo speeds; jitter (mean third difference of each handle's path against the capture's).
+--report FILE.json writes the same as {"clip", "frames", "fps", "metrics": {...}} (docs/clips.md)."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -71,6 +81,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="the root (pelvis) stays within DEG of rest, turned with the capture's facing (default 15; "
         "a negative value: free)",
     )
+    parser.add_argument(
+        "--no-contacts", action="store_true", help="do not hold the capture's planted feet on the ground"
+    )
+    parser.add_argument(
+        "--ground", type=float, metavar="Z", help="the ground's height along up (default: the feet's lowest at rest)"
+    )
+    parser.add_argument("--report", type=Path, metavar="FILE.json", help="also write the metrics as JSON")
+    speed = parser.add_mutually_exclusive_group()
+    speed.add_argument("--max-speed", type=float, metavar="DEG_PER_S", help="joint speed limit for the report")
+    speed.add_argument("--puppet", type=Path, metavar="CONFIG", help="the report's speed limits: its servos' speeds")
     parser.add_argument("--quiet", action="store_true", help="print only the one-line summary")
     parser.set_defaults(run=run)
 
@@ -99,6 +119,14 @@ def run(args: argparse.Namespace) -> int:
         raise KinrigError(f"--root-span must be a number of degrees, got {args.root_span}")
     if not (math.isfinite(posture) and 0 <= posture <= 1):
         raise KinrigError(f"--posture must be in [0, 1], got {posture}")
+    if args.ground is not None and not math.isfinite(args.ground):
+        raise KinrigError(f"--ground must be a number, got {args.ground}")
+    _positive("--max-speed", args.max_speed)
+    max_speed: float | dict[str, float] | None = args.max_speed
+    if args.puppet is not None:
+        from kinrig.servo.config import load_puppet_config
+
+        max_speed = {servo.dof: servo.max_speed for servo in load_puppet_config(args.puppet).servos}
     config = args.config or default_bundle()
     rig = load_bundle(config)
     motion = read_bvh(args.motion)
@@ -116,17 +144,37 @@ def run(args: argparse.Namespace) -> int:
         in_place=args.in_place,
         posture=posture,
         root_span=root_span,
+        contacts=not args.no_contacts,
+        ground=args.ground,
+        max_speed=max_speed,
     )
     result.clip(model, character=config).write(args.output)
+    metrics = result.metrics()
+    if args.report is not None:
+        write_report(args.report, args.output, result.quality.frames, result.fps, metrics)
     if not args.quiet:
         for line in [*(f"handle {m}" for m in result.mapping), f"scale: {result.alignment.scale:.6g}"]:
             print(f"  {line}")
-        for line in result.quality.lines():
+        for line in [*result.quality.lines(), *(result.artifacts.lines() if result.artifacts else [])]:
             print(f"  {line}")
     q = result.quality
     print(
         f"kinrig retarget: wrote {args.output} ({q.frames} frames at {result.fps:g} fps); handle error median "
         f"{100 * q.median.max():.3f} %, max {100 * q.max.max():.2f} % of size; {count_frames(q.not_converged)} not "
-        f"converged; largest joint change {q.max_change_deg:.1f} deg a frame",
+        f"converged; largest joint change {q.max_change_deg:.1f} deg a frame; feet: skate "
+        f"{metrics['skate_ratio']:.2f}x the capture's, floating {100 * metrics['float_leg']:.2f} %, penetration "
+        f"{100 * metrics['penetration_leg']:.2f} % of a leg",
     )
     return 0
+
+
+def write_report(path: Path, clip: Path, frames: int, fps: float, metrics: dict[str, float]) -> None:
+    """``{"clip", "frames", "fps", "metrics": {name: number or null}}`` (names: kinrig.retarget.artifacts),
+    written atomically."""
+    import json
+
+    from kinrig.io.atomic import write_text_atomic
+
+    numbers = {k: (v if math.isfinite(v) else None) for k, v in metrics.items()}
+    text = json.dumps({"clip": str(clip), "frames": frames, "fps": fps, "metrics": numbers}, indent=1)
+    write_text_atomic(path, text + "\n")

@@ -37,7 +37,7 @@ import numpy as np
 
 from kinrig.core.arrays import FloatArray, IntArray
 from kinrig.core.errors import KinrigError
-from kinrig.core.naming import dof_hinge
+from kinrig.core.naming import RigIndex, dof_hinge
 from kinrig.core.rig import Rig
 from kinrig.core.rotations import AXES
 from kinrig.retarget import metrics
@@ -173,9 +173,10 @@ def speed_limits(model: mujoco.MjModel, max_speed: float | dict[str, float] | No
         return None
     limits = np.full(model.nq, np.inf)
     if isinstance(max_speed, dict):
+        index = RigIndex.from_model(model)
         for dof, speed in max_speed.items():
             try:
-                hinge = dof_hinge(model, dof)
+                hinge = dof_hinge(model, dof, index)
             except ValueError as err:
                 raise KinrigError(f"speed limit of {dof!r}: {err}") from None
             limits[model.jnt_qposadr[hinge]] = min(limits[model.jnt_qposadr[hinge]], speed)
