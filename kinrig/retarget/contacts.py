@@ -178,10 +178,11 @@ def settle(
             needed[frames] = weight[frames] + (1.0 - weight[frames]) * np.minimum(SETTLE_MARGIN * share, 1.0)
             needed = gaussian_filter1d(maximum_filter1d(needed, 2 * span + 1, mode="nearest"), span / 2.0)
             weight = np.maximum(weight, np.minimum(needed, 1.0))
-        angles, _, world_r, world_p = _levelled(rig, foot, rotations, positions, out, weight, stance)
+        moved = np.flatnonzero(weight > 0)  # the other frames stay exactly as solved
+        angles, _, world_r, world_p = _levelled(rig, foot, rotations, positions, out, weight, stance, moved)
         for joint, value in angles.items():
-            out[:, joint] = value
-        rotations[:, foot.joints], positions[:, foot.joints] = world_r[:, foot.joints], world_p[:, foot.joints]
+            out[moved, joint] = value
+            rotations[moved, joint], positions[moved, joint] = world_r[:, joint], world_p[:, joint]
     return out
 
 
