@@ -86,6 +86,7 @@ class Artifacts:
     capture_jitter: FloatArray
     self_penetration: float
     self_penetration_frames: float
+    contacts: np.ndarray  # (f, T) the capture's contact frames of each foot
 
     @property
     def float_leg(self) -> float:
@@ -294,4 +295,5 @@ def measure(
         capture_jitter,
         depth_self,
         frames_self,
+        planted,
     )

@@ -11,7 +11,9 @@ machine slows both sides' best alike.
 
 ``--json`` prints ``{"critter": {"frames_per_s", "mink_frames_per_s", "speedup_vs_mink", "ik_frames_per_s",
 "ik_speedup_vs_mink"}, "armadillo": {…}}``: the last two time kinrig's per-frame IK loop alone on the same
-targets, like for like with mink's loop. Without it, a table with each solver's tracking error, and
+targets, like for like with mink's loop; ``"quality"``: ``{"skate_ratio", "float_leg", "penetration_leg",
+"limit_excess_deg", "jitter_ratio"}`` of kinrig's result (contacts on: :mod:`kinrig.retarget.artifacts`; goals
+≤ 0.25, ≤ 0.01, ≤ 0.005, 0, ≤ 1.2). Without it, a table with each solver's tracking error, and
 ``--limbs`` adds the elbow/knee handle measurement (critter: limb handle weight 0, 0.1, 0.3).
 """
 
@@ -44,6 +46,8 @@ MOTION = (find_course_data() or characters.ROOT.parent / "shared" / "data" / "cs
 WALK = MOTION / "cmu_12_01_walk.bvh"
 ARMADILLO_MAP = "15=LeftHand,19=RightHand,4=LeftFoot,8=RightFoot"
 MINK_BUDGET_S = 2.0  # seconds of mink runs per character, at most (at least one run)
+#: the artifact metrics of kinrig's result in ``"quality"`` (kinrig.retarget.artifacts)
+QUALITY = ("skate_ratio", "float_leg", "penetration_leg", "limit_excess_deg", "jitter_ratio")
 
 
 def cast() -> list[tuple[str, Rig, str | None]]:
@@ -79,6 +83,8 @@ def measure(name: str, rig: Rig, mapping: str | None, motion: Any, args: argpars
     result, size = whole.result, rig.size()
     frames, tol = result.quality.frames, TOL_SCALE * size
     entry: dict[str, Any] = {"frames_per_s": round(frames / whole.best, 1)}
+    metrics = result.metrics()
+    entry["quality"] = {key: round(metrics[key], 5) for key in QUALITY}
     rows = [("kinrig", frames / whole.best, np.median(result.errors) / size, result.errors.max() / size)]
     targets = ik_targets(result, rig)
     joints, weights = result.handles.joints, result.handles.weights
