@@ -75,6 +75,7 @@ def test_a_held_foot_stays_where_its_contact_began_on_the_ground_and_blends_with
 def tilted_foot(critter: Rig, frames: int, pitch_deg: float) -> tuple[Stance, np.ndarray, int]:
     """(stance of the critter's left foot, Euler angles (frames, n, 3) of the rest pose with that foot turned
     by ``pitch_deg`` about its own z hinge, the foot joint)."""
+    model = ik_model(critter)
     names = critter.names or []
     foot, toe = names.index("foot_L"), names.index("toe_L")
     euler = np.tile(np.radians(critter.rest_euler_deg), (frames, 1, 1))
@@ -84,7 +85,14 @@ def tilted_foot(critter: Rig, frames: int, pitch_deg: float) -> tuple[Stance, np
     assert toe in joints
     left = Foot("foot_L", 0, foot, joints, 0, [0], np.zeros((0, 3)), np.zeros((0, 0)), [], chain)
     stance = Stance(
-        [left], np.zeros((frames, 1, 3)), np.ones((1, frames), bool), 0.0, 0.0, 1.0, UP, RestFrames.of(critter)
+        [left],
+        np.zeros((frames, 1, 3)),
+        np.ones((1, frames), bool),
+        0.0,
+        0.0,
+        1.0,
+        UP,
+        RestFrames.of(model, RigIndex.from_model(model)),
     )
     return stance, euler, foot
 
@@ -97,7 +105,15 @@ def test_settle_levels_a_held_foot_by_the_blend_weight_and_leaves_a_free_one(cri
     stance, euler, foot = tilted_foot(critter, frames, -20.0)
     weight = np.array([1.0, 0.5, 0.0])
     plan = Plan(stance.feet, [Hold(weight, np.zeros((frames, 3)))], np.zeros(frames), FPS)
-    rotations, positions = world_frames(critter, euler)
+    model = ik_model(critter)
+    index = RigIndex.from_model(model)
+
+    def frames_of(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        qpos = np.tile(model.qpos0, (len(angles), 1))
+        qpos[:, index.qpos] = angles
+        return world_frames(model, index, qpos)
+
+    rotations, positions = frames_of(euler)
     before = positions[:, foot].copy()
     rest = stance.rest
 
@@ -109,14 +125,14 @@ def test_settle_levels_a_held_foot_by_the_blend_weight_and_leaves_a_free_one(cri
     tilted = tilts(rotations)[0, 0]
     assert tilted == pytest.approx(20.0, abs=0.01)  # (the hinge's axis is nearly horizontal)
     settled = settle(critter, plan, stance, euler, rotations.copy(), positions)
-    after_r, after_p = world_frames(critter, settled)
+    after_r, after_p = frames_of(settled)
     np.testing.assert_allclose(tilts(after_r)[0], [0.0, tilted / 2, tilted], atol=1e-5)
     np.testing.assert_allclose(tilts(after_r)[:, 0], 0.0, atol=1e-5)  # the toe (and its tip) level as at rest too
     np.testing.assert_allclose(after_p[:, foot], before, atol=1e-12)
     np.testing.assert_array_equal(settled[2], euler[2])
     given = rotations.copy()
     settle(critter, plan, stance, euler, given, positions.copy())
-    np.testing.assert_allclose(given, after_r, atol=1e-12)  # settle updates the frames it is given
+    np.testing.assert_allclose(given, after_r, rtol=0, atol=1e-10)  # settle updates the frames it is given
 
 
 @needs_motion
@@ -124,9 +140,10 @@ def test_the_lowest_point_of_a_skinned_foot_is_its_lowest_vertex(critter: Rig, w
     """The critter's feet at rest: the lowest point is the lowest of the foot's vertices (the skin at rest is
     the mesh); the same pose 0.05 lower has it 0.05 lower."""
     joints, sources = [23, 28], [walk.index("LeftFoot"), walk.index("RightFoot")]
-    feet = find_feet(critter, walk, joints, sources, ["foot_L", "foot_R"], UP)
+    model = ik_model(critter)
+    rest = RestFrames.of(model, RigIndex.from_model(model))
+    feet = find_feet(critter, walk, joints, sources, ["foot_L", "foot_R"], UP, rest)
     assert [len(f.vertices) > 100 for f in feet] == [True, True]
-    rest = RestFrames.of(critter)
     rotations, positions = rest.rotations[None], rest.positions[None]
     for foot in feet:
         assert foot.rest_lowest == pytest.approx(float((foot.vertices @ UP).min()), abs=1e-9)

@@ -56,7 +56,7 @@ def main(argv: list[str]) -> int:
             assert result.artifacts is not None and result.root is not None
             foot = result.artifacts.feet[0]
             joint = (rig.names or []).index(foot.label)
-            _, positions = world_frames(rig, result.qpos[:, solve_index.qpos], result.root)
+            _, positions = world_frames(ik_model(rig), solve_index, result.qpos, result.root)
             spans = runs(result.artifacts.contacts[0])
             if args.contact is None:
                 slides = [np.linalg.norm((positions[b - 1, joint] - positions[a, joint])[:2]) for a, b in spans]

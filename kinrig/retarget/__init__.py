@@ -208,8 +208,9 @@ def retarget(
     labels = [handle_label(rig, j) for j in handle_map.joints]
     capture = alignment.scale * positions @ alignment.rotation.T
     names = [rig.joint_name(j) for j in handle_map.joints]
+    index = RigIndex.from_model(model)
     stance = Stance.of(
-        rig, motion, handle_map.joints, handle_map.sources, names, capture, alignment.up, out_fps, ground
+        rig, model, index, motion, handle_map.joints, handle_map.sources, names, capture, alignment.up, out_fps, ground
     )
     travel = rest[root] + root_path(positions, alignment)
     plan = None
@@ -228,11 +229,9 @@ def retarget(
         turn=RootTurn(rig, model, turns),
     )
     targets = rest[root] + turn_points(turns, targets - rest[root])  # world targets
-    index = RigIndex.from_model(model)
-    euler = qpos[:, index.qpos]
-    frames_r, frames_p = world_frames(rig, euler, travel)
+    frames_r, frames_p = world_frames(model, index, qpos, travel)
     if plan is not None:
-        qpos[:, index.qpos] = settle(rig, plan, stance, euler, frames_r, frames_p)
+        qpos[:, index.qpos] = settle(rig, plan, stance, qpos[:, index.qpos], frames_r, frames_p)
     dof_names = [""] * model.nq
     for j, address in enumerate(model.jnt_qposadr.tolist()):
         dof_names[address] = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""

@@ -182,7 +182,7 @@ def settle(
         angles, _, world_r, world_p = _levelled(rig, foot, rotations, positions, out, weight, stance, moved)
         for joint, value in angles.items():
             out[moved, joint] = value
-            rotations[moved, joint], positions[moved, joint] = world_r[:, joint], world_p[:, joint]
+            rotations[moved, joint], positions[moved, joint] = world_r[joint], world_p[joint]
     return out
 
 
@@ -195,31 +195,37 @@ def _levelled(
     weight: FloatArray,
     stance: Stance,
     frames: np.ndarray | None = None,
-) -> tuple[dict[int, FloatArray], FloatArray, FloatArray, FloatArray]:
-    """({joint: Euler angles (T', 3)}, the foot's lowest point (T',), world rotations and positions) with the
-    foot's joints levelled by ``weight`` (T,) in ``frames`` (default all); ``rotations``, ``positions`` the
-    poses' world frames."""
+) -> tuple[dict[int, FloatArray], FloatArray, dict[int, FloatArray], dict[int, FloatArray]]:
+    """({joint: Euler angles (T', 3)}, the foot's lowest point (T',), {joint: world rotation}, {joint: world
+    position}) with the foot's joints levelled by ``weight`` (T,) in ``frames`` (default all); ``rotations``,
+    ``positions`` the poses' world frames (only the foot's joints, their parent and the skin's influences are
+    read)."""
     chosen = slice(None) if frames is None else frames
-    world_r, world_p = rotations[chosen].copy(), positions[chosen].copy()
+    needed = sorted({*foot.joints, *foot.influences, *(int(rig.parents[j]) for j in foot.joints)})
+    world_r = {j: rotations[chosen, j] for j in needed}
+    world_p = {j: positions[chosen, j] for j in needed}
     share = weight[chosen]
     up = stance.up
-    orients = rig.local_rotations(np.zeros((rig.num_joints, 3)))  # R_orient (n, 3, 3)
     angles = {}
     for joint in foot.joints:  # parents before children: a toe levels in its foot's new frame
         parent = int(rig.parents[joint])
-        world_p[:, joint] = world_p[:, parent] + world_r[:, parent] @ rig.rest_translations[joint]
-        current = world_r[:, parent] @ orients[joint] @ euler_matrix(euler[chosen, joint], rig.rotate_orders[joint])
+        orient = euler_matrix(np.radians(rig.joint_orients_deg[joint]), "xyz")  # R_orient
+        world_p[joint] = world_p[parent] + world_r[parent] @ rig.rest_translations[joint]
+        current = world_r[parent] @ orient @ euler_matrix(euler[chosen, joint], rig.rotate_orders[joint])
         pointing = current @ stance.rest.rotations[joint].T @ up  # where the rest pose's up now points
         axis = np.cross(pointing, up)
         length = np.linalg.norm(axis, axis=1)
         angle = np.arctan2(length, pointing @ up) * share
         axis = np.where(length[:, None] > 1e-12, axis / np.maximum(length, 1e-12)[:, None], up)
         levelled = turns_about(axis, angle) @ current
-        local = orients[joint].T @ world_r[:, parent].transpose(0, 2, 1) @ levelled
+        local = orient.T @ world_r[parent].transpose(0, 2, 1) @ levelled
         order = rig.rotate_orders[joint]
         angles[joint] = _within_limits(rig, joint, euler_angles(local, order), euler[chosen, joint])
-        world_r[:, joint] = world_r[:, parent] @ orients[joint] @ euler_matrix(angles[joint], order)
-    return angles, foot.lowest(up, world_r, world_p, stance.rest), world_r, world_p
+        world_r[joint] = world_r[parent] @ orient @ euler_matrix(angles[joint], order)
+    columns = {j: c for c, j in enumerate(needed)}
+    stacked_r = np.stack([world_r[j] for j in needed], axis=1)
+    stacked_p = np.stack([world_p[j] for j in needed], axis=1)
+    return angles, foot.lowest(up, stacked_r, stacked_p, stance.rest, columns), world_r, world_p
 
 
 def turns_about(axes: FloatArray, angles: FloatArray) -> FloatArray:

@@ -12,46 +12,50 @@ foot (their largest weight is on a foot joint), each skinned by linear blend ski
 over all its weights (shin included); a rig without skin weights, or a foot without such vertices, falls back
 to the lowest of its foot joints. The **ground** is the lowest point of the feet in the rest pose, unless given.
 
-Poses come as Euler angles (T, n, 3) in radians (the IK model's qpos at :attr:`RigIndex.qpos`), the root's
-translation (T, 3) replaced by the clip's; world frames of every frame at once, one depth of the skeleton at a
-time (:func:`world_frames`).
+Poses come as the IK model's qpos (T, nq) (each joint's Euler angles in radians at :attr:`RigIndex.qpos`),
+the root's translation (T, 3) replacing the model's; their world frames by MuJoCo (:func:`world_frames`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from kinrig.core.arrays import FloatArray
 from kinrig.core.names import parse_name
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import rest_frames
 from kinrig.core.rig import Rig
 from kinrig.io.bvh import Motion
 from kinrig.retarget import metrics
+from kinrig.skinning.lbs import BLOCK_WORK
 
 #: BVH parts that make a handle a foot
 FOOT_PARTS = ("foot", "toe", "toe_tip")
 
 
-def world_frames(rig: Rig, euler: FloatArray, root: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
-    """(R (T, n, 3, 3), p (T, n, 3)): every joint's world rotation and position for Euler angles ``euler``
-    (T, n, 3) radians; ``root`` (T, 3) the root's translation (default its rest translation)."""
-    local = rig.local_rotations(euler)  # (T, n, 3, 3)
-    offsets = np.broadcast_to(rig.rest_translations, euler.shape).copy()
-    if root is not None:
-        offsets[:, rig.root] = root
-    rotations = np.empty_like(local)
-    positions = np.empty(euler.shape)
-    first, *levels = rig._depth_levels()
-    rotations[:, first] = local[:, first]
-    positions[:, first] = offsets[:, first]
-    for level in levels:
-        parents = rig.parents[level]
-        rotations[:, level] = rotations[:, parents] @ local[:, level]
-        positions[:, level] = positions[:, parents] + np.einsum(
-            "tnij,tnj->tni", rotations[:, parents], offsets[:, level]
-        )
-    return rotations, positions
+def world_frames(
+    model: mujoco.MjModel, index: RigIndex, qpos: FloatArray, root: FloatArray | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """(R (T, n, 3, 3), p (T, n, 3)): every rig joint's world rotation and position in the poses ``qpos``
+    (T, nq) of ``model`` (MuJoCo's forward kinematics, ``mj_kinematics``, frame by frame: for a few dozen
+    bodies faster than the same products over all frames in numpy); ``root`` (T, 3) the root's translation
+    (default the model's: the translation moves every joint alike)."""
+    data = mujoco.MjData(model)
+    frames = len(qpos)
+    rotations = np.empty((frames, index.num_joints, 9))
+    positions = np.empty((frames, index.num_joints, 3))
+    for k in range(frames):
+        data.qpos[:] = qpos[k]
+        mujoco.mj_kinematics(model, data)
+        rotations[k] = data.xmat[index.body]
+        positions[k] = data.xpos[index.body]
+    if root is not None:  # the root body is a child of the world, at body_pos
+        base = index.body[int(np.flatnonzero(index.parents < 0)[0])]
+        positions += (np.asarray(root) - model.body_pos[base])[:, None]
+    return rotations.reshape(frames, -1, 3, 3), positions
 
 
 @dataclass
@@ -71,24 +75,36 @@ class Foot:
     influences: list[int]
     chain: list[int]  # the leg from the joint below the root down to ``joint``
     rest_lowest: float = 0.0  # the lowest point's height at rest (set by :func:`find_feet`)
-    _folded: FloatArray | None = None  # (V, 3m) w_vm · v_v, made once
+    _features: FloatArray | None = None  # (4m, V) [w_vm · v_v, w_vm], made once
 
-    def lowest(self, up: FloatArray, rotations: FloatArray, positions: FloatArray, rest: RestFrames) -> FloatArray:
+    def lowest(
+        self,
+        up: FloatArray,
+        rotations: FloatArray,
+        positions: FloatArray,
+        rest: RestFrames,
+        columns: dict[int, int] | None = None,
+    ) -> FloatArray:
         """(T,) the height along ``up`` of the foot's lowest point (module docstring) in the frames
-        (``rotations``, ``positions`` from :func:`world_frames`)."""
+        (``rotations`` (T, n, 3, 3), ``positions`` (T, n, 3) from :func:`world_frames`; with ``columns``
+        {joint: column}, only some joints' frames, in those columns)."""
+        at = (lambda joints: joints) if columns is None else (lambda joints: [columns[j] for j in joints])
         if not len(self.vertices):
-            return np.asarray((positions[:, self.joints] @ up).min(axis=1))
+            return np.asarray((positions[:, at(self.joints)] @ up).min(axis=1))
         m = self.influences
-        # up · (A v + b) = (up·R Rrᵀ) v + up·p − (up·R Rrᵀ) p_r: one row vector a joint and frame, then two
-        # products over the vertices (weights folded into the rest positions once)
-        rows = np.einsum("tmj,mij->tmi", up @ rotations[:, m], rest.rotations[m])  # (T, m, 3)
-        shifts = positions[:, m] @ up - np.einsum("tmi,mi->tm", rows, rest.positions[m])  # (T, m)
-        if self._folded is None:
-            self._folded = (self.weights[:, :, None] * self.vertices[:, None, :]).reshape(len(self.vertices), -1)
-        # (einsum, not BLAS: a threaded matrix product of this size is slower on a busy machine)
-        heights = np.einsum("tk,vk->tv", rows.reshape(len(rows), -1), self._folded)
-        heights += np.einsum("tm,vm->tv", shifts, self.weights)  # (T, V)
-        return np.asarray(heights.min(axis=1))
+        # up · (A v + b) = (up·R Rrᵀ) v + up·p − (up·R Rrᵀ) p_r: per joint and frame a row (3) and a shift (1),
+        # then one product with the vertices' features [w_vm v_v, w_vm] (V, 4m), made once
+        rows = np.einsum("tmj,mij->tmi", up @ rotations[:, at(m)], rest.rotations[m])  # (T, m, 3)
+        shifts = positions[:, at(m)] @ up - np.einsum("tmi,mi->tm", rows, rest.positions[m])  # (T, m)
+        if self._features is None:
+            folded = (self.weights[:, :, None] * self.vertices[:, None, :]).reshape(len(self.vertices), -1)
+            self._features = np.ascontiguousarray(np.hstack([folded, self.weights]).T)  # (4m, V)
+        frames = np.hstack([rows.reshape(len(rows), -1), shifts])  # (T, 4m)
+        lowest = np.empty(len(frames))
+        step = max(BLOCK_WORK // self._features.size, 1)  # row blocks OpenBLAS runs on the calling thread
+        for start in range(0, len(frames), step):
+            lowest[start : start + step] = (frames[start : start + step] @ self._features).min(axis=1)
+        return lowest
 
 
 @dataclass
@@ -99,18 +115,23 @@ class RestFrames:
     positions: FloatArray
 
     @staticmethod
-    def of(rig: Rig) -> RestFrames:
-        rotations, positions = world_frames(rig, np.radians(rig.rest_euler_deg)[None])
-        return RestFrames(rotations[0], positions[0])
+    def of(model: mujoco.MjModel, index: RigIndex) -> RestFrames:
+        return RestFrames(*rest_frames(model, index))
 
 
 def find_feet(
-    rig: Rig, motion: Motion, joints: list[int], sources: list[int], labels: list[str], up: FloatArray
+    rig: Rig,
+    motion: Motion,
+    joints: list[int],
+    sources: list[int],
+    labels: list[str],
+    up: FloatArray,
+    rest: RestFrames,
 ) -> list[Foot]:
-    """The foot handles among the handles (rig ``joints[h]`` following BVH ``sources[h]``), with their skin."""
-    rest = RestFrames.of(rig)
+    """The foot handles among the handles (rig ``joints[h]`` following BVH ``sources[h]``), with their skin;
+    ``rest`` the rig's rest frames."""
     weights = rig.weights.dense() if rig.weights is not None else None
-    dominant = rig.weights.dominant_joint() if rig.weights is not None else None
+    dominant = np.argmax(weights, axis=1) if weights is not None else None
     feet = []
     for h, (joint, source) in enumerate(zip(joints, sources, strict=True)):
         if parse_name(motion.names[source])[0] not in FOOT_PARTS:
@@ -199,6 +220,8 @@ class Stance:
     @staticmethod
     def of(
         rig: Rig,
+        model: mujoco.MjModel,
+        index: RigIndex,
         motion: Motion,
         joints: list[int],
         sources: list[int],
@@ -208,9 +231,10 @@ class Stance:
         fps: float,
         ground: float | None = None,
     ) -> Stance:
-        """The stance of handles ``joints`` following BVH ``sources``; ``capture`` as for the class."""
-        rest = RestFrames.of(rig)
-        feet = find_feet(rig, motion, joints, sources, labels, up)
+        """The stance of handles ``joints`` following BVH ``sources`` (``model``: the rig's, ``index`` its
+        :class:`~kinrig.core.naming.RigIndex`); ``capture`` as for the class."""
+        rest = RestFrames.of(model, index)
+        feet = find_feet(rig, motion, joints, sources, labels, up, rest)
         feet_rest = rest.positions[[foot.joint for foot in feet]] if feet else rest.positions
         leg = metrics.leg_length(rest.positions[rig.root], feet_rest, up)
         if not leg > 0:
