@@ -51,6 +51,9 @@ FACING_SIGMA_S = 0.02
 BLEND_S = 0.1
 #: a held foot is kept within this fraction of the leg's summed bone lengths from the hip
 REACH = 1.0
+#: the root is lowered by at most this many leg lengths (a foot held farther away than that is beyond help: it
+#: floats rather than the body sinking into a crouch)
+MAX_DROP = 0.1
 #: the settle pass levels a foot whose lowest point is more than this far below the ground (leg lengths), by
 #: this many times the share a straight line through "as solved" and "level" says lifts it out
 SETTLE_TOLERANCE, SETTLE_MARGIN = 1e-4, 1.2
@@ -147,7 +150,7 @@ def plant(
         height = gap @ up
         across = np.linalg.norm(gap - np.outer(height, up), axis=1)
         drops[:, f] = np.maximum(height - np.sqrt(np.maximum(reach**2 - across**2, 0.0)), 0.0) * holds[f].weight
-    drop = drops.max(axis=1) if len(feet) else np.zeros(len(travel))
+    drop = np.minimum(drops.max(axis=1), MAX_DROP * stance.leg) if len(feet) else np.zeros(len(travel))
     span = max(1, round(BLEND_S * fps))
     drop = gaussian_filter1d(maximum_filter1d(drop, 2 * span + 1, mode="nearest"), span / 2.0, mode="nearest")
     travel = travel - np.outer(drop, up)
