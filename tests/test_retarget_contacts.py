@@ -8,6 +8,7 @@ import json
 import math
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 from test_bvh import MOTION, WALK, needs_motion
@@ -253,3 +254,77 @@ def test_speed_limits_by_dof_name(critter: Rig) -> None:
     assert limits is not None
     assert limits[index.qpos[21, 2]] == 180.0 and limits[index.qpos[3, 0]] == 240.0
     assert np.isinf(limits).sum() == model.nq - 2
+
+
+#: a foot of many shapes on a hinge (tilted and turned by it), and a plane that does not count
+SHAPES = """
+<mujoco>
+  <asset><mesh name="wedge" vertex="0 0 0  0.1 0 0  0 0.05 0  0 0 0.03  0.1 0.05 0.02"/></asset>
+  <worldbody>
+    <geom name="floor" type="plane" size="1 1 0.1"/>
+    <body name="shin" pos="0 0 0.5">
+      <joint name="ankle" type="hinge" axis="0.3 1 0.2"/>
+      <body name="foot" pos="0 0 -0.2" euler="10 20 30">
+        <geom name="sphere" type="sphere" size="0.03" pos="0.05 0 0"/>
+        <geom name="capsule" type="capsule" size="0.02 0.04" pos="0 0.05 -0.02" euler="40 0 10"/>
+        <geom name="cylinder" type="cylinder" size="0.025 0.03" pos="-0.04 0 0" euler="0 60 0"/>
+        <geom name="box" type="box" size="0.05 0.02 0.01" pos="0 -0.03 -0.05" euler="5 15 25"/>
+        <geom name="ellipsoid" type="ellipsoid" size="0.04 0.02 0.015" pos="0.02 0.02 -0.06" euler="30 -20 10"/>
+        <geom name="wedge" type="mesh" mesh="wedge" pos="-0.02 -0.02 -0.07" euler="-15 35 5"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def sampled_lowest(model: mujoco.MjModel, data: mujoco.MjData, geom: int, up: np.ndarray) -> float:
+    """The lowest of many points on a geom's surface (directions on a fine sphere mapped onto it)."""
+    rotation, centre = data.geom_xmat[geom].reshape(3, 3), data.geom_xpos[geom]
+    size, kind = model.geom_size[geom], model.geom_type[geom]
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(40_000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+        points = size[0] * d
+    elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        points = size[0] * d + np.outer(np.sign(d[:, 2]), [0, 0, size[1]])
+    elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        rim = d[:, :2] / np.maximum(np.linalg.norm(d[:, :2], axis=1, keepdims=True), 1e-12)
+        points = np.column_stack([size[0] * rim, np.sign(d[:, 2]) * size[1]])
+    elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+        points = np.sign(d) * size
+    elif kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+        points = size * d
+    else:
+        mesh = int(model.geom_dataid[geom])
+        start, count = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+        points = np.asarray(model.mesh_vert[start : start + count], dtype=np.float64)
+    return float(((centre + points @ rotation.T) @ up).min())
+
+
+def test_the_lowest_point_of_a_robot_foot_is_that_of_its_geoms() -> None:
+    """A foot of a sphere, capsule, cylinder, box, ellipsoid and mesh, turned through a range of ankle angles: the
+    lowest point of each shape and of the whole foot equals the lowest of points sampled on their surfaces (the
+    floor plane is not part of the foot)."""
+    from kinrig.retarget.feet import foot_geoms, geom_frames, geoms_lowest
+
+    model = mujoco.MjModel.from_xml_string(SHAPES)
+    geoms = foot_geoms(model, [model.body("foot").id])
+    assert sorted(model.geom(g).name for g in geoms) == sorted(
+        ["sphere", "capsule", "cylinder", "box", "ellipsoid", "wedge"]
+    )
+    qpos = np.linspace(-1.2, 1.2, 5)[:, None]
+    rotations, positions = geom_frames(model, qpos, geoms)
+    data = mujoco.MjData(model)
+    for k, angle in enumerate(qpos[:, 0]):
+        data.qpos[0] = angle
+        mujoco.mj_kinematics(model, data)
+        sampled = []
+        for column, geom in enumerate(geoms):
+            one = geoms_lowest(model, [geom], rotations[k : k + 1, [column]], positions[k : k + 1, [column]], UP)
+            sampled.append(sampled_lowest(model, data, geom, UP))
+            assert one[0] == pytest.approx(sampled[-1], abs=5e-4), model.geom(geom).name  # the sampling's resolution
+            assert one[0] <= sampled[-1] + 1e-12  # never above a point of the surface
+        whole = geoms_lowest(model, geoms, rotations[k : k + 1], positions[k : k + 1], UP)[0]
+        assert whole == pytest.approx(min(sampled), abs=5e-4)

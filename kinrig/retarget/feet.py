@@ -12,6 +12,11 @@ foot (their largest weight is on a foot joint), each skinned by linear blend ski
 over all its weights (shin included); a rig without skin weights, or a foot without such vertices, falls back
 to the lowest of its foot joints. The **ground** is the lowest point of the feet in the rest pose, unless given.
 
+A robot's foot (an MJCF without a skin) stands on its geoms instead: :func:`foot_geoms` (the collision geoms of
+the foot's bodies and those below, else all of theirs), :func:`geom_frames` and :func:`geoms_lowest` (each shape's
+lowest point in closed form, a mesh's by its vertices). ``retarget`` on robot models is to use them; the CS520
+rigs' geoms are bones for display.
+
 Poses come as the IK model's qpos (T, nq) (each joint's Euler angles in radians at :attr:`RigIndex.qpos`),
 the root's translation (T, 3) replacing the model's; their world frames by MuJoCo (:func:`world_frames`).
 """
@@ -242,3 +247,62 @@ class Stance:
         planted, capture_ground = capture_contacts(capture, feet, up, leg, fps)
         floor = rest_ground(feet, rest.positions, up) if ground is None else float(ground)
         return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest)
+
+
+def foot_geoms(model: mujoco.MjModel, bodies: list[int]) -> list[int]:
+    """The geoms of ``bodies`` and the bodies below them that a foot stands on: the collision geoms
+    (``contype`` or ``conaffinity`` set), else every geom of theirs (planes and height fields left out)."""
+    below = set(bodies)
+    for body in range(model.nbody):  # parents come before children in a compiled model
+        if int(model.body_parentid[body]) in below and body:
+            below.add(body)
+    mine = [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in below]
+    solid = [g for g in mine if model.geom_type[g] not in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD)]
+    colliding = [g for g in solid if model.geom_contype[g] or model.geom_conaffinity[g]]
+    return colliding or solid
+
+
+def geom_frames(model: mujoco.MjModel, qpos: FloatArray, geoms: list[int]) -> tuple[FloatArray, FloatArray]:
+    """(R (T, g, 3, 3), p (T, g, 3)): the world frames of ``geoms`` in the poses ``qpos`` (T, nq)
+    (``mj_kinematics`` frame by frame, as :func:`world_frames`)."""
+    data = mujoco.MjData(model)
+    rotations = np.empty((len(qpos), len(geoms), 9))
+    positions = np.empty((len(qpos), len(geoms), 3))
+    for k, row in enumerate(qpos):
+        data.qpos[:] = row
+        mujoco.mj_kinematics(model, data)
+        rotations[k] = data.geom_xmat[geoms]
+        positions[k] = data.geom_xpos[geoms]
+    return rotations.reshape(len(qpos), len(geoms), 3, 3), positions
+
+
+def geoms_lowest(
+    model: mujoco.MjModel, geoms: list[int], rotations: FloatArray, positions: FloatArray, up: FloatArray
+) -> FloatArray:
+    """(T,) the lowest point along ``up`` of the geoms ``geoms`` in their world frames (:func:`geom_frames`).
+    With a = Rᵀ up (up in the geom's frame), c = p · up and the geom's sizes s: sphere c − s₀; capsule
+    c − |a_z| s₁ − s₀; cylinder c − |a_z| s₁ − s₀ √(1 − a_z²); box c − Σ|a_i| s_i; ellipsoid
+    c − √(Σ (s_i a_i)²); mesh c + min_v v · a over its vertices (in the geom's frame)."""
+    local = np.einsum("tgji,j->tgi", rotations, up)  # (T, g, 3)
+    centre = positions @ up
+    lowest = np.full(centre.shape, np.inf)
+    for column, geom in enumerate(geoms):
+        kind, size, a, c = model.geom_type[geom], model.geom_size[geom], local[:, column], centre[:, column]
+        if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            lowest[:, column] = c - size[0]
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            lowest[:, column] = c - np.abs(a[:, 2]) * size[1] - size[0]
+        elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            lowest[:, column] = c - np.abs(a[:, 2]) * size[1] - size[0] * np.sqrt(np.maximum(1 - a[:, 2] ** 2, 0))
+        elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+            lowest[:, column] = c - np.abs(a) @ size
+        elif kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+            lowest[:, column] = c - np.linalg.norm(a * size, axis=1)
+        elif kind == mujoco.mjtGeom.mjGEOM_MESH:
+            mesh = int(model.geom_dataid[geom])
+            start, count = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+            vertices = np.asarray(model.mesh_vert[start : start + count], dtype=np.float64)
+            lowest[:, column] = c + (a @ vertices.T).min(axis=1)
+        else:
+            lowest[:, column] = c
+    return np.asarray(lowest.min(axis=1))
