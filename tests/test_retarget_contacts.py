@@ -328,3 +328,18 @@ def test_the_lowest_point_of_a_robot_foot_is_that_of_its_geoms() -> None:
             assert one[0] <= sampled[-1] + 1e-12  # never above a point of the surface
         whole = geoms_lowest(model, geoms, rotations[k : k + 1], positions[k : k + 1], UP)[0]
         assert whole == pytest.approx(min(sampled), abs=5e-4)
+
+
+@needs_motion
+def test_a_given_ground_is_where_the_held_feet_stand(critter: Rig, walk: Motion) -> None:
+    """``ground``: 2 cm above the feet's rest height; the character stands on it: the same clip 2 cm higher, its
+    floating and penetration measured from the given ground the same."""
+    frames = slice(1, 241)
+    default = retarget(critter, walk, frames=frames)
+    raised = retarget(critter, walk, frames=frames, ground=default.metrics()["ground"] + 0.02)
+    mine, theirs = raised.metrics(), default.metrics()
+    assert mine["ground"] == pytest.approx(theirs["ground"] + 0.02)
+    for key in ("float_leg", "penetration_leg", "skate_ratio"):
+        assert mine[key] == pytest.approx(theirs[key], abs=1e-6)
+    assert raised.root is not None and default.root is not None
+    np.testing.assert_allclose(raised.root - default.root, np.tile([0, 0, 0.02], (len(raised.root), 1)), atol=1e-9)

@@ -6,9 +6,11 @@ Three passes around the per-frame IK of :mod:`kinrig.retarget.solve`, each over 
    capture's sway and marker noise; it is smoothed by a centred Gaussian of σ = :data:`FACING_SIGMA_S` seconds
    before the targets are made (the handles far from the root, hands and head, swing with every wobble of ψ).
 
-2. **Plant** (:func:`plant`, before IK). For each foot handle and each of the capture's contacts (the frames of
-   :func:`kinrig.retarget.feet.capture_contacts`), the foot's world target w(t) = r(t) + H(t)(target(t) − c_root)
-   (r the root's travel) is held at h = w(b) of the contact's first frame b, its height along up set to
+2. **Plant** (:func:`plant`, before IK). The root's travel r(t) is first moved along up by the given ground's
+   height above the feet's rest height (0 with the default ground). For each foot handle and each of the
+   capture's contacts (the frames of :func:`kinrig.retarget.feet.capture_contacts`), the foot's world target
+   w(t) = r(t) + H(t)(target(t) − c_root) is held at h = w(b) of the contact's first frame b, its height along up
+   set to
    g + o_f (g the ground, o_f the foot joint's height above the foot's lowest point at rest: a foot held level
    touches the ground). The displacement δ(t) = h − w(t) inside a contact fades out after it and in before the
    next one with quintic blends s(x) = 10x³ − 15x⁴ + 6x⁵ over R = min(:data:`BLEND_S`, half the gap) seconds,
@@ -129,6 +131,7 @@ def plant(
     :func:`kinrig.retarget.align.handle_targets` makes them) with the feet held and the root's travel (T, 3)
     lowered (module docstring, pass 2); ``rest`` the rig's rest joint positions."""
     feet, planted, up, ground = stance.feet, stance.planted, stance.up, stance.ground
+    travel = travel + (ground - stance.rest_ground) * up  # the character stands on the given ground
     centre = rest[rig.root]
     joints = [foot.handle for foot in feet]
     world = travel[:, None] + turn_points(turns, targets[:, joints] - centre)  # (T, f, 3)

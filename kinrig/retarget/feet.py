@@ -211,7 +211,8 @@ def capture_contacts(
 class Stance:
     """The feet of one retarget: the rig's ``feet``, the capture's joints ``capture`` (T, J, 3) scaled and turned
     into the character's frame, its contacts ``planted`` (f, T) and ground ``capture_ground``, the character's
-    ``ground``, leg length ``leg`` (:func:`kinrig.retarget.metrics.leg_length`) and ``up``."""
+    ``ground`` (and ``rest_ground``, the feet's lowest point at rest), leg length ``leg``
+    (:func:`kinrig.retarget.metrics.leg_length`) and ``up``."""
 
     feet: list[Foot]
     capture: FloatArray
@@ -221,6 +222,7 @@ class Stance:
     leg: float
     up: FloatArray
     rest: RestFrames
+    rest_ground: float = 0.0  # the feet's lowest point at rest
 
     @staticmethod
     def of(
@@ -245,8 +247,9 @@ class Stance:
         if not leg > 0:
             leg = rig.size(rest.positions)  # a rig whose "feet" are not below its root: its size instead
         planted, capture_ground = capture_contacts(capture, feet, up, leg, fps)
-        floor = rest_ground(feet, rest.positions, up) if ground is None else float(ground)
-        return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest)
+        at_rest = rest_ground(feet, rest.positions, up)
+        floor = at_rest if ground is None else float(ground)
+        return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest, at_rest)
 
 
 def foot_geoms(model: mujoco.MjModel, bodies: list[int]) -> list[int]:
