@@ -29,8 +29,9 @@ clip's root_tx/ty/tz columns (not with --in-place).
 
 contacts (default; --no-contacts: off): where the capture's foot is planted (its lowest point within 0.1 leg
 of the capture's ground, moving at most 0.3 leg/s), the foot's target is held where the contact began, on
-the ground (--ground Z, default the feet's lowest point at rest), blended in and out over 0.1 s; the root is
-lowered where a held foot is out of reach, and held feet are levelled by the foot and toe joints.
+the ground (--ground Z, default the feet's lowest point at rest: the character stands on it), blended in and
+out over 0.1 s; the root is lowered where a held foot is out of reach, and held feet are levelled by the
+foot and toe joints.
 
 report (printed, and written into the clip's header): frames; per handle, the median and largest distance
 between handle and target as a percentage of the character's size (bounding-box diagonal), also over the
