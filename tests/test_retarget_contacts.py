@@ -192,7 +192,9 @@ NOT_YET = {
     "131_01.bvh": "skate 0.18x, floating 1.8 %, penetration 17 %, jitter 15x",
     "131_02.bvh": "skate 0.31x, floating 2.3 %, penetration 1.6 %, jitter 47x",
     "131_03.bvh": "skate 0.32x, floating 2.3 %, penetration 3.0 %, jitter 17x",
-    "pybvh_example.bvh": "skate 1.8x, floating 1.0 %, jitter 12x (75 frames at 30 fps)",
+    # 75 frames at 30 fps; where its forearm turns 103 deg in a frame the per-frame joint-change cap drags the held
+    # foot for 3 frames
+    "pybvh_example.bvh": "skate 1.8x, floating 1.0 %, jitter 12x",
 }
 SHARED = sorted(MOTION.glob("**/*.bvh")) if MOTION.exists() else []
 
