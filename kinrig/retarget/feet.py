@@ -135,8 +135,13 @@ def find_feet(
 ) -> list[Foot]:
     """The foot handles among the handles (rig ``joints[h]`` following BVH ``sources[h]``), with their skin;
     ``rest`` the rig's rest frames."""
-    weights = rig.weights.dense() if rig.weights is not None else None
-    dominant = np.argmax(weights, axis=1) if weights is not None else None
+    weights: FloatArray | None = None
+    dominant: np.ndarray | None = None
+    if rig.weights is not None:  # the dense (V, n) weights (summed over repeated entries, as SkinWeights.dense)
+        skin = rig.weights
+        flat = np.bincount(skin.vertex * skin.num_joints + skin.joint, skin.weight, skin.num_vertices * skin.num_joints)
+        weights = np.asarray(flat, dtype=np.float64).reshape(skin.num_vertices, skin.num_joints)
+        dominant = np.argmax(weights, axis=1)
     feet = []
     for h, (joint, source) in enumerate(zip(joints, sources, strict=True)):
         if parse_name(motion.names[source])[0] not in FOOT_PARTS:
