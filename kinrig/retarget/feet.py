@@ -1,0 +1,316 @@
+"""The feet of a retargeted clip: which handles are feet, their joints' world paths, and their lowest points.
+
+A **foot handle** is a handle whose capture joint is a foot, toe or toe tip (by name, :mod:`kinrig.core.names`).
+Its **foot joints** on the rig are the handle's joint and every joint below it (toe, toe tip); on the capture,
+the BVH joint and the joints below it (End Sites included).
+
+**Lowest point** of a rig's foot in a pose: the lowest (along up) of the skin's vertices that belong to the
+foot (their largest weight is on a foot joint), each skinned by linear blend skinning,
+
+    v'(t) = Σ_j w_j (A_j(t) v + b_j(t)),    A_j = R_j(t) R_j,restᵀ,   b_j = p_j(t) − A_j p_j,rest,
+
+over all its weights (shin included); a rig without skin weights, or a foot without such vertices, falls back
+to the lowest of its foot joints. The **ground** is the lowest point of the feet in the rest pose, unless given.
+
+A robot's foot (an MJCF without a skin) stands on its geoms instead: :func:`foot_geoms` (the collision geoms of
+the foot's bodies and those below, else all of theirs), :func:`geom_frames` and :func:`geoms_lowest` (each shape's
+lowest point in closed form, a mesh's by its vertices). ``retarget`` on robot models is to use them; the CS520
+rigs' geoms are bones for display.
+
+Poses come as the IK model's qpos (T, nq) (each joint's Euler angles in radians at :attr:`RigIndex.qpos`),
+the root's translation (T, 3) replacing the model's; their world frames by MuJoCo (:func:`world_frames`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from kinrig.core.arrays import FloatArray
+from kinrig.core.names import parse_name
+from kinrig.core.naming import RigIndex
+from kinrig.core.pose import rest_frames
+from kinrig.core.rig import Rig
+from kinrig.io.bvh import Motion
+from kinrig.retarget import metrics
+from kinrig.skinning.lbs import BLOCK_WORK
+
+#: BVH parts that make a handle a foot
+FOOT_PARTS = ("foot", "toe", "toe_tip")
+
+
+def world_frames(
+    model: mujoco.MjModel, index: RigIndex, qpos: FloatArray, root: FloatArray | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """(R (T, n, 3, 3), p (T, n, 3)): every rig joint's world rotation and position in the poses ``qpos``
+    (T, nq) of ``model`` (MuJoCo's forward kinematics, ``mj_kinematics``, frame by frame: for a few dozen
+    bodies faster than the same products over all frames in numpy); ``root`` (T, 3) the root's translation
+    (default the model's: the translation moves every joint alike)."""
+    data = mujoco.MjData(model)
+    frames = len(qpos)
+    rotations = np.empty((frames, index.num_joints, 9))
+    positions = np.empty((frames, index.num_joints, 3))
+    for k in range(frames):
+        data.qpos[:] = qpos[k]
+        mujoco.mj_kinematics(model, data)
+        rotations[k] = data.xmat[index.body]
+        positions[k] = data.xpos[index.body]
+    if root is not None:  # the root body is a child of the world, at body_pos
+        base = index.body[int(np.flatnonzero(index.parents < 0)[0])]
+        positions += (np.asarray(root) - model.body_pos[base])[:, None]
+    return rotations.reshape(frames, -1, 3, 3), positions
+
+
+@dataclass
+class Foot:
+    """One foot handle: ``handle`` its index among the handles, ``joint`` the rig joint, ``joints`` the rig's
+    foot joints, ``source`` the BVH joint and ``sources`` the capture's foot joints; ``vertices`` (V, 3) the
+    rest positions of its skin vertices, ``weights`` (V, m) their weights on the joints ``influences`` (m,)."""
+
+    label: str
+    handle: int
+    joint: int
+    joints: list[int]
+    source: int
+    sources: list[int]
+    vertices: FloatArray
+    weights: FloatArray
+    influences: list[int]
+    chain: list[int]  # the leg from the joint below the root down to ``joint``
+    rest_lowest: float = 0.0  # the lowest point's height at rest (set by :func:`find_feet`)
+    _features: FloatArray | None = None  # (4m, V) [w_vm · v_v, w_vm], made once
+
+    def lowest(
+        self,
+        up: FloatArray,
+        rotations: FloatArray,
+        positions: FloatArray,
+        rest: RestFrames,
+        columns: dict[int, int] | None = None,
+    ) -> FloatArray:
+        """(T,) the height along ``up`` of the foot's lowest point (module docstring) in the frames
+        (``rotations`` (T, n, 3, 3), ``positions`` (T, n, 3) from :func:`world_frames`; with ``columns``
+        {joint: column}, only some joints' frames, in those columns)."""
+        at = (lambda joints: joints) if columns is None else (lambda joints: [columns[j] for j in joints])
+        if not len(self.vertices):
+            return np.asarray((positions[:, at(self.joints)] @ up).min(axis=1))
+        m = self.influences
+        # up · (A v + b) = (up·R Rrᵀ) v + up·p − (up·R Rrᵀ) p_r: per joint and frame a row (3) and a shift (1),
+        # then one product with the vertices' features [w_vm v_v, w_vm] (V, 4m), made once
+        rows = np.einsum("tmj,mij->tmi", up @ rotations[:, at(m)], rest.rotations[m])  # (T, m, 3)
+        shifts = positions[:, at(m)] @ up - np.einsum("tmi,mi->tm", rows, rest.positions[m])  # (T, m)
+        if self._features is None:
+            folded = (self.weights[:, :, None] * self.vertices[:, None, :]).reshape(len(self.vertices), -1)
+            self._features = np.ascontiguousarray(np.hstack([folded, self.weights]).T)  # (4m, V)
+        frames = np.hstack([rows.reshape(len(rows), -1), shifts])  # (T, 4m)
+        lowest = np.empty(len(frames))
+        step = max(BLOCK_WORK // self._features.size, 1)  # row blocks OpenBLAS runs on the calling thread
+        for start in range(0, len(frames), step):
+            lowest[start : start + step] = (frames[start : start + step] @ self._features).min(axis=1)
+        return lowest
+
+
+@dataclass
+class RestFrames:
+    """The rig's rest world rotations (n, 3, 3) and positions (n, 3)."""
+
+    rotations: FloatArray
+    positions: FloatArray
+
+    @staticmethod
+    def of(model: mujoco.MjModel, index: RigIndex) -> RestFrames:
+        return RestFrames(*rest_frames(model, index))
+
+
+def find_feet(
+    rig: Rig,
+    motion: Motion,
+    joints: list[int],
+    sources: list[int],
+    labels: list[str],
+    up: FloatArray,
+    rest: RestFrames,
+) -> list[Foot]:
+    """The foot handles among the handles (rig ``joints[h]`` following BVH ``sources[h]``), with their skin;
+    ``rest`` the rig's rest frames."""
+    weights: FloatArray | None = None
+    dominant: np.ndarray | None = None
+    if rig.weights is not None:  # the dense (V, n) weights (summed over repeated entries, as SkinWeights.dense)
+        skin = rig.weights
+        flat = np.bincount(skin.vertex * skin.num_joints + skin.joint, skin.weight, skin.num_vertices * skin.num_joints)
+        weights = np.asarray(flat, dtype=np.float64).reshape(skin.num_vertices, skin.num_joints)
+        dominant = np.argmax(weights, axis=1)
+    feet = []
+    for h, (joint, source) in enumerate(zip(joints, sources, strict=True)):
+        if parse_name(motion.names[source])[0] not in FOOT_PARTS:
+            continue
+        below = rig.descendants(joint)
+        vertices = np.zeros((0, 3))
+        foot_weights = np.zeros((0, 0))
+        influences: list[int] = []
+        if weights is not None and dominant is not None:
+            chosen = np.isin(dominant, below)
+            if chosen.any():
+                vertices = rig.vertices[chosen]
+                used = weights[chosen]
+                influences = np.flatnonzero(np.abs(used).sum(axis=0) > 0).tolist()
+                foot_weights = used[:, influences]
+        chain = [joint]
+        while rig.parents[chain[0]] >= 0 and rig.parents[rig.parents[chain[0]]] >= 0:
+            chain.insert(0, int(rig.parents[chain[0]]))
+        foot = Foot(
+            labels[h],
+            h,
+            joint,
+            below,
+            source,
+            bvh_descendants(motion, source),
+            vertices,
+            foot_weights,
+            influences,
+            chain,
+        )
+        foot.rest_lowest = float(foot.lowest(up, rest.rotations[None], rest.positions[None], rest)[0])
+        feet.append(foot)
+    return feet
+
+
+def bvh_descendants(motion: Motion, joint: int) -> list[int]:
+    """BVH joint ``joint`` and every joint below it (parents come before children in a BVH)."""
+    found = [joint]
+    for j in range(joint + 1, motion.num_joints):
+        if int(motion.parents[j]) in found:
+            found.append(j)
+    return found
+
+
+def rest_ground(feet: list[Foot], rest: FloatArray, up: FloatArray) -> float:
+    """The ground: the lowest point of the feet in the rest pose (the rest joints' lowest without feet;
+    ``rest`` the rest joint positions)."""
+    if not feet:
+        return float((rest @ up).min())
+    return min(foot.rest_lowest for foot in feet)
+
+
+def capture_contacts(
+    capture: FloatArray, feet: list[Foot], up: FloatArray, leg: float, fps: float
+) -> tuple[np.ndarray, float]:
+    """(planted (f, T), g_c): the capture's contacts of each foot (:func:`kinrig.retarget.metrics.contact_frames`)
+    and its ground, from its joints ``capture`` (T, J, 3) scaled and turned into the character's frame."""
+    heights = (
+        np.stack([(capture[:, foot.sources] @ up).min(axis=1) for foot in feet])
+        if feet
+        else np.zeros((0, len(capture)))
+    )
+    ground = float(heights.min()) if feet else 0.0
+    planted = np.zeros(heights.shape, dtype=bool)
+    for f, foot in enumerate(feet):
+        speed = metrics.horizontal_speed(capture[:, foot.source], up, fps)
+        planted[f] = metrics.contact_frames(heights[f] - ground, speed, leg, fps)
+    return planted, ground
+
+
+@dataclass
+class Stance:
+    """The feet of one retarget: the rig's ``feet``, the capture's joints ``capture`` (T, J, 3) scaled and turned
+    into the character's frame, its contacts ``planted`` (f, T) and ground ``capture_ground``, the character's
+    ``ground`` (and ``rest_ground``, the feet's lowest point at rest), leg length ``leg``
+    (:func:`kinrig.retarget.metrics.leg_length`) and ``up``."""
+
+    feet: list[Foot]
+    capture: FloatArray
+    planted: np.ndarray
+    capture_ground: float
+    ground: float
+    leg: float
+    up: FloatArray
+    rest: RestFrames
+    rest_ground: float = 0.0  # the feet's lowest point at rest
+
+    @staticmethod
+    def of(
+        rig: Rig,
+        model: mujoco.MjModel,
+        index: RigIndex,
+        motion: Motion,
+        joints: list[int],
+        sources: list[int],
+        labels: list[str],
+        capture: FloatArray,
+        up: FloatArray,
+        fps: float,
+        ground: float | None = None,
+    ) -> Stance:
+        """The stance of handles ``joints`` following BVH ``sources`` (``model``: the rig's, ``index`` its
+        :class:`~kinrig.core.naming.RigIndex`); ``capture`` as for the class."""
+        rest = RestFrames.of(model, index)
+        feet = find_feet(rig, motion, joints, sources, labels, up, rest)
+        feet_rest = rest.positions[[foot.joint for foot in feet]] if feet else rest.positions
+        leg = metrics.leg_length(rest.positions[rig.root], feet_rest, up)
+        if not leg > 0:
+            leg = rig.size(rest.positions)  # a rig whose "feet" are not below its root: its size instead
+        planted, capture_ground = capture_contacts(capture, feet, up, leg, fps)
+        at_rest = rest_ground(feet, rest.positions, up)
+        floor = at_rest if ground is None else float(ground)
+        return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest, at_rest)
+
+
+def foot_geoms(model: mujoco.MjModel, bodies: list[int]) -> list[int]:
+    """The geoms of ``bodies`` and the bodies below them that a foot stands on: the collision geoms
+    (``contype`` or ``conaffinity`` set), else every geom of theirs (planes and height fields left out)."""
+    below = set(bodies)
+    for body in range(model.nbody):  # parents come before children in a compiled model
+        if int(model.body_parentid[body]) in below and body:
+            below.add(body)
+    mine = [g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in below]
+    solid = [g for g in mine if model.geom_type[g] not in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD)]
+    colliding = [g for g in solid if model.geom_contype[g] or model.geom_conaffinity[g]]
+    return colliding or solid
+
+
+def geom_frames(model: mujoco.MjModel, qpos: FloatArray, geoms: list[int]) -> tuple[FloatArray, FloatArray]:
+    """(R (T, g, 3, 3), p (T, g, 3)): the world frames of ``geoms`` in the poses ``qpos`` (T, nq)
+    (``mj_kinematics`` frame by frame, as :func:`world_frames`)."""
+    data = mujoco.MjData(model)
+    rotations = np.empty((len(qpos), len(geoms), 9))
+    positions = np.empty((len(qpos), len(geoms), 3))
+    for k, row in enumerate(qpos):
+        data.qpos[:] = row
+        mujoco.mj_kinematics(model, data)
+        rotations[k] = data.geom_xmat[geoms]
+        positions[k] = data.geom_xpos[geoms]
+    return rotations.reshape(len(qpos), len(geoms), 3, 3), positions
+
+
+def geoms_lowest(
+    model: mujoco.MjModel, geoms: list[int], rotations: FloatArray, positions: FloatArray, up: FloatArray
+) -> FloatArray:
+    """(T,) the lowest point along ``up`` of the geoms ``geoms`` in their world frames (:func:`geom_frames`).
+    With a = Rᵀ up (up in the geom's frame), c = p · up and the geom's sizes s: sphere c − s₀; capsule
+    c − |a_z| s₁ − s₀; cylinder c − |a_z| s₁ − s₀ √(1 − a_z²); box c − Σ|a_i| s_i; ellipsoid
+    c − √(Σ (s_i a_i)²); mesh c + min_v v · a over its vertices (in the geom's frame)."""
+    local = np.einsum("tgji,j->tgi", rotations, up)  # (T, g, 3)
+    centre = positions @ up
+    lowest = np.full(centre.shape, np.inf)
+    for column, geom in enumerate(geoms):
+        kind, size, a, c = model.geom_type[geom], model.geom_size[geom], local[:, column], centre[:, column]
+        if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            lowest[:, column] = c - size[0]
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            lowest[:, column] = c - np.abs(a[:, 2]) * size[1] - size[0]
+        elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            lowest[:, column] = c - np.abs(a[:, 2]) * size[1] - size[0] * np.sqrt(np.maximum(1 - a[:, 2] ** 2, 0))
+        elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+            lowest[:, column] = c - np.abs(a) @ size
+        elif kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+            lowest[:, column] = c - np.linalg.norm(a * size, axis=1)
+        elif kind == mujoco.mjtGeom.mjGEOM_MESH:
+            mesh = int(model.geom_dataid[geom])
+            start, count = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+            vertices = np.asarray(model.mesh_vert[start : start + count], dtype=np.float64)
+            lowest[:, column] = c + (a @ vertices.T).min(axis=1)
+        else:
+            lowest[:, column] = c
+    return np.asarray(lowest.min(axis=1))
