@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 import argparse
+import tempfile
 import textwrap
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from kinrig.core.errors import KinrigError
 from kinrig.ik import METHODS as IK_METHODS
 from kinrig.io.paths import default_bundle
 from kinrig.scene.camera import CAMERAS
+from kinrig.scene.robot import RobotScene
 from kinrig.scene.session import Frame
 from kinrig.skinning import METHODS as SKINNING_METHODS
+
+if TYPE_CHECKING:
+    from kinrig.render.offscreen import RenderSummary
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -37,7 +43,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "  period = 3.0\n",
     )
     parser.add_argument(
-        "character", nargs="?", type=Path, help="skin.config (or its folder) or a MODEL.xml (default: bundled)"
+        "character",
+        nargs="?",
+        type=Path,
+        help="skin.config (or its folder), a MODEL.xml, or a robot's MJCF (its own geoms; --clip or --demo) "
+        "(default: bundled)",
     )
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--script", type=Path, help="animation script (TOML)")
@@ -59,7 +69,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="with --clip CLIP: follow the root's travel (track) or not (fixed); default: track when the clip "
         "moves its root",
     )
-    parser.add_argument("-o", "--output", type=Path, required=True, help="folder for the JPEG frames")
+    parser.add_argument(
+        "-o", "--output", type=Path, required=True, help="folder for the JPEG frames, or OUT.mp4 for the movie alone"
+    )
     parser.add_argument(
         "--handles", help="IK handles: joint ids and vertices v<N>, e.g. 15,19,v1234 (joint ids replace the bundle's)"
     )
@@ -73,19 +85,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.output.suffix.lower() == ".mp4":  # the movie alone: frames in a temporary folder
+        if args.mp4 is not None:
+            raise KinrigError(f"-o {args.output} is the movie already: leave out --mp4")
+        with tempfile.TemporaryDirectory(prefix="kinrig-frames-") as folder:
+            return _run(args, Path(folder), args.output)
+    return _run(args, args.output, args.mp4)
+
+
+def _run(args: argparse.Namespace, output: Path, mp4: Path | None) -> int:
     from kinrig.io.clip import ClipRecorder, read_clip
     from kinrig.render.offscreen import render_animation, render_clip
-    from kinrig.scene.character import load_character
+    from kinrig.scene.character import load_scene
     from kinrig.scene.script import demo_script, limb_lengths, load_script
 
     if not (args.script or args.demo or args.clip):
         raise KinrigError("give --script FILE.toml, --demo or --clip CLIP")
-    character = load_character(args.character or default_bundle(), handles=args.handles)
+    character = load_scene(args.character or default_bundle(), handles=args.handles)
+    if isinstance(character, RobotScene):
+        return _run_robot(args, character, output, mp4)
     options = dict(
         skinning=args.skinning,
         side_by_side=args.side_by_side,
         skeleton=args.skeleton,
-        mp4=args.mp4,
+        mp4=mp4,
         show_progress=not args.no_progress,
     )
     if args.side_by_side_source and (args.script or args.demo or not args.clip):
@@ -101,10 +124,10 @@ def run(args: argparse.Namespace) -> int:
 
             source = SourceSkeleton.from_clip(clip, read_bvh(args.side_by_side_source))
             beside = (source.at, source.parents)
-        summary = render_clip(character, clip, args.output, beside=beside, camera=args.camera, **options)
+        summary = render_clip(character, clip, output, beside=beside, camera=args.camera, **options)
         print(
             f"wrote {summary.frames} frames {summary.size[0]}x{summary.size[1]} of {args.clip} to "
-            f"{summary.directory}/{f', {summary.mp4}' if summary.mp4 else ''} in {summary.seconds:.1f} s"
+            f"{_written(args, summary)} in {summary.seconds:.1f} s"
         )
         return 0
     if args.demo:
@@ -119,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
     summary = render_animation(
         character,
         script,
-        args.output,
+        output,
         ik_method=args.ik,
         on_frame=record,
         **options,
@@ -128,11 +151,45 @@ def run(args: argparse.Namespace) -> int:
         made = "kinrig render --demo" if args.demo else f"kinrig render --script {args.script}"
         clip = recorder.clip(character=character.source, metadata=[f"made by: {made}"])
         replace(clip, fps=float(script.fps)).write(args.clip)
-    movie = f", {summary.mp4}" if summary.mp4 else ""
-    movie += f", clip {args.clip}" if args.clip else ""
+    movie = f", clip {args.clip}" if args.clip else ""
     print(
-        f"wrote {summary.frames} frames {summary.size[0]}x{summary.size[1]} to {summary.directory}/{movie} "
+        f"wrote {summary.frames} frames {summary.size[0]}x{summary.size[1]} to {_written(args, summary)}{movie} "
         f"in {summary.seconds:.1f} s ({summary.frames / max(summary.seconds, 1e-9):.1f} frames/s, "
         f"{summary.backend}); largest handle error {summary.max_error:.3g}"
     )
     return 0
+
+
+def _run_robot(args: argparse.Namespace, scene: RobotScene, output: Path, mp4: Path | None) -> int:
+    """``render ROBOT.xml --clip CLIP | --demo [--clip OUT.csv]``: the robot's own geoms, no IK, no skin."""
+    from kinrig.io.clip import read_clip
+    from kinrig.render.offscreen import render_robot_clip
+    from kinrig.scene.robot import demo_clip
+
+    if args.script:
+        raise KinrigError(f"{scene.source}: a robot plays --clip CLIP or --demo (scripts move a rig's IK handles)")
+    for flag, given in (("--side-by-side", args.side_by_side), ("--skeleton", args.skeleton)):
+        if given:
+            raise KinrigError(f"{flag} needs a skinned character; {scene.source} is a robot")
+    if args.side_by_side_source:
+        raise KinrigError(f"--side-by-side-source needs a skinned character; {scene.source} is a robot")
+    if args.demo:
+        clip = demo_clip(scene)
+        if args.clip:
+            clip.write(args.clip)
+    else:
+        clip = read_clip(args.clip, scene.model)
+    summary = render_robot_clip(scene, clip, output, mp4=mp4, camera=args.camera, show_progress=not args.no_progress)
+    what = "the robot's demo" if args.demo else str(args.clip)
+    print(
+        f"wrote {summary.frames} frames {summary.size[0]}x{summary.size[1]} of {what} on {scene.source} to "
+        f"{_written(args, summary)} in {summary.seconds:.1f} s"
+    )
+    return 0
+
+
+def _written(args: argparse.Namespace, summary: RenderSummary) -> str:
+    """Where the frames (and the movie) went: ``-o OUT.mp4`` is the movie alone."""
+    if args.output.suffix.lower() == ".mp4":
+        return str(args.output)
+    return f"{summary.directory}/" + (f", {summary.mp4}" if summary.mp4 else "")

@@ -15,6 +15,7 @@ missing file, an XML syntax error, an unknown attribute, a missing mesh, a model
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -94,13 +95,17 @@ def mujoco_message(err: BaseException) -> str:
     return "; ".join(lines) or type(err).__name__
 
 
-def compile_robot(path: str | Path) -> mujoco.MjModel:
-    """``MjSpec.from_file(path).compile()``; a missing file or MuJoCo's complaint as one InputError line."""
+def compile_robot(path: str | Path, edit: Callable[[mujoco.MjSpec], None] | None = None) -> mujoco.MjModel:
+    """``MjSpec.from_file(path).compile()``; a missing file or MuJoCo's complaint as one InputError line.
+
+    ``edit`` changes the spec before it is compiled (what kinrig adds at load time; the file is not touched)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "no such file" if not path.exists() else "not a file")
     try:
         spec = mujoco.MjSpec.from_file(str(path))
+        if edit is not None:
+            edit(spec)
         return spec.compile()
     except (ValueError, mujoco.FatalError) as err:
         raise InputError(path, f"MuJoCo cannot load it: {mujoco_message(err)}") from None

@@ -32,6 +32,7 @@ from kinrig.io.progress import progress
 from kinrig.scene.camera import clip_track
 from kinrig.scene.character import Character
 from kinrig.scene.display import SkeletonStyle, SkinDisplay, default_camera
+from kinrig.scene.robot import RobotScene
 from kinrig.scene.script import FPS, MAX_FRAMES, Script
 from kinrig.scene.session import Frame, Session
 from kinrig.scene.stage import show_vertex_targets, upright_turn
@@ -415,3 +416,55 @@ def render_clip(
         encode_mp4(directory, FPS, movie)
     width = 2 * WIDTH if side_by_side else WIDTH
     return RenderSummary(frames, directory, elapsed, renderer.offscreen.backend, (width, HEIGHT), 0.0, movie)
+
+
+def render_robot_clip(
+    scene: RobotScene,
+    clip: Clip,
+    directory: str | Path,
+    *,
+    mp4: str | Path | None = None,
+    show_progress: bool = True,
+    backend: str | None = None,
+    camera: str | None = None,
+) -> RenderSummary:
+    """Render ``clip`` on a robot (:mod:`~kinrig.scene.robot`: its own geoms and meshes, no skin) resampled to
+    15 fps into ``directory``, as :func:`render_clip` renders a character; ``camera`` as there."""
+    frames_clip = clip.resample(FPS)
+    frames = frames_clip.num_frames
+    if frames > MAX_FRAMES:
+        raise KinrigError(
+            f"the clip has {frames} frames at {FPS} fps ({clip.duration:.1f} s); the course's format allows "
+            f"{MAX_FRAMES} ({MAX_FRAMES / FPS:.0f} s)"
+        )
+    if mp4 is not None and shutil.which("ffmpeg") is None:
+        raise KinrigError("--mp4 needs ffmpeg on PATH (Debian: apt-get install ffmpeg)")
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    model = scene.model
+    data = scene.new_data()
+    poses = scene.poses(frames_clip)
+    view = scene.camera(WIDTH / HEIGHT)
+    track = clip_track(clip, np.eye(3), scene.root_position(), scene.size(), camera)
+    lookat = view.lookat.copy()
+    offscreen = Offscreen(model, WIDTH, HEIGHT, backend)
+    offscreen.option = mujoco.MjvOption()  # MuJoCo's default geom groups (the robot's own), no sites
+    offscreen.option.sitegroup[:] = 0
+    viewport = mujoco.MjrRect(0, 0, WIDTH, HEIGHT)
+    start = time.perf_counter()
+    try:
+        for number in progress(range(frames), frames, f"rendering {directory}", enabled=show_progress):
+            if track is not None:
+                view.lookat[:] = lookat + track.offset(float(frames_clip.times[number]))
+            data.qpos[:] = poses[number]
+            mujoco.mj_kinematics(model, data)
+            offscreen.draw(data, view, viewport)
+            save_image(offscreen.read(), directory / FRAME_NAME.format(number))
+    finally:
+        offscreen.close()
+    remove_stale_frames(directory, frames)
+    elapsed = time.perf_counter() - start
+    movie = Path(mp4) if mp4 is not None else None
+    if movie is not None:
+        encode_mp4(directory, FPS, movie)
+    return RenderSummary(frames, directory, elapsed, offscreen.backend, (WIDTH, HEIGHT), 0.0, movie)

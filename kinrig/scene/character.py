@@ -1,6 +1,7 @@
 """Load what the viewer and the renderer show: a compiled model, its rig and skinning weights.
 
-Input is a bundle (``skin.config`` or its folder) or a MODEL.xml written by ``kinrig convert``.
+Input is a bundle (``skin.config`` or its folder) or a MODEL.xml written by ``kinrig convert``;
+:func:`load_scene` also takes a robot's MJCF (:mod:`~kinrig.scene.robot`): the one place that tells them apart.
 
 - A bundle is built with :func:`kinrig.core.mjcf.build_spec`; joint handles (``--handles``,
   :mod:`~kinrig.scene.handles`) replace the bundle's ``*IKJointIDs`` before the model is built, because the
@@ -28,12 +29,13 @@ import numpy as np
 from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import BundleWarning, KinrigError
 from kinrig.core.mjcf import build_spec
-from kinrig.core.naming import RigIndex
+from kinrig.core.naming import JOINTS_TEXT, RigIndex
 from kinrig.core.pose import reset_to_rest
 from kinrig.core.rig import Rig
 from kinrig.io.bundle import load_bundle
 from kinrig.scene.display import mesh_world_vertices
 from kinrig.scene.handles import HandleChoice, parse_handles
+from kinrig.scene.robot import RobotScene, load_robot_scene
 from kinrig.scene.stage import (
     add_backdrop,
     add_display_skin,
@@ -143,6 +145,31 @@ def load_character(
         rig.weights = cached_weights(rig, bundle_files(config), verbose)
     spec, _ = build_spec(rig)
     return _staged(spec, rig, config, choice.vertices)
+
+
+def is_robot_file(path: str | Path) -> bool:
+    """A ``.xml`` that is not a kinrig model (none of its custom texts ``kinrig_joints``, no body ``joint_0``):
+    a user's robot MJCF. A file MuJoCo cannot parse counts as one (the robot loader says what is wrong)."""
+    path = Path(path)
+    if path.suffix.lower() != ".xml" or not path.is_file():
+        return False
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except ValueError:
+        return True
+    return not (any(text.name == JOINTS_TEXT for text in spec.texts) or spec.body("joint_0") is not None)
+
+
+def load_scene(
+    path: str | Path, handles: HandleChoice | list[int] | str | None = None, verbose: bool = True
+) -> Character | RobotScene:
+    """What ``view``, ``render`` and ``export`` show: a robot MJCF (:func:`is_robot_file`) as a
+    :class:`~kinrig.scene.robot.RobotScene`, anything else as :func:`load_character` loads it."""
+    if is_robot_file(path):
+        if handles is not None:
+            raise KinrigError(f"{path}: --handles is not supported on a robot model here")
+        return load_robot_scene(path)
+    return load_character(path, handles, verbose)
 
 
 def _choice(handles: HandleChoice | list[int] | str | None, rig: Rig) -> HandleChoice:

@@ -192,20 +192,29 @@ CAMERA_ELEVATION = -10.0
 FRAME_MARGIN = 1.05
 
 
-def default_camera(model: mujoco.MjModel, vertices: FloatArray, aspect: float = 4.0 / 3.0) -> mujoco.MjvCamera:
-    """A free camera looking at the centre of ``vertices``' bounding box, far enough to fit it:
+def default_camera(
+    model: mujoco.MjModel, vertices: FloatArray, aspect: float = 4.0 / 3.0, azimuth: float = CAMERA_AZIMUTH
+) -> mujoco.MjvCamera:
+    """A free camera at ``azimuth`` (degrees; 90 looks along +y) looking at the centre of ``vertices``' bounding
+    box, far enough to fit it:
 
-    d = margin · max(h/2, (w/2)/aspect) / tan(fovy/2) + depth/2   (w, h, depth: box extents seen from the front).
+    d = margin · max(h/2, (w/2)/aspect) / tan(fovy/2) + depth/2,
+
+    h the box's height (z), w and depth its extents across and along the view: w = |eₓ sin a| + |e_y cos a|,
+    depth = |eₓ cos a| + |e_y sin a| (a = azimuth).
     """
     low, high = vertices.min(axis=0), vertices.max(axis=0)
     extent = high - low
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
     camera.lookat[:] = 0.5 * (low + high)
-    camera.azimuth, camera.elevation = CAMERA_AZIMUTH, CAMERA_ELEVATION
+    camera.azimuth, camera.elevation = azimuth, CAMERA_ELEVATION
+    sin, cos = np.round([np.sin(np.radians(azimuth)), np.cos(np.radians(azimuth))], 15)  # exact at 90°, 180°
+    across = abs(extent[0] * sin) + abs(extent[1] * cos)
+    along = abs(extent[0] * cos) + abs(extent[1] * sin)
     half_fovy = np.radians(model.vis.global_.fovy) / 2.0
-    fit = max(extent[2] / 2.0, extent[0] / 2.0 / aspect) / np.tan(half_fovy)
-    camera.distance = FRAME_MARGIN * fit + extent[1] / 2.0
+    fit = max(extent[2] / 2.0, across / 2.0 / aspect) / np.tan(half_fovy)
+    camera.distance = FRAME_MARGIN * fit + along / 2.0
     return camera
 
 

@@ -1,0 +1,160 @@
+"""Robots on screen: ``kinrig render ROBOT.xml`` draws the robot's own geoms and meshes (offscreen, real EGL),
+posed by a clip of its own joints; the staging (floor, light, fallback geoms) and the demo clip."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from PIL import Image
+
+from kinrig.cli import main
+from kinrig.io.clip import Clip, clip_from_poses, read_clip
+from kinrig.render.offscreen import Offscreen, render_robot_clip
+from kinrig.scene.character import is_robot_file, load_scene
+from kinrig.scene.robot import DEMO_PERIOD, FLOOR, RobotScene, demo_clip, drawn_geoms, load_robot_scene
+
+ROBOTS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "robots"
+PATHS = {
+    "op3": ROBOTS / "op3" / "op3.xml",
+    "toddlerbot": ROBOTS / "toddlerbot" / "toddy_mocap.xml",
+    "gym_humanoid": ROBOTS / "gym_humanoid" / "humanoid.xml",
+}
+pytestmark = pytest.mark.skipif(not PATHS["gym_humanoid"].exists(), reason="shared robot models not present")
+#: A pixel shows something when a channel differs from the empty scene's by more than this (JPEG noise: ~10).
+THRESHOLD = 20
+
+
+@pytest.fixture(autouse=True)
+def _egl(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("MUJOCO_GL", os.environ.get("MUJOCO_GL", "egl"))
+
+
+def two_frame_clip(scene: RobotScene) -> Clip:
+    """Two frames 1/15 s apart: the demo's pose at t = 0 and half a period later (every hinge moved)."""
+    demo = demo_clip(scene)
+    half = int(round(DEMO_PERIOD / 2 * 15))
+    rows = demo.qpos[[0, half]]
+    return clip_from_poses(scene.model, [0.0, 1.0 / 15.0], rows, dofs=demo.dofs, character=scene.source, fps=15.0)
+
+
+def empty_frame(scene: RobotScene, folder: Path) -> np.ndarray:
+    """The same scene with the robot's drawn geoms made transparent: floor and sky only."""
+    model = scene.model
+    drawn = drawn_geoms(model)
+    saved, matid = model.geom_rgba.copy(), model.geom_matid.copy()
+    model.geom_rgba[drawn, 3] = 0.0
+    model.geom_matid[drawn] = -1
+    try:
+        clip = clip_from_poses(model, [0.0], scene.robot.posture[None], dofs=[], fps=15.0)
+        render_robot_clip(scene, clip, folder, show_progress=False)
+    finally:
+        model.geom_rgba[:] = saved
+        model.geom_matid[:] = matid
+    return np.asarray(Image.open(folder / "000.jpg"), dtype=np.int16)
+
+
+def robot_pixels(scene: RobotScene, qpos: np.ndarray) -> np.ndarray:
+    """(600, 800) bool: where MuJoCo's segmentation rendering (same camera, same pose) puts the robot's geoms."""
+    model = scene.model
+    data = scene.new_data()
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    offscreen = Offscreen(model, 800, 600)
+    try:
+        offscreen.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 1
+        offscreen.scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1
+        offscreen.draw(data, scene.camera(800 / 600), mujoco.MjrRect(0, 0, 800, 600))
+        rgb = offscreen.read().astype(np.int64)
+        ngeom = offscreen.scene.ngeom
+        objects = np.array([(g.objtype, g.objid) for g in offscreen.scene.geoms[:ngeom]] + [(-1, -1)])
+    finally:
+        offscreen.close()
+    segment = rgb[..., 0] + 256 * rgb[..., 1] + 65536 * rgb[..., 2] - 1  # the scene geom's index; -1: none
+    found = objects[np.where((segment >= 0) & (segment < ngeom), segment, ngeom)]
+    return (found[..., 0] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(found[..., 1], drawn_geoms(model))
+
+
+@pytest.mark.parametrize("name", sorted(PATHS))
+def test_render_draws_the_robot_moving_and_in_frame(name: str, tmp_path: Path) -> None:
+    path = PATHS[name]
+    scene = load_robot_scene(path)
+    clip = two_frame_clip(scene)
+    clip.write(tmp_path / "clip.csv")
+    assert read_clip(tmp_path / "clip.csv", scene.model).dofs == clip.dofs  # the robot's own joint names
+    argv = ["render", str(path), "--clip", str(tmp_path / "clip.csv"), "-o", str(tmp_path / "f"), "--no-progress"]
+    assert main(argv) == 0
+    empty = empty_frame(scene, tmp_path / "empty")
+    masks = [robot_pixels(scene, qpos) for qpos in scene.poses(clip)]
+    height, width = masks[0].shape
+    for k, mask in enumerate(masks):
+        assert mask.mean() > 0.02, f"{name}: the robot covers {mask.mean():.3%} of the frame"
+        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+        # in frame: clear of every edge, and tall (the camera frames the robot's height)
+        assert rows[0] > 5 and rows[-1] < height - 6 and cols[0] > 5 and cols[-1] < width - 6, name
+        assert rows[-1] - rows[0] > 0.5 * height, name
+        # the JPEG shows it: where the robot is, the frame differs from the empty scene
+        frame = np.asarray(Image.open(tmp_path / "f" / f"{k:03d}.jpg"), dtype=np.int16)
+        changed = np.abs(frame - empty).max(axis=2) > THRESHOLD
+        assert changed[mask].mean() > 0.6, f"{name}: frame {k} shows {changed[mask].mean():.1%} of the robot"
+    moved = (masks[0] ^ masks[1]).sum() / (masks[0] | masks[1]).sum()
+    assert moved > 0.1, f"{name}: only {moved:.1%} of the silhouette changed between the two frames"
+
+
+def test_staging_adds_a_floor_under_the_feet_and_draws_bodies_without_visual_geoms() -> None:
+    scene = load_robot_scene(PATHS["op3"])  # no floor, no visual geoms on its torso and thighs
+    model = scene.model
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR)
+    assert floor >= 0 and model.geom_pos[floor, 2] == pytest.approx(scene.low[2])
+    drawn_bodies = set(model.geom_bodyid[drawn_geoms(model)].tolist())
+    assert set(range(1, model.nbody)) <= drawn_bodies  # every body is drawn (the torso by its collision meshes)
+    gym = load_robot_scene(PATHS["gym_humanoid"])  # has its own floor and light: nothing added
+    assert mujoco.mj_name2id(gym.model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR) < 0
+    assert gym.model.nlight == 1
+
+
+@pytest.mark.parametrize("name", sorted(PATHS))
+def test_the_demo_clip_moves_every_named_hinge_inside_its_range(name: str) -> None:
+    scene = load_robot_scene(PATHS[name])
+    clip = demo_clip(scene)
+    hinges = {j.name: j for j in scene.robot.joints}
+    assert len(clip.dofs) == len(hinges)
+    for column, dof in enumerate(clip.dofs):
+        angles = clip.qpos[:, clip.addresses[column]]
+        assert np.ptp(angles) > np.radians(5.0), dof
+        limits = hinges[dof].range
+        if limits is not None:
+            assert limits[0] <= angles.min() and angles.max() <= limits[1], dof
+
+
+def test_the_loader_tells_robots_from_kinrig_models(tmp_path: Path) -> None:
+    assert is_robot_file(PATHS["op3"])
+    assert not is_robot_file(Path(__file__).resolve().parents[1] / "models" / "critter.xml")
+    assert isinstance(load_scene(PATHS["gym_humanoid"]), RobotScene)
+    broken = tmp_path / "broken.xml"
+    broken.write_text("<mujoco><worldbody><body><geom size='x'/></body></worldbody></mujoco>")
+    assert is_robot_file(broken)
+
+
+def test_render_of_a_broken_robot_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    broken = tmp_path / "robot.xml"
+    broken.write_text("<mujoco><worldbody><body><joint type='hinge'/><geom size='0.1' bogus='1'/></body>")
+    assert main(["render", str(broken), "--demo", "-o", str(tmp_path / "out"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(broken) in err[0], err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.skipif(shutil.which("ffmpeg") is None, reason="needs ffmpeg")
+def test_render_writes_the_movie_alone_with_an_mp4_output(tmp_path: Path) -> None:
+    movie = tmp_path / "demo.mp4"
+    clip = two_frame_clip(load_robot_scene(PATHS["gym_humanoid"]))
+    clip.write(tmp_path / "c.csv")
+    argv = ["render", str(PATHS["gym_humanoid"]), "--clip", str(tmp_path / "c.csv"), "-o", str(movie)]
+    assert main([*argv, "--no-progress"]) == 0
+    assert movie.read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.csv", "demo.mp4"]  # no frames left behind
