@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import textwrap
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,6 +14,9 @@ from kinrig.core.errors import InputError, KinrigError
 from kinrig.core.rig import Rig
 from kinrig.io.atomic import write_text_atomic
 from kinrig.io.textfile import read_text
+
+if TYPE_CHECKING:
+    from kinrig.scene.robot import RobotScene
 
 FORMATS = (".glb", ".gltf", ".bvh")
 #: Frame rate of a BVH of a clip without one (BVH frames are evenly spaced).
@@ -44,7 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "character",
         nargs="?",
         type=Path,
-        help="skin.config (or its folder) or a MODEL.xml (default: the clip's character, else the bundled one)",
+        help="skin.config (or its folder), a MODEL.xml, or a robot's MJCF (glTF of its rigid parts, one node per "
+        "body) (default: the clip's character, else the bundled one)",
     )
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--clip", type=Path, help="clip to export as the animation (kinrig's clip CSV)")
@@ -92,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
     from kinrig.io.clip import clip_character, read_clip
     from kinrig.io.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
     from kinrig.io.paths import default_bundle
-    from kinrig.scene.character import load_character
+    from kinrig.scene.character import load_scene
+    from kinrig.scene.robot import RobotScene
     from kinrig.scene.stage import upright_turn
 
     outputs: list[Path] = args.output
@@ -101,7 +107,9 @@ def run(args: argparse.Namespace) -> int:
             raise KinrigError(f"-o {output}: the file must end in {', '.join(FORMATS)}")
     named = clip_character(args.clip) if args.clip is not None and args.character is None else None
     source = args.character or named or default_bundle()
-    character = load_character(source)
+    character = load_scene(source)
+    if isinstance(character, RobotScene):
+        return _export_robot(args, character)
     rig = character.rig
     turn = Z_UP_TO_Y_UP @ upright_turn(rig.vertices)[0]
     clip = read_clip(args.clip, character.model) if args.clip is not None else None
@@ -128,4 +136,32 @@ def run(args: argparse.Namespace) -> int:
             what = f"{clip.num_frames} frames ({clip.duration:.2f} s) of {args.clip}"
         mesh = "" if output.suffix.lower() == ".bvh" else f"{rig.vertices.shape[0]:,} vertices, "
         print(f"wrote {output}: {mesh}{rig.num_joints} joints, {what}; {size / 1e6:.2f} MB")
+    return 0
+
+
+def _export_robot(args: argparse.Namespace, scene: RobotScene) -> int:
+    """``export ROBOT.xml [--clip CLIP] -o OUT.glb``: rigid parts, one node per body (:mod:`kinrig.io.gltf_robot`)."""
+    from kinrig.io.clip import read_clip
+    from kinrig.io.gltf import write_gltf
+    from kinrig.io.gltf_robot import robot_gltf_document
+    from kinrig.scene.robot import drawn_geoms
+
+    if args.pose is not None:
+        raise KinrigError(f"--pose reads a rig's Euler angles; for {scene.source} give --clip CLIP")
+    outputs: list[Path] = args.output
+    for output in outputs:
+        if output.suffix.lower() == ".bvh":
+            raise KinrigError(f"-o {output}: a robot is exported as glTF (.glb or .gltf)")
+    clip = read_clip(args.clip, scene.model) if args.clip is not None else None
+    geoms = drawn_geoms(scene.model)
+    name = scene.source.stem
+    if clip is None:
+        document, binary = robot_gltf_document(scene.model, scene.robot.posture, geoms, name=name)
+        what = f"the posture ({scene.robot.posture_name})"
+    else:
+        document, binary = robot_gltf_document(scene.model, scene.poses(clip), geoms, times=clip.times, name=name)
+        what = f"{clip.num_frames} frames ({clip.duration:.2f} s) of {args.clip}"
+    for output in outputs:
+        size = write_gltf(output, document, binary)
+        print(f"wrote {output}: {scene.model.nbody - 1} bodies, {len(geoms)} geoms, {what}; {size / 1e6:.2f} MB")
     return 0
