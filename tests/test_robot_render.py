@@ -58,17 +58,21 @@ def empty_frame(scene: RobotScene, folder: Path) -> np.ndarray:
     return np.asarray(Image.open(folder / "000.jpg"), dtype=np.int16)
 
 
-def robot_pixels(scene: RobotScene, qpos: np.ndarray) -> np.ndarray:
-    """(600, 800) bool: where MuJoCo's segmentation rendering (same camera, same pose) puts the robot's geoms."""
+def robot_pixels(
+    scene: RobotScene, qpos: np.ndarray, camera: mujoco.MjvCamera | None = None, size: tuple[int, int] = (800, 600)
+) -> np.ndarray:
+    """(height, width) bool: where MuJoCo's segmentation rendering puts the robot's geoms in pose ``qpos`` seen
+    by ``camera`` (default: the scene's, as the renderer uses it)."""
     model = scene.model
     data = scene.new_data()
     data.qpos[:] = qpos
     mujoco.mj_kinematics(model, data)
-    offscreen = Offscreen(model, 800, 600)
+    width, height = size
+    offscreen = Offscreen(model, width, height)
     try:
         offscreen.scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 1
         offscreen.scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 1
-        offscreen.draw(data, scene.camera(800 / 600), mujoco.MjrRect(0, 0, 800, 600))
+        offscreen.draw(data, camera or scene.camera(width / height), mujoco.MjrRect(0, 0, width, height))
         rgb = offscreen.read().astype(np.int64)
         ngeom = offscreen.scene.ngeom
         objects = np.array([(g.objtype, g.objid) for g in offscreen.scene.geoms[:ngeom]] + [(-1, -1)])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import textwrap
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from kinrig.commands import puppet_config_argument
 from kinrig.core.errors import KinrigError
@@ -13,6 +14,9 @@ from kinrig.io.paths import default_bundle
 from kinrig.scene.camera import CAMERAS
 from kinrig.skinning import METHODS as SKINNING_METHODS
 from kinrig.viewer.keys import GESTURES, keys_help
+
+if TYPE_CHECKING:
+    from kinrig.scene.robot import RobotScene
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -46,7 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "character",
         nargs="?",
         type=Path,
-        help="skin.config (or its folder) or a MODEL.xml from 'kinrig convert' (default: the bundled character)",
+        help="skin.config (or its folder), a MODEL.xml from 'kinrig convert', or a robot's MJCF (shown with its own "
+        "geoms, posed by --clip) (default: the bundled character)",
     )
     parser.add_argument(
         "--handles",
@@ -96,7 +101,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kinrig.scene.character import load_character
+    from kinrig.scene.character import load_scene
+    from kinrig.scene.robot import RobotScene
     from kinrig.viewer.app import ViewerOptions, require_display, view
 
     if args.camera and not args.clip:
@@ -112,7 +118,9 @@ def run(args: argparse.Namespace) -> int:
         from kinrig.io.clip import clip_character
 
         character_path = clip_character(args.clip)  # the character the clip was made for, if it still exists
-    character = load_character(character_path or default_bundle(), handles=args.handles)
+    character = load_scene(character_path or default_bundle(), handles=args.handles)
+    if isinstance(character, RobotScene):
+        return _view_robot(args, character)
     options = ViewerOptions(
         puppet=args.puppet,
         from_puppet=args.from_puppet,
@@ -128,3 +136,23 @@ def run(args: argparse.Namespace) -> int:
         show_ui=args.ui,
     )
     return view(character, options)
+
+
+def _view_robot(args: argparse.Namespace, scene: RobotScene) -> int:
+    """``view ROBOT.xml [--clip CLIP]``: the robot's own geoms, its posture or the clip on a loop."""
+    from kinrig.io.clip import read_clip
+    from kinrig.viewer.robot import view_robot
+
+    for flag, given in (("--puppet", args.puppet), ("--from-puppet", args.from_puppet), ("--record", args.record)):
+        if given is not None:
+            raise KinrigError(f"{flag} is not supported on a robot model yet ({scene.source})")
+    clip = read_clip(args.clip, scene.model) if args.clip is not None else None
+    return view_robot(
+        scene,
+        clip,
+        camera=args.camera,
+        state_file=args.state_file,
+        output_dir=args.output_dir,
+        quit_after=args.quit_after,
+        show_ui=args.ui,
+    )

@@ -3,7 +3,7 @@
 :func:`load_robot_scene` reads the file as :func:`kinrig.io.robot.load_robot` does (through ``MjSpec``; the file
 on disk is never edited) and stages it at load time:
 
-- the offscreen buffer at least 800x600 (the renderer's frames);
+- the offscreen buffer at least kinrig's models' (:data:`~kinrig.core.mjcf.OFFSCREEN_SIZE`);
 - kinrig's gradient sky (:func:`~kinrig.scene.stage.add_backdrop`) unless the model has a skybox;
 - a light from above unless the model has one; kinrig's headlight (:data:`HEADLIGHT`, as its own models have)
   unless the file sets its own (MuJoCo's default is dim: dark robots vanish on the floor);
@@ -39,6 +39,7 @@ import mujoco
 import numpy as np
 
 from kinrig.core.arrays import FloatArray, IntArray
+from kinrig.core.mjcf import OFFSCREEN_SIZE
 from kinrig.io.clip import Clip, clip_from_poses
 from kinrig.io.robot import Robot, compile_robot, describe
 from kinrig.scene.display import default_camera
@@ -50,8 +51,6 @@ ROBOT_AZIMUTH = 150.0
 DRAWN_GROUPS = (0, 1, 2)
 #: Where a body's geoms go when it has none in :data:`DRAWN_GROUPS` (module docstring).
 FALLBACK_GROUP = 2
-#: Offscreen buffer the renderer needs (width, height).
-OFFSCREEN = (800, 600)
 FLOOR = "kinrig_floor"
 #: Floor checker square, as a fraction of the robot's size.
 FLOOR_SQUARE = 0.25
@@ -158,8 +157,8 @@ def geom_box(model: mujoco.MjModel, data: mujoco.MjData, geoms: IntArray) -> tup
 
 def _stage(spec: mujoco.MjSpec) -> None:
     """What the scene adds to the spec (module docstring); the floor's height and squares are set once compiled."""
-    spec.visual.global_.offwidth = max(int(spec.visual.global_.offwidth), OFFSCREEN[0])
-    spec.visual.global_.offheight = max(int(spec.visual.global_.offheight), OFFSCREEN[1])
+    spec.visual.global_.offwidth = max(int(spec.visual.global_.offwidth), OFFSCREEN_SIZE[0])
+    spec.visual.global_.offheight = max(int(spec.visual.global_.offheight), OFFSCREEN_SIZE[1])
     add_backdrop(spec)
     light = spec.visual.headlight
     if np.allclose([light.ambient, light.diffuse, light.specular], MUJOCO_HEADLIGHT):
