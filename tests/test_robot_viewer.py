@@ -96,7 +96,11 @@ def test_the_viewer_shows_the_robot_playing_its_clip(
         # Keypad + steps to the next frame: on a frame exactly (paused between two, the first step lands on one)
         app.xdo("key", "--window", app.window, "KP_Add")
         frame = (paused["clip"]["frame"] + 1 + step) % 4
-        state = app.state_when(lambda s, f=frame: s["clip"]["frame"] == f and np.allclose(s["qpos"], clip.qpos[f]))
+
+        def on_frame(s: dict, f: int = frame) -> bool:
+            return bool(s["clip"]["frame"] == f and np.allclose(s["qpos"], clip.qpos[f]))
+
+        state = app.state_when(on_frame)
         assert state["clip"]["frame"] == frame and np.allclose(state["qpos"], clip.qpos[frame], atol=1e-9)
         robots.append(robot_on_view(scene, state["qpos"], state))
         assert robots[-1].mean() > 0.01, f"{name}: offscreen the robot covers {robots[-1].mean():.2%}"
