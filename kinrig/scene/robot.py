@@ -19,9 +19,9 @@ at them from the front at azimuth :data:`ROBOT_AZIMUTH`, framing the box of thei
 
 Clips (:mod:`kinrig.io.clip`) name the robot's hinges by their own names. A pose of a clip is the robot's
 posture (:attr:`~kinrig.io.robot.Robot.posture`) with the clip's DOFs written in; root columns
-(``root_tx, root_ty, root_tz``) are the free root joint's position (world frame, model units); its orientation
-stays the posture's. :func:`demo_clip` is the robot's demo motion (``render --demo``, ``view --demo``): every hinge
-a sinusoid inside its range,
+(``root_tx, root_ty, root_tz``) are the free root joint's position (world frame, model units; ignored for a fixed
+base); its orientation stays the posture's. :func:`demo_clip` is the robot's demo motion (``render --demo``):
+every hinge a sinusoid inside its range,
 
     q_j(t) = c_j + A_j sin(2π t / P + 2π j / n),   A_j = min(A, 0.45 (hi_j − lo_j)),
     c_j = clamp(p_j, lo_j + A_j, hi_j − A_j),
