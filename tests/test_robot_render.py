@@ -162,3 +162,32 @@ def test_render_writes_the_movie_alone_with_an_mp4_output(tmp_path: Path) -> Non
     assert main([*argv, "--no-progress"]) == 0
     assert movie.read_bytes()[4:8] == b"ftyp"  # an MP4 container
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.csv", "demo.mp4"]  # no frames left behind
+
+
+def test_render_demo_writes_its_clip_which_export_then_finds_the_robot_by(tmp_path: Path) -> None:
+    path = PATHS["gym_humanoid"]
+    clip_path, frames = tmp_path / "demo.csv", tmp_path / "frames"
+    assert main(["render", str(path), "--demo", "--clip", str(clip_path), "-o", str(frames), "--no-progress"]) == 0
+    scene = load_robot_scene(path)
+    clip = read_clip(clip_path, scene.model)
+    assert len(list(frames.glob("*.jpg"))) == clip.num_frames == 91
+    assert set(clip.dofs) == {j.name for j in scene.robot.joints}
+    # the clip names its robot: export finds it without being told
+    assert main(["export", "--clip", str(clip_path), "-o", str(tmp_path / "demo.glb")]) == 0
+    assert (tmp_path / "demo.glb").read_bytes()[:4] == b"glTF"
+
+
+@pytest.mark.parametrize("command", ["render", "export"])
+def test_a_broken_robot_file_is_one_line_and_nothing_is_written(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = PATHS["gym_humanoid"].read_text()
+    for k, broken in enumerate([text[: len(text) // 2], text.replace('type="hinge"', 'type="hinge" bogus="1"', 1)]):
+        path = tmp_path / f"broken{k}.xml"
+        path.write_text(broken)
+        out = tmp_path / ("out" if command == "render" else "out.glb")
+        argv = [command, str(path), "-o", str(out)] + (["--demo", "--no-progress"] if command == "render" else [])
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(path) in err[0], err
+        assert not out.exists()
