@@ -36,7 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "glTF is y-up: z-up characters are turned (-90 degrees about x) as kinrig's viewer stands them. "
             "Without --clip the nodes hold the rest pose, or the pose of --pose. -o OUT.bvh writes the skeleton "
             "and the clip as BVH (each joint's channels in its rotate order, the joint orient folded in; a clip "
-            "without a frame rate is resampled to 30 fps).",
+            "without a frame rate is resampled to 30 fps). A robot's MJCF is written as rigid parts: one node per body "
+            "(the body tree), each drawn geom a mesh, --clip as the nodes' animation.",
             width=100,
         ),
         epilog="examples:\n"

@@ -30,7 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Move the IK handles along a script (a circle, a reach, a wave: see docs/viewer.md, "
             "'Animation scripts'), solve IK and skin every frame, and render offscreen (EGL, else OSMesa; "
             "MUJOCO_GL=egl|osmesa chooses) to DIR/000.jpg, 001.jpg, ...: 800x600 at 15 fps, at most 600 frames "
-            "(the course's animation format). No display needed.",
+            "(the course's animation format). No display needed. A robot's MJCF plays --clip CLIP (its joints by "
+            "name) or --demo (each hinge a sinusoid inside its range) with its own geoms and meshes; -o OUT.mp4 "
+            "writes the movie alone.",
             width=100,
         ),
         epilog="script format (TOML):\n"
