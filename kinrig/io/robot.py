@@ -15,6 +15,7 @@ missing file, an XML syntax error, an unknown attribute, a missing mesh, a model
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -94,22 +95,27 @@ def mujoco_message(err: BaseException) -> str:
     return "; ".join(lines) or type(err).__name__
 
 
-def read_spec(path: str | Path) -> tuple[mujoco.MjSpec, mujoco.MjModel]:
+def read_spec(
+    path: str | Path, edit: Callable[[mujoco.MjSpec], None] | None = None
+) -> tuple[mujoco.MjSpec, mujoco.MjModel]:
     """``MjSpec.from_file(path)`` and its compiled model; a missing file or MuJoCo's complaint as one InputError
-    line."""
+    line. ``edit`` changes the spec before it is compiled (what kinrig adds at load time; the file is not
+    touched)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "no such file" if not path.exists() else "not a file")
     try:
         spec = mujoco.MjSpec.from_file(str(path))
+        if edit is not None:
+            edit(spec)
         return spec, spec.compile()
     except (ValueError, mujoco.FatalError) as err:
         raise InputError(path, f"MuJoCo cannot load it: {mujoco_message(err)}") from None
 
 
-def compile_robot(path: str | Path) -> mujoco.MjModel:
-    """``MjSpec.from_file(path).compile()`` (:func:`read_spec`)."""
-    return read_spec(path)[1]
+def compile_robot(path: str | Path, edit: Callable[[mujoco.MjSpec], None] | None = None) -> mujoco.MjModel:
+    """``MjSpec.from_file(path).compile()``, ``edit`` applied first (:func:`read_spec`)."""
+    return read_spec(path, edit)[1]
 
 
 def describe(path: str | Path, model: mujoco.MjModel) -> Robot:
