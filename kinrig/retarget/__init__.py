@@ -28,7 +28,8 @@ from kinrig.core.rig import JointLimit, Rig
 from kinrig.io.bvh import Motion
 from kinrig.io.clip import Clip, clip_from_poses
 from kinrig.retarget.align import Alignment, align, handle_targets, root_path, turn_points
-from kinrig.retarget.mapping import HandleMap, handle_label, map_handles
+from kinrig.retarget.mapping import HandleMap, map_handles
+from kinrig.retarget.skeleton import Skeleton
 from kinrig.retarget.solve import (
     MAX_CHANGE_DEG,
     MAX_ITERS,
@@ -44,7 +45,17 @@ from kinrig.retarget.solve import (
 )
 from kinrig.retarget.source import SourceSkeleton, source_metadata
 
-__all__ = ["Retargeted", "SourceSkeleton", "frame_range", "ik_model", "retarget", "sample_positions"]
+__all__ = [
+    "Placed",
+    "Retargeted",
+    "Skeleton",
+    "SourceSkeleton",
+    "frame_range",
+    "ik_model",
+    "place",
+    "retarget",
+    "sample_positions",
+]
 
 
 @dataclass
@@ -68,6 +79,7 @@ class Retargeted:
     mapping: list[str]  # 'hand_L (14) <- LeftHand' for each handle
     frames: slice  # the BVH frames used
     origin: FloatArray  # the character's root at rest
+    dofs: list[str] | None = None  # the clip's columns (None: every rig DOF)
 
     @property
     def source(self) -> FloatArray:
@@ -89,7 +101,14 @@ class Retargeted:
             *source_metadata(self.motion, self.frames, a.scale, a.rotation, self.origin),
         ]
         return clip_from_poses(
-            model, self.times, self.qpos, root=self.root, character=character, fps=self.fps, metadata=header
+            model,
+            self.times,
+            self.qpos,
+            dofs=self.dofs,
+            root=self.root,
+            character=character,
+            fps=self.fps,
+            metadata=header,
         )
 
 
@@ -165,7 +184,102 @@ def retarget(
 ) -> Retargeted:
     """Retarget ``motion`` onto ``rig`` (see the package and module docstrings). ``model``: the IK model,
     default :func:`ik_model` (``rig`` with the root held within ``root_span`` degrees of rest)."""
-    handle_map = map_handles(rig, motion, mapping, limb_weight, handles)
+    skeleton = Skeleton.from_rig(rig)
+    placed = place(skeleton, motion, mapping, handles, limb_weight, scale, fps, frames)
+    if model is None:
+        model = ik_model(rig, root_span)
+    handle_map = placed.handles
+    qpos, errors, converged, capped = solve_frames(
+        model,
+        handle_map.joints,
+        handle_map.weights,
+        placed.targets,
+        posture=posture,
+        tol=tol_scale * skeleton.size,
+        max_iters=max_iters,
+        max_change_deg=max_change_deg,
+        jumps=capture_jumps(placed.source_turns),
+        turn=RootTurn(rig, model, placed.turns),
+    )
+    return placed.result(motion, frames, model, qpos, errors, converged, capped, in_place)
+
+
+@dataclass
+class Placed:
+    """A capture placed onto a :class:`~kinrig.retarget.skeleton.Skeleton`, ready for IK: the handle
+    mapping, the alignment, the clip's ``times`` at ``fps``, the capture's joints ``positions`` (T, J, 3) at
+    those times, the capture's own largest joint turn per frame ``source_turns`` (T − 1,) degrees, the
+    handles' ``targets`` (T, k, 3) with the capture's facing taken out and that facing's ``turns``
+    H(t) (T, 3, 3) (:mod:`~kinrig.retarget.align`)."""
+
+    skeleton: Skeleton
+    handles: HandleMap
+    alignment: Alignment
+    times: FloatArray
+    fps: float
+    positions: FloatArray
+    source_turns: FloatArray
+    targets: FloatArray
+    turns: FloatArray
+
+    def result(
+        self,
+        motion: Motion,
+        frames: slice,
+        model: mujoco.MjModel,
+        qpos: FloatArray,
+        errors: FloatArray,
+        converged: np.ndarray,
+        capped: np.ndarray,
+        in_place: bool,
+        dofs: list[str] | None = None,
+    ) -> Retargeted:
+        """The :class:`Retargeted` of poses ``qpos`` (T, nq) solved on ``model`` for these targets (turned by
+        H(t)), with the quality report; ``dofs`` the clip's columns (default every rig DOF)."""
+        skeleton, handle_map = self.skeleton, self.handles
+        rest = skeleton.rest
+        root = skeleton.root
+        targets = rest[root] + turn_points(self.turns, self.targets - rest[root])  # world targets
+        travel = None if in_place else rest[root] + root_path(self.positions, self.alignment)
+        labels = [skeleton.label(j) for j in handle_map.joints]
+        dof_names = [""] * model.nq
+        for j, address in enumerate(model.jnt_qposadr.tolist()):
+            dof_names[address] = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+        report = quality(
+            skeleton, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, self.source_turns, capped
+        )
+        return Retargeted(
+            motion,
+            handle_map,
+            self.alignment,
+            self.times,
+            self.fps,
+            qpos,
+            travel,
+            targets,
+            errors,
+            self.positions,
+            report,
+            handle_map.describe(skeleton, motion),
+            frames,
+            rest[root].copy(),
+            dofs,
+        )
+
+
+def place(
+    skeleton: Skeleton,
+    motion: Motion,
+    mapping: dict[int, int | None] | None = None,
+    handles: list[int] | None = None,
+    limb_weight: float = 0.0,
+    scale: float | None = None,
+    fps: float | None = None,
+    frames: slice = slice(None),
+) -> Placed:
+    """Map the handles, resample the capture to ``fps``, align and scale it onto ``skeleton`` and make the
+    handles' targets (the steps before IK, the same for every kind of character)."""
+    handle_map = map_handles(skeleton, motion, mapping, limb_weight, handles)
     positions, local = motion.positions_and_local(frames)
     out_fps = motion.fps if fps is None else float(fps)
     if not (math.isfinite(out_fps) and out_fps > 0):
@@ -174,53 +288,13 @@ def retarget(
     times, positions = sample_positions(positions, motion.fps, out_fps)
     nearest = np.minimum(np.round(times * motion.fps).astype(np.int64), source_frames - 1)
     source_turns = capture_turns(local if out_fps == motion.fps else local[nearest])
-    rest = rig.rest_joint_positions()
-    size = rig.size(rest)
-    root = rig.root
+    rest = skeleton.rest
+    root = skeleton.root
     bvh_parts = [parse_name(n)[:2] for n in motion.names]
-    rig_parts = [parse_name(n)[:2] if rig.names else (None, None) for n in (rig.names or [""] * rig.num_joints)]
+    rig_parts = [part[:2] for part in skeleton.parts]
     for joint, source in zip(handle_map.joints, handle_map.sources, strict=True):
         rig_parts[joint] = bvh_parts[source]  # the mapping says what a handle is, also on unnamed rigs
     pairs = list(zip(handle_map.joints, handle_map.sources, strict=True))
     alignment = align(positions, bvh_parts, rest, rig_parts, pairs, root, scale)
     targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
-    if model is None:
-        model = ik_model(rig, root_span)
-    turns = alignment.turns()
-    qpos, errors, converged, capped = solve_frames(
-        model,
-        handle_map.joints,
-        handle_map.weights,
-        targets,
-        posture=posture,
-        tol=tol_scale * size,
-        max_iters=max_iters,
-        max_change_deg=max_change_deg,
-        jumps=capture_jumps(source_turns),
-        turn=RootTurn(rig, model, turns),
-    )
-    targets = rest[root] + turn_points(turns, targets - rest[root])  # world targets
-    travel = None if in_place else rest[root] + root_path(positions, alignment)
-    labels = [handle_label(rig, j) for j in handle_map.joints]
-    dof_names = [""] * model.nq
-    for j, address in enumerate(model.jnt_qposadr.tolist()):
-        dof_names[address] = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
-    report = quality(
-        rig, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, size, source_turns, capped, rest
-    )
-    return Retargeted(
-        motion,
-        handle_map,
-        alignment,
-        times,
-        out_fps,
-        qpos,
-        travel,
-        targets,
-        errors,
-        positions,
-        report,
-        handle_map.describe(rig, motion),
-        frames,
-        rest[root].copy(),
-    )
+    return Placed(skeleton, handle_map, alignment, times, out_fps, positions, source_turns, targets, alignment.turns())

@@ -18,6 +18,7 @@ from kinrig.core.errors import InputError, KinrigError
 from kinrig.core.names import LIMB_ENDS, find_part, parse_name
 from kinrig.core.rig import Rig
 from kinrig.io.bvh import Motion
+from kinrig.retarget.skeleton import Skeleton, skeleton_of
 
 #: the elbow or knee part of a limb end
 _LIMB_MIDDLE = {"hand": "forearm", "hand_tip": "forearm", "foot": "shin", "toe": "shin", "toe_tip": "shin"}
@@ -33,23 +34,26 @@ class HandleMap:
     weights: list[float]
     limb: list[bool]
 
-    def describe(self, rig: Rig, motion: Motion) -> list[str]:
+    def describe(self, rig: Rig | Skeleton, motion: Motion) -> list[str]:
         """``'hand_L (14) <- LeftHand'`` for each handle."""
+        skeleton = skeleton_of(rig)
         return [
-            f"{handle_label(rig, j)} <- {motion.names[s]}" + (f" (limb, weight {w:g})" if is_limb else "")
+            f"{skeleton.label(j)} <- {motion.names[s]}" + (f" (limb, weight {w:g})" if is_limb else "")
             for j, s, w, is_limb in zip(self.joints, self.sources, self.weights, self.limb, strict=True)
         ]
 
 
-def handle_label(rig: Rig, joint: int) -> str:
-    return f"{rig.names[joint]} ({joint})" if rig.names else f"joint {joint}"
+def handle_label(rig: Rig | Skeleton, joint: int) -> str:
+    return skeleton_of(rig).label(joint)
 
 
-def parse_map(text: str | None, rig: Rig, motion: Motion) -> dict[int, int | None]:
-    """``'15=LeftHand,hand_R=RightWrist,5=-'`` → {rig joint: BVH joint index or None (dropped)}."""
+def parse_map(text: str | None, rig: Rig | Skeleton, motion: Motion) -> dict[int, int | None]:
+    """``'15=LeftHand,hand_R=RightWrist,5=-'`` → {rig joint (a skeleton's point): BVH joint index or None
+    (dropped)}."""
     mapping: dict[int, int | None] = {}
     if not text:
         return mapping
+    skeleton = skeleton_of(rig)
     for item in text.split(","):
         item = item.strip()
         if not item:
@@ -57,25 +61,12 @@ def parse_map(text: str | None, rig: Rig, motion: Motion) -> dict[int, int | Non
         handle_text, sep, joint_text = item.partition("=")
         if not sep or not handle_text.strip() or not joint_text.strip():
             raise KinrigError(f"--map: {item!r} is not HANDLE=BVHJOINT")
-        joint = rig_joint(handle_text.strip(), rig)
+        joint = skeleton.point(handle_text.strip())
         name = joint_text.strip()
         if joint in mapping:
             raise KinrigError(f"--map: handle {handle_text.strip()} is mapped twice")
         mapping[joint] = None if name == "-" else bvh_joint(name, motion)
     return mapping
-
-
-def rig_joint(token: str, rig: Rig) -> int:
-    """A rig joint by id or name (``--map`` HANDLE)."""
-    if token.lstrip("-").isdigit():
-        joint = int(token)
-        if not 0 <= joint < rig.num_joints:
-            raise KinrigError(f"--map: joint {joint} is out of range 0..{rig.num_joints - 1}")
-        return joint
-    if rig.names and token in rig.names:
-        return rig.names.index(token)
-    known = f"its names: {', '.join(rig.names)}" if rig.names else "it has no joint names: use ids"
-    raise KinrigError(f"--map: the rig has no joint {token!r} ({known})")
 
 
 def bvh_joint(name: str, motion: Motion) -> int:
@@ -89,15 +80,16 @@ def bvh_joint(name: str, motion: Motion) -> int:
 
 
 def map_handles(
-    rig: Rig,
+    rig: Rig | Skeleton,
     motion: Motion,
     explicit: dict[int, int | None] | None = None,
     limb_weight: float = 0.0,
     handles: list[int] | None = None,
 ) -> HandleMap:
     """Match each handle (``handles``, default the rig's, plus ``explicit``'s keys) to a BVH joint."""
+    skeleton = skeleton_of(rig)
     explicit = dict(explicit or {})
-    wanted = list(rig.handles if handles is None else handles)
+    wanted = list(skeleton.handles if handles is None else handles)
     wanted += [j for j in explicit if j not in wanted]
     joints: list[int] = []
     sources: list[int] = []
@@ -108,14 +100,14 @@ def map_handles(
             if source is None:
                 continue  # dropped
         else:
-            source = _by_name(rig, motion, joint)
+            source = _by_name(skeleton, motion, joint)
             if source is None:
                 missing.append(joint)
                 continue
         joints.append(joint)
         sources.append(source)
     if missing:
-        labels = ", ".join(handle_label(rig, j) for j in missing)
+        labels = ", ".join(skeleton.label(j) for j in missing)
         raise InputError(
             motion.path,
             f"no BVH joint matches handle{'s' if len(missing) > 1 else ''} {labels}; the BVH's joints: "
@@ -127,8 +119,8 @@ def map_handles(
     weights = [1.0] * len(joints)
     limb = [False] * len(joints)
     if limb_weight > 0:
-        for joint, source in list(zip(joints, sources, strict=True)):
-            extra = _limb_pair(rig, motion, joint, source)
+        for source in list(sources):
+            extra = _limb_pair(skeleton, motion, source)
             if extra is not None and extra[0] not in joints:
                 joints.append(extra[0])
                 sources.append(extra[1])
@@ -137,20 +129,18 @@ def map_handles(
     return HandleMap(joints, sources, weights, limb)
 
 
-def _by_name(rig: Rig, motion: Motion, joint: int) -> int | None:
-    if not rig.names:
-        return None
-    part, side, _ = parse_name(rig.names[joint])
+def _by_name(skeleton: Skeleton, motion: Motion, joint: int) -> int | None:
+    part, side, _ = skeleton.parts[joint]
     return None if part is None else find_part(motion.names, part, side)
 
 
-def _limb_pair(rig: Rig, motion: Motion, joint: int, source: int) -> tuple[int, int] | None:
+def _limb_pair(skeleton: Skeleton, motion: Motion, source: int) -> tuple[int, int] | None:
     """(rig elbow/knee, BVH elbow/knee) for a limb-end handle, if both are named."""
     part, side, _ = parse_name(motion.names[source])
-    if part not in LIMB_ENDS or side is None or not rig.names:
+    if part not in LIMB_ENDS or side is None or not skeleton.names:
         return None
     middle = _LIMB_MIDDLE[part]
-    rig_middle = find_part(rig.names, middle, side)
+    rig_middle = skeleton.find(middle, side)
     bvh_middle = find_part(motion.names, middle, side)
     if rig_middle is None or bvh_middle is None:
         return None

@@ -27,6 +27,7 @@ from kinrig.core.naming import RigIndex
 from kinrig.core.rig import Rig
 from kinrig.core.rotations import euler_angles, euler_matrix, matrix_angle, quat_angle_from_dot
 from kinrig.ik import IKSolver
+from kinrig.retarget.skeleton import Skeleton
 
 #: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
 TOL_SCALE = 1e-3
@@ -206,18 +207,8 @@ def capture_jumps(source_turns: FloatArray) -> np.ndarray:
     return np.asarray(source_turns > JUMP_DEG)
 
 
-def reach(rig: Rig, joint: int, positions: FloatArray) -> float:
-    """Summed bone lengths from the root to ``joint`` (``positions``: the rest joint positions)."""
-    total = 0.0
-    while rig.parents[joint] >= 0:
-        parent = int(rig.parents[joint])
-        total += float(np.linalg.norm(positions[joint] - positions[parent]))
-        joint = parent
-    return total
-
-
 def quality(
-    rig: Rig,
+    skeleton: Skeleton,
     joints: list[int],
     labels: list[str],
     targets: FloatArray,
@@ -225,16 +216,14 @@ def quality(
     converged: np.ndarray,
     qpos: FloatArray,
     dof_names: list[str],
-    size: float,
     source_turns: FloatArray,
     capped: np.ndarray,
-    rest: FloatArray,
 ) -> Quality:
-    """The report (module docstring) of a solved clip; ``rest`` the rig's rest joint positions."""
-    root = rest[rig.root]
+    """The report (module docstring) of a solved clip onto ``skeleton``."""
+    root = skeleton.rest[skeleton.root]
     distance = np.linalg.norm(targets - root, axis=2)  # (F, k)
-    within = distance <= np.array([reach(rig, j, rest) for j in joints]) * (1 + 1e-9)
-    relative = errors / size
+    within = distance <= np.array([skeleton.reach(j) for j in joints]) * (1 + 1e-9)
+    relative = errors / skeleton.size
     masked = np.where(within, relative, -np.inf).max(axis=0)
     changes = np.abs(np.diff(qpos, axis=0)) if len(qpos) > 1 else np.zeros((1, qpos.shape[1]))
     frame, dof = np.unravel_index(int(np.argmax(changes)), changes.shape)
