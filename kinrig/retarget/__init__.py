@@ -235,18 +235,24 @@ class Placed:
         dofs: list[str] | None = None,
     ) -> Retargeted:
         """The :class:`Retargeted` of poses ``qpos`` (T, nq) solved on ``model`` for these targets (turned by
-        H(t)), with the quality report; ``dofs`` the clip's columns (default every rig DOF)."""
+        H(t)), with the quality report; ``dofs`` the clip's columns, hinge or slide names (default every rig
+        DOF), the ones the largest joint change is taken over."""
         skeleton, handle_map = self.skeleton, self.handles
         rest = skeleton.rest
         root = skeleton.root
         targets = rest[root] + turn_points(self.turns, self.targets - rest[root])  # world targets
         travel = None if in_place else rest[root] + root_path(self.positions, self.alignment)
         labels = [skeleton.label(j) for j in handle_map.joints]
-        dof_names = [""] * model.nq
-        for j, address in enumerate(model.jnt_qposadr.tolist()):
-            dof_names[address] = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+        if dofs is None:
+            angles, dof_names = qpos, [""] * model.nq
+            for j, address in enumerate(model.jnt_qposadr.tolist()):
+                dof_names[address] = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+        else:  # the clip's columns only (a robot's free root is no angle)
+            joint_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, d) for d in dofs]
+            angles, dof_names = qpos[:, model.jnt_qposadr[joint_ids]], list(dofs)
+        turns = self.source_turns
         report = quality(
-            skeleton, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, self.source_turns, capped
+            skeleton, handle_map.joints, labels, targets, errors, converged, angles, dof_names, turns, capped
         )
         return Retargeted(
             motion,
@@ -295,6 +301,7 @@ def place(
     for joint, source in zip(handle_map.joints, handle_map.sources, strict=True):
         rig_parts[joint] = bvh_parts[source]  # the mapping says what a handle is, also on unnamed rigs
     pairs = list(zip(handle_map.joints, handle_map.sources, strict=True))
-    alignment = align(positions, bvh_parts, rest, rig_parts, pairs, root, scale)
+    leg_top = root if skeleton.leg_top is None else skeleton.leg_top
+    alignment = align(positions, bvh_parts, rest, rig_parts, pairs, leg_top, scale)
     targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
     return Placed(skeleton, handle_map, alignment, times, out_fps, positions, source_turns, targets, alignment.turns())

@@ -8,8 +8,8 @@ its reference facing is the mean of those directions. The alignment A is the rot
 (forward, left, up) to the character's rest (forward, left, up).
 
 **Scale** S (unless given): the ratio of leg lengths, the height of the root above the mapped feet in the
-character's rest pose and in the BVH's first frame; without mapped feet, the ratio of the mapped joints'
-heights (extent along up).
+character's rest pose (a robot's hip: :mod:`kinrig.retarget.robot`) and of the BVH's root in its first frame;
+without mapped feet, the ratio of the mapped joints' heights (extent along up).
 
 **Targets.** With d_h(t) = b_h(t) − b_root(t) (BVH world positions, the handle's joint minus the root),
 e_h(t) = S·A·d_h(t), and H(t) the turn by ψ(t) about up::
@@ -110,7 +110,8 @@ def align(
     scale: float | None = None,
 ) -> Alignment:
     """The alignment of a capture (positions (F, J, 3), root joint 0) to a character's rest joint positions
-    ``rest`` (n, 3); ``pairs`` (rig joint, BVH joint) are the mapped handles (module docstring)."""
+    ``rest`` (n, 3); ``pairs`` (rig joint, BVH joint) are the mapped handles; ``root`` the character's point
+    whose height above the feet is its leg length (module docstring)."""
     median = np.median(bvh_positions, axis=0)
     bvh_up = up_axis(median, bvh_parts)
     bvh_up = np.array([0.0, 1.0, 0.0]) if bvh_up is None else bvh_up  # BVH's own convention: y up

@@ -6,7 +6,9 @@ A skeleton is a tree of points (a rig's joints, a robot's bodies), point i with
   (part, side) in :mod:`kinrig.core.names`' table, (None, None) when the name says nothing;
 * ``parents[i]`` (-1 above the root), ``rest[i]`` its position in the rest pose (model frame);
 * ``root``: the point whose travel is the capture's root travel, ``handles`` the points that follow the
-  capture by default, ``size`` the character's size L (handle errors and tolerances are fractions of it).
+  capture by default, ``size`` the character's size L (handle errors and tolerances are fractions of it);
+* ``leg_top``: the point whose height above the feet is the leg length of the scale (None: the root, the
+  hips of a rig).
 
 :meth:`Skeleton.from_rig` reads a CS520 rig (every joint a point, the names parsed by
 :func:`~kinrig.core.names.parse_name`, the handles the bundle's IK handles); the robot side
@@ -41,6 +43,7 @@ class Skeleton:
     handles: list[int]
     size: float
     kind: str = "rig"  # what a point is called in messages: "rig" (joints) or "robot" (bodies)
+    leg_top: int | None = None  # the point whose height above the feet is the leg length (None: the root)
 
     @property
     def num_points(self) -> int:

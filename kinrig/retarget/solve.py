@@ -17,6 +17,7 @@ solver's tolerance); the largest change of one joint angle between consecutive f
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import mujoco
@@ -100,6 +101,7 @@ def solve_frames(
     max_change_deg: float | None = MAX_CHANGE_DEG,
     jumps: np.ndarray | None = None,
     turn: RootTurn | None = None,
+    pinned: Iterable[int] = (),
 ) -> tuple[FloatArray, FloatArray, np.ndarray, np.ndarray]:
     """IK for every frame of ``targets`` (F, k, 3): (qpos (F, nq), handle errors (F, k), converged (F,),
     capped (F,)); ``tol`` in model units (default TOL_SCALE × the model's size).
@@ -110,10 +112,19 @@ def solve_frames(
     next frames catch up from there. ``jumps`` (F − 1,) marks the frames where the capture itself jumps
     (a joint turning more than JUMP_DEG): there the pose follows uncapped. With ``turn`` the poses are
     solved with the capture's facing taken out and returned turned (:class:`RootTurn`); the cap is lowered
-    by twice the capture's turn in that frame, room for the root angles' share of it."""
+    by twice the capture's turn in that frame, room for the root angles' share of it. ``pinned``: joints the
+    solve does not move (a robot's free root, held where the caller put it in the model's rest pose)."""
     # stiffness 1: the capture says how the trunk moves (the default stiffness keeps it still for posing by hand,
     # and with a few steps a frame the pelvis then lags behind: docs/clips.md)
-    solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters, stiffness=1.0)
+    solver = IKSolver(
+        model,
+        joints,
+        handle_weights=weights,
+        posture_weight=posture,
+        max_iters=max_iters,
+        stiffness=1.0,
+        pinned=pinned,
+    )
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
     data = solver.new_data()  # at rest
     # the first frame starts from rest, maybe far away: long, sub-stepped
