@@ -6,8 +6,14 @@ import argparse
 import math
 import textwrap
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from kinrig.core.errors import KinrigError
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from kinrig.retarget import Retargeted
 
 EPILOG = """\
 handles: the bundle's IK handles (*IKJointIDs), matched to BVH joints by name: the same part on the same
@@ -18,6 +24,13 @@ name, HANDLE=- drops one. Rigs without joint names need it, e.g. the course arma
 
   kinrig retarget walk.bvh ../shared/data/cs520/armadillo/skin.config -o walk.csv \\
       --map 15=LeftHand,19=RightHand,4=LeftFoot,8=RightFoot
+
+robots: a MuJoCo model (ROBOT.xml) instead of a bundle retargets onto the robot with no per-robot file: its
+hands, feet and head found by body name or shape ('kinrig inspect ROBOT.xml' shows them and why; --handles
+BODY,... overrides, --map BODY=BVHJOINT sets one), scaled by leg length (the hip's height above the feet),
+turned to its rest facing, posed from its own keyframe, its joint ranges held; the clip's columns are the
+robot's own joint names and root_tx/ty/tz its free root's position. A limb it lacks is left out and said so
+(docs/robots.md).
 
 method: the BVH's up axis and facing are turned onto the character's, it is scaled by the ratio of leg
 lengths (root height above the feet; BVH first frame, character rest pose), and each handle's target moves
@@ -48,10 +61,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("motion", type=Path, metavar="MOTION.bvh", help="the BVH file")
     parser.add_argument(
-        "config", nargs="?", type=Path, metavar="SKIN_CONFIG", help="skin.config (default: the bundled character)"
+        "config",
+        nargs="?",
+        type=Path,
+        metavar="SKIN_CONFIG|ROBOT.xml",
+        help="skin.config, or a robot's MuJoCo model (default: the bundled character)",
     )
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="CLIP.csv", help="clip to write")
     parser.add_argument("--map", metavar="HANDLE=BVHJOINT,...", help="set, add or drop (HANDLE=-) handles")
+    parser.add_argument("--handles", metavar="BODY,...", help="a robot's handle bodies (default: found by name/shape)")
     parser.add_argument("--fps", type=float, help="frame rate of the clip (default: the BVH's)")
     parser.add_argument("--in-place", action="store_true", help="no root travel (what the puppet plays)")
     parser.add_argument("--scale", type=float, help="BVH units to model units (default: leg length ratio)")
@@ -100,23 +118,28 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(posture) and 0 <= posture <= 1):
         raise KinrigError(f"--posture must be in [0, 1], got {posture}")
     config = args.config or default_bundle()
-    rig = load_bundle(config)
-    motion = read_bvh(args.motion)
-    mapping = parse_map(args.map, rig, motion)
-    frames = frame_range(args.frames, motion.num_frames)
-    model = build_model(rig, mesh=False)
-    result = retarget(
-        rig,
-        motion,
-        mapping=mapping,
-        limb_weight=args.limb_weight,
-        scale=args.scale,
-        fps=args.fps,
-        frames=frames,
-        in_place=args.in_place,
-        posture=posture,
-        root_span=root_span,
-    )
+    if config.suffix.lower() == ".xml":
+        result, model = _onto_robot(args, config, posture)
+    else:
+        if args.handles:
+            raise KinrigError("--handles: only for a robot model (ROBOT.xml); a bundle's handles are its *IKJointIDs")
+        rig = load_bundle(config)
+        motion = read_bvh(args.motion)
+        mapping = parse_map(args.map, rig, motion)
+        frames = frame_range(args.frames, motion.num_frames)
+        model = build_model(rig, mesh=False)
+        result = retarget(
+            rig,
+            motion,
+            mapping=mapping,
+            limb_weight=args.limb_weight,
+            scale=args.scale,
+            fps=args.fps,
+            frames=frames,
+            in_place=args.in_place,
+            posture=posture,
+            root_span=root_span,
+        )
     result.clip(model, character=config).write(args.output)
     if not args.quiet:
         for line in [*(f"handle {m}" for m in result.mapping), f"scale: {result.alignment.scale:.6g}"]:
@@ -130,3 +153,31 @@ def run(args: argparse.Namespace) -> int:
         f"converged; largest joint change {q.max_change_deg:.1f} deg a frame",
     )
     return 0
+
+
+def _onto_robot(args: argparse.Namespace, path: Path, posture: float) -> tuple[Retargeted, mujoco.MjModel]:
+    """``kinrig retarget MOTION.bvh ROBOT.xml``: the robot loaded for IK, the capture retargeted onto it."""
+    from kinrig.io.bvh import read_bvh
+    from kinrig.io.robot_rig import load_robot_rig
+    from kinrig.retarget import frame_range
+    from kinrig.retarget.mapping import parse_map
+    from kinrig.retarget.robot import retarget_robot, robot_skeleton
+
+    if args.root_span is not None:
+        raise KinrigError("--root-span: a robot's root is held in the capture's facing (docs/robots.md)")
+    handles = [name.strip() for name in args.handles.split(",") if name.strip()] if args.handles else None
+    rig = load_robot_rig(path, handles)
+    motion = read_bvh(args.motion)
+    mapping = parse_map(args.map, robot_skeleton(rig.robot, rig.found), motion)
+    result = retarget_robot(
+        rig,
+        motion,
+        mapping=mapping,
+        limb_weight=args.limb_weight,
+        scale=args.scale,
+        fps=args.fps,
+        frames=frame_range(args.frames, motion.num_frames),
+        in_place=args.in_place,
+        posture=posture,
+    )
+    return result, rig.model

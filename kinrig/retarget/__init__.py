@@ -14,7 +14,7 @@ target paths (:mod:`~kinrig.retarget.align`), solve IK frame by frame and measur
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -27,7 +27,7 @@ from kinrig.core.names import parse_name
 from kinrig.core.rig import JointLimit, Rig
 from kinrig.io.bvh import Motion
 from kinrig.io.clip import Clip, clip_from_poses
-from kinrig.retarget.align import Alignment, align, handle_targets, root_path, turn_points
+from kinrig.retarget.align import Alignment, Arm, align, arm_targets, find_arms, handle_targets, root_path, turn_points
 from kinrig.retarget.mapping import HandleMap, map_handles
 from kinrig.retarget.skeleton import Skeleton
 from kinrig.retarget.solve import (
@@ -221,6 +221,7 @@ class Placed:
     source_turns: FloatArray
     targets: FloatArray
     turns: FloatArray
+    arms: list[Arm] = field(default_factory=list)  # the hands placed from their shoulders (arms=True)
 
     def result(
         self,
@@ -282,9 +283,12 @@ def place(
     scale: float | None = None,
     fps: float | None = None,
     frames: slice = slice(None),
+    arms: bool = False,
 ) -> Placed:
     """Map the handles, resample the capture to ``fps``, align and scale it onto ``skeleton`` and make the
-    handles' targets (the steps before IK, the same for every kind of character)."""
+    handles' targets (the steps before IK, the same for every kind of character). With ``arms`` the hands
+    follow the capture's hands from the character's shoulders, scaled by arm length
+    (:func:`~kinrig.retarget.align.arm_targets`)."""
     handle_map = map_handles(skeleton, motion, mapping, limb_weight, handles)
     positions, local = motion.positions_and_local(frames)
     out_fps = motion.fps if fps is None else float(fps)
@@ -304,4 +308,9 @@ def place(
     leg_top = root if skeleton.leg_top is None else skeleton.leg_top
     alignment = align(positions, bvh_parts, rest, rig_parts, pairs, leg_top, scale)
     targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
-    return Placed(skeleton, handle_map, alignment, times, out_fps, positions, source_turns, targets, alignment.turns())
+    found = find_arms(skeleton, motion, handle_map, bvh_parts, positions[0]) if arms else []
+    for arm in found:
+        targets[:, arm.handle] = arm_targets(positions, arm, alignment, rest)
+    return Placed(
+        skeleton, handle_map, alignment, times, out_fps, positions, source_turns, targets, alignment.turns(), found
+    )

@@ -23,6 +23,18 @@ facing. IK solves the targets with the facing taken out, H(t)ᵀ(target − c_ro
 H(t) is then put into the root joint's rotation: the character turns as the capture does, and the posture
 term (a pull towards the rest pose) acts in the capture's facing instead of against a turn.
 
+**Arms from the shoulders** (robots, :func:`arm_targets`): a robot's arms rarely have a person's proportions
+or rest pose (OP3's zero pose is a T-pose, its arm ends at the elbow link), so placing the capture's median
+pose on the rest pose can leave a hand's target where the arm cannot go. There each hand h follows the
+capture's hand from its own shoulder::
+
+    target_h(t) = c_s + S_arm·H(t)ᵀ·A·(b_h(t) − b_s(t)),    S_arm = ℓ_character / ℓ_capture
+
+with s the shoulder (the character's: the first point of the hand's limb, :func:`~kinrig.retarget.skeleton.limb_top`;
+the capture's: its upper arm joint, else the same rule) and ℓ the summed bone lengths from the shoulder to the
+hand: the target is within the arm's reach by construction (|b_h − b_s| ≤ ℓ_capture), and its direction from the
+shoulder is the capture's.
+
 **Root travel** S·A·(b_root(t) − b_root(0)), its vertical part taken from the median height instead (so
 feet in stance stay at the rest pose's height), becomes the clip's root translation.
 """
@@ -30,13 +42,19 @@ feet in stance stay at the rest pose's height), becomes the clip's root translat
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import KinrigError
-from kinrig.core.names import LEG_PARTS, PAIR_PARTS
+from kinrig.core.names import LEG_PARTS, PAIR_PARTS, find_part
 from kinrig.core.rotations import axis_angle_matrix
+from kinrig.io.bvh import Motion
+from kinrig.retarget.skeleton import Skeleton, chain, limb_length, limb_top
+
+if TYPE_CHECKING:
+    from kinrig.retarget.mapping import HandleMap
 
 Parts = list[tuple[str | None, str | None]]
 #: parts not used for the up axis (legs are the "lower" set, the hips sit between)
@@ -199,3 +217,51 @@ def root_path(bvh_positions: FloatArray, alignment: Alignment) -> FloatArray:
     travel = root - root[0]
     height = root @ up
     return travel - np.outer(travel @ up, up) + np.outer(height - np.median(height), up)
+
+
+@dataclass(frozen=True)
+class Arm:
+    """A hand handle placed from its shoulder: handle index ``handle``, the character's shoulder point, the
+    capture's hand and shoulder joints, and S_arm (model units per BVH unit) (module docstring)."""
+
+    handle: int
+    shoulder: int
+    source: int
+    source_shoulder: int
+    scale: float
+
+
+def find_arms(skeleton: Skeleton, motion: Motion, handles: HandleMap, bvh_parts: Parts, first: FloatArray) -> list[Arm]:
+    """The mapped left and right hands as :class:`Arm`\\ s (none unless both are mapped and both skeletons have
+    arm bones there); ``first`` the capture's first frame (J, 3)."""
+    hands: dict[str, tuple[int, int, int]] = {}
+    for h, (joint, source) in enumerate(zip(handles.joints, handles.sources, strict=True)):
+        part, side = bvh_parts[source]
+        if part in ("hand", "hand_tip") and side in ("L", "R") and not handles.limb[h] and side not in hands:
+            hands[side] = (h, joint, source)
+    if len(hands) < 2:
+        return []
+    bvh_parents = [int(p) for p in motion.parents]
+    arms = []
+    for side, other in (("L", "R"), ("R", "L")):
+        h, joint, source = hands[side]
+        shoulder = limb_top(skeleton.parents, joint, hands[other][1])
+        base = find_part(motion.names, "upper_arm", side)
+        if base is None or base not in chain(bvh_parents, source):
+            base = limb_top(bvh_parents, source, hands[other][2])
+        if shoulder is None or base is None or base == source:
+            return []
+        ours = limb_length(skeleton.parents, skeleton.rest, joint, shoulder)
+        theirs = limb_length(bvh_parents, first, source, base)
+        if ours <= 0 or theirs <= 0:
+            return []
+        arms.append(Arm(h, shoulder, source, base, ours / theirs))
+    return arms
+
+
+def arm_targets(bvh_positions: FloatArray, arm: Arm, alignment: Alignment, rest: FloatArray) -> FloatArray:
+    """(F, 3) the hand's targets from its shoulder, the capture's facing taken out (module docstring)."""
+    relative = bvh_positions[:, arm.source] - bvh_positions[:, arm.source_shoulder]  # (F, 3)
+    scaled = arm.scale * relative @ alignment.rotation.T
+    local = turn_points(alignment.turns(), scaled[:, None], inverse=True)[:, 0]
+    return np.asarray(rest[arm.shoulder] + local)

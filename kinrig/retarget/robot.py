@@ -19,18 +19,37 @@ The robot is read as it is (:func:`kinrig.io.robot.load_robot`), its end effecto
 
 A role with no body (Gymnasium's humanoid has no head) is left out and reported (:attr:`RobotTargets.missing`);
 the other handles are retargeted.
+
+**Solving** (:func:`retarget_robot`): the robot made ready for the IK by :func:`kinrig.io.robot_rig.load_robot_rig`
+(its handle sites and targets added at load), each frame solved as on a rig (:func:`kinrig.retarget.solve.solve_frames`:
+warm-started, the joint ranges of the file held, the posture term pulling towards the posture, the per-frame
+joint change capped) with the **free root pinned** at the posture, in the capture's facing frame. Then, per frame,
+the root is put where the capture's root is: its orientation turned by the capture's facing H(t) about up,
+q_root(t) = q(H(t)) ⊗ q_posture, and its position the posture's plus the capture's scaled travel (the vertical
+part about the median height, :func:`kinrig.retarget.align.root_path`; none with ``in_place``). Holding the root
+keeps the trunk square to the walk (IK would otherwise reach a stride by swinging the whole body, as on a rig:
+docs/clips.md); the legs and arms do the rest.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
+from kinrig.core.arrays import FloatArray
+from kinrig.core.errors import KinrigError
 from kinrig.core.names import parse_body_name
+from kinrig.core.rotations import matrix_to_quat, quat_multiply
+from kinrig.io.bvh import Motion
 from kinrig.io.robot import Robot
 from kinrig.io.robot_handles import Found, Missing, find_handles
-from kinrig.retarget.skeleton import Part, Skeleton
+from kinrig.io.robot_rig import RobotRig
+from kinrig.retarget import Retargeted, place
+from kinrig.retarget.align import root_path
+from kinrig.retarget.skeleton import Part, Skeleton, limb_top
+from kinrig.retarget.solve import MAX_CHANGE_DEG, MAX_ITERS, POSTURE, TOL_SCALE, capture_jumps, solve_frames
 
 #: a handle role's (part, side): ``left_hand`` → ("hand", "L"), ``head`` → ("head", None)
 _SIDES = {"left": "L", "right": "R"}
@@ -88,8 +107,8 @@ def robot_skeleton(robot: Robot, found: list[Found]) -> Skeleton:
     rest = np.array(data.xpos, dtype=np.float64)
     points = rest[inside]
     size = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0))) or 1.0
-    feet = [robot.body_id(f.body) for f in found if f.role.endswith("_foot")]
-    leg = _leg_top(parents, [b for b in feet if b is not None])
+    feet = [b for b in (robot.body_id(f.body) for f in found if f.role.endswith("_foot")) if b is not None]
+    leg = limb_top(parents, feet[0], feet[1]) if len(feet) == 2 else None
     return Skeleton(
         names=names,
         parts=parts,
@@ -111,23 +130,78 @@ def _subtree(parents: list[int], top: int, count: int) -> list[int]:
     return sorted(inside)
 
 
-def _chain(parents: list[int], body: int) -> list[int]:
-    """``body`` and its ancestors up to the root (the root last)."""
-    out = [body]
-    while parents[out[-1]] >= 0:
-        out.append(parents[out[-1]])
-    return out
+def clip_dofs(robot: Robot) -> list[str]:
+    """The columns of a robot's clip: its hinges and slides by their own names (model order)."""
+    return [j.name for j in robot.joints if j.kind in ("hinge", "slide")]
 
 
-def _leg_top(parents: list[int], feet: list[int]) -> int | None:
-    """The first body of the first foot's leg: on its chain, the body just below the feet's nearest common
-    ancestor (None with fewer than two feet)."""
-    if len(feet) < 2:
-        return None
-    chains = [_chain(parents, f) for f in feet]
-    common = set(chains[0]).intersection(*chains[1:])
-    first = chains[0]
-    for i, body in enumerate(first):
-        if body in common:
-            return first[i - 1] if i > 0 else None
-    return None
+def retarget_robot(
+    rig: RobotRig,
+    motion: Motion,
+    *,
+    mapping: dict[int, int | None] | None = None,
+    handles: list[int] | None = None,
+    limb_weight: float = 0.0,
+    scale: float | None = None,
+    fps: float | None = None,
+    frames: slice = slice(None),
+    in_place: bool = False,
+    posture: float = POSTURE,
+    tol_scale: float = TOL_SCALE,
+    max_iters: int = MAX_ITERS,
+    max_change_deg: float | None = MAX_CHANGE_DEG,
+) -> Retargeted:
+    """Retarget ``motion`` onto the robot ``rig`` (module docstring). ``mapping`` and ``handles`` name the
+    skeleton's points, the model's body ids (:func:`~kinrig.retarget.mapping.parse_map` on
+    :attr:`RobotTargets.skeleton` reads body names); the result's clip names the robot's own joints and says
+    which roles had no body."""
+    targets = RobotTargets(rig.robot, robot_skeleton(rig.robot, rig.found), rig.found, rig.missing)
+    skeleton = targets.skeleton
+    placed = place(skeleton, motion, mapping, handles, limb_weight, scale, fps, frames, arms=True)
+    index, model = rig.index, rig.model
+    joints = []
+    for body in placed.handles.joints:
+        name = skeleton.names[body]
+        if name not in index.names:
+            raise KinrigError(f"--map: body {name!r} carries no joint and is no handle: map a body that moves")
+        joints.append(index.names.index(name))
+    pinned = [index.root] if index.root >= 0 else []
+    qpos, errors, converged, capped = solve_frames(
+        model,
+        joints,
+        placed.handles.weights,
+        placed.targets,
+        posture=posture,
+        tol=tol_scale * skeleton.size,
+        max_iters=max_iters,
+        max_change_deg=max_change_deg,
+        jumps=capture_jumps(placed.source_turns),
+        pinned=pinned,
+    )
+    if rig.robot.root_joint is not None:
+        _place_root(model, qpos, placed.turns, None if in_place else root_path(placed.positions, placed.alignment))
+    result = placed.result(motion, frames, model, qpos, errors, converged, capped, in_place, clip_dofs(rig.robot))
+    for arm in placed.arms:  # the hands placed from their shoulders
+        result.mapping[arm.handle] += (
+            f" (from {skeleton.names[arm.shoulder]} <- {motion.names[arm.source_shoulder]}, arm scale {arm.scale:.6g})"
+        )
+    result.mapping += [f"{m.role}: none ({m.why}); retargeted without it" for m in targets.missing]
+    return result
+
+
+def free_root_address(model: mujoco.MjModel) -> int:
+    """qpos address of the root's free joint (position, then the quaternion)."""
+    for j in range(model.njnt):
+        if int(model.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_FREE) and model.body_parentid[model.jnt_bodyid[j]] == 0:
+            return int(model.jnt_qposadr[j])
+    raise KinrigError("the model has no free root joint")
+
+
+def _place_root(model: mujoco.MjModel, qpos: FloatArray, turns: FloatArray, travel: FloatArray | None) -> None:
+    """Turn each pose's free root by H(t) and move it by the capture's travel (module docstring), in place."""
+    address = free_root_address(model)
+    position = slice(address, address + 3)
+    rotation = slice(address + 3, address + 7)
+    qpos[:, rotation] = quat_multiply(matrix_to_quat(turns), qpos[:, rotation])
+    if travel is not None:
+        qpos[:, position] += travel

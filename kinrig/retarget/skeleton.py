@@ -107,3 +107,35 @@ class Skeleton:
 def skeleton_of(target: Rig | Skeleton) -> Skeleton:
     """``target`` as a :class:`Skeleton` (a rig is read by :meth:`Skeleton.from_rig`)."""
     return target if isinstance(target, Skeleton) else Skeleton.from_rig(target)
+
+
+def chain(parents: list[int], point: int) -> list[int]:
+    """``point`` and its ancestors (the top last)."""
+    out = [point]
+    while parents[out[-1]] >= 0:
+        out.append(parents[out[-1]])
+    return out
+
+
+def limb_top(parents: list[int], end: int, other: int) -> int | None:
+    """The first point of the limb that ``end`` ends, the limb paired with ``other``'s: on ``end``'s chain, the
+    point just below the two ends' nearest common ancestor (a hip for two feet, a shoulder for two hands);
+    None if ``end`` is that ancestor."""
+    common = set(chain(parents, other))
+    below = None
+    for point in chain(parents, end):
+        if point in common:
+            return below
+        below = point
+    return None
+
+
+def limb_length(parents: list[int], points: FloatArray, end: int, top: int | None) -> float:
+    """The summed bone lengths from ``end`` up to its ancestor ``top`` (``points`` (n, 3) positions; 0 for
+    None)."""
+    total, point = 0.0, end
+    while top is not None and point != top:
+        parent = parents[point]
+        total += float(np.linalg.norm(points[point] - points[parent]))
+        point = parent
+    return total

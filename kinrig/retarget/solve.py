@@ -102,6 +102,7 @@ def solve_frames(
     jumps: np.ndarray | None = None,
     turn: RootTurn | None = None,
     pinned: Iterable[int] = (),
+    stiffness: float | None = 1.0,
 ) -> tuple[FloatArray, FloatArray, np.ndarray, np.ndarray]:
     """IK for every frame of ``targets`` (F, k, 3): (qpos (F, nq), handle errors (F, k), converged (F,),
     capped (F,)); ``tol`` in model units (default TOL_SCALE × the model's size).
@@ -113,7 +114,8 @@ def solve_frames(
     (a joint turning more than JUMP_DEG): there the pose follows uncapped. With ``turn`` the poses are
     solved with the capture's facing taken out and returned turned (:class:`RootTurn`); the cap is lowered
     by twice the capture's turn in that frame, room for the root angles' share of it. ``pinned``: joints the
-    solve does not move (a robot's free root, held where the caller put it in the model's rest pose)."""
+    solve does not move (a robot's free root, held where the caller put it in the model's rest pose);
+    ``stiffness``: the solver's (None: its default rule, :mod:`kinrig.ik.stiffness`)."""
     # stiffness 1: the capture says how the trunk moves (the default stiffness keeps it still for posing by hand,
     # and with a few steps a frame the pelvis then lags behind: docs/clips.md)
     solver = IKSolver(
@@ -122,7 +124,7 @@ def solve_frames(
         handle_weights=weights,
         posture_weight=posture,
         max_iters=max_iters,
-        stiffness=1.0,
+        stiffness=stiffness,
         pinned=pinned,
     )
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
