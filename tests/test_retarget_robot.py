@@ -1,18 +1,27 @@
 """Retargeting the shared CMU walk onto the shared robots (MJCF) with no per-robot file: the mapping of the
-capture's end effectors onto the robots' handle bodies, the scale from the legs, the facing, a missing limb."""
+capture's end effectors onto the robots' handle bodies, the scale from the legs, the facing, a missing limb;
+the solved walk (handle paths shaped like the capture's, joints in range, no jumps the capture lacks) and the
+clip ``kinrig retarget`` writes."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 from test_bvh import WALK
 
+from kinrig.cli import main
 from kinrig.io.bvh import Motion, read_bvh
+from kinrig.io.clip import read_clip
 from kinrig.io.robot import load_robot
-from kinrig.retarget import place
-from kinrig.retarget.robot import RobotTargets, robot_targets
+from kinrig.io.robot_rig import RobotRig, load_robot_rig
+from kinrig.retarget import Retargeted, place
+from kinrig.retarget.align import turn_points
+from kinrig.retarget.robot import RobotTargets, clip_dofs, retarget_robot, robot_targets
+from kinrig.retarget.solve import JUMP_DEG, MAX_CHANGE_DEG, capture_turns
 
 ROBOTS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "robots"
 OP3 = ROBOTS / "op3" / "op3.xml"
@@ -105,3 +114,138 @@ def test_a_robot_without_a_head_retargets_the_rest_and_says_so(walk: Motion) -> 
     assert "head: none (" in targets.lines()[-1] and "retargeted without it" in targets.lines()[-1]
     placed = place(targets.skeleton, walk)
     assert "Head" not in [walk.names[s] for s in placed.handles.sources]
+
+
+@pytest.fixture(scope="module", params=sorted(MAPPINGS))
+def solved(request: pytest.FixtureRequest, walk: Motion) -> tuple[str, RobotRig, Retargeted]:
+    name = str(request.param)
+    rig = load_robot_rig(MAPPINGS[name][0])
+    return name, rig, retarget_robot(rig, walk)
+
+
+def handle_paths(rig: RobotRig, result: Retargeted) -> tuple[np.ndarray, np.ndarray]:
+    """(robot, capture): each handle's path relative to the root (T, k, 3), the robot's by MuJoCo's FK of the
+    solved poses, the capture's as S·H(t)·A·(b_h − b_root) (its joint's path scaled and turned, world frame)."""
+    model, data = rig.model, mujoco.MjData(rig.model)
+    bodies, root = result.handles.joints, rig.robot.root_body  # body ids
+    robot = np.empty((len(result.qpos), len(bodies), 3))
+    for t, qpos in enumerate(result.qpos):
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        robot[t] = data.xpos[bodies] - data.xpos[root]
+    a = result.alignment
+    capture = result.capture
+    scaled = a.scale * (capture[:, result.handles.sources] - capture[:, :1]) @ a.rotation.T
+    return robot, turn_points(a.turns(), scaled)
+
+
+def test_each_handle_follows_the_shape_of_the_captures_path(solved: tuple[str, RobotRig, Retargeted]) -> None:
+    """Shape, not size: the cosine ρ between the robot's and the capture's centred paths (3 coordinates x all
+    frames) is 1 for the same shape at any scale, 0 for unrelated paths (a robot standing still, one moving
+    its feet out of step). Feet are followed almost exactly (ρ ≥ 0.99; they measure ≥ 0.996 here); hands
+    ρ ≥ 0.8 (0.87-0.99 here: on OP3 and the Gymnasium humanoid the "hand" is the elbow link, which keeps its
+    distance from the shoulder while the capture's hand comes closer as the elbow bends). The head is left
+    out: on a robot whose trunk is held square to the walk it moves only with the neck (ToddlerBot's is one
+    yaw joint)."""
+    name, rig, result = solved
+    robot, capture = handle_paths(rig, result)
+    labels = []
+    for h, source in enumerate(result.handles.sources):
+        joint = result.motion.names[source]
+        if joint == "Head":
+            continue
+        x = robot[:, h] - robot[:, h].mean(axis=0)
+        y = capture[:, h] - capture[:, h].mean(axis=0)
+        rho = float((x * y).sum() / math.sqrt((x * x).sum() * (y * y).sum()))
+        labels.append(joint)
+        assert rho >= (0.99 if "Foot" in joint else 0.8), (name, joint, rho)
+    assert sorted(labels) == ["LeftFoot", "LeftHand", "RightFoot", "RightHand"]
+
+
+def test_no_joint_leaves_its_range(solved: tuple[str, RobotRig, Retargeted]) -> None:
+    """Every hinge within the file's range (OP3's have none: within one turn of its zero)."""
+    _, rig, result = solved
+    model = rig.model
+    for joint in rig.robot.joints:
+        angle = result.qpos[:, model.jnt_qposadr[joint.id]]
+        assert np.isfinite(angle).all()
+        low, high = joint.range if joint.range is not None else (-math.pi, math.pi)
+        assert low - 1e-9 <= angle.min() and angle.max() <= high + 1e-9, (joint.name, angle.min(), angle.max())
+
+
+def test_no_frame_to_frame_jump_the_capture_does_not_have(solved: tuple[str, RobotRig, Retargeted]) -> None:
+    """Outside the frames where the capture itself turns a joint by more than JUMP_DEG (the CMU walk's first
+    frame), no hinge changes by more than MAX_CHANGE_DEG; on OP3 and ToddlerBot at most 1 % of the frames are
+    held at that cap and the 99th percentile of the largest change per frame is at most the capture's own
+    (the capture's largest joint turn per frame, at its 99th percentile)."""
+    name, rig, result = solved
+    model = rig.model
+    addresses = [
+        model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in clip_dofs(rig.robot)
+    ]
+    change = np.degrees(np.abs(np.diff(result.qpos[:, addresses], axis=0))).max(axis=1)  # (T - 1,)
+    turns = capture_turns(result.motion.positions_and_local(slice(None))[1])
+    smooth = turns <= JUMP_DEG
+    assert change[smooth].max() <= MAX_CHANGE_DEG + 1e-9
+    if name != "gym_humanoid":  # its legs chatter (see test_the_gym_humanoids_legs_move_as_smoothly_as_the_capture)
+        assert result.quality.capped <= 0.01 * len(result.qpos)
+        assert np.percentile(change[smooth], 99) <= np.percentile(turns[smooth], 99)
+
+
+@pytest.mark.xfail(strict=True, reason="known: the Gymnasium humanoid's hips and abdomen alternate between frames")
+def test_the_gym_humanoids_legs_move_as_smoothly_as_the_capture(walk: Motion) -> None:
+    rig = load_robot_rig(GYM)
+    result = retarget_robot(rig, walk)
+    model = rig.model
+    addresses = [
+        model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in clip_dofs(rig.robot)
+    ]
+    change = np.degrees(np.abs(np.diff(result.qpos[:, addresses], axis=0))).max(axis=1)
+    turns = capture_turns(walk.positions_and_local(slice(None))[1])
+    smooth = turns <= JUMP_DEG
+    assert result.quality.capped <= 0.01 * len(result.qpos)
+    assert np.percentile(change[smooth], 99) <= np.percentile(turns[smooth], 99)
+
+
+def test_the_robot_turns_and_travels_with_the_capture(solved: tuple[str, RobotRig, Retargeted]) -> None:
+    """The free root's position is the clip's root travel; its heading turns by the capture's facing ψ(t)."""
+    _, rig, result = solved
+    assert result.root is not None
+    address = int(rig.model.jnt_qposadr[0])
+    np.testing.assert_allclose(result.qpos[:, address : address + 3], result.root, atol=1e-12)
+    travel = result.root[-1] - result.root[0]
+    assert travel[0] > 0.5 * np.linalg.norm(travel)  # forward, the robot's +x
+    w, z = result.qpos[:, address + 3], result.qpos[:, address + 6]
+    yaw = 2 * np.arctan2(z, w)  # these robots' posture is upright and unturned: the quaternion is a yaw
+    posture_yaw = 2 * math.atan2(rig.robot.posture[address + 6], rig.robot.posture[address + 3])
+    np.testing.assert_allclose(yaw - posture_yaw, result.alignment.heading, atol=1e-9)
+
+
+def test_cli_writes_a_clip_of_the_robots_joints(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "walk_op3.csv"
+    assert main(["retarget", str(WALK), str(OP3), "-o", str(out), "--frames", "0:120", "--fps", "30"]) == 0
+    printed = capsys.readouterr().out
+    assert "l_el_link (6) <- LeftHand" in printed and f"wrote {out}" in printed
+    robot = load_robot(OP3)
+    clip = read_clip(out, robot.model)
+    assert list(clip.dofs) == [j.name for j in robot.joints]  # its 20 hinges by their own names
+    assert clip.num_frames == 30 and clip.root is not None
+    assert any("handle: head_tilt_link (3) <- Head" in line for line in clip.metadata)
+
+
+def test_cli_handles_override_and_a_missing_limb_is_said(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "walk_gym.csv"
+    assert main(["retarget", str(WALK), str(GYM), "-o", str(out), "--frames", "0:40", "--in-place"]) == 0
+    assert "head: none (" in capsys.readouterr().out
+    clip = read_clip(out, load_robot(GYM).model)
+    assert clip.root is None
+    assert any(line.startswith("handle: head: none (") for line in clip.metadata)
+    feet = "l_ank_roll_link,r_ank_roll_link"
+    assert main(["retarget", str(WALK), str(OP3), "-o", str(out), "--frames", "0:40", "--handles", feet]) == 0
+    mapping = [line for line in read_clip(out, load_robot(OP3).model).metadata if line.startswith("handle: ")]
+    assert mapping[:2] == ["handle: l_ank_roll_link (15) <- LeftFoot", "handle: r_ank_roll_link (21) <- RightFoot"]
+    capsys.readouterr()
+    bad = tmp_path / "bad.csv"
+    assert main(["retarget", str(WALK), str(OP3), "-o", str(bad), "--handles", "l_paw"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "l_paw" in err and not bad.exists()
