@@ -10,8 +10,14 @@ loop is timed, fastest of ``--repeat`` runs too (fewer once they pass :data:`MIN
 machine slows both sides' best alike.
 
 ``--json`` prints ``{"critter": {"frames_per_s", "mink_frames_per_s", "speedup_vs_mink", "ik_frames_per_s",
-"ik_speedup_vs_mink"}, "armadillo": {…}}``: the last two time kinrig's per-frame IK loop alone on the same
-targets, like for like with mink's loop. Without it, a table with each solver's tracking error, and
+"ik_speedup_vs_mink"}, "armadillo": {…}, "op3": {…}, "toddlerbot": {…}}``: the last two time kinrig's per-frame
+IK loop alone on the same targets, like for like with mink's loop.
+
+Robots (``--robots``, default op3 and toddlerbot from ``../shared/data/robots``, skipped when absent): the whole
+:func:`kinrig.retarget.robot.retarget_robot` on the robot loaded for IK once (loading is not timed), its IK
+holding the free root; mink on the same per-frame targets with the same handle points, on the robot compiled
+from the same file with its free joint removed and the root body placed at the posture (a fixed base: the
+same DOFs kinrig's IK moves). Without it, a table with each solver's tracking error, and
 ``--limbs`` adds the elbow/knee handle measurement (critter: limb handle weight 0, 0.1, 0.3).
 """
 
@@ -35,8 +41,10 @@ from kinrig.core.pose import rest_qpos
 from kinrig.core.rig import Rig
 from kinrig.io.bvh import read_bvh
 from kinrig.io.paths import find_course_data
+from kinrig.io.robot_rig import RobotRig, load_robot_rig
 from kinrig.retarget import Retargeted, ik_model, retarget
 from kinrig.retarget.mapping import parse_map
+from kinrig.retarget.robot import retarget_robot, robot_skeleton
 from kinrig.retarget.solve import MAX_ITERS, TOL_SCALE, solve_frames
 
 #: the shared motion folder sits beside the course's bundles (``…/data/motion``)
@@ -44,6 +52,7 @@ MOTION = (find_course_data() or characters.ROOT.parent / "shared" / "data" / "cs
 WALK = MOTION / "cmu_12_01_walk.bvh"
 ARMADILLO_MAP = "15=LeftHand,19=RightHand,4=LeftFoot,8=RightFoot"
 MINK_BUDGET_S = 2.0  # seconds of mink runs per character, at most (at least one run)
+ROBOTS = "op3,toddlerbot"
 
 
 def cast() -> list[tuple[str, Rig, str | None]]:
@@ -54,9 +63,10 @@ def cast() -> list[tuple[str, Rig, str | None]]:
     return out
 
 
-def ik_targets(result: Retargeted, rig: Rig) -> np.ndarray:
-    """The targets kinrig's IK solved: the world targets with the capture's facing H(t) taken out."""
-    centre = rig.rest_joint_positions()[rig.root]
+def ik_targets(result: Retargeted, rig: Rig | None = None) -> np.ndarray:
+    """The targets kinrig's IK solved: the world targets with the capture's facing H(t) taken out about the
+    root at rest (``rig``'s, else the result's origin)."""
+    centre = result.origin if rig is None else rig.rest_joint_positions()[rig.root]
     turns = result.alignment.turns()
     return centre + np.einsum("fji,fkj->fki", turns, result.targets - centre)
 
@@ -98,6 +108,66 @@ def measure(name: str, rig: Rig, mapping: str | None, motion: Any, args: argpars
     return entry, [(name, *row) for row in rows]
 
 
+def fixed_base(rig: RobotRig, bodies: list[int]) -> tuple[mujoco.MjModel, np.ndarray, np.ndarray]:
+    """(model, sites, rest qpos): the robot's file compiled with its free joint removed and the root body at the
+    posture, a site at the origin of each of ``bodies`` (the handles), the posture of the remaining joints."""
+    robot = rig.robot
+    spec = mujoco.MjSpec.from_file(str(robot.path))
+    posed = robot.posed()
+    root = spec.body(robot.body_names[robot.root_body])
+    for joint in list(root.joints):
+        if joint.type == mujoco.mjtJoint.mjJNT_FREE:
+            spec.delete(joint)
+    root.pos = posed.xpos[robot.root_body].tolist()
+    root.quat = posed.xquat[robot.root_body].tolist()
+    for k, body in enumerate(bodies):
+        spec.body(robot.body_names[body]).add_site(name=f"bench_handle_{k}")
+    for key in list(spec.keys):  # their qpos has the free joint's 7 numbers
+        spec.delete(key)
+    model = spec.compile()
+    sites = np.array(
+        [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"bench_handle_{k}") for k in range(len(bodies))]
+    )
+    rest = np.empty(model.nq)
+    for j in range(model.njnt):
+        own = robot.model.joint(model.joint(j).name)
+        count = {int(mujoco.mjtJoint.mjJNT_BALL): 4}.get(int(model.jnt_type[j]), 1)
+        start, source = model.jnt_qposadr[j], own.qposadr[0]
+        rest[start : start + count] = robot.posture[source : source + count]
+    return model, sites, rest
+
+
+def measure_robot(name: str, path: Path, motion: Any, args: argparse.Namespace) -> tuple[dict, list]:
+    """The robot's --json entry (module docstring), and its rows as :func:`measure` makes them."""
+    rig = load_robot_rig(path)
+    whole = repeat(lambda: retarget_robot(rig, motion), args.repeat)
+    result = whole.result
+    frames = result.quality.frames
+    skeleton = robot_skeleton(rig.robot, rig.found)
+    tol = TOL_SCALE * skeleton.size
+    entry: dict[str, Any] = {"frames_per_s": round(frames / whole.best, 1)}
+    size = skeleton.size
+    rows = [(name, "kinrig", frames / whole.best, np.median(result.errors) / size, result.errors.max() / size)]
+    targets = ik_targets(result)
+    joints = [rig.index.names.index(skeleton.names[b]) for b in result.handles.joints]
+    weights = result.handles.weights
+    pinned = [rig.index.root] if rig.index.root >= 0 else []
+    ik_loop = repeat(lambda: solve_frames(rig.model, joints, weights, targets, tol=tol, pinned=pinned), args.repeat)
+    entry["ik_frames_per_s"] = round(frames / ik_loop.best, 1)
+    if not args.no_mink:
+        model, sites, rest = fixed_base(rig, result.handles.joints)
+        try:
+            peer = MinkPeer(model, sites)
+        except ImportError:
+            return entry, rows
+        mink = repeat(lambda: mink_follow(peer, rest, targets, tol), args.repeat, budget_s=MINK_BUDGET_S)
+        entry["mink_frames_per_s"] = round(frames / mink.best, 1)
+        entry["speedup_vs_mink"] = round(mink.best / whole.best, 1)
+        entry["ik_speedup_vs_mink"] = round(mink.best / ik_loop.best, 1)
+        rows.append((name, "mink", frames / mink.best, np.median(mink.result) / size, mink.result.max() / size))
+    return entry, rows
+
+
 def limbs(motion: Any) -> None:
     """Elbow/knee handles on the critter: tracking and smoothness for limb weights 0, 0.1, 0.3."""
     rig = characters.rig("critter")
@@ -121,6 +191,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--no-mink", action="store_true", help="skip the mink peer")
     parser.add_argument("--limbs", action="store_true", help="also measure elbow/knee handles on the critter")
     parser.add_argument("--bvh", type=Path, default=WALK)
+    parser.add_argument("--robots", default=ROBOTS, help=f"shared robots, '' for none ({ROBOTS})")
     args = parser.parse_args(argv)
     motion = read_bvh(args.bvh)
     summary: dict[str, dict[str, Any]] = {}
@@ -128,6 +199,11 @@ def main(argv: list[str]) -> int:
     for name, rig, mapping in cast():
         summary[name], character_rows = measure(name, rig, mapping, motion, args)
         rows += character_rows
+    for name in filter(None, args.robots.split(",")):
+        path = characters.robot_path(name)
+        if path is not None:
+            summary[name], robot_rows = measure_robot(name, path, motion, args)
+            rows += robot_rows
     if args.json:
         print(json.dumps(summary))
         return 0
