@@ -249,3 +249,17 @@ def test_cli_handles_override_and_a_missing_limb_is_said(tmp_path: Path, capsys:
     assert main(["retarget", str(WALK), str(OP3), "-o", str(bad), "--handles", "l_paw"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "l_paw" in err and not bad.exists()
+
+
+def test_a_handle_no_joint_can_move_is_left_out_and_said(solved: tuple[str, RobotRig, Retargeted]) -> None:
+    """ToddlerBot's head sits on its neck's yaw axis: with the root held no joint moves it, so it is not
+    followed (it would only add an error no pose can lower) and the report says so; the others keep theirs."""
+    name, _, result = solved
+    said = [line for line in result.mapping if "cannot move with the root held" in line]
+    if name == "toddlerbot":
+        assert said == [
+            "head: head cannot move with the root held (its joints only turn it about its own origin); not followed"
+        ]
+        assert "Head" not in [result.motion.names[s] for s in result.handles.sources]
+    else:
+        assert said == []

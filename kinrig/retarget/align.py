@@ -28,12 +28,16 @@ or rest pose (OP3's zero pose is a T-pose, its arm ends at the elbow link), so p
 pose on the rest pose can leave a hand's target where the arm cannot go. There each hand h follows the
 capture's hand from its own shoulder::
 
-    target_h(t) = c_s + S_arm·H(t)ᵀ·A·(b_h(t) − b_s(t)),    S_arm = ℓ_character / ℓ_capture
+    target_h(t) = c_s + S_arm·H(t)ᵀ·A·(b_h(t) − b_s(t)),    S_arm = |c_h − c_s| / ℓ_capture
 
 with s the shoulder (the character's: the first point of the hand's limb, :func:`~kinrig.retarget.skeleton.limb_top`;
-the capture's: its upper arm joint, else the same rule) and ℓ the summed bone lengths from the shoulder to the
-hand: the target is within the arm's reach by construction (|b_h − b_s| ≤ ℓ_capture), and its direction from the
-shoulder is the capture's.
+the capture's: its upper arm joint, else the same rule), ℓ_capture the capture's summed bone lengths from the
+shoulder to the hand and |c_h − c_s| the character's shoulder-to-hand distance at rest (its reach when the rest
+pose's arm is straight; a robot's chain of servo brackets zigzags, so its summed link lengths would overstate
+it): the target is within that distance of the shoulder (|b_h − b_s| ≤ ℓ_capture), in the capture's direction.
+Its distance is then capped at ARM_REACH·|c_h − c_s|: a straight arm is a singular pose, where a target just out
+of reach makes a few IK steps a frame flip the elbow back and forth across straight (ToddlerBot's did, ±5° a
+frame), so the targets stay just inside the reach.
 
 **Root travel** S·A·(b_root(t) − b_root(0)), its vertical part taken from the median height instead (so
 feet in stance stay at the rest pose's height), becomes the clip's root translation.
@@ -57,6 +61,8 @@ if TYPE_CHECKING:
     from kinrig.retarget.mapping import HandleMap
 
 Parts = list[tuple[str | None, str | None]]
+#: the hands' targets stay within this share of the shoulder-to-hand distance at rest (arms from the shoulders)
+ARM_REACH = 0.95
 #: parts not used for the up axis (legs are the "lower" set, the hips sit between)
 _MIDDLE_PARTS = frozenset({"hips", "thigh"})
 
@@ -222,13 +228,15 @@ def root_path(bvh_positions: FloatArray, alignment: Alignment) -> FloatArray:
 @dataclass(frozen=True)
 class Arm:
     """A hand handle placed from its shoulder: handle index ``handle``, the character's shoulder point, the
-    capture's hand and shoulder joints, and S_arm (model units per BVH unit) (module docstring)."""
+    capture's hand and shoulder joints, S_arm (model units per BVH unit) and the character's shoulder-to-hand
+    distance at rest ``reach`` (module docstring)."""
 
     handle: int
     shoulder: int
     source: int
     source_shoulder: int
     scale: float
+    reach: float
 
 
 def find_arms(skeleton: Skeleton, motion: Motion, handles: HandleMap, bvh_parts: Parts, first: FloatArray) -> list[Arm]:
@@ -251,11 +259,11 @@ def find_arms(skeleton: Skeleton, motion: Motion, handles: HandleMap, bvh_parts:
             base = limb_top(bvh_parents, source, hands[other][2])
         if shoulder is None or base is None or base == source:
             return []
-        ours = limb_length(skeleton.parents, skeleton.rest, joint, shoulder)
+        ours = float(np.linalg.norm(skeleton.rest[joint] - skeleton.rest[shoulder]))
         theirs = limb_length(bvh_parents, first, source, base)
         if ours <= 0 or theirs <= 0:
             return []
-        arms.append(Arm(h, shoulder, source, base, ours / theirs))
+        arms.append(Arm(h, shoulder, source, base, ours / theirs, ours))
     return arms
 
 
@@ -263,5 +271,7 @@ def arm_targets(bvh_positions: FloatArray, arm: Arm, alignment: Alignment, rest:
     """(F, 3) the hand's targets from its shoulder, the capture's facing taken out (module docstring)."""
     relative = bvh_positions[:, arm.source] - bvh_positions[:, arm.source_shoulder]  # (F, 3)
     scaled = arm.scale * relative @ alignment.rotation.T
+    length = np.linalg.norm(scaled, axis=1, keepdims=True)
+    scaled = scaled * np.minimum(1.0, ARM_REACH * arm.reach / np.maximum(length, 1e-300))
     local = turn_points(alignment.turns(), scaled[:, None], inverse=True)[:, 0]
     return np.asarray(rest[arm.shoulder] + local)

@@ -157,15 +157,19 @@ def retarget_robot(
     which roles had no body."""
     targets = RobotTargets(rig.robot, robot_skeleton(rig.robot, rig.found), rig.found, rig.missing)
     skeleton = targets.skeleton
-    placed = place(skeleton, motion, mapping, handles, limb_weight, scale, fps, frames, arms=True)
     index, model = rig.index, rig.model
+    pinned = [index.root] if index.root >= 0 else []
+    wanted = list(skeleton.handles if handles is None else handles)
+    still = held_still(rig, wanted, pinned)
+    placed = place(
+        skeleton, motion, mapping, [b for b in wanted if b not in still], limb_weight, scale, fps, frames, arms=True
+    )
     joints = []
     for body in placed.handles.joints:
         name = skeleton.names[body]
         if name not in index.names:
             raise KinrigError(f"--map: body {name!r} carries no joint and is no handle: map a body that moves")
         joints.append(index.names.index(name))
-    pinned = [index.root] if index.root >= 0 else []
     qpos, errors, converged, capped = solve_frames(
         model,
         joints,
@@ -185,8 +189,36 @@ def retarget_robot(
         result.mapping[arm.handle] += (
             f" (from {skeleton.names[arm.shoulder]} <- {motion.names[arm.source_shoulder]}, arm scale {arm.scale:.6g})"
         )
+    roles = {rig.robot.body_id(f.body): f.role for f in rig.found}
+    result.mapping += [
+        f"{roles.get(b, skeleton.names[b])}: {skeleton.names[b]} cannot move with the root held (its joints only "
+        "turn it about its own origin); not followed"
+        for b in still
+    ]
     result.mapping += [f"{m.role}: none ({m.why}); retargeted without it" for m in targets.missing]
     return result
+
+
+def held_still(rig: RobotRig, bodies: list[int], pinned: list[int]) -> list[int]:
+    """Of ``bodies``, those whose origin no joint can move while the joints ``pinned`` (the root) are held: the
+    position Jacobian of the body's origin (``mj_jacBody``, at the posture) without the pinned joints' DOFs is
+    zero (below 1e-9 of the size per radian), e.g. ToddlerBot's head, turned by its neck's yaw about its own
+    origin. Such a handle is left out: it could only add an error no pose can lower."""
+    model = rig.model
+    data = mujoco.MjData(model)
+    data.qpos[:] = rig.robot.posture
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    held = rig.index.dofs(pinned)
+    size = robot_skeleton(rig.robot, []).size
+    jacobian = np.zeros((3, model.nv))
+    out = []
+    for body in bodies:
+        mujoco.mj_jacBody(model, data, jacobian, None, body)
+        jacobian[:, held] = 0.0
+        if np.abs(jacobian).max() <= 1e-9 * size:
+            out.append(body)
+    return out
 
 
 def free_root_address(model: mujoco.MjModel) -> int:
