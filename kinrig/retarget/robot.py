@@ -160,7 +160,7 @@ def retarget_robot(
     index, model = rig.index, rig.model
     pinned = [index.root] if index.root >= 0 else []
     wanted = list(skeleton.handles if handles is None else handles)
-    still = held_still(rig, wanted, pinned)
+    still = held_still(rig, wanted, pinned, skeleton.size)
     placed = place(
         skeleton, motion, mapping, [b for b in wanted if b not in still], limb_weight, scale, fps, frames, arms=True
     )
@@ -199,18 +199,17 @@ def retarget_robot(
     return result
 
 
-def held_still(rig: RobotRig, bodies: list[int], pinned: list[int]) -> list[int]:
+def held_still(rig: RobotRig, bodies: list[int], pinned: list[int], size: float) -> list[int]:
     """Of ``bodies``, those whose origin no joint can move while the joints ``pinned`` (the root) are held: the
     position Jacobian of the body's origin (``mj_jacBody``, at the posture) without the pinned joints' DOFs is
     zero (below 1e-9 of the size per radian), e.g. ToddlerBot's head, turned by its neck's yaw about its own
-    origin. Such a handle is left out: it could only add an error no pose can lower."""
+    origin. Such a handle is left out: it could only add an error no pose can lower. ``size``: the robot's."""
     model = rig.model
     data = mujoco.MjData(model)
     data.qpos[:] = rig.robot.posture
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
     held = rig.index.dofs(pinned)
-    size = robot_skeleton(rig.robot, []).size
     jacobian = np.zeros((3, model.nv))
     out = []
     for body in bodies:
