@@ -263,3 +263,22 @@ def test_a_handle_no_joint_can_move_is_left_out_and_said(solved: tuple[str, Robo
         assert "Head" not in [result.motion.names[s] for s in result.handles.sources]
     else:
         assert said == []
+
+
+def test_cli_map_drops_a_robot_handle_and_bad_input_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "walk.csv"
+    assert main(["retarget", str(WALK), str(OP3), "-o", str(out), "--frames", "0:30", "--map", "head_tilt_link=-"]) == 0
+    mapping = [line for line in read_clip(out, load_robot(OP3).model).metadata if line.startswith("handle: ")]
+    assert len(mapping) == 4 and not any("Head" in line for line in mapping)
+    capsys.readouterr()
+    for args in (
+        [str(tmp_path / "none.xml")],
+        [str(OP3), "--map", "l_paw_link=LeftHand"],
+        [str(OP3), "--root-span", "10"],
+    ):
+        bad = tmp_path / "bad.csv"
+        assert main(["retarget", str(WALK), *args, "-o", str(bad)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and not bad.exists(), err
