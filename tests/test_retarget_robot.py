@@ -175,8 +175,8 @@ def test_no_joint_leaves_its_range(solved: tuple[str, RobotRig, Retargeted]) -> 
 
 def test_no_frame_to_frame_jump_the_capture_does_not_have(solved: tuple[str, RobotRig, Retargeted]) -> None:
     """Outside the frames where the capture itself turns a joint by more than JUMP_DEG (the CMU walk's first
-    frame), no hinge changes by more than MAX_CHANGE_DEG; on OP3 and ToddlerBot at most 1 % of the frames are
-    held at that cap and the 99th percentile of the largest change per frame is at most the capture's own
+    frame), no hinge changes by more than MAX_CHANGE_DEG, at most 1 % of the frames are held at that cap, and
+    the 99th percentile of the largest change per frame is at most the capture's own
     (the capture's largest joint turn per frame, at its 99th percentile)."""
     name, rig, result = solved
     model = rig.model
@@ -187,22 +187,6 @@ def test_no_frame_to_frame_jump_the_capture_does_not_have(solved: tuple[str, Rob
     turns = capture_turns(result.motion.positions_and_local(slice(None))[1])
     smooth = turns <= JUMP_DEG
     assert change[smooth].max() <= MAX_CHANGE_DEG + 1e-9
-    if name != "gym_humanoid":  # its legs chatter (see test_the_gym_humanoids_legs_move_as_smoothly_as_the_capture)
-        assert result.quality.capped <= 0.01 * len(result.qpos)
-        assert np.percentile(change[smooth], 99) <= np.percentile(turns[smooth], 99)
-
-
-@pytest.mark.xfail(strict=True, reason="known: the Gymnasium humanoid's hips and abdomen alternate between frames")
-def test_the_gym_humanoids_legs_move_as_smoothly_as_the_capture(walk: Motion) -> None:
-    rig = load_robot_rig(GYM)
-    result = retarget_robot(rig, walk)
-    model = rig.model
-    addresses = [
-        model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in clip_dofs(rig.robot)
-    ]
-    change = np.degrees(np.abs(np.diff(result.qpos[:, addresses], axis=0))).max(axis=1)
-    turns = capture_turns(walk.positions_and_local(slice(None))[1])
-    smooth = turns <= JUMP_DEG
     assert result.quality.capped <= 0.01 * len(result.qpos)
     assert np.percentile(change[smooth], 99) <= np.percentile(turns[smooth], 99)
 
@@ -243,7 +227,11 @@ def test_cli_handles_override_and_a_missing_limb_is_said(tmp_path: Path, capsys:
     feet = "l_ank_roll_link,r_ank_roll_link"
     assert main(["retarget", str(WALK), str(OP3), "-o", str(out), "--frames", "0:40", "--handles", feet]) == 0
     mapping = [line for line in read_clip(out, load_robot(OP3).model).metadata if line.startswith("handle: ")]
-    assert mapping[:2] == ["handle: l_ank_roll_link (15) <- LeftFoot", "handle: r_ank_roll_link (21) <- RightFoot"]
+    assert [line.partition(" (from ")[0] for line in mapping] == [
+        "handle: l_ank_roll_link (15) <- LeftFoot",
+        "handle: r_ank_roll_link (21) <- RightFoot",
+    ]
+    assert "(from l_hip_yaw_link <- LeftUpLeg, limb scale " in mapping[0]
     capsys.readouterr()
     bad = tmp_path / "bad.csv"
     assert main(["retarget", str(WALK), str(OP3), "-o", str(bad), "--handles", "l_paw"]) == 2
@@ -282,3 +270,19 @@ def test_cli_map_drops_a_robot_handle_and_bad_input_is_one_line(
         assert main(["retarget", str(WALK), *args, "-o", str(bad)]) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and not bad.exists(), err
+
+
+def test_the_feet_stand_where_they_do_at_rest(solved: tuple[str, RobotRig, Retargeted]) -> None:
+    """The root height: at its median over the walk, the lower foot is as high as the feet at rest (within 1 %
+    of the leg: the robot neither floats nor sinks), while the feet follow the capture's from the hips."""
+    _, rig, result = solved
+    model, data = rig.model, mujoco.MjData(rig.model)
+    feet = [rig.robot.body_id(f.body) for f in rig.found if f.role.endswith("_foot")]
+    lowest = np.empty(len(result.qpos))
+    for t, qpos in enumerate(result.qpos):
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        lowest[t] = data.xpos[feet, 2].min()
+    rest = rig.robot.posed()
+    leg = rest.xpos[rig.robot.root_body, 2] - rest.xpos[feet, 2].min()
+    assert abs(np.median(lowest) - rest.xpos[feet, 2].min()) <= 0.01 * leg

@@ -27,7 +27,16 @@ from kinrig.core.names import parse_name
 from kinrig.core.rig import JointLimit, Rig
 from kinrig.io.bvh import Motion
 from kinrig.io.clip import Clip, clip_from_poses
-from kinrig.retarget.align import Alignment, Arm, align, arm_targets, find_arms, handle_targets, root_path, turn_points
+from kinrig.retarget.align import (
+    Alignment,
+    Limb,
+    align,
+    find_limbs,
+    handle_targets,
+    limb_targets,
+    root_path,
+    turn_points,
+)
 from kinrig.retarget.mapping import HandleMap, map_handles
 from kinrig.retarget.skeleton import Skeleton
 from kinrig.retarget.solve import (
@@ -221,7 +230,7 @@ class Placed:
     source_turns: FloatArray
     targets: FloatArray
     turns: FloatArray
-    arms: list[Arm] = field(default_factory=list)  # the hands placed from their shoulders (arms=True)
+    limbs: list[Limb] = field(default_factory=list)  # the hands and feet placed from their limbs' roots
 
     def result(
         self,
@@ -283,12 +292,12 @@ def place(
     scale: float | None = None,
     fps: float | None = None,
     frames: slice = slice(None),
-    arms: bool = False,
+    limbs: bool = False,
 ) -> Placed:
     """Map the handles, resample the capture to ``fps``, align and scale it onto ``skeleton`` and make the
-    handles' targets (the steps before IK, the same for every kind of character). With ``arms`` the hands
-    follow the capture's hands from the character's shoulders, scaled by arm length
-    (:func:`~kinrig.retarget.align.arm_targets`)."""
+    handles' targets (the steps before IK, the same for every kind of character). With ``limbs`` the hands
+    and feet follow the capture's from the character's shoulders and hips, scaled by limb length
+    (:func:`~kinrig.retarget.align.limb_targets`)."""
     handle_map = map_handles(skeleton, motion, mapping, limb_weight, handles)
     positions, local = motion.positions_and_local(frames)
     out_fps = motion.fps if fps is None else float(fps)
@@ -308,9 +317,9 @@ def place(
     leg_top = root if skeleton.leg_top is None else skeleton.leg_top
     alignment = align(positions, bvh_parts, rest, rig_parts, pairs, leg_top, scale)
     targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
-    found = find_arms(skeleton, motion, handle_map, bvh_parts, positions[0]) if arms else []
-    for arm in found:
-        targets[:, arm.handle] = arm_targets(positions, arm, alignment, rest)
+    found = find_limbs(skeleton, motion, handle_map, bvh_parts, positions[0]) if limbs else []
+    for limb in found:
+        targets[:, limb.handle] = limb_targets(positions, limb, alignment, rest)
     return Placed(
         skeleton, handle_map, alignment, times, out_fps, positions, source_turns, targets, alignment.turns(), found
     )

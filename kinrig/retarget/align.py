@@ -23,21 +23,22 @@ facing. IK solves the targets with the facing taken out, H(t)ᵀ(target − c_ro
 H(t) is then put into the root joint's rotation: the character turns as the capture does, and the posture
 term (a pull towards the rest pose) acts in the capture's facing instead of against a turn.
 
-**Arms from the shoulders** (robots, :func:`arm_targets`): a robot's arms rarely have a person's proportions
-or rest pose (OP3's zero pose is a T-pose, its arm ends at the elbow link), so placing the capture's median
-pose on the rest pose can leave a hand's target where the arm cannot go. There each hand h follows the
-capture's hand from its own shoulder::
+**Limbs from their roots** (robots, :func:`limb_targets`): a robot's limbs rarely have a person's proportions
+or rest pose (OP3's zero pose is a T-pose, its arm ends at the elbow link; the Gymnasium humanoid stands on
+straight legs), so placing the capture's median pose on the rest pose can leave a hand's or a foot's target
+where the limb cannot go (a stance leg longer than the median one). There each hand and foot h follows the
+capture's from its limb's root s, the shoulder or the hip::
 
-    target_h(t) = c_s + S_arm·H(t)ᵀ·A·(b_h(t) − b_s(t)),    S_arm = |c_h − c_s| / ℓ_capture
+    target_h(t) = c_s + S_h·H(t)ᵀ·A·(b_h(t) − b_s(t)),    S_h = |c_h − c_s| / ℓ_capture
 
-with s the shoulder (the character's: the first point of the hand's limb, :func:`~kinrig.retarget.skeleton.limb_top`;
-the capture's: its upper arm joint, else the same rule), ℓ_capture the capture's summed bone lengths from the
-shoulder to the hand and |c_h − c_s| the character's shoulder-to-hand distance at rest (its reach when the rest
-pose's arm is straight; a robot's chain of servo brackets zigzags, so its summed link lengths would overstate
-it): the target is within that distance of the shoulder (|b_h − b_s| ≤ ℓ_capture), in the capture's direction.
-Its distance is then capped at ARM_REACH·|c_h − c_s|: a straight arm is a singular pose, where a target just out
-of reach makes a few IK steps a frame flip the elbow back and forth across straight (ToddlerBot's did, ±5° a
-frame), so the targets stay just inside the reach.
+with s the character's first point of the limb (:func:`~kinrig.retarget.skeleton.limb_top`) and the capture's
+upper arm or thigh joint (else the same rule), ℓ_capture the capture's summed bone lengths from s to h and
+|c_h − c_s| the character's root-to-end distance at rest (its reach when the rest pose's limb is straight; a
+robot's chain of servo brackets zigzags, so its summed link lengths would overstate it): the target is within
+that distance (|b_h − b_s| ≤ ℓ_capture), in the capture's direction. Its distance is then capped at
+LIMB_REACH·|c_h − c_s|: a straight limb is a singular pose, where a target just out of reach makes a few IK steps
+a frame flip the elbow or the hip back and forth (ToddlerBot's elbow did, ±5° a frame; the humanoid's hips and
+abdomen, up to the 20° cap), so the targets stay just inside the reach.
 
 **Root travel** S·A·(b_root(t) − b_root(0)), its vertical part taken from the median height instead (so
 feet in stance stay at the rest pose's height), becomes the clip's root translation.
@@ -61,8 +62,8 @@ if TYPE_CHECKING:
     from kinrig.retarget.mapping import HandleMap
 
 Parts = list[tuple[str | None, str | None]]
-#: the hands' targets stay within this share of the shoulder-to-hand distance at rest (arms from the shoulders)
-ARM_REACH = 0.95
+#: limbs from their roots: the targets stay within this share of the root-to-end distance at rest
+LIMB_REACH = 0.95
 #: parts not used for the up axis (legs are the "lower" set, the hips sit between)
 _MIDDLE_PARTS = frozenset({"hips", "thigh"})
 
@@ -226,10 +227,10 @@ def root_path(bvh_positions: FloatArray, alignment: Alignment) -> FloatArray:
 
 
 @dataclass(frozen=True)
-class Arm:
-    """A hand handle placed from its shoulder: handle index ``handle``, the character's shoulder point, the
-    capture's hand and shoulder joints, S_arm (model units per BVH unit) and the character's shoulder-to-hand
-    distance at rest ``reach`` (module docstring)."""
+class Limb:
+    """A hand or foot handle placed from its limb's root: handle index ``handle``, the character's root point
+    ``shoulder`` (a shoulder or a hip), the capture's end and root joints, S_h (model units per BVH unit) and
+    the character's root-to-end distance at rest ``reach`` (module docstring)."""
 
     handle: int
     shoulder: int
@@ -239,39 +240,57 @@ class Arm:
     reach: float
 
 
-def find_arms(skeleton: Skeleton, motion: Motion, handles: HandleMap, bvh_parts: Parts, first: FloatArray) -> list[Arm]:
-    """The mapped left and right hands as :class:`Arm`\\ s (none unless both are mapped and both skeletons have
-    arm bones there); ``first`` the capture's first frame (J, 3)."""
-    hands: dict[str, tuple[int, int, int]] = {}
+#: limb end parts → the capture's joint at the limb's root (its shoulder or hip)
+LIMB_ROOTS = {"hand": "upper_arm", "hand_tip": "upper_arm", "foot": "thigh", "toe": "thigh", "toe_tip": "thigh"}
+LIMB_KINDS = {"hand": "hand", "hand_tip": "hand", "foot": "foot", "toe": "foot", "toe_tip": "foot"}
+
+
+def find_limbs(
+    skeleton: Skeleton,
+    motion: Motion,
+    handles: HandleMap,
+    bvh_parts: Parts,
+    first: FloatArray,
+    kinds: tuple[str, ...] = ("hand", "foot"),
+) -> list[Limb]:
+    """The mapped left and right hands and feet (of ``kinds``) as :class:`Limb`\\ s (none of a kind unless both
+    sides are mapped and both skeletons have limb bones there); ``first`` the capture's first frame (J, 3)."""
+    ends: dict[tuple[str, str], tuple[int, int, int]] = {}
     for h, (joint, source) in enumerate(zip(handles.joints, handles.sources, strict=True)):
         part, side = bvh_parts[source]
-        if part in ("hand", "hand_tip") and side in ("L", "R") and not handles.limb[h] and side not in hands:
-            hands[side] = (h, joint, source)
-    if len(hands) < 2:
-        return []
+        kind = LIMB_KINDS.get(part or "")
+        if kind in kinds and side in ("L", "R") and not handles.limb[h] and (kind, side) not in ends:
+            ends[(kind, side or "")] = (h, joint, source)
     bvh_parents = [int(p) for p in motion.parents]
     arms = []
-    for side, other in (("L", "R"), ("R", "L")):
-        h, joint, source = hands[side]
-        shoulder = limb_top(skeleton.parents, joint, hands[other][1])
-        base = find_part(motion.names, "upper_arm", side)
-        if base is None or base not in chain(bvh_parents, source):
-            base = limb_top(bvh_parents, source, hands[other][2])
-        if shoulder is None or base is None or base == source:
-            return []
-        ours = float(np.linalg.norm(skeleton.rest[joint] - skeleton.rest[shoulder]))
-        theirs = limb_length(bvh_parents, first, source, base)
-        if ours <= 0 or theirs <= 0:
-            return []
-        arms.append(Arm(h, shoulder, source, base, ours / theirs, ours))
+    for kind in kinds:
+        if (kind, "L") not in ends or (kind, "R") not in ends:
+            continue
+        pair = []
+        for side, other in (("L", "R"), ("R", "L")):
+            h, joint, source = ends[(kind, side)]
+            shoulder = limb_top(skeleton.parents, joint, ends[(kind, other)][1])
+            base = find_part(motion.names, LIMB_ROOTS[bvh_parts[source][0] or ""], side)
+            if base is None or base not in chain(bvh_parents, source):
+                base = limb_top(bvh_parents, source, ends[(kind, other)][2])
+            if shoulder is None or base is None or base == source:
+                break
+            ours = float(np.linalg.norm(skeleton.rest[joint] - skeleton.rest[shoulder]))
+            theirs = limb_length(bvh_parents, first, source, base)
+            if ours <= 0 or theirs <= 0:
+                break
+            pair.append(Limb(h, shoulder, source, base, ours / theirs, ours))
+        if len(pair) == 2:
+            arms += pair
     return arms
 
 
-def arm_targets(bvh_positions: FloatArray, arm: Arm, alignment: Alignment, rest: FloatArray) -> FloatArray:
-    """(F, 3) the hand's targets from its shoulder, the capture's facing taken out (module docstring)."""
+def limb_targets(bvh_positions: FloatArray, arm: Limb, alignment: Alignment, rest: FloatArray) -> FloatArray:
+    """(F, 3) the hand's or foot's targets from its limb's root, the capture's facing taken out (module
+    docstring)."""
     relative = bvh_positions[:, arm.source] - bvh_positions[:, arm.source_shoulder]  # (F, 3)
     scaled = arm.scale * relative @ alignment.rotation.T
     length = np.linalg.norm(scaled, axis=1, keepdims=True)
-    scaled = scaled * np.minimum(1.0, ARM_REACH * arm.reach / np.maximum(length, 1e-300))
+    scaled = scaled * np.minimum(1.0, LIMB_REACH * arm.reach / np.maximum(length, 1e-300))
     local = turn_points(alignment.turns(), scaled[:, None], inverse=True)[:, 0]
     return np.asarray(rest[arm.shoulder] + local)

@@ -26,7 +26,8 @@ warm-started, the joint ranges of the file held, the posture term pulling toward
 joint change capped) with the **free root pinned** at the posture, in the capture's facing frame. Then, per frame,
 the root is put where the capture's root is: its orientation turned by the capture's facing H(t) about up,
 q_root(t) = q(H(t)) ⊗ q_posture, and its position the posture's plus the capture's scaled travel (the vertical
-part about the median height, :func:`kinrig.retarget.align.root_path`; none with ``in_place``). Holding the root
+part about the median height, :func:`kinrig.retarget.align.root_path`), lowered so the feet stand where they
+do at rest (:func:`foot_drop`); none with ``in_place``. Holding the root
 keeps the trunk square to the walk (IK would otherwise reach a stride by swinging the whole body, as on a rig:
 docs/clips.md); the legs and arms do the rest.
 """
@@ -46,7 +47,7 @@ from kinrig.io.bvh import Motion
 from kinrig.io.robot import Robot
 from kinrig.io.robot_handles import Found, Missing, find_handles
 from kinrig.io.robot_rig import RobotRig
-from kinrig.retarget import Retargeted, place
+from kinrig.retarget import Placed, Retargeted, place
 from kinrig.retarget.align import root_path
 from kinrig.retarget.skeleton import Part, Skeleton, limb_top
 from kinrig.retarget.solve import MAX_CHANGE_DEG, MAX_ITERS, POSTURE, TOL_SCALE, capture_jumps, solve_frames
@@ -162,7 +163,7 @@ def retarget_robot(
     wanted = list(skeleton.handles if handles is None else handles)
     still = held_still(rig, wanted, pinned, skeleton.size)
     placed = place(
-        skeleton, motion, mapping, [b for b in wanted if b not in still], limb_weight, scale, fps, frames, arms=True
+        skeleton, motion, mapping, [b for b in wanted if b not in still], limb_weight, scale, fps, frames, limbs=True
     )
     joints = []
     for body in placed.handles.joints:
@@ -182,12 +183,17 @@ def retarget_robot(
         jumps=capture_jumps(placed.source_turns),
         pinned=pinned,
     )
+    drop = foot_drop(placed) * placed.alignment.up
+    travel = None if in_place else root_path(placed.positions, placed.alignment) - drop
     if rig.robot.root_joint is not None:
-        _place_root(model, qpos, placed.turns, None if in_place else root_path(placed.positions, placed.alignment))
+        _place_root(model, qpos, placed.turns, travel)
     result = placed.result(motion, frames, model, qpos, errors, converged, capped, in_place, clip_dofs(rig.robot))
-    for arm in placed.arms:  # the hands placed from their shoulders
-        result.mapping[arm.handle] += (
-            f" (from {skeleton.names[arm.shoulder]} <- {motion.names[arm.source_shoulder]}, arm scale {arm.scale:.6g})"
+    if result.root is not None:
+        result.root -= drop
+    for limb in placed.limbs:  # the hands and feet placed from their limbs' roots
+        result.mapping[limb.handle] += (
+            f" (from {skeleton.names[limb.shoulder]} <- {motion.names[limb.source_shoulder]}, "
+            f"limb scale {limb.scale:.6g})"
         )
     roles = {rig.robot.body_id(f.body): f.role for f in rig.found}
     result.mapping += [
@@ -218,6 +224,21 @@ def held_still(rig: RobotRig, bodies: list[int], pinned: list[int], size: float)
         if np.abs(jacobian).max() <= 1e-9 * size:
             out.append(body)
     return out
+
+
+def foot_drop(placed: Placed) -> float:
+    """How far the root is lowered (model units along up) so that the lower foot's target, at its median over
+    the clip, is as high as the lower foot at rest: d = median_t min_f (target_f(t) · up) − min_f (c_f · up), over
+    the foot handles (0 without one). The feet's targets come from the hips (the limbs from their roots), a
+    stance leg a little shorter than a rest pose's straight one, so without this the robot would float."""
+    skeleton = placed.skeleton
+    feet = [h for h, j in enumerate(placed.handles.joints) if skeleton.parts[j][0] == "foot"]
+    if not feet:
+        return 0.0
+    up = placed.alignment.up
+    joints = [placed.handles.joints[h] for h in feet]
+    lowest = (placed.targets[:, feet] @ up).min(axis=1)
+    return float(np.median(lowest) - (skeleton.rest[joints] @ up).min())
 
 
 def free_root_address(model: mujoco.MjModel) -> int:
