@@ -119,7 +119,7 @@ def test_a_robot_without_a_head_retargets_the_rest_and_says_so(walk: Motion) -> 
 @pytest.fixture(scope="module", params=sorted(MAPPINGS))
 def solved(request: pytest.FixtureRequest, walk: Motion) -> tuple[str, RobotRig, Retargeted]:
     name = str(request.param)
-    rig = load_robot_rig(MAPPINGS[name][0])
+    rig = load_robot_rig(MAPPINGS[name][0], shapes=False)  # as kinrig retarget loads it
     return name, rig, retarget_robot(rig, walk)
 
 
@@ -286,3 +286,19 @@ def test_the_feet_stand_where_they_do_at_rest(solved: tuple[str, RobotRig, Retar
     rest = rig.robot.posed()
     leg = rest.xpos[rig.robot.root_body, 2] - rest.xpos[feet, 2].min()
     assert abs(np.median(lowest) - rest.xpos[feet, 2].min()) <= 0.01 * leg
+
+
+@pytest.mark.parametrize("name", sorted(MAPPINGS))
+def test_a_robot_loaded_without_meshes_keeps_its_kinematics_and_masses(name: str) -> None:
+    """``load_robot_rig(shapes=False)``: no mesh geom or mesh left, every body where it was at the posture and
+    as heavy as before, the same index."""
+    full, bare = (load_robot_rig(MAPPINGS[name][0], shapes=shapes) for shapes in (True, False))
+    assert bare.model.nmesh == 0 and mujoco.mjtGeom.mjGEOM_MESH not in bare.model.geom_type.tolist()
+    assert bare.index.names == full.index.names and bare.index.handles == full.index.handles
+    assert (bare.model.nq, bare.model.nv, bare.model.nbody) == (full.model.nq, full.model.nv, full.model.nbody)
+    np.testing.assert_allclose(bare.model.body_mass, full.model.body_mass, rtol=1e-12)
+    data = [mujoco.MjData(rig.model) for rig in (full, bare)]
+    for rig, d in zip((full, bare), data, strict=True):
+        d.qpos[:] = rig.robot.posture
+        mujoco.mj_kinematics(rig.model, d)
+    np.testing.assert_allclose(data[1].xpos, data[0].xpos, atol=1e-12)

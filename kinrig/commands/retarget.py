@@ -166,7 +166,7 @@ def _onto_robot(args: argparse.Namespace, path: Path, posture: float) -> tuple[R
     if args.root_span is not None:
         raise KinrigError("--root-span: a robot's root is held in the capture's facing (docs/robots.md)")
     handles = [name.strip() for name in args.handles.split(",") if name.strip()] if args.handles else None
-    rig = load_robot_rig(path, handles)
+    rig = load_robot_rig(path, handles, shapes=False)  # kinematics only: the meshes only slow the IK down
     motion = read_bvh(args.motion)
     mapping = parse_map(args.map, robot_skeleton(rig.robot, rig.found), motion)
     result = retarget_robot(

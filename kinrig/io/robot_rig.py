@@ -13,6 +13,10 @@ adds, in memory only (the robot contract of :mod:`kinrig.core.index`):
   posture (:mod:`kinrig.io.robot`: ``home``, ``stand``…; a ``rest`` keyframe of the file is replaced by it), the
   pose the IK's posture term pulls towards and the solver starts from.
 
+With ``shapes=False`` (retargeting: kinematics only) the file's mesh geoms and meshes are left out of the model
+(MuJoCo keeps every mesh's vertices and faces in the model: on ToddlerBot 300,000 vertices, most of the model's
+memory and of the time to make its data), each body that loses its geoms keeping the mass and inertia it had.
+
 It then compiles the model and indexes it (:meth:`kinrig.core.index.KinematicIndex.from_model`), so
 ``IKSolver(rig.model)`` solves for the handles with ``data.mocap_pos`` of the targets as default targets.
 
@@ -58,11 +62,13 @@ class RobotRig:
     missing: list[Missing]
 
 
-def load_robot_rig(path: str | Path, handles: list[str] | None = None) -> RobotRig:
+def load_robot_rig(path: str | Path, handles: list[str] | None = None, *, shapes: bool = True) -> RobotRig:
     """The robot at ``path`` made ready for the IK (see the module docstring); ``handles``: body names to use
-    as handles instead of the ones found (``--handles``)."""
+    as handles instead of the ones found (``--handles``); ``shapes=False``: without its mesh geoms."""
     path = Path(path)
     spec, plain = read_spec(path)
+    if not shapes:
+        _drop_meshes(spec, plain)
     robot = describe(path, plain)
     if mujoco.mj_name2id(plain, mujoco.mjtObj.mjOBJ_TEXT, JOINTS_TEXT) >= 0:
         raise InputError(path, "a model kinrig made from a bundle (kinrig convert): give the bundle's skin.config")
@@ -106,6 +112,25 @@ def load_robot_rig(path: str | Path, handles: list[str] | None = None) -> RobotR
     except (ValueError, mujoco.FatalError) as err:
         raise InputError(path, f"MuJoCo cannot compile it with kinrig's targets: {mujoco_message(err)}") from None
     return RobotRig(robot, model, KinematicIndex.from_model(model), found, missing)
+
+
+def _drop_meshes(spec: mujoco.MjSpec, plain: mujoco.MjModel) -> None:
+    """Delete the mesh geoms and the meshes of ``spec``; a body that loses a geom keeps the compiled ``plain``
+    model's mass and inertia (explicitly), so the model compiles and weighs as before."""
+    bodies = spec.bodies  # in body id order, as compiled
+    for b, body in enumerate(bodies):
+        meshes = [g for g in body.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH]
+        if not meshes:
+            continue
+        for geom in meshes:
+            spec.delete(geom)
+        body.explicitinertial = True
+        body.mass = float(plain.body_mass[b])
+        body.ipos = plain.body_ipos[b].tolist()
+        body.iquat = plain.body_iquat[b].tolist()
+        body.inertia = plain.body_inertia[b].tolist()
+    for mesh in list(spec.meshes):
+        spec.delete(mesh)
 
 
 def _kinrig_names(model: mujoco.MjModel) -> str | None:

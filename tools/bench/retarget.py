@@ -139,7 +139,7 @@ def fixed_base(rig: RobotRig, bodies: list[int]) -> tuple[mujoco.MjModel, np.nda
 
 def measure_robot(name: str, path: Path, motion: Any, args: argparse.Namespace) -> tuple[dict, list]:
     """The robot's --json entry (module docstring), and its rows as :func:`measure` makes them."""
-    rig = load_robot_rig(path)
+    rig = load_robot_rig(path, shapes=False)  # as kinrig retarget loads it
     whole = repeat(lambda: retarget_robot(rig, motion), args.repeat)
     result = whole.result
     frames = result.quality.frames
