@@ -27,10 +27,11 @@ name, HANDLE=- drops one. Rigs without joint names need it, e.g. the course arma
 
 robots: a MuJoCo model (ROBOT.xml) instead of a bundle retargets onto the robot with no per-robot file: its
 hands, feet and head found by body name or shape ('kinrig inspect ROBOT.xml' shows them and why; --handles
-BODY,... overrides, --map BODY=BVHJOINT sets one), scaled by leg length (the hip's height above the feet),
-turned to its rest facing, posed from its own keyframe, its joint ranges held; the clip's columns are the
-robot's own joint names and root_tx/ty/tz its free root's position. A limb it lacks is left out and said so
-(docs/robots.md).
+BODY,... overrides, --map BODY=BVHJOINT sets or drops one), scaled by leg length (the hip's height above the
+feet), the hands and feet following the capture's from the shoulders and hips by limb length, turned to its
+rest facing, posed from its own keyframe, its joint ranges held, its root held square to the walk and then
+moved and turned with the capture's; the clip's columns are the robot's own joint names and root_tx/ty/tz its
+free root's position. A limb it lacks is left out and said so (docs/robots.md).
 
 method: the BVH's up axis and facing are turned onto the character's, it is scaled by the ratio of leg
 lengths (root height above the feet; BVH first frame, character rest pose), and each handle's target moves

@@ -17,19 +17,24 @@ The robot is read as it is (:func:`kinrig.io.robot.load_robot`), its end effecto
   mapped points' height ratio (:mod:`kinrig.retarget.align`);
 * the size L is the bounding-box diagonal of the robot's bodies at the posture.
 
-A role with no body (Gymnasium's humanoid has no head) is left out and reported (:attr:`RobotTargets.missing`);
-the other handles are retargeted.
+The hands and feet follow the capture's from their shoulders and hips, scaled by limb length
+(``place(limbs=True)``, :func:`kinrig.retarget.align.limb_targets`): a robot's limbs and rest pose seldom have a
+person's proportions (OP3 stands in a T-pose, its arm ends at the elbow link).
+
+A role with no body (Gymnasium's humanoid has no head) is left out and reported (:attr:`RobotTargets.missing`),
+as is a handle no joint can move while the root is held (:func:`held_still`: ToddlerBot's head, on its neck's yaw
+axis); the other handles are retargeted.
 
 **Solving** (:func:`retarget_robot`): the robot made ready for the IK by :func:`kinrig.io.robot_rig.load_robot_rig`
-(its handle sites and targets added at load), each frame solved as on a rig (:func:`kinrig.retarget.solve.solve_frames`:
+(its handle sites and targets added at load; ``shapes=False`` is enough and faster), each frame solved as on a rig (:func:`kinrig.retarget.solve.solve_frames`:
 warm-started, the joint ranges of the file held, the posture term pulling towards the posture, the per-frame
 joint change capped) with the **free root pinned** at the posture, in the capture's facing frame. Then, per frame,
 the root is put where the capture's root is: its orientation turned by the capture's facing H(t) about up,
 q_root(t) = q(H(t)) ⊗ q_posture, and its position the posture's plus the capture's scaled travel (the vertical
 part about the median height, :func:`kinrig.retarget.align.root_path`), lowered so the feet stand where they
-do at rest (:func:`foot_drop`); none with ``in_place``. Holding the root
-keeps the trunk square to the walk (IK would otherwise reach a stride by swinging the whole body, as on a rig:
-docs/clips.md); the legs and arms do the rest.
+do at rest (:func:`foot_drop`); none with ``in_place``. Holding the root keeps the trunk square to the walk (IK
+would otherwise reach a stride by swinging the whole body, as on a rig: docs/clips.md); the legs and arms do the
+rest.
 """
 
 from __future__ import annotations
