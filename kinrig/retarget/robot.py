@@ -26,9 +26,10 @@ as is a handle no joint can move while the root is held (:func:`held_still`: Tod
 axis); the other handles are retargeted.
 
 **Solving** (:func:`retarget_robot`): the robot made ready for the IK by :func:`kinrig.io.robot_rig.load_robot_rig`
-(its handle sites and targets added at load; ``shapes=False`` is enough and faster), each frame solved as on a rig (:func:`kinrig.retarget.solve.solve_frames`:
-warm-started, the joint ranges of the file held, the posture term pulling towards the posture, the per-frame
-joint change capped) with the **free root pinned** at the posture, in the capture's facing frame. Then, per frame,
+(its handle sites and targets added at load; ``shapes=False`` is enough and faster), each frame solved as on a
+rig (:func:`kinrig.retarget.solve.solve_frames`: warm-started, the joint ranges of the file held, the posture term
+pulling towards the posture, the per-frame joint change capped) with the **free root pinned** at the posture, in
+the capture's facing frame. Then, per frame,
 the root is put where the capture's root is: its orientation turned by the capture's facing H(t) about up,
 q_root(t) = q(H(t)) ⊗ q_posture, and its position the posture's plus the capture's scaled travel (the vertical
 part about the median height, :func:`kinrig.retarget.align.root_path`), lowered so the feet stand where they
