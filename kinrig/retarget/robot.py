@@ -73,9 +73,11 @@ class RobotTargets:
 
     def lines(self) -> list[str]:
         """``'left_hand: left_lower_arm (name: …)'`` per handle, ``'head: none (…); retargeted without it'``."""
-        out = [f"{f.role}: {f.body} ({f.rule}: {f.why})" for f in self.found]
-        out += [f"{m.role}: none ({m.why}); retargeted without it" for m in self.missing]
-        return out
+        return [f"{f.role}: {f.body} ({f.rule}: {f.why})" for f in self.found] + self.missing_lines()
+
+    def missing_lines(self) -> list[str]:
+        """``'head: none (…); retargeted without it'`` for each role not found."""
+        return [f"{m.role}: none ({m.why}); retargeted without it" for m in self.missing]
 
 
 def role_part(role: str) -> Part:
@@ -207,7 +209,7 @@ def retarget_robot(
         "turn it about its own origin); not followed"
         for b in still
     ]
-    result.mapping += [f"{m.role}: none ({m.why}); retargeted without it" for m in targets.missing]
+    result.mapping += targets.missing_lines()
     return result
 
 
