@@ -302,3 +302,14 @@ def test_a_robot_loaded_without_meshes_keeps_its_kinematics_and_masses(name: str
         d.qpos[:] = rig.robot.posture
         mujoco.mj_kinematics(rig.model, d)
     np.testing.assert_allclose(data[1].xpos, data[0].xpos, atol=1e-12)
+
+
+def test_after_the_captures_calibration_pose_the_robot_settles_at_once(
+    solved: tuple[str, RobotRig, Retargeted],
+) -> None:
+    """The CMU walk starts with a T-pose frame, then jumps into the walk: that frame is solved like the first
+    (``settle_jumps``), so no later frame is held at the per-frame cap catching up (OP3, starting from its own
+    T-pose, was, for a few frames)."""
+    _, _, result = solved
+    assert result.quality.capture_jumps == 1
+    assert result.quality.capped == 0

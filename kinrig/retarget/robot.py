@@ -190,6 +190,7 @@ def retarget_robot(
         max_change_deg=max_change_deg,
         jumps=capture_jumps(placed.source_turns),
         pinned=pinned,
+        settle_jumps=True,  # the capture's calibration pose, then the walk: settle at once (OP3 starts in a T-pose)
     )
     drop = foot_drop(placed) * placed.alignment.up
     travel = None if in_place else root_path(placed.positions, placed.alignment) - drop

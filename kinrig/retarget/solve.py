@@ -27,7 +27,7 @@ from kinrig.core.arrays import FloatArray
 from kinrig.core.naming import RigIndex
 from kinrig.core.rig import Rig
 from kinrig.core.rotations import euler_angles, euler_matrix, matrix_angle, quat_angle_from_dot
-from kinrig.ik import IKSolver
+from kinrig.ik import IKResult, IKSolver
 from kinrig.retarget.skeleton import Skeleton
 
 #: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
@@ -103,6 +103,7 @@ def solve_frames(
     turn: RootTurn | None = None,
     pinned: Iterable[int] = (),
     stiffness: float | None = 1.0,
+    settle_jumps: bool = False,
 ) -> tuple[FloatArray, FloatArray, np.ndarray, np.ndarray]:
     """IK for every frame of ``targets`` (F, k, 3): (qpos (F, nq), handle errors (F, k), converged (F,),
     capped (F,)); ``tol`` in model units (default TOL_SCALE × the model's size).
@@ -115,7 +116,10 @@ def solve_frames(
     solved with the capture's facing taken out and returned turned (:class:`RootTurn`); the cap is lowered
     by twice the capture's turn in that frame, room for the root angles' share of it. ``pinned``: joints the
     solve does not move (a robot's free root, held where the caller put it in the model's rest pose);
-    ``stiffness``: the solver's (None: its default rule, :mod:`kinrig.ik.stiffness`)."""
+    ``stiffness``: the solver's (None: its default rule, :mod:`kinrig.ik.stiffness`). With ``settle_jumps`` a
+    frame where the capture jumps is solved like the first one (long, sub-stepped, from the previous pose):
+    a capture that starts with a calibration pose (the CMU clips' first frame is a T-pose) then leaves a robot
+    that starts from a T-pose to settle into the walk at once, not over frames of a few steps each."""
     # stiffness 1: the capture says how the trunk moves (the default stiffness keeps it still for posing by hand,
     # and with a few steps a frame the pelvis then lags behind: docs/clips.md)
     solver = IKSolver(
@@ -129,33 +133,46 @@ def solve_frames(
     )
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
     data = solver.new_data()  # at rest
-    # the first frame starts from rest, maybe far away: long, sub-stepped
-    solver.max_iters, solver.max_substep = FIRST_ITERS, FIRST_SUBSTEP * solver.size
-    result = solver.solve(data, targets[0])
-    for _ in range(FIRST_REPEATS):  # a settled solve restarts with fresh damping: repeat while that still helps
-        before = float(result.errors.max())
-        if result.converged:
-            break
-        result = solver.solve(data, targets[0])
-        if float(result.errors.max()) > before * (1 - 1e-6):
-            break
-    solver.max_iters, solver.max_substep = max_iters, None
     cap = math.inf if max_change_deg is None else math.radians(max_change_deg)
     headings = np.zeros(len(targets)) if turn is None else turn.heading_change()
     limits = cap - 2.0 * headings[1:]  # room for the root's share of the capture's own turn
     if jumps is not None:
         limits[jumps] = math.inf  # where the capture jumps, the pose follows uncapped
     frames = len(targets)
+    starts = [0]
+    if settle_jumps and jumps is not None:
+        starts += [int(f) + 1 for f in np.flatnonzero(jumps)]
     qpos = np.empty((frames, model.nq))
-    qpos[0] = data.qpos
-    track = solver.follow(data, targets[1:], max_change=limits)
-    qpos[1:] = track.poses
-    errors = np.concatenate([result.errors[None], track.errors])
-    converged = np.concatenate([[result.converged], track.converged])
-    capped = np.concatenate([[False], track.capped])
+    errors = np.empty(targets.shape[:2])
+    converged = np.empty(frames, dtype=bool)
+    capped = np.zeros(frames, dtype=bool)
+    for start, end in zip(starts, [*starts[1:], frames], strict=True):
+        result = _settle(solver, data, targets[start], max_iters)
+        qpos[start], errors[start], converged[start] = data.qpos, result.errors, result.converged
+        if end > start + 1:
+            track = solver.follow(data, targets[start + 1 : end], max_change=limits[start : end - 1])
+            qpos[start + 1 : end] = track.poses
+            errors[start + 1 : end], converged[start + 1 : end] = track.errors, track.converged
+            capped[start + 1 : end] = track.capped
     if turn is not None:
         qpos = turn(qpos)
     return qpos, errors, converged, capped
+
+
+def _settle(solver: IKSolver, data: mujoco.MjData, target: FloatArray, max_iters: int) -> IKResult:
+    """Solve ``target`` from ``data``'s pose, maybe far away: long and sub-stepped, restarted while that still
+    lowers the error (the first frame's solve); the solver's per-frame settings are put back afterwards."""
+    solver.max_iters, solver.max_substep = FIRST_ITERS, FIRST_SUBSTEP * solver.size
+    result = solver.solve(data, target)
+    for _ in range(FIRST_REPEATS):  # a settled solve restarts with fresh damping: repeat while that still helps
+        before = float(result.errors.max())
+        if result.converged:
+            break
+        result = solver.solve(data, target)
+        if float(result.errors.max()) > before * (1 - 1e-6):
+            break
+    solver.max_iters, solver.max_substep = max_iters, None
+    return result
 
 
 class RootTurn:
