@@ -169,7 +169,7 @@ def _onto_robot(args: argparse.Namespace, path: Path, posture: float) -> tuple[R
     handles = [name.strip() for name in args.handles.split(",") if name.strip()] if args.handles else None
     rig = load_robot_rig(path, handles, shapes=False)  # kinematics only: the meshes only slow the IK down
     motion = read_bvh(args.motion)
-    mapping = parse_map(args.map, robot_skeleton(rig.robot, rig.found), motion)
+    mapping = parse_map(args.map, robot_skeleton(rig.robot, rig.found, rig.model), motion)
     result = retarget_robot(
         rig,
         motion,

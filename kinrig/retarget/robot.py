@@ -98,10 +98,17 @@ def robot_targets(robot: Robot, handles: list[str] | None = None) -> RobotTarget
     return RobotTargets(robot, robot_skeleton(robot, found), found, missing)
 
 
-def robot_skeleton(robot: Robot, found: list[Found]) -> Skeleton:
-    """The :class:`Skeleton` of ``robot`` at its posture with the handles ``found`` (module docstring)."""
-    model = robot.model
-    data = robot.posed()
+def robot_skeleton(robot: Robot, found: list[Found], model: mujoco.MjModel | None = None) -> Skeleton:
+    """The :class:`Skeleton` of ``robot`` at its posture with the handles ``found`` (module docstring), posed on
+    ``model``: one with the robot's bodies first, in their order and the same joints (a
+    :class:`~kinrig.io.robot_rig.RobotRig`'s, cheaper to pose without its meshes), default the robot's own."""
+    if model is None:
+        model, data = robot.model, robot.posed()
+    else:
+        data = mujoco.MjData(model)
+        data.qpos[:] = robot.posture
+        mujoco.mj_kinematics(model, data)
+    nbody = robot.model.nbody
     names = robot.body_names
     parents = [-1 if b in (0, robot.root_body) else int(p) for b, p in enumerate(robot.parents)]
     parts: list[Part] = [parse_body_name(n) for n in names]
@@ -112,8 +119,8 @@ def robot_skeleton(robot: Robot, found: list[Found]) -> Skeleton:
         assert body is not None  # find_handles names bodies of the model
         parts[body] = role_part(f.role)
         handle_ids.append(body)
-    inside = _subtree(parents, robot.root_body, model.nbody)
-    rest = np.array(data.xpos, dtype=np.float64)
+    inside = _subtree(parents, robot.root_body, nbody)
+    rest = np.array(data.xpos[:nbody], dtype=np.float64)
     points = rest[inside]
     size = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0))) or 1.0
     feet = [b for b in (robot.body_id(f.body) for f in found if f.role.endswith("_foot")) if b is not None]
@@ -164,7 +171,7 @@ def retarget_robot(
     skeleton's points, the model's body ids (:func:`~kinrig.retarget.mapping.parse_map` on
     :attr:`RobotTargets.skeleton` reads body names); the result's clip names the robot's own joints and says
     which roles had no body."""
-    targets = RobotTargets(rig.robot, robot_skeleton(rig.robot, rig.found), rig.found, rig.missing)
+    targets = RobotTargets(rig.robot, robot_skeleton(rig.robot, rig.found, rig.model), rig.found, rig.missing)
     skeleton = targets.skeleton
     index, model = rig.index, rig.model
     pinned = [index.root] if index.root >= 0 else []

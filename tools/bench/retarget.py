@@ -143,7 +143,7 @@ def measure_robot(name: str, path: Path, motion: Any, args: argparse.Namespace) 
     whole = repeat(lambda: retarget_robot(rig, motion), args.repeat)
     result = whole.result
     frames = result.quality.frames
-    skeleton = robot_skeleton(rig.robot, rig.found)
+    skeleton = robot_skeleton(rig.robot, rig.found, rig.model)
     tol = TOL_SCALE * skeleton.size
     entry: dict[str, Any] = {"frames_per_s": round(frames / whole.best, 1)}
     size = skeleton.size
