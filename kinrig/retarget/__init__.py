@@ -14,7 +14,7 @@ target paths (:mod:`~kinrig.retarget.align`), solve IK frame by frame and measur
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -28,11 +28,21 @@ from kinrig.core.naming import RigIndex
 from kinrig.core.rig import JointLimit, Rig
 from kinrig.io.bvh import Motion
 from kinrig.io.clip import Clip, clip_from_poses
-from kinrig.retarget.align import Alignment, align, handle_targets, root_path, turn_points
+from kinrig.retarget.align import (
+    Alignment,
+    Limb,
+    align,
+    find_limbs,
+    handle_targets,
+    limb_targets,
+    root_path,
+    turn_points,
+)
 from kinrig.retarget.artifacts import Artifacts, measure, rig_ranges, speed_limits
 from kinrig.retarget.contacts import plant, settle, smooth_facing
 from kinrig.retarget.feet import Stance, world_frames
-from kinrig.retarget.mapping import HandleMap, handle_label, map_handles
+from kinrig.retarget.mapping import HandleMap, map_handles
+from kinrig.retarget.skeleton import Skeleton
 from kinrig.retarget.solve import (
     MAX_CHANGE_DEG,
     MAX_ITERS,
@@ -48,7 +58,17 @@ from kinrig.retarget.solve import (
 )
 from kinrig.retarget.source import SourceSkeleton, source_metadata
 
-__all__ = ["Retargeted", "SourceSkeleton", "frame_range", "ik_model", "retarget", "sample_positions"]
+__all__ = [
+    "Placed",
+    "Retargeted",
+    "Skeleton",
+    "SourceSkeleton",
+    "frame_range",
+    "ik_model",
+    "place",
+    "retarget",
+    "sample_positions",
+]
 
 
 @dataclass
@@ -72,6 +92,7 @@ class Retargeted:
     mapping: list[str]  # 'hand_L (14) <- LeftHand' for each handle
     frames: slice  # the BVH frames used
     origin: FloatArray  # the character's root at rest
+    dofs: list[str] | None = None  # the clip's columns (None: every rig DOF)
     artifacts: Artifacts | None = None  # feet, limits, speeds, jitter (kinrig.retarget.artifacts)
 
     def metrics(self) -> dict[str, float]:
@@ -99,7 +120,14 @@ class Retargeted:
             *source_metadata(self.motion, self.frames, a.scale, a.rotation, self.origin),
         ]
         return clip_from_poses(
-            model, self.times, self.qpos, root=self.root, character=character, fps=self.fps, metadata=header
+            model,
+            self.times,
+            self.qpos,
+            dofs=self.dofs,
+            root=self.root,
+            character=character,
+            fps=self.fps,
+            metadata=header,
         )
 
 
@@ -181,64 +209,51 @@ def retarget(
     keep the capture's planted feet planted (:mod:`~kinrig.retarget.contacts`) on the ground at height
     ``ground`` along up (default: the feet's lowest point at rest); ``max_speed``: the joint speed limit in
     deg/s, one for every DOF or by DOF name, for the report's speed excess."""
-    handle_map = map_handles(rig, motion, mapping, limb_weight, handles)
-    positions, local = motion.positions_and_local(frames)
-    out_fps = motion.fps if fps is None else float(fps)
-    if not (math.isfinite(out_fps) and out_fps > 0):
-        raise KinrigError(f"--fps must be a positive number, got {fps}")
-    source_frames = positions.shape[0]
-    times, positions = sample_positions(positions, motion.fps, out_fps)
-    nearest = np.minimum(np.round(times * motion.fps).astype(np.int64), source_frames - 1)
-    source_turns = capture_turns(local if out_fps == motion.fps else local[nearest])
-    rest = rig.rest_joint_positions()
-    size = rig.size(rest)
-    root = rig.root
-    bvh_parts = [parse_name(n)[:2] for n in motion.names]
-    rig_parts = [parse_name(n)[:2] if rig.names else (None, None) for n in (rig.names or [""] * rig.num_joints)]
-    for joint, source in zip(handle_map.joints, handle_map.sources, strict=True):
-        rig_parts[joint] = bvh_parts[source]  # the mapping says what a handle is, also on unnamed rigs
-    pairs = list(zip(handle_map.joints, handle_map.sources, strict=True))
-    alignment = align(positions, bvh_parts, rest, rig_parts, pairs, root, scale)
-    if contacts:
-        alignment = smooth_facing(alignment, out_fps)
-    targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
+    skeleton = Skeleton.from_rig(rig)
+    placed = place(skeleton, motion, mapping, handles, limb_weight, scale, fps, frames, smooth=contacts)
     if model is None:
         model = ik_model(rig, root_span)
-    turns = alignment.turns()
-    labels = [handle_label(rig, j) for j in handle_map.joints]
-    capture = alignment.scale * positions @ alignment.rotation.T
+    handle_map, alignment = placed.handles, placed.alignment
+    rest, root = skeleton.rest, skeleton.root
+    capture = alignment.scale * placed.positions @ alignment.rotation.T
     names = [rig.joint_name(j) for j in handle_map.joints]
     index = RigIndex.from_model(model)
     stance = Stance.of(
-        rig, model, index, motion, handle_map.joints, handle_map.sources, names, capture, alignment.up, out_fps, ground
+        rig,
+        model,
+        index,
+        motion,
+        handle_map.joints,
+        handle_map.sources,
+        names,
+        capture,
+        alignment.up,
+        placed.fps,
+        ground,
     )
-    travel = rest[root] + root_path(positions, alignment)
-    plan = None
+    travel = rest[root] + root_path(placed.positions, alignment)
+    targets, plan = placed.targets, None
     if contacts:
-        targets, travel, plan = plant(rig, stance, targets, travel, turns, rest, out_fps)
+        targets, travel, plan = plant(rig, stance, targets, travel, placed.turns, rest, placed.fps)
     qpos, errors, converged, capped = solve_frames(
         model,
         handle_map.joints,
         handle_map.weights,
         targets,
         posture=posture,
-        tol=tol_scale * size,
+        tol=tol_scale * skeleton.size,
         max_iters=max_iters,
         max_change_deg=max_change_deg,
-        jumps=capture_jumps(source_turns),
-        turn=RootTurn(rig, model, turns),
+        jumps=capture_jumps(placed.source_turns),
+        turn=RootTurn(rig, model, placed.turns),
     )
-    targets = rest[root] + turn_points(turns, targets - rest[root])  # world targets
     frames_r, frames_p = world_frames(model, index, qpos, travel)
     if plan is not None:
         qpos[:, index.qpos] = settle(rig, plan, stance, qpos[:, index.qpos], frames_r, frames_p)
-    dof_names = [""] * model.nq
-    for j, address in enumerate(model.jnt_qposadr.tolist()):
-        dof_names[address] = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
-    report = quality(
-        rig, handle_map.joints, labels, targets, errors, converged, qpos, dof_names, size, source_turns, capped, rest
+    result = placed.result(
+        motion, frames, model, qpos, errors, converged, capped, in_place, targets=targets, travel=travel
     )
-    artifacts = measure(
+    result.artifacts = measure(
         model,
         qpos,
         frames_r,
@@ -247,26 +262,137 @@ def retarget(
         handle_map.joints,
         handle_map.sources,
         names,
-        out_fps,
-        dof_names,
+        placed.fps,
+        dof_names(model),
         rig_ranges(rig, index.qpos, model.nq),
         speed_limits(model, max_speed),
         skip=index.qpos[root].tolist(),
     )
-    return Retargeted(
-        motion,
-        handle_map,
-        alignment,
-        times,
-        out_fps,
-        qpos,
-        None if in_place else travel,
-        targets,
-        errors,
-        positions,
-        report,
-        handle_map.describe(rig, motion),
-        frames,
-        rest[root].copy(),
-        artifacts,
+    return result
+
+
+def dof_names(model: mujoco.MjModel) -> list[str]:
+    """(nq,) the name of the joint each qpos entry belongs to, at its first address ("" elsewhere)."""
+    names = [""] * model.nq
+    for j, address in enumerate(model.jnt_qposadr.tolist()):
+        names[address] = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+    return names
+
+
+@dataclass
+class Placed:
+    """A capture placed onto a :class:`~kinrig.retarget.skeleton.Skeleton`, ready for IK: the handle
+    mapping, the alignment, the clip's ``times`` at ``fps``, the capture's joints ``positions`` (T, J, 3) at
+    those times, the capture's own largest joint turn per frame ``source_turns`` (T − 1,) degrees, the
+    handles' ``targets`` (T, k, 3) with the capture's facing taken out and that facing's ``turns``
+    H(t) (T, 3, 3) (:mod:`~kinrig.retarget.align`)."""
+
+    skeleton: Skeleton
+    handles: HandleMap
+    alignment: Alignment
+    times: FloatArray
+    fps: float
+    positions: FloatArray
+    source_turns: FloatArray
+    targets: FloatArray
+    turns: FloatArray
+    limbs: list[Limb] = field(default_factory=list)  # the hands and feet placed from their limbs' roots
+
+    def result(
+        self,
+        motion: Motion,
+        frames: slice,
+        model: mujoco.MjModel,
+        qpos: FloatArray,
+        errors: FloatArray,
+        converged: np.ndarray,
+        capped: np.ndarray,
+        in_place: bool,
+        dofs: list[str] | None = None,
+        targets: FloatArray | None = None,
+        travel: FloatArray | None = None,
+    ) -> Retargeted:
+        """The :class:`Retargeted` of poses ``qpos`` (T, nq) solved on ``model`` for these targets (turned by
+        H(t)), with the quality report; ``dofs`` the clip's columns, hinge or slide names (default every rig
+        DOF), the ones the largest joint change is taken over."""
+        skeleton, handle_map = self.skeleton, self.handles
+        rest = skeleton.rest
+        root = skeleton.root
+        targets = rest[root] + turn_points(self.turns, (self.targets if targets is None else targets) - rest[root])
+        if travel is None:
+            travel = rest[root] + root_path(self.positions, self.alignment)
+        if in_place:
+            travel = None
+        labels = [skeleton.label(j) for j in handle_map.joints]
+        if dofs is None:
+            angles, columns = qpos, dof_names(model)
+        else:  # the clip's columns only (a robot's free root is no angle)
+            joint_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, d) for d in dofs]
+            angles, columns = qpos[:, model.jnt_qposadr[joint_ids]], list(dofs)
+        turns = self.source_turns
+        report = quality(
+            skeleton, handle_map.joints, labels, targets, errors, converged, angles, columns, turns, capped
+        )
+        return Retargeted(
+            motion,
+            handle_map,
+            self.alignment,
+            self.times,
+            self.fps,
+            qpos,
+            travel,
+            targets,
+            errors,
+            self.positions,
+            report,
+            handle_map.describe(skeleton, motion),
+            frames,
+            rest[root].copy(),
+            dofs=dofs,
+        )
+
+
+def place(
+    skeleton: Skeleton,
+    motion: Motion,
+    mapping: dict[int, int | None] | None = None,
+    handles: list[int] | None = None,
+    limb_weight: float = 0.0,
+    scale: float | None = None,
+    fps: float | None = None,
+    frames: slice = slice(None),
+    limbs: bool = False,
+    smooth: bool = False,
+) -> Placed:
+    """Map the handles, resample the capture to ``fps``, align and scale it onto ``skeleton`` and make the
+    handles' targets (the steps before IK, the same for every kind of character). With ``limbs`` the hands
+    and feet follow the capture's from the character's shoulders and hips, scaled by limb length
+    (:func:`~kinrig.retarget.align.limb_targets`). With ``smooth`` the capture's facing is smoothed first
+    (:func:`~kinrig.retarget.contacts.smooth_facing`)."""
+    handle_map = map_handles(skeleton, motion, mapping, limb_weight, handles)
+    positions, local = motion.positions_and_local(frames)
+    out_fps = motion.fps if fps is None else float(fps)
+    if not (math.isfinite(out_fps) and out_fps > 0):
+        raise KinrigError(f"--fps must be a positive number, got {fps}")
+    source_frames = positions.shape[0]
+    times, positions = sample_positions(positions, motion.fps, out_fps)
+    nearest = np.minimum(np.round(times * motion.fps).astype(np.int64), source_frames - 1)
+    source_turns = capture_turns(local if out_fps == motion.fps else local[nearest])
+    rest = skeleton.rest
+    root = skeleton.root
+    bvh_parts = [parse_name(n)[:2] for n in motion.names]
+    rig_parts = [part[:2] for part in skeleton.parts]
+    for joint, source in zip(handle_map.joints, handle_map.sources, strict=True):
+        rig_parts[joint] = bvh_parts[source]  # the mapping says what a handle is, also on unnamed rigs
+    pairs = list(zip(handle_map.joints, handle_map.sources, strict=True))
+    leg_top = root if skeleton.leg_top is None else skeleton.leg_top
+    alignment = align(positions, bvh_parts, rest, rig_parts, pairs, leg_top, scale)
+    if smooth:
+        alignment = smooth_facing(alignment, out_fps)
+    targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
+    found = find_limbs(skeleton, motion, handle_map, bvh_parts, positions[0]) if limbs else []
+    for limb in found:
+        targets[:, limb.handle] = limb_targets(positions, limb, alignment, rest)
+    return Placed(
+        skeleton, handle_map, alignment, times, out_fps, positions, source_turns, targets, alignment.turns(), found
     )

@@ -8,8 +8,8 @@ its reference facing is the mean of those directions. The alignment A is the rot
 (forward, left, up) to the character's rest (forward, left, up).
 
 **Scale** S (unless given): the ratio of leg lengths, the height of the root above the mapped feet in the
-character's rest pose and in the BVH's first frame; without mapped feet, the ratio of the mapped joints'
-heights (extent along up).
+character's rest pose (a robot's hip: :mod:`kinrig.retarget.robot`) and of the BVH's root in its first frame;
+without mapped feet, the ratio of the mapped joints' heights (extent along up).
 
 **Targets.** With d_h(t) = b_h(t) − b_root(t) (BVH world positions, the handle's joint minus the root),
 e_h(t) = S·A·d_h(t), and H(t) the turn by ψ(t) about up::
@@ -23,6 +23,23 @@ facing. IK solves the targets with the facing taken out, H(t)ᵀ(target − c_ro
 H(t) is then put into the root joint's rotation: the character turns as the capture does, and the posture
 term (a pull towards the rest pose) acts in the capture's facing instead of against a turn.
 
+**Limbs from their roots** (robots, :func:`limb_targets`): a robot's limbs rarely have a person's proportions
+or rest pose (OP3's zero pose is a T-pose, its arm ends at the elbow link; the Gymnasium humanoid stands on
+straight legs), so placing the capture's median pose on the rest pose can leave a hand's or a foot's target
+where the limb cannot go (a stance leg longer than the median one). There each hand and foot h follows the
+capture's from its limb's root s, the shoulder or the hip::
+
+    target_h(t) = c_s + S_h·H(t)ᵀ·A·(b_h(t) − b_s(t)),    S_h = |c_h − c_s| / ℓ_capture
+
+with s the character's first point of the limb (:func:`~kinrig.retarget.skeleton.limb_top`) and the capture's
+upper arm or thigh joint (else the same rule), ℓ_capture the capture's summed bone lengths from s to h and
+|c_h − c_s| the character's root-to-end distance at rest (its reach when the rest pose's limb is straight; a
+robot's chain of servo brackets zigzags, so its summed link lengths would overstate it): the target is within
+that distance (|b_h − b_s| ≤ ℓ_capture), in the capture's direction. Its distance is then capped at
+LIMB_REACH·|c_h − c_s|: a straight limb is a singular pose, where a target just out of reach makes a few IK steps
+a frame flip the elbow or the hip back and forth (ToddlerBot's elbow did, ±5° a frame; the humanoid's hips and
+abdomen, up to the 20° cap), so the targets stay just inside the reach.
+
 **Root travel** S·A·(b_root(t) − b_root(0)), its vertical part taken from the median height instead (so
 feet in stance stay at the rest pose's height), becomes the clip's root translation.
 """
@@ -30,15 +47,23 @@ feet in stance stay at the rest pose's height), becomes the clip's root translat
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import KinrigError
-from kinrig.core.names import LEG_PARTS, PAIR_PARTS
+from kinrig.core.names import LEG_PARTS, PAIR_PARTS, find_part
 from kinrig.core.rotations import axis_angle_matrix
+from kinrig.io.bvh import Motion
+from kinrig.retarget.skeleton import Skeleton, chain, limb_length, limb_top
+
+if TYPE_CHECKING:
+    from kinrig.retarget.mapping import HandleMap
 
 Parts = list[tuple[str | None, str | None]]
+#: limbs from their roots: the targets stay within this share of the root-to-end distance at rest
+LIMB_REACH = 0.95
 #: parts not used for the up axis (legs are the "lower" set, the hips sit between)
 _MIDDLE_PARTS = frozenset({"hips", "thigh"})
 
@@ -110,7 +135,8 @@ def align(
     scale: float | None = None,
 ) -> Alignment:
     """The alignment of a capture (positions (F, J, 3), root joint 0) to a character's rest joint positions
-    ``rest`` (n, 3); ``pairs`` (rig joint, BVH joint) are the mapped handles (module docstring)."""
+    ``rest`` (n, 3); ``pairs`` (rig joint, BVH joint) are the mapped handles; ``root`` the character's point
+    whose height above the feet is its leg length (module docstring)."""
     median = np.median(bvh_positions, axis=0)
     bvh_up = up_axis(median, bvh_parts)
     bvh_up = np.array([0.0, 1.0, 0.0]) if bvh_up is None else bvh_up  # BVH's own convention: y up
@@ -198,3 +224,73 @@ def root_path(bvh_positions: FloatArray, alignment: Alignment) -> FloatArray:
     travel = root - root[0]
     height = root @ up
     return travel - np.outer(travel @ up, up) + np.outer(height - np.median(height), up)
+
+
+@dataclass(frozen=True)
+class Limb:
+    """A hand or foot handle placed from its limb's root: handle index ``handle``, the character's root point
+    ``shoulder`` (a shoulder or a hip), the capture's end and root joints, S_h (model units per BVH unit) and
+    the character's root-to-end distance at rest ``reach`` (module docstring)."""
+
+    handle: int
+    shoulder: int
+    source: int
+    source_shoulder: int
+    scale: float
+    reach: float
+
+
+#: limb end parts → the capture's joint at the limb's root (its shoulder or hip)
+LIMB_ROOTS = {"hand": "upper_arm", "hand_tip": "upper_arm", "foot": "thigh", "toe": "thigh", "toe_tip": "thigh"}
+LIMB_KINDS = {"hand": "hand", "hand_tip": "hand", "foot": "foot", "toe": "foot", "toe_tip": "foot"}
+
+
+def find_limbs(
+    skeleton: Skeleton,
+    motion: Motion,
+    handles: HandleMap,
+    bvh_parts: Parts,
+    first: FloatArray,
+    kinds: tuple[str, ...] = ("hand", "foot"),
+) -> list[Limb]:
+    """The mapped left and right hands and feet (of ``kinds``) as :class:`Limb`\\ s (none of a kind unless both
+    sides are mapped and both skeletons have limb bones there); ``first`` the capture's first frame (J, 3)."""
+    ends: dict[tuple[str, str], tuple[int, int, int]] = {}
+    for h, (joint, source) in enumerate(zip(handles.joints, handles.sources, strict=True)):
+        part, side = bvh_parts[source]
+        kind = LIMB_KINDS.get(part or "")
+        if kind in kinds and side in ("L", "R") and not handles.limb[h] and (kind, side) not in ends:
+            ends[(kind, side or "")] = (h, joint, source)
+    bvh_parents = [int(p) for p in motion.parents]
+    arms = []
+    for kind in kinds:
+        if (kind, "L") not in ends or (kind, "R") not in ends:
+            continue
+        pair = []
+        for side, other in (("L", "R"), ("R", "L")):
+            h, joint, source = ends[(kind, side)]
+            shoulder = limb_top(skeleton.parents, joint, ends[(kind, other)][1])
+            base = find_part(motion.names, LIMB_ROOTS[bvh_parts[source][0] or ""], side)
+            if base is None or base not in chain(bvh_parents, source):
+                base = limb_top(bvh_parents, source, ends[(kind, other)][2])
+            if shoulder is None or base is None or base == source:
+                break
+            ours = float(np.linalg.norm(skeleton.rest[joint] - skeleton.rest[shoulder]))
+            theirs = limb_length(bvh_parents, first, source, base)
+            if ours <= 0 or theirs <= 0:
+                break
+            pair.append(Limb(h, shoulder, source, base, ours / theirs, ours))
+        if len(pair) == 2:
+            arms += pair
+    return arms
+
+
+def limb_targets(bvh_positions: FloatArray, arm: Limb, alignment: Alignment, rest: FloatArray) -> FloatArray:
+    """(F, 3) the hand's or foot's targets from its limb's root, the capture's facing taken out (module
+    docstring)."""
+    relative = bvh_positions[:, arm.source] - bvh_positions[:, arm.source_shoulder]  # (F, 3)
+    scaled = arm.scale * relative @ alignment.rotation.T
+    length = np.linalg.norm(scaled, axis=1, keepdims=True)
+    scaled = scaled * np.minimum(1.0, LIMB_REACH * arm.reach / np.maximum(length, 1e-300))
+    local = turn_points(alignment.turns(), scaled[:, None], inverse=True)[:, 0]
+    return np.asarray(rest[arm.shoulder] + local)

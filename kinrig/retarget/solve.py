@@ -17,6 +17,7 @@ solver's tolerance); the largest change of one joint angle between consecutive f
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import mujoco
@@ -26,7 +27,8 @@ from kinrig.core.arrays import FloatArray
 from kinrig.core.naming import RigIndex
 from kinrig.core.rig import Rig
 from kinrig.core.rotations import euler_angles, euler_matrix, matrix_angle, quat_angle_from_dot
-from kinrig.ik import IKSolver
+from kinrig.ik import IKResult, IKSolver
+from kinrig.retarget.skeleton import Skeleton
 
 #: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
 TOL_SCALE = 1e-3
@@ -99,6 +101,9 @@ def solve_frames(
     max_change_deg: float | None = MAX_CHANGE_DEG,
     jumps: np.ndarray | None = None,
     turn: RootTurn | None = None,
+    pinned: Iterable[int] = (),
+    stiffness: float | None = 1.0,
+    settle_jumps: bool = False,
 ) -> tuple[FloatArray, FloatArray, np.ndarray, np.ndarray]:
     """IK for every frame of ``targets`` (F, k, 3): (qpos (F, nq), handle errors (F, k), converged (F,),
     capped (F,)); ``tol`` in model units (default TOL_SCALE × the model's size).
@@ -109,39 +114,65 @@ def solve_frames(
     next frames catch up from there. ``jumps`` (F − 1,) marks the frames where the capture itself jumps
     (a joint turning more than JUMP_DEG): there the pose follows uncapped. With ``turn`` the poses are
     solved with the capture's facing taken out and returned turned (:class:`RootTurn`); the cap is lowered
-    by twice the capture's turn in that frame, room for the root angles' share of it."""
+    by twice the capture's turn in that frame, room for the root angles' share of it. ``pinned``: joints the
+    solve does not move (a robot's free root, held where the caller put it in the model's rest pose);
+    ``stiffness``: the solver's (None: its default rule, :mod:`kinrig.ik.stiffness`). With ``settle_jumps`` a
+    frame where the capture jumps is solved like the first one (long, sub-stepped, from the previous pose):
+    a capture that starts with a calibration pose (the CMU clips' first frame is a T-pose) then leaves a robot
+    that starts from a T-pose to settle into the walk at once, not over frames of a few steps each."""
     # stiffness 1: the capture says how the trunk moves (the default stiffness keeps it still for posing by hand,
     # and with a few steps a frame the pelvis then lags behind: docs/clips.md)
-    solver = IKSolver(model, joints, handle_weights=weights, posture_weight=posture, max_iters=max_iters, stiffness=1.0)
+    solver = IKSolver(
+        model,
+        joints,
+        handle_weights=weights,
+        posture_weight=posture,
+        max_iters=max_iters,
+        stiffness=stiffness,
+        pinned=pinned,
+    )
     solver.tol = TOL_SCALE * solver.size if tol is None else tol
     data = solver.new_data()  # at rest
-    # the first frame starts from rest, maybe far away: long, sub-stepped
-    solver.max_iters, solver.max_substep = FIRST_ITERS, FIRST_SUBSTEP * solver.size
-    result = solver.solve(data, targets[0])
-    for _ in range(FIRST_REPEATS):  # a settled solve restarts with fresh damping: repeat while that still helps
-        before = float(result.errors.max())
-        if result.converged:
-            break
-        result = solver.solve(data, targets[0])
-        if float(result.errors.max()) > before * (1 - 1e-6):
-            break
-    solver.max_iters, solver.max_substep = max_iters, None
     cap = math.inf if max_change_deg is None else math.radians(max_change_deg)
     headings = np.zeros(len(targets)) if turn is None else turn.heading_change()
     limits = cap - 2.0 * headings[1:]  # room for the root's share of the capture's own turn
     if jumps is not None:
         limits[jumps] = math.inf  # where the capture jumps, the pose follows uncapped
     frames = len(targets)
+    starts = [0]
+    if settle_jumps and jumps is not None:
+        starts += [int(f) + 1 for f in np.flatnonzero(jumps)]
     qpos = np.empty((frames, model.nq))
-    qpos[0] = data.qpos
-    track = solver.follow(data, targets[1:], max_change=limits)
-    qpos[1:] = track.poses
-    errors = np.concatenate([result.errors[None], track.errors])
-    converged = np.concatenate([[result.converged], track.converged])
-    capped = np.concatenate([[False], track.capped])
+    errors = np.empty(targets.shape[:2])
+    converged = np.empty(frames, dtype=bool)
+    capped = np.zeros(frames, dtype=bool)
+    for start, end in zip(starts, [*starts[1:], frames], strict=True):
+        result = _settle(solver, data, targets[start], max_iters)
+        qpos[start], errors[start], converged[start] = data.qpos, result.errors, result.converged
+        if end > start + 1:
+            track = solver.follow(data, targets[start + 1 : end], max_change=limits[start : end - 1])
+            qpos[start + 1 : end] = track.poses
+            errors[start + 1 : end], converged[start + 1 : end] = track.errors, track.converged
+            capped[start + 1 : end] = track.capped
     if turn is not None:
         qpos = turn(qpos)
     return qpos, errors, converged, capped
+
+
+def _settle(solver: IKSolver, data: mujoco.MjData, target: FloatArray, max_iters: int) -> IKResult:
+    """Solve ``target`` from ``data``'s pose, maybe far away: long and sub-stepped, restarted while that still
+    lowers the error (the first frame's solve); the solver's per-frame settings are put back afterwards."""
+    solver.max_iters, solver.max_substep = FIRST_ITERS, FIRST_SUBSTEP * solver.size
+    result = solver.solve(data, target)
+    for _ in range(FIRST_REPEATS):  # a settled solve restarts with fresh damping: repeat while that still helps
+        before = float(result.errors.max())
+        if result.converged:
+            break
+        result = solver.solve(data, target)
+        if float(result.errors.max()) > before * (1 - 1e-6):
+            break
+    solver.max_iters, solver.max_substep = max_iters, None
+    return result
 
 
 class RootTurn:
@@ -206,18 +237,8 @@ def capture_jumps(source_turns: FloatArray) -> np.ndarray:
     return np.asarray(source_turns > JUMP_DEG)
 
 
-def reach(rig: Rig, joint: int, positions: FloatArray) -> float:
-    """Summed bone lengths from the root to ``joint`` (``positions``: the rest joint positions)."""
-    total = 0.0
-    while rig.parents[joint] >= 0:
-        parent = int(rig.parents[joint])
-        total += float(np.linalg.norm(positions[joint] - positions[parent]))
-        joint = parent
-    return total
-
-
 def quality(
-    rig: Rig,
+    skeleton: Skeleton,
     joints: list[int],
     labels: list[str],
     targets: FloatArray,
@@ -225,16 +246,14 @@ def quality(
     converged: np.ndarray,
     qpos: FloatArray,
     dof_names: list[str],
-    size: float,
     source_turns: FloatArray,
     capped: np.ndarray,
-    rest: FloatArray,
 ) -> Quality:
-    """The report (module docstring) of a solved clip; ``rest`` the rig's rest joint positions."""
-    root = rest[rig.root]
+    """The report (module docstring) of a solved clip onto ``skeleton``."""
+    root = skeleton.rest[skeleton.root]
     distance = np.linalg.norm(targets - root, axis=2)  # (F, k)
-    within = distance <= np.array([reach(rig, j, rest) for j in joints]) * (1 + 1e-9)
-    relative = errors / size
+    within = distance <= np.array([skeleton.reach(j) for j in joints]) * (1 + 1e-9)
+    relative = errors / skeleton.size
     masked = np.where(within, relative, -np.inf).max(axis=0)
     changes = np.abs(np.diff(qpos, axis=0)) if len(qpos) > 1 else np.zeros((1, qpos.shape[1]))
     frame, dof = np.unravel_index(int(np.argmax(changes)), changes.shape)
