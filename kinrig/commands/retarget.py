@@ -183,12 +183,16 @@ def run(args: argparse.Namespace) -> int:
         for line in [*result.quality.lines(), *(result.artifacts.lines() if result.artifacts else [])]:
             print(f"  {line}")
     q = result.quality
+    feet = (
+        f"; feet: skate {metrics['skate_ratio']:.2f}x the capture's, floating {100 * metrics['float_leg']:.2f} %, "
+        f"penetration {100 * metrics['penetration_leg']:.2f} % of a leg"
+        if "skate_ratio" in metrics
+        else ""
+    )
     print(
         f"kinrig retarget: wrote {args.output} ({q.frames} frames at {result.fps:g} fps); handle error median "
         f"{100 * q.median.max():.3f} %, max {100 * q.max.max():.2f} % of size; {count_frames(q.not_converged)} not "
-        f"converged; largest joint change {q.max_change_deg:.1f} deg a frame; feet: skate "
-        f"{metrics['skate_ratio']:.2f}x the capture's, floating {100 * metrics['float_leg']:.2f} %, penetration "
-        f"{100 * metrics['penetration_leg']:.2f} % of a leg",
+        f"converged; largest joint change {q.max_change_deg:.1f} deg a frame{feet}",
     )
     return 0
 

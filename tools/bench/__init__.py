@@ -52,7 +52,7 @@ from pathlib import Path
 from types import ModuleType
 
 #: the sections, in the report's order
-SECTIONS = ("ik", "skin", "retarget", "servo", "view", "weights", "clip")
+SECTIONS = ("ik", "skin", "retarget", "gmr", "servo", "view", "weights", "clip")
 #: the checkout a benchmark subprocess measures (set by ``report`` and ``compare``)
 TREE_VARIABLE = "KINRIG_BENCH_TREE"
 
