@@ -15,6 +15,7 @@ are :mod:`kinrig.io.bvh_kinematics`'s.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -235,12 +236,15 @@ def _joint(tokens: _Tokens, skeleton: _Skeleton, parent: int) -> None:
 
 
 def _motion(path: Path, lines: list[str], start: int, columns: int) -> tuple[float, FloatArray]:
-    """(frame time, values (F, columns)) from the MOTION section; ``start`` is its line index (0-based)."""
-    rest = [(n + 1, line.split()) for n, line in enumerate(lines) if n > start]
-    rest = [(n, fields) for n, fields in rest if fields]
-    if len(rest) < 2:
+    """(frame time, values (F, columns)) from the MOTION section; ``start`` is its line index (0-based).
+
+    The frame lines are split and parsed one at a time into the (F, C) array: nothing per token is kept (a
+    long capture's tokens as Python strings would take several times the array's memory)."""
+    rest = ((n + 1, line) for n, line in enumerate(lines[start + 1 :], start=start + 1) if line.strip())
+    head = [(n, line.split()) for n, line in itertools.islice(rest, 2)]
+    if len(head) < 2:
         raise InputError(path, "MOTION needs 'Frames: F' and 'Frame Time: dt' lines", start + 1)
-    (frames_line, frames_fields), (time_line, time_fields) = rest[0], rest[1]
+    (frames_line, frames_fields), (time_line, time_fields) = head
     if frames_fields[0] != "Frames:" or len(frames_fields) != 2:
         raise InputError(path, f"expected 'Frames: F', found {' '.join(frames_fields)!r}", frames_line)
     try:
@@ -257,12 +261,15 @@ def _motion(path: Path, lines: list[str], start: int, columns: int) -> tuple[flo
         raise InputError(path, f"frame time {time_fields[2]!r} is not a number", time_line) from None
     if not (np.isfinite(frame_time) and frame_time > 0):
         raise InputError(path, f"frame time must be a positive number of seconds, got {time_fields[2]}", time_line)
-    data = rest[2:]
-    if len(data) != count:
-        where = data[-1][0] if data else time_line
-        raise InputError(path, f"'Frames: {count}' but {len(data)} frame lines follow", where)
     values = np.empty((count, columns))
-    for row, (number, fields) in enumerate(data):
+    row, where = 0, time_line
+    for number, line in rest:
+        where = number
+        if row == count:  # more lines than frames: count them for the message (ending at the last)
+            more = [number for number, _ in rest]
+            row, where = row + 1 + len(more), more[-1] if more else number
+            break
+        fields = line.split()
         if len(fields) != columns:
             raise InputError(
                 path, f"frame {row} has {len(fields)} values, the hierarchy has {columns} channels", number
@@ -274,4 +281,7 @@ def _motion(path: Path, lines: list[str], start: int, columns: int) -> tuple[flo
             raise InputError(path, f"frame {row}: {bad!r} is not a number", number) from None
         if not np.isfinite(values[row]).all():
             raise InputError(path, f"frame {row} has a non-finite value", number)
+        row += 1
+    if row != count:
+        raise InputError(path, f"'Frames: {count}' but {row} frame lines follow", where)
     return frame_time, values

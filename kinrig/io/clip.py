@@ -29,7 +29,7 @@ NaN or infinity, and angles outside a joint's limits (beyond :data:`LIMIT_SLACK_
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -41,7 +41,7 @@ from kinrig.core.errors import InputError, KinrigError
 from kinrig.core.naming import RigIndex, dof_hinge, dof_name
 from kinrig.core.pose import rest_qpos
 from kinrig.core.rotations import AXES
-from kinrig.io.atomic import write_text_atomic
+from kinrig.io.atomic import atomic_open
 from kinrig.io.paths import character_name, named_character
 from kinrig.io.textfile import is_number, read_text
 
@@ -51,6 +51,7 @@ ROOT_COLUMNS = ("root_tx", "root_ty", "root_tz")
 LIMIT_SLACK_DEG = 1e-5
 _ANGLE_DIGITS = 6  # decimals of the degrees written: 1e-6° moves a 1 m limb's tip by 2e-8 m
 _RESERVED = ("character", "fps")
+WRITE_ROWS = 4096  # rows formatted at a time by Clip.write
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,6 +125,17 @@ class Clip:
 
     def text(self) -> str:
         """The clip as file text (module docstring)."""
+        return "".join(self._text_parts())
+
+    def write(self, path: str | Path) -> None:
+        """Write the clip to ``path`` atomically, :data:`WRITE_ROWS` rows at a time (a long clip's whole text,
+        and its rows as Python numbers, are never all in memory)."""
+        with atomic_open(path) as handle:
+            for part in self._text_parts():
+                handle.write(part)
+
+    def _text_parts(self) -> Iterator[str]:
+        """The file text in pieces: the header, then the rows, :data:`WRITE_ROWS` at a time."""
         lines = [f"# {FORMAT_LINE}"]
         if self.character:
             lines.append(f"# character: {self.character}")
@@ -132,21 +144,16 @@ class Clip:
         lines += [f"# {line}" if line else "#" for line in self.metadata]
         columns = ["t", *(ROOT_COLUMNS if self.root is not None else ()), *self.dofs]
         lines.append(",".join(columns))
-        values = [self.times[:, None]]
-        formats = ["%.6f"]
-        if self.root is not None:
-            values.append(self.root)
-            formats += ["%.9g"] * 3
-        values.append(self.degrees())
-        formats += [f"%.{_ANGLE_DIGITS}f"] * len(self.dofs)
-        table = np.hstack(values)
+        yield "\n".join(lines) + "\n"
+        formats = ["%.6f", *(["%.9g"] * 3 if self.root is not None else []), *[f"%.{_ANGLE_DIGITS}f"] * len(self.dofs)]
         row = ",".join(formats)
-        lines += [row % tuple(r) for r in table.tolist()]
-        return "\n".join(lines) + "\n"
-
-    def write(self, path: str | Path) -> None:
-        """Write the clip to ``path`` atomically."""
-        write_text_atomic(path, self.text())
+        for start in range(0, self.num_frames, WRITE_ROWS):
+            rows = slice(start, start + WRITE_ROWS)
+            values = [self.times[rows, None]]
+            if self.root is not None:
+                values.append(self.root[rows])
+            values.append(np.degrees(self.qpos[rows][:, self.addresses]))
+            yield "".join(row % tuple(r) + "\n" for r in np.hstack(values).tolist())
 
     def with_metadata(self, *lines: str) -> Clip:
         return replace(self, metadata=(*self.metadata, *lines))
@@ -185,9 +192,11 @@ def clip_from_poses(
 ) -> Clip:
     """A clip of whole qpos rows (T, nq) at ``times``; ``dofs`` the columns to write (default every rig DOF);
     ``character`` the bundle's path as the user gave it (the header names it by
-    :func:`~kinrig.io.paths.character_name`)."""
+    :func:`~kinrig.io.paths.character_name`). The clip holds ``qpos`` itself when it is float64 already (no
+    copy): change neither afterwards."""
     times = np.asarray(times, dtype=np.float64)
-    qpos = np.array(qpos, dtype=np.float64, ndmin=2)
+    qpos = np.asarray(qpos, dtype=np.float64)  # held, not copied (a long clip's poses are large)
+    qpos = qpos.reshape(1, -1) if qpos.ndim < 2 else qpos
     if times.ndim != 1 or times.size == 0 or qpos.shape != (times.size, model.nq):
         raise KinrigError(f"a clip needs (T,) times and (T, {model.nq}) qpos, got {times.shape} and {qpos.shape}")
     if not (np.isfinite(times).all() and np.isfinite(qpos).all()):

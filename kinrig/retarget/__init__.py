@@ -44,7 +44,7 @@ from kinrig.retarget.solve import (
 )
 from kinrig.retarget.source import SourceSkeleton, source_metadata
 
-__all__ = ["Retargeted", "SourceSkeleton", "frame_range", "ik_model", "retarget", "sample_positions"]
+__all__ = ["Retargeted", "SourceSkeleton", "capture_frames", "frame_range", "ik_model", "retarget", "sample_positions"]
 
 
 @dataclass
@@ -145,6 +145,40 @@ def sample_positions(positions: FloatArray, fps_in: float, fps_out: float) -> tu
     return times, (1 - w) * positions[k] + w * positions[upper]
 
 
+#: frames of BVH forward kinematics at a time in :func:`capture_frames`
+CHUNK_FRAMES = 4096
+
+
+def capture_frames(motion: Motion, frames: slice, fps: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(times (T,), joint positions (T, J, 3), capture turns (T − 1,)) of ``motion``'s ``frames`` at ``fps``:
+    the positions resampled by :func:`sample_positions`, the turns :func:`~kinrig.retarget.solve.capture_turns`
+    of the local rotations at the nearest source frames. The forward kinematics runs on
+    :data:`CHUNK_FRAMES` frames at a time (each chunk's last frame again at the start of the next, for the
+    turn between them), so only the positions are held for the whole clip, never its rotations; at another
+    frame rate the turns take a second pass over the nearest frames."""
+    chosen = np.arange(motion.num_frames)[frames]
+    count = chosen.size
+    positions = np.empty((count, motion.num_joints, 3))
+    same = fps == motion.fps
+    turns = np.empty(max(count - 1, 0))
+    for start in range(0, count, CHUNK_FRAMES):
+        part = chosen[max(start - 1, 0) : start + CHUNK_FRAMES]  # from the previous chunk's last frame
+        chunk, local = motion.positions_and_local(part)
+        positions[start : start + CHUNK_FRAMES] = chunk[1:] if start else chunk
+        if same:
+            turns[max(start - 1, 0) : start + CHUNK_FRAMES - 1] = capture_turns(local)
+    times, positions = sample_positions(positions, motion.fps, fps)
+    if same:
+        return times, positions, turns
+    nearest = chosen[np.minimum(np.round(times * motion.fps).astype(np.int64), count - 1)]
+    turns = np.empty(max(len(times) - 1, 0))
+    for start in range(0, len(turns), CHUNK_FRAMES):
+        turns[start : start + CHUNK_FRAMES] = capture_turns(
+            motion.positions_and_local(nearest[start : start + CHUNK_FRAMES + 1])[1]
+        )
+    return times, positions, turns
+
+
 def retarget(
     rig: Rig,
     motion: Motion,
@@ -166,14 +200,10 @@ def retarget(
     """Retarget ``motion`` onto ``rig`` (see the package and module docstrings). ``model``: the IK model,
     default :func:`ik_model` (``rig`` with the root held within ``root_span`` degrees of rest)."""
     handle_map = map_handles(rig, motion, mapping, limb_weight, handles)
-    positions, local = motion.positions_and_local(frames)
     out_fps = motion.fps if fps is None else float(fps)
     if not (math.isfinite(out_fps) and out_fps > 0):
         raise KinrigError(f"--fps must be a positive number, got {fps}")
-    source_frames = positions.shape[0]
-    times, positions = sample_positions(positions, motion.fps, out_fps)
-    nearest = np.minimum(np.round(times * motion.fps).astype(np.int64), source_frames - 1)
-    source_turns = capture_turns(local if out_fps == motion.fps else local[nearest])
+    times, positions, source_turns = capture_frames(motion, frames, out_fps)
     rest = rig.rest_joint_positions()
     size = rig.size(rest)
     root = rig.root

@@ -42,6 +42,9 @@ JUMP_DEG = 20.0
 #: how often a settled solve is restarted while that still lowers the error. Short and coarse: a piece whose
 #: target is out of reach spends all its steps creeping along the valley of closest poses (docs/clips.md)
 FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 20, 0.1, 50
+#: frames per call of ``IKSolver.follow`` in :func:`solve_frames`, and per piece of the joint changes in
+#: :func:`quality`: a long clip's per-frame work arrays stay this long (the poses alone are kept whole)
+FOLLOW_FRAMES = 4096
 
 
 @dataclass
@@ -133,14 +136,16 @@ def solve_frames(
         limits[jumps] = math.inf  # where the capture jumps, the pose follows uncapped
     frames = len(targets)
     qpos = np.empty((frames, model.nq))
-    qpos[0] = data.qpos
-    track = solver.follow(data, targets[1:], max_change=limits)
-    qpos[1:] = track.poses
-    errors = np.concatenate([result.errors[None], track.errors])
-    converged = np.concatenate([[result.converged], track.converged])
-    capped = np.concatenate([[False], track.capped])
+    errors = np.empty((frames, len(joints)))
+    converged, capped = np.empty(frames, dtype=bool), np.zeros(frames, dtype=bool)
+    qpos[0], errors[0], converged[0] = data.qpos, result.errors, result.converged
+    for start in range(1, frames, FOLLOW_FRAMES):  # follow() carries its warm start from one piece to the next
+        stop = min(start + FOLLOW_FRAMES, frames)
+        track = solver.follow(data, targets[start:stop], max_change=limits[start - 1 : stop - 1])
+        qpos[start:stop], errors[start:stop] = track.poses, track.errors
+        converged[start:stop], capped[start:stop] = track.converged, track.capped
     if turn is not None:
-        qpos = turn(qpos)
+        turn(qpos, out=qpos)
     return qpos, errors, converged, capped
 
 
@@ -164,9 +169,9 @@ class RootTurn:
         self.turns = orient.T @ turns @ orient  # (T, 3, 3): H in the root's parent-side frame
         self.headings = turns
 
-    def __call__(self, qpos: FloatArray) -> FloatArray:
-        """The turned copy of poses ``qpos`` (T, nq), one turn per frame."""
-        out = qpos.copy()
+    def __call__(self, qpos: FloatArray, out: FloatArray | None = None) -> FloatArray:
+        """The turned copy of poses ``qpos`` (T, nq), one turn per frame (into ``out``, which may be ``qpos``)."""
+        out = qpos.copy() if out is None else out
         angles = qpos[:, self.address]
         first = euler_angles(self.turns @ euler_matrix(angles, self.order), self.order)
         i, j, k = ("xyz".index(a) for a in self.order)
@@ -236,10 +241,17 @@ def quality(
     within = distance <= np.array([reach(rig, j, rest) for j in joints]) * (1 + 1e-9)
     relative = errors / size
     masked = np.where(within, relative, -np.inf).max(axis=0)
-    changes = np.abs(np.diff(qpos, axis=0)) if len(qpos) > 1 else np.zeros((1, qpos.shape[1]))
-    frame, dof = np.unravel_index(int(np.argmax(changes)), changes.shape)
     jumps = capture_jumps(source_turns)
-    smooth = changes[~jumps] if len(qpos) > 1 and (~jumps).any() else np.zeros(1)
+    largest, frame, dof, smooth = 0.0, 0, 0, 0.0  # the largest |Δθ| and where (the first), and outside the jumps
+    for start in range(0, len(qpos) - 1, FOLLOW_FRAMES):
+        changes = np.abs(np.diff(qpos[start : start + FOLLOW_FRAMES + 1], axis=0))
+        at = int(np.argmax(changes))
+        if changes.flat[at] > largest:
+            row, dof = (int(i) for i in np.unravel_index(at, changes.shape))
+            largest, frame = float(changes.flat[at]), start + row
+        calm = ~jumps[start : start + FOLLOW_FRAMES]
+        if calm.any():
+            smooth = max(smooth, float(changes[calm].max()))
     return Quality(
         frames=len(qpos),
         labels=labels,
@@ -248,10 +260,10 @@ def quality(
         max_reachable=np.where(np.isfinite(masked), masked, np.nan),
         reachable=within.mean(axis=0),
         not_converged=int((~converged).sum()),
-        max_change_deg=float(np.degrees(changes[frame, dof])),
+        max_change_deg=float(np.degrees(largest)),
         max_change_frame=int(frame) + 1 if len(qpos) > 1 else 0,
         max_change_dof=dof_names[dof],
         capped=int(capped.sum()),
         capture_jumps=int(jumps.sum()),
-        max_change_smooth_deg=float(np.degrees(smooth.max())),
+        max_change_smooth_deg=float(np.degrees(smooth)),
     )
