@@ -1,4 +1,5 @@
-"""``kinrig retarget``: a BVH motion capture clip onto a rig by IK, written as a kinrig clip."""
+"""``kinrig retarget``: BVH motion capture onto a rig by IK, written as kinrig clips (one, or a dataset's:
+:mod:`kinrig.retarget.dataset`)."""
 
 from __future__ import annotations
 
@@ -6,8 +7,12 @@ import argparse
 import math
 import textwrap
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from kinrig.core.errors import KinrigError
+
+if TYPE_CHECKING:
+    from kinrig.retarget.dataset import Options
 
 EPILOG = """\
 handles: the bundle's IK handles (*IKJointIDs), matched to BVH joints by name: the same part on the same
@@ -29,28 +34,46 @@ clip's root_tx/ty/tz columns (not with --in-place).
 
 report (printed, and written into the clip's header): frames; per handle, the median and largest distance
 between handle and target as a percentage of the character's size (bounding-box diagonal), also over the
-frames whose target is within reach; frames that did not converge; the largest joint change per frame."""
+frames whose target is within reach; frames that did not converge; the largest joint change per frame.
+
+datasets: several BVH files, a folder (every .bvh below it) or a glob pattern write OUTDIR/<name>.csv each
+(subfolders kept) and OUTDIR/summary.csv (a row per capture: status, frames, fps, seconds, every figure of
+the report), --jobs N at once. A clip newer than its BVH file is skipped (--force redoes it); a bad capture
+is one error line and the others go on; the exit status is the number that failed (at most 100):
+
+  kinrig retarget ../shared/data/motion -o clips/ --jobs 2"""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "retarget",
-        help="retarget a BVH motion capture clip onto a rig by IK; write a kinrig clip (CSV)",
+        help="retarget BVH motion capture onto a rig by IK; write kinrig clips (CSV), one or a dataset's",
         description=textwrap.fill(
             "Read a BVH file, match the rig's IK handles to its joints, and solve IK frame by frame so the "
             "handles follow the capture, scaled and turned onto the character. Writes a kinrig clip (the CSV "
             "that 'kinrig view --clip', 'render --clip', 'export --clip' and 'puppet --play' read) atomically, "
-            "with the quality report in its header.",
+            "with the quality report in its header. Several BVH files, a folder or a pattern: a folder of clips "
+            "and summary.csv, in parallel, resumable.",
             width=100,
         ),
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("motion", type=Path, metavar="MOTION.bvh", help="the BVH file")
     parser.add_argument(
-        "config", nargs="?", type=Path, metavar="SKIN_CONFIG", help="skin.config (default: the bundled character)"
+        "inputs",
+        nargs="+",
+        metavar="MOTION",
+        help="BVH file(s), folders of them or glob patterns, then the rig's skin.config if the last argument is "
+        "no .bvh, folder or pattern (default rig: the bundled character)",
     )
-    parser.add_argument("-o", "--output", type=Path, required=True, metavar="CLIP.csv", help="clip to write")
+    parser.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        metavar="CLIP.csv|OUTDIR",
+        help="clip to write (one BVH file); for several, a folder or a pattern: the folder of clips and summary.csv",
+    )
     parser.add_argument("--map", metavar="HANDLE=BVHJOINT,...", help="set, add or drop (HANDLE=-) handles")
     parser.add_argument("--fps", type=float, help="frame rate of the clip (default: the BVH's)")
     parser.add_argument("--in-place", action="store_true", help="no root travel (what the puppet plays)")
@@ -72,6 +95,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "a negative value: free)",
     )
     parser.add_argument("--quiet", action="store_true", help="print only the one-line summary")
+    parser.add_argument(
+        "--jobs", type=int, metavar="N", help="datasets: retarget N clips at once in processes (default: the cores)"
+    )
+    parser.add_argument("--force", action="store_true", help="datasets: redo clips newer than their BVH file")
     parser.set_defaults(run=run)
 
 
@@ -81,12 +108,7 @@ def _positive(name: str, value: float | None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kinrig.core.mjcf import build_model
-    from kinrig.io.bundle import load_bundle
-    from kinrig.io.bvh import read_bvh
-    from kinrig.io.paths import default_bundle
-    from kinrig.retarget import frame_range, retarget
-    from kinrig.retarget.mapping import parse_map
+    from kinrig.retarget import dataset
     from kinrig.retarget.solve import POSTURE, ROOT_SPAN_DEG, count_frames
 
     _positive("--fps", args.fps)
@@ -99,25 +121,19 @@ def run(args: argparse.Namespace) -> int:
         raise KinrigError(f"--root-span must be a number of degrees, got {args.root_span}")
     if not (math.isfinite(posture) and 0 <= posture <= 1):
         raise KinrigError(f"--posture must be in [0, 1], got {posture}")
-    config = args.config or default_bundle()
-    rig = load_bundle(config)
-    motion = read_bvh(args.motion)
-    mapping = parse_map(args.map, rig, motion)
-    frames = frame_range(args.frames, motion.num_frames)
-    model = build_model(rig, mesh=False)
-    result = retarget(
-        rig,
-        motion,
-        mapping=mapping,
-        limb_weight=args.limb_weight,
-        scale=args.scale,
-        fps=args.fps,
-        frames=frames,
-        in_place=args.in_place,
-        posture=posture,
-        root_span=root_span,
+    if args.jobs is not None and args.jobs < 1:
+        raise KinrigError(f"--jobs must be at least 1, got {args.jobs}")
+    motions, config = split_inputs(args.inputs)
+    options = dataset.Options(
+        config, args.map, args.limb_weight, args.scale, args.fps, args.frames, args.in_place, posture, root_span
     )
-    result.clip(model, character=config).write(args.output)
+    if not (len(motions) == 1 and not dataset.is_pattern(motions[0]) and not Path(motions[0]).is_dir()) or (
+        args.output.is_dir()
+    ):
+        return run_dataset(motions, options, args)
+    worker = dataset.Worker(options)
+    result = worker.retarget(Path(motions[0]))
+    worker.write(result, args.output)
     if not args.quiet:
         for line in [*(f"handle {m}" for m in result.mapping), f"scale: {result.alignment.scale:.6g}"]:
             print(f"  {line}")
@@ -130,3 +146,43 @@ def run(args: argparse.Namespace) -> int:
         f"converged; largest joint change {q.max_change_deg:.1f} deg a frame",
     )
     return 0
+
+
+def split_inputs(inputs: list[str]) -> tuple[list[str], Path | None]:
+    """(the motions, the rig): the last of several arguments is the rig unless it is a .bvh file, a folder or
+    a glob pattern."""
+    from kinrig.retarget.dataset import BVH_SUFFIX, is_pattern
+
+    last = inputs[-1]
+    if len(inputs) > 1 and not (last.lower().endswith(BVH_SUFFIX) or is_pattern(last) or Path(last).is_dir()):
+        return inputs[:-1], Path(last)
+    return inputs, None
+
+
+def run_dataset(motions: list[str], options: Options, args: argparse.Namespace) -> int:
+    """Many captures into the folder ``args.output`` (:mod:`kinrig.retarget.dataset`); the exit status is the
+    number of captures that failed (at most 100)."""
+    from kinrig.retarget import dataset
+
+    outdir: Path = args.output
+    if outdir.exists() and not outdir.is_dir():
+        raise KinrigError(f"-o {outdir}: not a folder (several captures write a folder of clips)")
+    jobs = dataset.find_motions(motions, outdir)
+    dataset.Worker(options)  # the rig's errors now, as one line, before any process starts
+    summary = outdir / dataset.SUMMARY
+    previous = dataset.previous_rows(summary)
+    progress = dataset.Progress(len(jobs), args.quiet)
+    workers = min(args.jobs or dataset.default_jobs(), len(jobs))
+    outdir.mkdir(parents=True, exist_ok=True)
+    outcomes = dataset.run(jobs, options, workers, force=args.force, report=progress)
+    progress.close()
+    dataset.write_summary(summary, outcomes, previous)
+    failed = [o for o in outcomes if o.status == "failed"]
+    written = sum(o.status == "ok" for o in outcomes)
+    skipped = sum(o.status == "skipped" for o in outcomes)
+    frames = sum(int(o.row.get("frames", 0)) for o in outcomes if o.status == "ok")
+    print(
+        f"kinrig retarget: {len(jobs)} captures: {written} written ({frames} frames, {workers} "
+        f"{'job' if workers == 1 else 'jobs'}), {skipped} skipped, {len(failed)} failed; summary {summary}"
+    )
+    return min(len(failed), 100)

@@ -35,8 +35,7 @@ def progress(
         now = time.monotonic()
         if terminal and (now - last > 0.1 or done == total):
             last = now
-            filled = int(30 * done / max(total, 1))
-            stream.write(f"\r{label} [{'#' * filled}{' ' * (30 - filled)}] {done}/{total} {now - start:5.1f}s")
+            stream.write(f"\r{bar(label, done, total, now - start)}")
             if done == total:
                 stream.write("\n")
             stream.flush()
@@ -44,3 +43,9 @@ def progress(
             print(
                 f"{label}: {done}/{total} ({100 * done // max(total, 1)} %) {now - start:.1f}s", file=stream, flush=True
             )
+
+
+def bar(label: str, done: int, total: int, elapsed: float) -> str:
+    """The terminal's progress line: ``label [####    ] done/total 1.2s``."""
+    filled = int(30 * done / max(total, 1))
+    return f"{label} [{'#' * filled}{' ' * (30 - filled)}] {done}/{total} {elapsed:5.1f}s"
