@@ -125,7 +125,15 @@ def run(args: argparse.Namespace) -> int:
         raise KinrigError(f"--jobs must be at least 1, got {args.jobs}")
     motions, config = split_inputs(args.inputs)
     options = dataset.Options(
-        config, args.map, args.limb_weight, args.scale, args.fps, args.frames, args.in_place, posture, root_span
+        config=config,
+        map=args.map,
+        limb_weight=args.limb_weight,
+        scale=args.scale,
+        fps=args.fps,
+        frames=args.frames,
+        in_place=args.in_place,
+        posture=posture,
+        root_span=root_span,
     )
     if not (len(motions) == 1 and not dataset.is_pattern(motions[0]) and not Path(motions[0]).is_dir()) or (
         args.output.is_dir()

@@ -26,6 +26,7 @@ clip keeps the figures of its row in the previous summary, if there is one.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import csv
 import glob
 import math
@@ -277,9 +278,11 @@ def run(
     workers: int,
     force: bool = False,
     report: Callable[[Outcome], None] | None = None,
+    pool: concurrent.futures.Executor | None = None,
 ) -> list[Outcome]:
-    """Retarget every job (module docstring) in ``workers`` processes; ``report`` is called with each outcome
-    as it comes (skipped ones first). Returns the outcomes in the jobs' order."""
+    """Retarget every job (module docstring) in ``workers`` processes (or in ``pool``, one of :func:`worker_pool`,
+    kept for another run); ``report`` is called with each outcome as it comes (skipped ones first). Returns the
+    outcomes in the jobs' order."""
     outcomes: dict[int, Outcome] = {}
     todo = []
     for i, job in enumerate(jobs):
@@ -290,7 +293,7 @@ def run(
         else:
             todo.append(i)
     todo.sort(key=lambda i: -_size(jobs[i].motion))  # the largest first: the last to finish is a short one
-    if workers <= 1 or len(todo) <= 1:
+    if pool is None and (workers <= 1 or len(todo) <= 1):
         worker = Worker(options) if todo else None
         for i in todo:
             assert worker is not None
@@ -298,10 +301,9 @@ def run(
             if report:
                 report(outcomes[i])
     elif todo:
-        context = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(
-            min(workers, len(todo)), mp_context=context, initializer=_start_worker, initargs=(options,)
-        ) as pool:
+        with contextlib.ExitStack() as stack:
+            if pool is None:
+                pool = stack.enter_context(worker_pool(options, min(workers, len(todo))))
             futures = {pool.submit(_run_job, jobs[i]): i for i in todo}
             for future in concurrent.futures.as_completed(futures):
                 i = futures[future]
@@ -312,6 +314,14 @@ def run(
                 if report:
                     report(outcomes[i])
     return [outcomes[i] for i in range(len(jobs))]
+
+
+def worker_pool(options: Options, workers: int) -> concurrent.futures.ProcessPoolExecutor:
+    """``workers`` processes of the spawn context, each with its :class:`Worker` (module docstring)."""
+    context = multiprocessing.get_context("spawn")
+    return concurrent.futures.ProcessPoolExecutor(
+        workers, mp_context=context, initializer=_start_worker, initargs=(options,)
+    )
 
 
 def _size(path: Path) -> int:

@@ -10,15 +10,21 @@ loop is timed, fastest of ``--repeat`` runs too (fewer once they pass :data:`MIN
 machine slows both sides' best alike.
 
 ``--json`` prints ``{"critter": {"frames_per_s", "mink_frames_per_s", "speedup_vs_mink", "ik_frames_per_s",
-"ik_speedup_vs_mink"}, "armadillo": {…}}``: the last two time kinrig's per-frame IK loop alone on the same
-targets, like for like with mink's loop. Without it, a table with each solver's tracking error, and
-``--limbs`` adds the elbow/knee handle measurement (critter: limb handle weight 0, 0.1, 0.3).
+"ik_speedup_vs_mink", "dataset": {"clips", "jobs", "frames_per_s", "frames_per_s_one_job"}}, "armadillo": {…}}``:
+the IK figures time kinrig's per-frame IK loop alone on the same targets, like for like with mink's loop;
+``dataset`` (:func:`dataset`; the critter only: the armadillo's ``--map`` names the CMU walk's joints, which the
+other captures' dialects name otherwise) every shared capture at ``--jobs`` workers and at one. Without it, a table
+with each solver's tracking error, and ``--limbs`` adds the elbow/knee handle measurement (critter: limb handle
+weight 0, 0.1, 0.3).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import math
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -34,7 +40,7 @@ from kinrig.core.naming import RigIndex
 from kinrig.core.pose import rest_qpos
 from kinrig.core.rig import Rig
 from kinrig.io.bvh import read_bvh
-from kinrig.io.paths import find_course_data
+from kinrig.io.paths import default_bundle, find_course_data
 from kinrig.retarget import Retargeted, ik_model, retarget
 from kinrig.retarget.mapping import parse_map
 from kinrig.retarget.solve import MAX_ITERS, TOL_SCALE, solve_frames
@@ -98,6 +104,48 @@ def measure(name: str, rig: Rig, mapping: str | None, motion: Any, args: argpars
     return entry, [(name, *row) for row in rows]
 
 
+def dataset(config: Path, args: argparse.Namespace) -> dict[str, Any]:
+    """The rig's ``"dataset"`` entry: every shared capture (all of MOTION, subfolders too) retargeted as
+    ``kinrig retarget MOTION -o OUTDIR`` does it (:mod:`kinrig.retarget.dataset`: read, retarget, write each
+    clip, its summary row), in one process and in ``--jobs`` workers; frames written per second of wall time,
+    the fastest of ``--repeat`` rounds, each round one run of each, in turn (a burst of load from elsewhere
+    hits both). The workers are started (and have loaded the rig) before the timing: that start is paid once
+    per dataset, not per clip."""
+    from kinrig.retarget import dataset as ds
+
+    options = ds.Options(config)
+    single, parallel = math.inf, math.inf
+    with tempfile.TemporaryDirectory() as folder, ds.worker_pool(options, args.jobs) as pool:
+        jobs = ds.find_motions([str(MOTION)], Path(folder))
+        worker = ds.Worker(options)  # loaded before the timing, as the pool's are
+        list(pool.map(time.sleep, [0.5] * args.jobs))  # every worker started
+        ds.run(jobs[-1:] * args.jobs, options, args.jobs, force=True, pool=pool)  # and has loaded the rig
+        for _ in range(max(args.repeat, 1)):
+            one = repeat(lambda: [worker.job(job) for job in jobs], 1)  # what run() does with one job
+            many = repeat(lambda: ds.run(jobs, options, args.jobs, force=True, pool=pool), 1)
+            single, parallel = min(single, one.best), min(parallel, many.best)
+    total = _frames(one.result)
+    assert _frames(many.result) == total
+    return {
+        "clips": len(jobs),
+        "jobs": args.jobs,
+        "frames_per_s": round(total / parallel, 1),
+        "frames_per_s_one_job": round(total / single, 1),
+    }
+
+
+def has_datasets() -> bool:
+    """Whether the kinrig measured has :mod:`kinrig.retarget.dataset` (``compare`` may run an older one)."""
+    return importlib.util.find_spec("kinrig.retarget.dataset") is not None
+
+
+def _frames(outcomes: list[Any]) -> int:
+    """The frames written by a dataset run (AssertionError if a capture failed)."""
+    failed = [o.error for o in outcomes if o.status != "ok"]
+    assert not failed, failed
+    return sum(int(o.row["frames"]) for o in outcomes)
+
+
 def limbs(motion: Any) -> None:
     """Elbow/knee handles on the critter: tracking and smoothness for limb weights 0, 0.1, 0.3."""
     rig = characters.rig("critter")
@@ -121,6 +169,8 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--no-mink", action="store_true", help="skip the mink peer")
     parser.add_argument("--limbs", action="store_true", help="also measure elbow/knee handles on the critter")
     parser.add_argument("--bvh", type=Path, default=WALK)
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes of the dataset measurement")
+    parser.add_argument("--no-dataset", action="store_true", help="skip the dataset measurement")
     args = parser.parse_args(argv)
     motion = read_bvh(args.bvh)
     summary: dict[str, dict[str, Any]] = {}
@@ -128,6 +178,8 @@ def main(argv: list[str]) -> int:
     for name, rig, mapping in cast():
         summary[name], character_rows = measure(name, rig, mapping, motion, args)
         rows += character_rows
+        if name == "critter" and not args.no_dataset and MOTION.is_dir() and has_datasets():
+            summary[name]["dataset"] = dataset(default_bundle(), args)
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -140,6 +192,14 @@ def main(argv: list[str]) -> int:
             print(
                 f"{name}: whole retarget {entry['speedup_vs_mink']:.1f}x mink's IK loop; kinrig's IK loop alone "
                 f"{entry['ik_frames_per_s']:.0f} frames/s, {entry['ik_speedup_vs_mink']:.1f}x"
+            )
+    for name, entry in summary.items():
+        if "dataset" in entry:
+            d = entry["dataset"]
+            print(
+                f"{name}: the {d['clips']} shared captures as a dataset: {d['frames_per_s']:.0f} frames/s with "
+                f"{d['jobs']} jobs, {d['frames_per_s_one_job']:.0f} with one "
+                f"({d['frames_per_s'] / d['frames_per_s_one_job']:.2f}x)"
             )
     if args.limbs:
         limbs(motion)
