@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import pty
 import subprocess
 import sys
 from pathlib import Path
@@ -197,3 +198,38 @@ def test_the_one_file_form_is_as_before(tmp_path: Path, capsys: pytest.CaptureFi
     status, stdout, _ = retarget_cli(capsys, WALK, default_bundle(), "-o", tmp_path, "--frames", "0:30")
     assert status == 0 and (tmp_path / "cmu_12_01_walk.csv").read_text() == expected
     assert [r["clip"] for r in summary(tmp_path)] == ["cmu_12_01_walk.csv"]
+
+
+def run_on_terminal(command: list[str]) -> str:
+    """What ``command`` writes to its stdout and stderr when both are a terminal (a pty)."""
+    leader, follower = pty.openpty()
+    child = subprocess.Popen(command, stdout=follower, stderr=follower, stdin=subprocess.DEVNULL)
+    os.close(follower)
+    chunks = []
+    while True:
+        try:
+            chunk = os.read(leader, 65536)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not chunk:
+            break
+        chunks.append(chunk)
+    os.close(leader)
+    assert child.wait() == 0
+    return b"".join(chunks).decode()
+
+
+@needs_motion
+def test_a_bar_on_a_terminal_plain_lines_elsewhere(tmp_path: Path) -> None:
+    command = [sys.executable, "-m", "kinrig", "retarget", str(WALK), str(PYBVH), "--frames", "0:5", "--jobs", "1"]
+    shown = run_on_terminal([*command, "-o", str(tmp_path / "a")])
+    lines = shown.replace("\r\n", "\n").split("\n")
+    assert lines[0].startswith(f"retarget [{' ' * 30}] 0/2 ")  # the bar at once, then each clip's line over it
+    assert "s\r\x1b[K[1/2] cmu_12_01_walk.csv: 5 frames at 120 fps in " in lines[0]
+    assert (
+        lines[1].startswith(f"retarget [{'#' * 15}{' ' * 15}] 1/2 ") and "\r\x1b[K[2/2] pybvh_example.csv" in lines[1]
+    )
+    assert lines[2].startswith(f"retarget [{'#' * 30}] 2/2 ") and lines[3].startswith("kinrig retarget: 2 captures")
+    piped = subprocess.run([*command, "-o", str(tmp_path / "b")], capture_output=True, text=True, check=True)
+    assert "\r" not in piped.stdout + piped.stderr and "retarget [" not in piped.stderr
+    assert [line[:5] for line in piped.stdout.splitlines()] == ["[1/2]", "[2/2]", "kinri"]

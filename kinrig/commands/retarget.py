@@ -182,7 +182,12 @@ def run_dataset(motions: list[str], options: Options, args: argparse.Namespace) 
     progress = dataset.Progress(len(jobs), args.quiet)
     workers = min(args.jobs or dataset.default_jobs(), len(jobs))
     outdir.mkdir(parents=True, exist_ok=True)
-    outcomes = dataset.run(jobs, options, workers, force=args.force, report=progress)
+    try:
+        outcomes = dataset.run(jobs, options, workers, force=args.force, report=progress)
+    except KeyboardInterrupt:  # the clips written so far are whole: summarise them, the next run skips them
+        progress.close()
+        dataset.write_summary(summary, progress.outcomes, previous)
+        raise
     progress.close()
     dataset.write_summary(summary, outcomes, previous)
     failed = [o for o in outcomes if o.status == "failed"]

@@ -372,8 +372,12 @@ class Progress:
         self.out = out if out is not None else sys.stdout
         self.bar = bar if bar is not None else sys.stderr
         self.terminal = self.bar.isatty() and not quiet
+        self.outcomes: list[Outcome] = []  # as they came
+        if self.terminal:
+            self.draw()  # 0/total, at once
 
     def __call__(self, outcome: Outcome) -> None:
+        self.outcomes.append(outcome)
         self.done += 1
         if self.terminal:
             self.bar.write("\r\033[K")
