@@ -127,7 +127,7 @@ def test_broken_captures_are_one_line_each_and_the_others_are_written(
 ) -> None:
     folder = tmp_path / "motion"
     folder.mkdir()
-    (folder / "walk.bvh").symlink_to(WALK)
+    (folder / "walk.take2.bvh").symlink_to(WALK)  # dots in a name are kept
     (folder / "fixture.bvh").symlink_to(PYBVH)
     text = WALK.read_text()
     (folder / "cut.bvh").write_text(text[: text.rindex("\n", 0, len(text) // 2) + 1])  # half its frames
@@ -139,10 +139,10 @@ def test_broken_captures_are_one_line_each_and_the_others_are_written(
     assert len(errors) == 2 and all(line.startswith("kinrig: error: ") for line in errors)
     assert any(f"{folder / 'cut.bvh'}:" in line and "frame lines follow" in line for line in errors)
     assert any(f"{folder / 'empty.bvh'}:" in line for line in errors)
-    assert sorted(p.name for p in out.iterdir()) == ["fixture.csv", "summary.csv", "walk.csv"]  # no temporary files
-    assert clip_frames(out / "walk.csv") == clip_frames(out / "fixture.csv") == FRAMES
+    assert sorted(p.name for p in out.iterdir()) == ["fixture.csv", "summary.csv", "walk.take2.csv"]  # no temporaries
+    assert clip_frames(out / "walk.take2.csv") == clip_frames(out / "fixture.csv") == FRAMES
     rows = {r["clip"]: r for r in summary(out)}
-    assert [rows[n]["status"] for n in ("cut.csv", "empty.csv", "fixture.csv", "walk.csv")] == [
+    assert [rows[n]["status"] for n in ("cut.csv", "empty.csv", "fixture.csv", "walk.take2.csv")] == [
         "failed",
         "failed",
         "ok",

@@ -204,7 +204,7 @@ def is_pattern(text: str) -> bool:
 def find_motions(inputs: Sequence[str], outdir: Path) -> list[Job]:
     """The jobs for ``inputs`` (files, folders, glob patterns: module docstring), in input order, each capture
     once; KinrigError for a folder or pattern without BVH files, or two captures writing the same clip."""
-    found: list[tuple[Path, Path]] = []  # (BVH, its clip's path below OUTDIR without the suffix)
+    found: list[tuple[Path, Path]] = []  # (BVH, its path below the folder or the pattern's fixed part)
     for text in inputs:
         path = Path(text)
         if is_pattern(text):
@@ -212,25 +212,26 @@ def find_motions(inputs: Sequence[str], outdir: Path) -> list[Job]:
             matches = sorted(Path(m) for m in glob.glob(text, recursive=True) if m.lower().endswith(BVH_SUFFIX))
             if not matches:
                 raise KinrigError(f"{text}: no {BVH_SUFFIX} file matches")
-            found += [(m, m.relative_to(base).with_suffix("")) for m in matches if m.is_file()]
+            found += [(m, m.relative_to(base)) for m in matches if m.is_file()]
         elif path.is_dir():
             matches = sorted(m for m in path.rglob("*") if m.suffix.lower() == BVH_SUFFIX and m.is_file())
             if not matches:
                 raise KinrigError(f"{path}: no {BVH_SUFFIX} files in the folder")
-            found += [(m, m.relative_to(path).with_suffix("")) for m in matches]
+            found += [(m, m.relative_to(path)) for m in matches]
         else:
-            found.append((path, Path(path.stem)))
+            found.append((path, Path(path.name)))
     jobs: list[Job] = []
-    seen: dict[Path, Path] = {}  # resolved BVH → its clip
+    seen: set[Path] = set()  # the BVH files, resolved
     owners: dict[str, Path] = {}  # clip → its BVH
-    for motion, stem in found:
+    for motion, relative in found:
         key = motion.resolve()
         if key in seen:
             continue
-        name = stem.with_suffix(".csv").as_posix()
+        name = relative.with_name(relative.stem + ".csv").as_posix()  # walk.take2.bvh → walk.take2.csv
         if name in owners:
             raise KinrigError(f"{owners[name]} and {motion} would both write {outdir / name}: retarget them separately")
-        seen[key], owners[name] = Path(name), motion
+        seen.add(key)
+        owners[name] = motion
         jobs.append(Job(motion, outdir / name, name))
     return jobs
 
