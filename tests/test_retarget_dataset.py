@@ -36,14 +36,24 @@ def long_capture(path: Path, frames: int) -> Path:
     return path
 
 
+#: runs its arguments as a child and prints the child's peak resident memory (kB) last, on stderr
+LAUNCHER = """import os, subprocess, sys
+child = subprocess.Popen(sys.argv[1:])
+_, status, usage = os.wait4(child.pid, 0)
+print(f"peak_kb {usage.ru_maxrss}", file=sys.stderr)
+sys.exit(os.waitstatus_to_exitcode(status))
+"""
+
+
 def peak_mb(command: list[str], log: Path) -> tuple[int, float, str]:
-    """(exit status, peak resident memory in MB, stdout and stderr) of ``command`` run in a child process: its own
-    ``ru_maxrss`` (``os.wait4``), not the largest of all this process's children."""
+    """(exit status, peak resident memory in MB, output) of ``command``. Linux keeps a process's ``ru_maxrss``
+    across exec, so a child forked from this (large, long-running) test process starts out with this process's
+    memory counted: the command runs under a small launcher instead, which reports its child's own."""
     with log.open("w") as out:
-        child = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT)
-        _, status, usage = os.wait4(child.pid, 0)
-    child.returncode = os.waitstatus_to_exitcode(status)  # reaped here: tell Popen
-    return child.returncode, usage.ru_maxrss / 1024, log.read_text()  # ru_maxrss: kB on Linux
+        done = subprocess.run([sys.executable, "-c", LAUNCHER, *command], stdout=out, stderr=subprocess.STDOUT)
+    text = log.read_text()
+    peak = int(text.rstrip().rsplit("peak_kb ", 1)[1])
+    return done.returncode, peak / 1024, text  # ru_maxrss: kB on Linux
 
 
 @needs_motion
