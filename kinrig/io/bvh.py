@@ -16,6 +16,7 @@ are :mod:`kinrig.io.bvh_kinematics`'s.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -136,11 +137,17 @@ class _Tokens:
 def read_bvh(path: str | Path) -> Motion:
     """Read a BVH file (module docstring); every defect is one :class:`InputError` with its line."""
     path = Path(path)
-    lines = read_text(path, "BVH file").splitlines()
-    motion_line = next((n for n, line in enumerate(lines) if line.split()[:1] == ["MOTION"]), None)
-    if motion_line is None:
-        raise InputError(path, "no MOTION section (a BVH file has HIERARCHY, then MOTION)", len(lines) or None)
-    tokens = _Tokens(path, lines[:motion_line])
+    text = read_text(path, "BVH file")
+    lines = _lines(text)  # one at a time: a long capture's lines as strings would outweigh its values
+    header: list[str] = []
+    for line in lines:
+        if line.split()[:1] == ["MOTION"]:
+            break
+        header.append(line)
+    else:
+        raise InputError(path, "no MOTION section (a BVH file has HIERARCHY, then MOTION)", len(header) or None)
+    motion_line = len(header)
+    tokens = _Tokens(path, header)
     skeleton = _Skeleton()
     tokens.expect("HIERARCHY")
     tokens.expect("ROOT")
@@ -235,12 +242,25 @@ def _joint(tokens: _Tokens, skeleton: _Skeleton, parent: int) -> None:
             raise tokens.error(f"expected JOINT, End Site or '}}' in joint {name!r}, found {word!r}", line)
 
 
-def _motion(path: Path, lines: list[str], start: int, columns: int) -> tuple[float, FloatArray]:
-    """(frame time, values (F, columns)) from the MOTION section; ``start`` is its line index (0-based).
+def _lines(text: str) -> Iterator[str]:
+    """The lines of ``text`` (line ends ``\\n``), one at a time, as ``text.splitlines()`` has them."""
+    start, size = 0, len(text)
+    while start < size:
+        end = text.find("\n", start)
+        if end < 0:
+            yield text[start:]
+            return
+        yield text[start:end]
+        start = end + 1
+
+
+def _motion(path: Path, lines: Iterator[str], start: int, columns: int) -> tuple[float, FloatArray]:
+    """(frame time, values (F, columns)) from the MOTION section: ``lines`` the lines after it, ``start`` its
+    line index (0-based).
 
     The frame lines are split and parsed one at a time into the (F, C) array: nothing per token is kept (a
     long capture's tokens as Python strings would take several times the array's memory)."""
-    rest = ((n + 1, line) for n, line in enumerate(lines[start + 1 :], start=start + 1) if line.strip())
+    rest = ((n, line) for n, line in enumerate(lines, start=start + 2) if line.strip())
     head = [(n, line.split()) for n, line in itertools.islice(rest, 2)]
     if len(head) < 2:
         raise InputError(path, "MOTION needs 'Frames: F' and 'Frame Time: dt' lines", start + 1)
