@@ -184,9 +184,10 @@ def test_glob_and_files_with_the_rig_last(tmp_path: Path, capsys: pytest.Capture
         ([str(MOTION / "*.nothing.bvh")], "no .bvh file matches"),
         ([tmp_path / "empty"], "no .bvh files in the folder"),
         ([WALK, tmp_path / "other" / "cmu_12_01_walk.bvh"], "would both write"),
+        ([WALK, PYBVH], "not a folder"),  # -o fresh.csv
     ]
     for args, message in cases:
-        fresh = tmp_path / "fresh"
+        fresh = tmp_path / ("fresh.csv" if message == "not a folder" else "fresh")
         status, stdout, stderr = retarget_cli(capsys, *args, "-o", fresh)
         assert status == 2 and message in stderr and len(stderr.splitlines()) == 1
         assert not fresh.exists()

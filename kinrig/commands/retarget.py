@@ -173,8 +173,8 @@ def run_dataset(motions: list[str], options: Options, args: argparse.Namespace) 
     from kinrig.retarget import dataset
 
     outdir: Path = args.output
-    if outdir.exists() and not outdir.is_dir():
-        raise KinrigError(f"-o {outdir}: not a folder (several captures write a folder of clips)")
+    if (outdir.exists() and not outdir.is_dir()) or (not outdir.exists() and outdir.suffix.lower() == ".csv"):
+        raise KinrigError(f"-o {outdir}: not a folder (several captures write a folder of clips and summary.csv)")
     jobs = dataset.find_motions(motions, outdir)
     dataset.Worker(options)  # the rig's errors now, as one line, before any process starts
     summary = outdir / dataset.SUMMARY
