@@ -1,4 +1,5 @@
-"""``kinrig retarget``: a BVH motion capture clip onto a rig by IK, written as a kinrig clip."""
+"""``kinrig retarget``: BVH motion capture onto a rig by IK, written as kinrig clips (one, or a dataset's:
+:mod:`kinrig.retarget.dataset`)."""
 
 from __future__ import annotations
 
@@ -11,9 +12,7 @@ from typing import TYPE_CHECKING
 from kinrig.core.errors import KinrigError
 
 if TYPE_CHECKING:
-    import mujoco
-
-    from kinrig.retarget import Retargeted
+    from kinrig.retarget.dataset import Options
 
 EPILOG = """\
 handles: the bundle's IK handles (*IKJointIDs), matched to BVH joints by name: the same part on the same
@@ -54,32 +53,47 @@ Artifacts, in leg lengths L (root height above the feet at rest): per foot the c
 speed there, beside the capture's), floating (its lowest skinned point above the ground there), penetration
 (below it, any frame); joint range excess; the largest joint speed and its excess over --max-speed or the
 --puppet config's servo speeds; jitter (mean third difference of each handle's path against the capture's).
---report FILE.json writes the same as {"clip", "frames", "fps", "metrics": {...}} (docs/clips.md)."""
+--report FILE.json writes the same as {"clip", "frames", "fps", "metrics": {...}} (docs/clips.md).
+
+datasets: several BVH files, a folder (every .bvh below it) or a glob pattern write OUTDIR/<name>.csv each
+(subfolders kept) and OUTDIR/summary.csv (a row per capture: status, frames, fps, seconds, every figure of
+the report), --jobs N at once. A clip newer than its BVH file is skipped (--force redoes it); a bad capture
+is one error line and the others go on; the exit status is the number that failed (at most 100):
+
+  kinrig retarget ../shared/data/motion -o clips/ --jobs 2"""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "retarget",
-        help="retarget a BVH motion capture clip onto a rig by IK; write a kinrig clip (CSV)",
+        help="retarget BVH motion capture onto a rig by IK; write kinrig clips (CSV), one or a dataset's",
         description=textwrap.fill(
             "Read a BVH file, match the rig's IK handles to its joints, and solve IK frame by frame so the "
             "handles follow the capture, scaled and turned onto the character. Writes a kinrig clip (the CSV "
             "that 'kinrig view --clip', 'render --clip', 'export --clip' and 'puppet --play' read) atomically, "
-            "with the quality report in its header.",
+            "with the quality report in its header. Several BVH files, a folder or a pattern: a folder of clips "
+            "and summary.csv, in parallel, resumable.",
             width=100,
         ),
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("motion", type=Path, metavar="MOTION.bvh", help="the BVH file")
     parser.add_argument(
-        "config",
-        nargs="?",
-        type=Path,
-        metavar="SKIN_CONFIG|ROBOT.xml",
-        help="skin.config, or a robot's MuJoCo model (default: the bundled character)",
+        "inputs",
+        nargs="+",
+        metavar="MOTION",
+        help="BVH file(s), folders of them or glob patterns, then the rig (skin.config, or a robot's MuJoCo model "
+        "ROBOT.xml) if the last argument is "
+        "no .bvh, folder or pattern (default rig: the bundled character)",
     )
-    parser.add_argument("-o", "--output", type=Path, required=True, metavar="CLIP.csv", help="clip to write")
+    parser.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        metavar="CLIP.csv|OUTDIR",
+        help="clip to write (one BVH file); for several, a folder or a pattern: the folder of clips and summary.csv",
+    )
     parser.add_argument("--map", metavar="HANDLE=BVHJOINT,...", help="set, add or drop (HANDLE=-) handles")
     parser.add_argument("--handles", metavar="BODY,...", help="a robot's handle bodies (default: found by name/shape)")
     parser.add_argument("--fps", type=float, help="frame rate of the clip (default: the BVH's)")
@@ -112,6 +126,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     speed.add_argument("--max-speed", type=float, metavar="DEG_PER_S", help="joint speed limit for the report")
     speed.add_argument("--puppet", type=Path, metavar="CONFIG", help="the report's speed limits: its servos' speeds")
     parser.add_argument("--quiet", action="store_true", help="print only the one-line summary")
+    parser.add_argument(
+        "--jobs", type=int, metavar="N", help="datasets: retarget N clips at once in processes (default: the cores)"
+    )
+    parser.add_argument("--force", action="store_true", help="datasets: redo clips newer than their BVH file")
     parser.set_defaults(run=run)
 
 
@@ -121,12 +139,7 @@ def _positive(name: str, value: float | None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kinrig.core.mjcf import build_model
-    from kinrig.io.bundle import load_bundle
-    from kinrig.io.bvh import read_bvh
-    from kinrig.io.paths import default_bundle
-    from kinrig.retarget import frame_range, retarget
-    from kinrig.retarget.mapping import parse_map
+    from kinrig.retarget import dataset
     from kinrig.retarget.solve import POSTURE, ROOT_SPAN_DEG, count_frames
 
     _positive("--fps", args.fps)
@@ -139,6 +152,8 @@ def run(args: argparse.Namespace) -> int:
         raise KinrigError(f"--root-span must be a number of degrees, got {args.root_span}")
     if not (math.isfinite(posture) and 0 <= posture <= 1):
         raise KinrigError(f"--posture must be in [0, 1], got {posture}")
+    if args.jobs is not None and args.jobs < 1:
+        raise KinrigError(f"--jobs must be at least 1, got {args.jobs}")
     if args.ground is not None and not math.isfinite(args.ground):
         raise KinrigError(f"--ground must be a number, got {args.ground}")
     _positive("--max-speed", args.max_speed)
@@ -147,33 +162,34 @@ def run(args: argparse.Namespace) -> int:
         from kinrig.servo.config import load_puppet_config
 
         max_speed = {servo.dof: servo.max_speed for servo in load_puppet_config(args.puppet).servos}
-    config = args.config or default_bundle()
-    if config.suffix.lower() == ".xml":
-        result, model = _onto_robot(args, config, posture)
-    else:
-        if args.handles:
-            raise KinrigError("--handles: only for a robot model (ROBOT.xml); a bundle's handles are its *IKJointIDs")
-        rig = load_bundle(config)
-        motion = read_bvh(args.motion)
-        mapping = parse_map(args.map, rig, motion)
-        frames = frame_range(args.frames, motion.num_frames)
-        model = build_model(rig, mesh=False)
-        result = retarget(
-            rig,
-            motion,
-            mapping=mapping,
-            limb_weight=args.limb_weight,
-            scale=args.scale,
-            fps=args.fps,
-            frames=frames,
-            in_place=args.in_place,
-            posture=posture,
-            root_span=root_span,
-            contacts=not args.no_contacts,
-            ground=args.ground,
-            max_speed=max_speed,
-        )
-    result.clip(model, character=config).write(args.output)
+    motions, config = split_inputs(args.inputs)
+    robot = config is not None and config.suffix.lower() == ".xml"
+    if args.handles and not robot:
+        raise KinrigError("--handles: only for a robot model (ROBOT.xml); a bundle's handles are its *IKJointIDs")
+    if robot and args.root_span is not None:
+        raise KinrigError("--root-span: a robot's root is held in the capture's facing (docs/robots.md)")
+    options = dataset.Options(
+        config=config,
+        map=args.map,
+        limb_weight=args.limb_weight,
+        scale=args.scale,
+        fps=args.fps,
+        frames=args.frames,
+        in_place=args.in_place,
+        posture=posture,
+        root_span=root_span,
+        handles=args.handles,
+        contacts=not args.no_contacts,
+        ground=args.ground,
+        max_speed=max_speed,
+    )
+    if not (len(motions) == 1 and not dataset.is_pattern(motions[0]) and not Path(motions[0]).is_dir()) or (
+        args.output.is_dir()
+    ):
+        return run_dataset(motions, options, args)
+    worker = dataset.Worker(options)
+    result = worker.retarget(Path(motions[0]))
+    worker.write(result, args.output)
     metrics = result.metrics()
     if args.report is not None:
         write_report(args.report, args.output, result.quality.frames, result.fps, metrics)
@@ -209,29 +225,46 @@ def write_report(path: Path, clip: Path, frames: int, fps: float, metrics: dict[
     write_text_atomic(path, text + "\n")
 
 
-def _onto_robot(args: argparse.Namespace, path: Path, posture: float) -> tuple[Retargeted, mujoco.MjModel]:
-    """``kinrig retarget MOTION.bvh ROBOT.xml``: the robot loaded for IK, the capture retargeted onto it."""
-    from kinrig.io.bvh import read_bvh
-    from kinrig.io.robot_rig import load_robot_rig
-    from kinrig.retarget import frame_range
-    from kinrig.retarget.mapping import parse_map
-    from kinrig.retarget.robot import retarget_robot, robot_skeleton
+def split_inputs(inputs: list[str]) -> tuple[list[str], Path | None]:
+    """(the motions, the rig): the last of several arguments is the rig unless it is a .bvh file, a folder or
+    a glob pattern."""
+    from kinrig.retarget.dataset import BVH_SUFFIX, is_pattern
 
-    if args.root_span is not None:
-        raise KinrigError("--root-span: a robot's root is held in the capture's facing (docs/robots.md)")
-    handles = [name.strip() for name in args.handles.split(",") if name.strip()] if args.handles else None
-    rig = load_robot_rig(path, handles, shapes=False)  # kinematics only: the meshes only slow the IK down
-    motion = read_bvh(args.motion)
-    mapping = parse_map(args.map, robot_skeleton(rig.robot, rig.found, rig.model), motion)
-    result = retarget_robot(
-        rig,
-        motion,
-        mapping=mapping,
-        limb_weight=args.limb_weight,
-        scale=args.scale,
-        fps=args.fps,
-        frames=frame_range(args.frames, motion.num_frames),
-        in_place=args.in_place,
-        posture=posture,
+    last = inputs[-1]
+    if len(inputs) > 1 and not (last.lower().endswith(BVH_SUFFIX) or is_pattern(last) or Path(last).is_dir()):
+        return inputs[:-1], Path(last)
+    return inputs, None
+
+
+def run_dataset(motions: list[str], options: Options, args: argparse.Namespace) -> int:
+    """Many captures into the folder ``args.output`` (:mod:`kinrig.retarget.dataset`); the exit status is the
+    number of captures that failed (at most 100)."""
+    from kinrig.retarget import dataset
+
+    outdir: Path = args.output
+    if (outdir.exists() and not outdir.is_dir()) or (not outdir.exists() and outdir.suffix.lower() == ".csv"):
+        raise KinrigError(f"-o {outdir}: not a folder (several captures write a folder of clips and summary.csv)")
+    jobs = dataset.find_motions(motions, outdir)
+    dataset.Worker(options)  # the rig's errors now, as one line, before any process starts
+    summary = outdir / dataset.SUMMARY
+    previous = dataset.previous_rows(summary)
+    progress = dataset.Progress(len(jobs), args.quiet)
+    workers = min(args.jobs or dataset.default_jobs(), len(jobs))
+    outdir.mkdir(parents=True, exist_ok=True)
+    try:
+        outcomes = dataset.run(jobs, options, workers, force=args.force, report=progress)
+    except KeyboardInterrupt:  # the clips written so far are whole: summarise them, the next run skips them
+        progress.close()
+        dataset.write_summary(summary, progress.outcomes, previous)
+        raise
+    progress.close()
+    dataset.write_summary(summary, outcomes, previous)
+    failed = [o for o in outcomes if o.status == "failed"]
+    written = sum(o.status == "ok" for o in outcomes)
+    skipped = sum(o.status == "skipped" for o in outcomes)
+    frames = sum(int(o.row.get("frames", 0)) for o in outcomes if o.status == "ok")
+    print(
+        f"kinrig retarget: {len(jobs)} captures: {written} written ({frames} frames, {workers} "
+        f"{'job' if workers == 1 else 'jobs'}), {skipped} skipped, {len(failed)} failed; summary {summary}"
     )
-    return result, rig.model
+    return min(len(failed), 100)

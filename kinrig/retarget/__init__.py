@@ -63,6 +63,7 @@ __all__ = [
     "Retargeted",
     "Skeleton",
     "SourceSkeleton",
+    "capture_frames",
     "frame_range",
     "ik_model",
     "place",
@@ -181,6 +182,40 @@ def sample_positions(positions: FloatArray, fps_in: float, fps_out: float) -> tu
     w = (u - k)[:, None, None] if frames > 1 else np.zeros((count, 1, 1))
     upper = np.minimum(k + 1, frames - 1)
     return times, (1 - w) * positions[k] + w * positions[upper]
+
+
+#: frames of BVH forward kinematics at a time in :func:`capture_frames`
+CHUNK_FRAMES = 4096
+
+
+def capture_frames(motion: Motion, frames: slice, fps: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(times (T,), joint positions (T, J, 3), capture turns (T − 1,)) of ``motion``'s ``frames`` at ``fps``:
+    the positions resampled by :func:`sample_positions`, the turns :func:`~kinrig.retarget.solve.capture_turns`
+    of the local rotations at the nearest source frames. The forward kinematics runs on
+    :data:`CHUNK_FRAMES` frames at a time (each chunk's last frame again at the start of the next, for the
+    turn between them), so only the positions are held for the whole clip, never its rotations; at another
+    frame rate the turns take a second pass over the nearest frames."""
+    chosen = np.arange(motion.num_frames)[frames]
+    count = chosen.size
+    positions = np.empty((count, motion.num_joints, 3))
+    same = fps == motion.fps
+    turns = np.empty(max(count - 1, 0))
+    for start in range(0, count, CHUNK_FRAMES):
+        part = chosen[max(start - 1, 0) : start + CHUNK_FRAMES]  # from the previous chunk's last frame
+        chunk, local = motion.positions_and_local(part)
+        positions[start : start + CHUNK_FRAMES] = chunk[1:] if start else chunk
+        if same:
+            turns[max(start - 1, 0) : start + CHUNK_FRAMES - 1] = capture_turns(local)
+    times, positions = sample_positions(positions, motion.fps, fps)
+    if same:
+        return times, positions, turns
+    nearest = chosen[np.minimum(np.round(times * motion.fps).astype(np.int64), count - 1)]
+    turns = np.empty(max(len(times) - 1, 0))
+    for start in range(0, len(turns), CHUNK_FRAMES):
+        turns[start : start + CHUNK_FRAMES] = capture_turns(
+            motion.positions_and_local(nearest[start : start + CHUNK_FRAMES + 1])[1]
+        )
+    return times, positions, turns
 
 
 def retarget(
@@ -370,14 +405,10 @@ def place(
     (:func:`~kinrig.retarget.align.limb_targets`). With ``smooth`` the capture's facing is smoothed first
     (:func:`~kinrig.retarget.contacts.smooth_facing`)."""
     handle_map = map_handles(skeleton, motion, mapping, limb_weight, handles)
-    positions, local = motion.positions_and_local(frames)
     out_fps = motion.fps if fps is None else float(fps)
     if not (math.isfinite(out_fps) and out_fps > 0):
         raise KinrigError(f"--fps must be a positive number, got {fps}")
-    source_frames = positions.shape[0]
-    times, positions = sample_positions(positions, motion.fps, out_fps)
-    nearest = np.minimum(np.round(times * motion.fps).astype(np.int64), source_frames - 1)
-    source_turns = capture_turns(local if out_fps == motion.fps else local[nearest])
+    times, positions, source_turns = capture_frames(motion, frames, out_fps)
     rest = skeleton.rest
     root = skeleton.root
     bvh_parts = [parse_name(n)[:2] for n in motion.names]

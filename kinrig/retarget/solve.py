@@ -44,6 +44,9 @@ JUMP_DEG = 20.0
 #: how often a settled solve is restarted while that still lowers the error. Short and coarse: a piece whose
 #: target is out of reach spends all its steps creeping along the valley of closest poses (docs/clips.md)
 FIRST_ITERS, FIRST_SUBSTEP, FIRST_REPEATS = 20, 0.1, 50
+#: frames per call of ``IKSolver.follow`` in :func:`solve_frames`, and per piece of the joint changes in
+#: :func:`quality`: a long clip's per-frame work arrays stay this long (the poses alone are kept whole)
+FOLLOW_FRAMES = 4096
 
 
 @dataclass
@@ -149,13 +152,13 @@ def solve_frames(
     for start, end in zip(starts, [*starts[1:], frames], strict=True):
         result = _settle(solver, data, targets[start], max_iters)
         qpos[start], errors[start], converged[start] = data.qpos, result.errors, result.converged
-        if end > start + 1:
-            track = solver.follow(data, targets[start + 1 : end], max_change=limits[start : end - 1])
-            qpos[start + 1 : end] = track.poses
-            errors[start + 1 : end], converged[start + 1 : end] = track.errors, track.converged
-            capped[start + 1 : end] = track.capped
+        for first in range(start + 1, end, FOLLOW_FRAMES):  # follow() carries its warm start between pieces
+            stop = min(first + FOLLOW_FRAMES, end)
+            track = solver.follow(data, targets[first:stop], max_change=limits[first - 1 : stop - 1])
+            qpos[first:stop], errors[first:stop] = track.poses, track.errors
+            converged[first:stop], capped[first:stop] = track.converged, track.capped
     if turn is not None:
-        qpos = turn(qpos)
+        turn(qpos, out=qpos)
     return qpos, errors, converged, capped
 
 
@@ -195,9 +198,9 @@ class RootTurn:
         self.turns = orient.T @ turns @ orient  # (T, 3, 3): H in the root's parent-side frame
         self.headings = turns
 
-    def __call__(self, qpos: FloatArray) -> FloatArray:
-        """The turned copy of poses ``qpos`` (T, nq), one turn per frame."""
-        out = qpos.copy()
+    def __call__(self, qpos: FloatArray, out: FloatArray | None = None) -> FloatArray:
+        """The turned copy of poses ``qpos`` (T, nq), one turn per frame (into ``out``, which may be ``qpos``)."""
+        out = qpos.copy() if out is None else out
         angles = qpos[:, self.address]
         first = euler_angles(self.turns @ euler_matrix(angles, self.order), self.order)
         i, j, k = ("xyz".index(a) for a in self.order)
@@ -255,10 +258,17 @@ def quality(
     within = distance <= np.array([skeleton.reach(j) for j in joints]) * (1 + 1e-9)
     relative = errors / skeleton.size
     masked = np.where(within, relative, -np.inf).max(axis=0)
-    changes = np.abs(np.diff(qpos, axis=0)) if len(qpos) > 1 else np.zeros((1, qpos.shape[1]))
-    frame, dof = np.unravel_index(int(np.argmax(changes)), changes.shape)
     jumps = capture_jumps(source_turns)
-    smooth = changes[~jumps] if len(qpos) > 1 and (~jumps).any() else np.zeros(1)
+    largest, frame, dof, smooth = 0.0, 0, 0, 0.0  # the largest |Δθ| and where (the first), and outside the jumps
+    for start in range(0, len(qpos) - 1, FOLLOW_FRAMES):
+        changes = np.abs(np.diff(qpos[start : start + FOLLOW_FRAMES + 1], axis=0))
+        at = int(np.argmax(changes))
+        if changes.flat[at] > largest:
+            row, dof = (int(i) for i in np.unravel_index(at, changes.shape))
+            largest, frame = float(changes.flat[at]), start + row
+        calm = ~jumps[start : start + FOLLOW_FRAMES]
+        if calm.any():
+            smooth = max(smooth, float(changes[calm].max()))
     return Quality(
         frames=len(qpos),
         labels=labels,
@@ -267,10 +277,10 @@ def quality(
         max_reachable=np.where(np.isfinite(masked), masked, np.nan),
         reachable=within.mean(axis=0),
         not_converged=int((~converged).sum()),
-        max_change_deg=float(np.degrees(changes[frame, dof])),
+        max_change_deg=float(np.degrees(largest)),
         max_change_frame=int(frame) + 1 if len(qpos) > 1 else 0,
         max_change_dof=dof_names[dof],
         capped=int(capped.sum()),
         capture_jumps=int(jumps.sum()),
-        max_change_smooth_deg=float(np.degrees(smooth.max())),
+        max_change_smooth_deg=float(np.degrees(smooth)),
     )
