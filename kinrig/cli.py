@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "kinrig.commands.servo_sim",
     "kinrig.commands.retarget",
     "kinrig.commands.inspect",
+    "kinrig.commands.import_clip",
 )
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from kinrig.io.bundle import load_bundle
 from kinrig.io.model import write_model
 from kinrig.io.paths import default_bundle
+from kinrig.io.rigs import load_rig
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,14 +19,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "handle, a 'rest' keyframe and the mesh inlined (see docs/mjcf.md, the naming contract). The file opens in "
         "stock MuJoCo: python -m mujoco.viewer --mjcf MODEL.xml",
     )
-    parser.add_argument("config", nargs="?", type=Path, help="skin.config (default: the bundled character)")
+    parser.add_argument(
+        "config",
+        nargs="?",
+        type=Path,
+        help="skin.config or a skinned CHARACTER.glb/.gltf (default: the bundled character)",
+    )
     parser.add_argument("-o", "--output", type=Path, required=True, help="MJCF file to write")
     parser.add_argument("--no-mesh", action="store_true", help="leave the mesh out (skeleton only)")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    rig = load_bundle(args.config or default_bundle())
+    rig = load_rig(args.config or default_bundle())
     write_model(rig, args.output, mesh=not args.no_mesh)
     print(
         f"wrote {args.output} ({rig.num_joints} joints, {len(rig.handles)} handles, "

@@ -44,7 +44,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "character",
         nargs="?",
         type=Path,
-        help="skin.config (or its folder) or a MODEL.xml (default: the clip's character, else the bundled one)",
+        help="skin.config (or its folder), a skinned CHARACTER.glb/.gltf or a MODEL.xml "
+        "(default: the clip's character, else the bundled one)",
     )
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--clip", type=Path, help="clip to export as the animation (kinrig's clip CSV)")

@@ -9,7 +9,9 @@ from pathlib import Path
 from kinrig.core.mjcf import build_model
 from kinrig.core.naming import RigIndex
 from kinrig.io.bundle import load_bundle
+from kinrig.io.gltf_import import find_gltf_handles, read_skin
 from kinrig.io.paths import default_bundle
+from kinrig.io.rigs import is_gltf
 from kinrig.io.robot import Robot, describe, load_robot
 from kinrig.io.robot_handles import Found, Missing, find_handles
 
@@ -24,19 +26,22 @@ line says which rule found it; a part not found says so. See docs/robots.md."""
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "inspect",
-        help="show a robot model's joints, posture and the handles kinrig finds",
-        description="Read a MuJoCo robot model (MJCF, as it is) or a CS520 rig bundle (skin.config or its "
+        help="show a robot model's or a character's joints, posture and the handles kinrig finds",
+        description="Read a MuJoCo robot model (MJCF, as it is), a skinned glTF character (.glb/.gltf: its "
+        "skin's joints as kinrig's rig) or a CS520 rig bundle (skin.config or its "
         "folder; default: the bundled character) and print what kinrig takes from it: the bodies, the root (free "
         "or fixed), the movable joints with their ranges, the keyframe used as the rest posture, the actuators, "
         "and the handles (end effectors) with the rule that found each. Nothing is written.",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("model", nargs="?", type=Path, help="ROBOT.xml, or skin.config / its folder")
+    parser.add_argument(
+        "model", nargs="?", type=Path, help="ROBOT.xml, CHARACTER.glb/.gltf, or skin.config / its folder"
+    )
     parser.add_argument(
         "--handles",
         metavar="BODY,BODY",
-        help="use these bodies as the handles instead of finding them (MJCF only)",
+        help="use these bodies (joints of a glTF) as the handles instead of finding them (MJCF and glTF)",
     )
     parser.set_defaults(run=run)
 
@@ -47,6 +52,8 @@ def run(args: argparse.Namespace) -> int:
     if path.suffix.lower() == ".xml":
         robot = load_robot(path)
         found, missing = find_handles(robot, given)
+    elif is_gltf(path):
+        robot, found, missing = find_gltf_handles(path, read_skin(path).rig, given)
     else:
         robot, found = _bundle(path)
         missing = []

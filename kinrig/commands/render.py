@@ -37,7 +37,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "  period = 3.0\n",
     )
     parser.add_argument(
-        "character", nargs="?", type=Path, help="skin.config (or its folder) or a MODEL.xml (default: bundled)"
+        "character",
+        nargs="?",
+        type=Path,
+        help="skin.config (or its folder), a skinned CHARACTER.glb/.gltf or a MODEL.xml (default: bundled)",
     )
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--script", type=Path, help="animation script (TOML)")

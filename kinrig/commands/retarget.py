@@ -48,7 +48,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("motion", type=Path, metavar="MOTION.bvh", help="the BVH file")
     parser.add_argument(
-        "config", nargs="?", type=Path, metavar="SKIN_CONFIG", help="skin.config (default: the bundled character)"
+        "config",
+        nargs="?",
+        type=Path,
+        metavar="SKIN_CONFIG",
+        help="skin.config or a skinned CHARACTER.glb/.gltf (default: the bundled character)",
     )
     parser.add_argument("-o", "--output", type=Path, required=True, metavar="CLIP.csv", help="clip to write")
     parser.add_argument("--map", metavar="HANDLE=BVHJOINT,...", help="set, add or drop (HANDLE=-) handles")
@@ -82,9 +86,9 @@ def _positive(name: str, value: float | None) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from kinrig.core.mjcf import build_model
-    from kinrig.io.bundle import load_bundle
     from kinrig.io.bvh import read_bvh
     from kinrig.io.paths import default_bundle
+    from kinrig.io.rigs import load_rig
     from kinrig.retarget import frame_range, retarget
     from kinrig.retarget.mapping import parse_map
     from kinrig.retarget.solve import POSTURE, ROOT_SPAN_DEG, count_frames
@@ -100,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(posture) and 0 <= posture <= 1):
         raise KinrigError(f"--posture must be in [0, 1], got {posture}")
     config = args.config or default_bundle()
-    rig = load_bundle(config)
+    rig = load_rig(config)
     motion = read_bvh(args.motion)
     mapping = parse_map(args.map, rig, motion)
     frames = frame_range(args.frames, motion.num_frames)

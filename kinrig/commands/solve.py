@@ -18,8 +18,8 @@ from kinrig.ik import IKSolver, VertexHandle
 from kinrig.ik.handles import Handle
 from kinrig.ik.steps import METHODS
 from kinrig.io.atomic import write_text_atomic
-from kinrig.io.bundle import load_bundle
 from kinrig.io.paths import default_bundle
+from kinrig.io.rigs import load_rig
 from kinrig.io.textfile import read_text
 
 TARGETS_FORMAT = """\
@@ -52,7 +52,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog=TARGETS_FORMAT,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("config", nargs="?", type=Path, help="skin.config (default: the bundled character)")
+    parser.add_argument(
+        "config",
+        nargs="?",
+        type=Path,
+        help="skin.config or a skinned CHARACTER.glb/.gltf (default: the bundled character)",
+    )
     parser.add_argument("--targets", type=Path, required=True, metavar="FILE", help="targets file (format below)")
     parser.add_argument("-o", "--output", type=Path, help="file to write (default: print to stdout)")
     parser.add_argument("--full", action="store_true", help="write a whole jointRestTransforms.txt")
@@ -200,7 +205,7 @@ def joint_ids(text: str, rig: Rig, option: str) -> list[int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    rig = load_bundle(args.config or default_bundle())
+    rig = load_rig(args.config or default_bundle())
     pinned = joint_ids(args.pin, rig, "--pin")
     marked = set(joint_ids(args.orient, rig, "--orient")) | set(rig.orient)
     handles, targets, orientations = read_targets(args.targets, rig)

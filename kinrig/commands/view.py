@@ -46,7 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "character",
         nargs="?",
         type=Path,
-        help="skin.config (or its folder) or a MODEL.xml from 'kinrig convert' (default: the bundled character)",
+        help="skin.config (or its folder), a skinned CHARACTER.glb/.gltf or a MODEL.xml from 'kinrig convert' "
+        "(default: the bundled character)",
     )
     parser.add_argument(
         "--handles",

@@ -8,8 +8,9 @@ import warnings
 from pathlib import Path
 
 from kinrig.core.errors import BundleWarning, KinrigError
-from kinrig.io.bundle import load_bundle, write_weights
+from kinrig.io.bundle import write_weights
 from kinrig.io.paths import default_bundle
+from kinrig.io.rigs import load_rig
 from kinrig.skinning.weights import bone_heat_weights
 from kinrig.skinning.weights.heat import DEFAULT_HEAT
 
@@ -30,7 +31,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "the bundle's own weights, if any, are ignored. Name the output in skin.config's "
         "*jointWeightsFilename to use it.",
     )
-    parser.add_argument("config", nargs="?", type=Path, help="skin.config (default: the bundled character)")
+    parser.add_argument(
+        "config",
+        nargs="?",
+        type=Path,
+        help="skin.config or a skinned CHARACTER.glb/.gltf (default: the bundled character)",
+    )
     parser.add_argument("-o", "--output", type=Path, required=True, help="weights file to write")
     parser.add_argument(
         "--max-influences", type=int, default=4, metavar="K", help="joints per vertex at most (default: 4)"
@@ -62,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         # the bundle's own weights (missing, or renormalised) do not matter here: we replace them
         warnings.simplefilter("ignore", BundleWarning)
-        rig = load_bundle(config)
+        rig = load_rig(config)
     start = time.perf_counter()
     weights = bone_heat_weights(
         rig, args.max_influences, progress=not args.quiet, heat=args.heat, visibility=not args.no_visibility

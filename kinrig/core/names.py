@@ -20,8 +20,9 @@ so ``Head_End`` is the head's top.
 
 Robot bodies (MJCF, :func:`parse_body_name`) are named after their servo links: ``l_ank_roll_link``,
 ``neck_yaw_link_v2``, and a mirrored copy of a side-less part gets ``_2`` (ToddlerBot's ``hand``/``hand_2``).
-The suffixes ``_link``, ``_v<N>`` and ``_<N>`` are dropped before the lookup, and a part is found with or without
-a side word (a robot's ``hand`` has none; its side comes from where the body is, see
+The suffixes ``_link``, ``_v<N>`` and ``_<N>`` (and trailing separators) are dropped before the lookup, so are
+the :data:`FILLER_WORDS` of glTF skins (``Skeleton_arm_joint_L__4_`` → ``arm``, side L), and a part is found with
+or without a side word (a robot's ``hand`` has none; its side comes from where the body is, see
 :mod:`kinrig.io.robot_handles`). The robot synonyms (``el``, ``ank_roll``, ``head_tilt`` …) rank after the
 capture dialects' names.
 """
@@ -133,11 +134,15 @@ def find_part(names: list[str], part: str, side: str | None) -> int | None:
         part = FALLBACK[part]
 
 
-_ROBOT_SUFFIX = re.compile(r"(?:[_.\-]?link|[_.\-]v\d+|[_.\-]\d+)$", re.IGNORECASE)
+_ROBOT_SUFFIX = re.compile(r"(?:[_.\-]?link|[_.\-]v\d+|[_.\-]+\d+|[_.\-]+)$", re.IGNORECASE)
+#: Words of skin joint names that name no part: ``Skeleton_arm_joint_L__4_`` is an ``arm``, ``leg_joint_R_5`` a ``leg``.
+FILLER_WORDS = frozenset({"skeleton", "armature", "joint", "jnt", "bone", "bn", "def", "rig"})
+_WORD_SEP = re.compile(r"[_.\- ]+")
 
 
 def strip_robot_suffixes(name: str) -> str:
-    """``name`` without its trailing ``_link``, ``_v<N>`` and ``_<N>`` (in any order, repeatedly)."""
+    """``name`` without its trailing ``_link``, ``_v<N>``, ``_<N>`` and separators (in any order, repeatedly:
+    ``arm_joint_L__4_`` → ``arm_joint_L``)."""
     while True:
         stripped = _ROBOT_SUFFIX.sub("", name)
         if stripped == name or not stripped:
@@ -150,7 +155,8 @@ def parse_body_name(name: str) -> tuple[str | None, str | None, int]:
     """(part, side, rank) of a robot body name, like :func:`parse_name` but after
     :func:`strip_robot_suffixes` and with any part found with or without a side word (side None then)."""
     rest, side = split_side(strip_robot_suffixes(name))
-    base = base_name(rest)
+    words = [word for word in _WORD_SEP.split(rest) if word.lower() not in FILLER_WORDS]
+    base = base_name("".join(words) or rest)
     found = _SIDED_LOOKUP.get(base) or _UNSIDED_LOOKUP.get(base)
     if found is None:
         return None, side, 0

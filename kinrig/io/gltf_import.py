@@ -43,7 +43,7 @@ import binascii
 import json
 import struct
 import urllib.parse
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +53,9 @@ from kinrig.core.arrays import FloatArray, IntArray
 from kinrig.core.errors import InputError
 from kinrig.core.rig import Rig, SkinWeights
 from kinrig.core.rotations import euler_angles, euler_matrices, quat_to_matrix
+from kinrig.io.clip import Clip, clip_from_poses
+from kinrig.io.robot import Robot, describe
+from kinrig.io.robot_handles import Found, Missing, find_handles
 
 SUFFIXES = (".glb", ".gltf")
 #: A vertex's weights may miss 1 by this much (glTF: "as close as reasonably possible to 1"); rows are
@@ -829,3 +832,82 @@ def sample(keys: FloatArray, values: FloatArray, interpolation: str, at: FloatAr
     wa = np.where(small, 1 - u, np.sin((1 - u) * angle) / sin)
     wb = np.where(small, u, np.sin(u * angle) / sin)
     return wa * a + wb * b
+
+
+@dataclass(frozen=True)
+class AnimationClip:
+    """An animation as a kinrig clip, with what the clip cannot hold (:attr:`Pose.stretch`, model units)."""
+
+    clip: Clip
+    name: str
+    stretch: float
+    size: float
+
+
+#: Frame spacings equal to this (seconds) make a clip with a frame rate.
+EVEN_SPACING = 1e-6
+
+
+def animation_clip(path: str | Path, name: str | None = None, skin: GltfSkin | None = None) -> AnimationClip:
+    """The animation ``name`` of the character at ``path`` (:func:`read_animation`) as a clip of its rig:
+    every joint's Euler angles (degrees, in its rotate order) and the root joint's translation, at the
+    animation's keyframe times from 0 (with a frame rate when they are evenly spaced)."""
+    from kinrig.core.mjcf import build_model
+    from kinrig.core.naming import RigIndex
+    from kinrig.core.pose import rest_qpos
+
+    skin = read_skin(path) if skin is None else skin
+    chosen, times, pose = read_animation(skin, name)
+    model = build_model(skin.rig, mesh=False)
+    index = RigIndex.from_model(model)
+    qpos = np.tile(rest_qpos(model), (times.size, 1))
+    qpos[:, index.qpos] = np.radians(pose.euler_deg)
+    steps = np.diff(times)
+    fps = None
+    if steps.size and np.abs(steps - steps.mean()).max() <= EVEN_SPACING:
+        fps = float(np.round(1.0 / steps.mean(), 6))
+    size = skin.rig.size()
+    notes = [f"from glTF animation '{chosen}' of {Path(path).name}"]
+    if pose.stretch > 1e-6 * size:
+        notes.append(
+            f"the animation moves joints off their bind offsets by up to {pose.stretch:.3g} "
+            f"({100 * pose.stretch / size:.2g}% of the size); kinrig's bones keep their rest lengths"
+        )
+    clip = clip_from_poses(model, times, qpos, root=pose.root, character=path, fps=fps, metadata=notes)
+    return AnimationClip(clip, chosen, pose.stretch, size)
+
+
+# ---------------------------------------------------------------------------------------------- handles
+
+#: glTF's world: +Y is up and a character faces +Z, so its left is +X.
+GLTF_LEFT = np.array([1.0, 0.0, 0.0])
+GLTF_UP = np.array([0.0, 1.0, 0.0])
+
+
+def find_gltf_handles(
+    path: str | Path, rig: Rig, given: list[str] | None = None
+) -> tuple[Robot, list[Found], list[Missing]]:
+    """The head, hands and feet of an imported rig, by :func:`kinrig.io.robot_handles.find_handles` (names, else
+    the skeleton's shape) on the rig's model at rest, sides and heights in glTF's world (:data:`GLTF_LEFT`,
+    :data:`GLTF_UP`); ``given`` joint names override. A skeleton with none of them (not a humanoid) gets every
+    chain end."""
+    from kinrig.core.mjcf import build_model
+
+    robot = describe(path, build_model(replace(rig, handles=[]), mesh=False))
+    found, missing = find_handles(robot, given, frame=(GLTF_LEFT, GLTF_UP))
+    if not found:  # not a humanoid: every chain end is a handle
+        found = [
+            Found(f"end {k}", name, "shape", "a chain end (no head, hands or feet found)")
+            for k, name in enumerate(n for j, n in enumerate(rig.names or []) if not rig.children(j))
+        ]
+    return robot, found, missing
+
+
+def load_gltf(path: str | Path) -> Rig:
+    """The rig of the skinned glTF at ``path`` (:func:`read_skin`) with the handles :func:`find_gltf_handles`
+    finds (head, hands, feet in that order)."""
+    rig = read_skin(path).rig
+    _, found, _ = find_gltf_handles(path, rig)
+    names = rig.names or []
+    rig.handles = [names.index(hit.body) for hit in found]
+    return rig

@@ -7,9 +7,9 @@ each role not found says why not (:class:`Missing`), and the rest go on.
 the best-ranked body of its part is taken, the deepest in the tree on a tie:
 
 * hand: a ``hand``/``wrist`` body; else the arm's last link, a forearm/elbow body (``l_el_link``,
-  ``left_lower_arm``) that ends its chain (no child body);
-* foot: a ``foot``/``ankle``/``ank_roll`` body; else a toe body;
-* head: a ``head``/``head_tilt`` body.
+  ``left_lower_arm``), else an arm body (``arm_joint_L__2_``), that ends its chain (no child body);
+* foot: a ``foot``/``ankle``/``ank_roll`` body; else a toe body; else a leg/shin body that ends its chain;
+* head: a ``head``/``head_tilt`` body; else a neck body that ends its chain.
 
 A name's side word (``l_``, ``left_``, ``_R`` …) gives its side; a name without one (ToddlerBot's ``hand`` and
 ``hand_2``) takes the side of the body's place: its lateral offset from the root in the root's frame at the
@@ -18,8 +18,10 @@ posture, ``(x_b − x_root) · R_root e_y``, positive = left (a robot facing +x 
 **Shape**, for a role the names do not fill. The chain ends are the bodies without a child body below the root;
 ranked by depth (bodies from the root), ties by height:
 
-* feet: the two deepest ends, one on each side;
+* feet: the lowest end on each side;
 * hands: the two deepest ends left, one on each side;
+* a hand's or foot's end that is a finger or a toe is replaced by the body above it where the limb fans out into
+  three or more chains, all on its side (the palm);
 * head: the highest end left, above the hands' chains' first bodies (the shoulders).
 
 A body already taken by another role is not taken again. ``handles=["BODY", …]`` (``--handles``) overrides it all:
@@ -32,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import InputError
 from kinrig.core.names import parse_body_name
 from kinrig.io.robot import Robot
@@ -39,9 +42,9 @@ from kinrig.io.robot import Robot
 ROLES = ("head", "left_hand", "right_hand", "left_foot", "right_foot")
 #: role kind → the parts whose bodies stand for it, best first; ``True`` = only a chain end may stand
 PARTS: dict[str, tuple[tuple[str, bool], ...]] = {
-    "hand": (("hand", False), ("forearm", True)),
-    "foot": (("foot", False), ("toe", False)),
-    "head": (("head", False),),
+    "hand": (("hand", False), ("forearm", True), ("upper_arm", True)),
+    "foot": (("foot", False), ("toe", False), ("shin", True)),
+    "head": (("head", False), ("neck", True)),
 }
 #: |lateral offset| below which a body is on neither side (model units)
 MIDLINE = 1e-6
@@ -61,11 +64,14 @@ class Missing:
     why: str
 
 
-def find_handles(robot: Robot, handles: list[str] | None = None) -> tuple[list[Found], list[Missing]]:
-    """The handles of ``robot`` and the roles not found (see the module docstring)."""
+def find_handles(
+    robot: Robot, handles: list[str] | None = None, frame: tuple[FloatArray, FloatArray] | None = None
+) -> tuple[list[Found], list[Missing]]:
+    """The handles of ``robot`` and the roles not found (see the module docstring); ``frame`` = (left, up),
+    world directions, for a model whose root frame's +y is not its left (default: the root's +y, world +z)."""
     if handles:
         return _given(robot, handles), []
-    lateral, height = _placement(robot)
+    lateral, height = _placement(robot, frame)
     depth = _depths(robot)
     found: dict[str, Found] = {}
     for role in ROLES:
@@ -98,11 +104,14 @@ def _given(robot: Robot, handles: list[str]) -> list[Found]:
     return found
 
 
-def _placement(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
-    """Each body's lateral offset from the root (root frame's +y) and height (world z), at the posture."""
+def _placement(robot: Robot, frame: tuple[FloatArray, FloatArray] | None) -> tuple[np.ndarray, np.ndarray]:
+    """Each body's lateral offset from the root (root frame's +y, or ``frame``'s left) and height (world z, or
+    ``frame``'s up), at the posture."""
     data = robot.posed()
     root = robot.root_body
     offset = data.xpos - data.xpos[root]
+    if frame is not None:
+        return offset @ np.asarray(frame[0]), data.xpos @ np.asarray(frame[1])
     lateral = offset @ data.xmat[root].reshape(3, 3)[:, 1]
     return lateral, np.array(data.xpos[:, 2])
 
@@ -164,29 +173,31 @@ def _by_shape(
     left = list(ends)
     found: dict[str, Found] = {}
 
-    def pair(kind: str, what: str) -> None:
+    def pair(kind: str, what: str, lowest: bool = False) -> None:
         sides: dict[str, int] = {}
-        for b in left:
+        for b in sorted(left, key=lambda b: (height[b], -depth[b], b)) if lowest else left:
             side = _side_word(float(lateral[b]))
             if side is not None and side not in sides:
                 sides[side] = b
         if len(sides) < 2:
             return
         for side in ("left", "right"):
-            b = sides[side]
-            left.remove(b)
+            end = sides[side]
+            left.remove(end)
+            b = _palm(robot, end, lateral)
             if names[b] in taken:
                 continue
+            palm = f" ('{names[end]}' ends it: this body fans out into {len(robot.children(b))})" if b != end else ""
             found[f"{side}_{kind}"] = Found(
                 f"{side}_{kind}",
                 names[b],
                 "shape",
-                f"the end of {what}, {depth[b] - depth[root]} bodies from the root, on the {side}",
+                f"the end of {what}, {depth[b] - depth[root]} bodies from the root, on the {side}{palm}",
             )
 
-    pair("foot", "a leg (the two longest chains)")
+    pair("foot", "a leg (the lowest chain end on each side)", lowest=True)
     hands_before = set(left)
-    pair("hand", "an arm (the two longest chains left)")
+    pair("hand", "an arm (the longest chains left)")
     hand_ends = hands_before - set(left)
     if hand_ends and left:
         shoulders = [_first_below(robot, root, b) for b in hand_ends]
@@ -194,6 +205,21 @@ def _by_shape(
         if height[top] > max(height[s] for s in shoulders) and names[top] not in taken:
             found["head"] = Found("head", names[top], "shape", "the highest chain end above the arms' shoulders")
     return found
+
+
+def _palm(robot: Robot, end: int, lateral: np.ndarray) -> int:
+    """The body above chain end ``end`` where its limb fans out into three or more chains all on ``end``'s side
+    (a hand's fingers, a foot's toes), else ``end`` itself."""
+    side = _side_word(float(lateral[end]))
+    body = robot.parents[end]
+    while body > 0 and body != robot.root_body:
+        inside = _subtree(robot, body)
+        if any(_side_word(float(lateral[b])) != side for b in inside):
+            return end
+        if len(robot.children(body)) >= 3:
+            return body
+        body = robot.parents[body]
+    return end
 
 
 def _subtree(robot: Robot, top: int) -> list[int]:

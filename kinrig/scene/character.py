@@ -1,6 +1,7 @@
 """Load what the viewer and the renderer show: a compiled model, its rig and skinning weights.
 
-Input is a bundle (``skin.config`` or its folder) or a MODEL.xml written by ``kinrig convert``.
+Input is a bundle (``skin.config`` or its folder), a skinned glTF character (``.glb``/``.gltf``, read by
+:func:`kinrig.io.rigs.load_rig`: weights and handles of its own) or a MODEL.xml written by ``kinrig convert``.
 
 - A bundle is built with :func:`kinrig.core.mjcf.build_spec`; joint handles (``--handles``,
   :mod:`~kinrig.scene.handles`) replace the bundle's ``*IKJointIDs`` before the model is built, because the
@@ -31,7 +32,7 @@ from kinrig.core.mjcf import build_spec
 from kinrig.core.naming import RigIndex
 from kinrig.core.pose import reset_to_rest
 from kinrig.core.rig import Rig
-from kinrig.io.bundle import load_bundle
+from kinrig.io.rigs import load_rig
 from kinrig.scene.display import mesh_world_vertices
 from kinrig.scene.handles import HandleChoice, parse_handles
 from kinrig.scene.stage import (
@@ -133,7 +134,7 @@ def load_character(
     config = path / "skin.config" if path.is_dir() else path
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", BundleWarning)  # a missing weights file: we make weights below
-        rig = load_bundle(config)
+        rig = load_rig(config)
     choice = _choice(handles, rig)
     if choice.joints:
         rig.handles = list(choice.joints)

@@ -1,0 +1,49 @@
+"""The commands on glTF characters: import-clip writes the file's animation as a clip that plays back as glTF
+defines it, export of the imported character with that clip writes the same motion, convert writes a model."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from test_gltf_import import KinrigSkin, Raw, animation_times, gltf_rule, shared
+
+from kinrig.cli import main
+from kinrig.io.clip import read_clip
+from kinrig.io.gltf_import import read_skin
+from kinrig.scene.character import load_character
+
+
+@pytest.mark.parametrize("name", ["MPFB2Human", "RiggedSimple"])
+def test_import_clip_then_export_plays_the_files_own_animation(name: str, tmp_path: Path) -> None:
+    path = shared(name)
+    clip_path, out = tmp_path / "clip.csv", tmp_path / "out.glb"
+    assert main(["import-clip", str(path), "-o", str(clip_path)]) == 0
+    character = load_character(path, verbose=False)
+    clip = read_clip(clip_path, character.model)
+    rig = character.rig
+    size = rig.size()
+    raw = Raw(path)
+    times = animation_times(raw)
+    assert clip.num_frames == times.size
+    skin = KinrigSkin(rig)
+    for k, t in enumerate(times):
+        euler = np.degrees(clip.qpos[k][character.index.qpos])
+        got = skin.positions(euler, clip.root[k] if clip.root is not None else rig.rest_translations[rig.root])
+        assert np.abs(got - gltf_rule(raw, float(t))).max() <= 1e-6 * size, k
+    assert main(["export", "--clip", str(clip_path), "-o", str(out)]) == 0  # the clip names its character
+    exported = Raw(out)
+    for k, t in enumerate(times):
+        error = np.abs(gltf_rule(exported, float(t - times[0])) - gltf_rule(raw, float(t))).max()
+        # two float32 files: each rotation is rounded to ~6e-8 rad, and a hand hangs from a chain of 12 joints
+        assert error <= 2e-6 * size, (k, error / size)
+
+
+def test_convert_writes_the_imported_rig_as_a_model(tmp_path: Path) -> None:
+    path = shared("CesiumMan")
+    assert main(["convert", str(path), "-o", str(tmp_path / "m.xml")]) == 0
+    model = mujoco.MjModel.from_xml_path(str(tmp_path / "m.xml"))
+    rig = read_skin(path).rig
+    assert model.njnt == 3 * rig.num_joints and model.nmocap == 5
