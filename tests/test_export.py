@@ -24,7 +24,7 @@ from kinrig.core.pose import rest_qpos
 from kinrig.core.rig import Rig, SkinWeights
 from kinrig.core.rotations import axis_rotation
 from kinrig.io.clip import Clip, clip_from_poses, read_clip
-from kinrig.io.gltf import Z_UP_TO_Y_UP, gltf_document, influences, write_gltf
+from kinrig.io.gltf import Z_UP_TO_Y_UP, gltf_document, influence_width, influences, write_gltf
 from kinrig.io.paths import default_bundle
 from kinrig.scene.character import Character, load_character
 from kinrig.scene.stage import upright_turn
@@ -119,8 +119,11 @@ def gltf_skinned_vertices(gltf: Any, blob: bytes, frame: int | None) -> np.ndarr
     joint_matrices = np.stack([world[j] for j in skin.joints]) @ inverse_bind
     primitive = gltf.meshes[0].primitives[0]
     positions = accessor(gltf, blob, primitive.attributes.POSITION)
-    joints = accessor(gltf, blob, primitive.attributes.JOINTS_0).astype(np.int64)
-    weights = accessor(gltf, blob, primitive.attributes.WEIGHTS_0)
+    sets = [("JOINTS_0", "WEIGHTS_0")] + (
+        [("JOINTS_1", "WEIGHTS_1")] if getattr(primitive.attributes, "JOINTS_1", None) else []
+    )
+    joints = np.hstack([accessor(gltf, blob, getattr(primitive.attributes, j)) for j, _ in sets]).astype(np.int64)
+    weights = np.hstack([accessor(gltf, blob, getattr(primitive.attributes, w)) for _, w in sets])
     homogeneous = np.hstack([positions, np.ones((len(positions), 1))])
     blended = np.einsum("vk,vkij->vij", weights, joint_matrices[joints])
     return np.einsum("vij,vj->vi", blended, homogeneous)[:, :3]
@@ -128,9 +131,9 @@ def gltf_skinned_vertices(gltf: Any, blob: bytes, frame: int | None) -> np.ndarr
 
 def kinrig_lbs(rig: Rig, clip: Clip, k: int) -> np.ndarray:
     """kinrig's LBS (float64) of clip frame ``k`` on the rig in its own frame (root travel applied by
-    ``Clip.apply``), with the file's ≤ 4 weights per vertex."""
+    ``Clip.apply``), with the file's ≤ 4 (or 8) weights per vertex."""
     model = build_model(rig, mesh=False)
-    joints, weights = influences(rig)
+    joints, weights = influences(rig, influence_width(rig))
     vertex = np.repeat(np.arange(rig.vertices.shape[0]), joints.shape[1])
     truncated = SkinWeights.from_triples(vertex, joints.ravel(), weights.ravel(), rig.vertices.shape[0], rig.num_joints)
     skinner = Skinner(model, rig.vertices, rig.faces, truncated)  # bound at rest, before the root moves

@@ -150,8 +150,10 @@ def gltf_rule(raw: Raw, t: float | None) -> np.ndarray:
         joint_matrices = np.stack([world[j] for j in skin.joints]) @ ibm
         for primitive in gltf.meshes[node.mesh].primitives:
             positions = raw.accessor(primitive.attributes.POSITION)
-            joints = raw.accessor(primitive.attributes.JOINTS_0).astype(np.int64)
-            weights = raw.accessor(primitive.attributes.WEIGHTS_0)
+            sets = [k for k in (0, 1) if getattr(primitive.attributes, f"JOINTS_{k}", None) is not None]
+            joints = np.hstack([raw.accessor(getattr(primitive.attributes, f"JOINTS_{k}")) for k in sets])
+            joints = joints.astype(np.int64)
+            weights = np.hstack([raw.accessor(getattr(primitive.attributes, f"WEIGHTS_{k}")) for k in sets])
             blended = np.einsum("vk,vkij->vij", weights, joint_matrices[joints])
             out.append(np.einsum("vij,vj->vi", blended[:, :3, :3], positions) + blended[:, :3, 3])
     return np.concatenate(out)

@@ -26,7 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=textwrap.fill(
             "Write the character as glTF 2.0 (binary .glb, or .gltf with the buffer embedded): the skinned "
-            "mesh (positions, normals, triangles, the 4 largest skinning weights per vertex), one node per rig "
+            "mesh (positions, normals, triangles, the 4 largest skinning weights per vertex, or 8 in two sets when a "
+            "vertex has more than 4), one node per rig "
             "joint with its rest local transform (joint orient x rest Euler), inverse bind matrices, and with "
             "--clip one animation (each joint's rotation and the root's translation at the clip's frames). "
             "glTF is y-up: z-up characters are turned (-90 degrees about x) as kinrig's viewer stands them. "

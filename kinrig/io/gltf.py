@@ -8,7 +8,8 @@ What the file holds (JSON plus one binary buffer, written here without a glTF li
 - node n = the skinned mesh, a root node without a transform (glTF ignores a skinned mesh node's transform);
 - the skin: joints 0…n−1, skeleton = the root joint, inverse bind matrices IBM_j = (G · M_restglobal(j))⁻¹;
 - the mesh: POSITION = G·v̄ and NORMAL = G·n̄ (rest mesh and its area-weighted normals), triangle indices,
-  JOINTS_0/WEIGHTS_0: each vertex's 4 largest weights, renormalised (the dropped rest shared out);
+  JOINTS_0/WEIGHTS_0: each vertex's 4 largest weights, and JOINTS_1/WEIGHTS_1 the next 4 when some vertex has
+  more than 4 (at most 8 in all, renormalised: the dropped rest shared out);
 - with a clip, one animation: per joint a rotation channel, and the root's translation, LINEAR, sampled at
   the clip's frames (times from 0). Rotations are composed as quaternions,
   q = q_orient ⊗ q_c ⊗ q_b ⊗ q_a for rotate order ``abc``, consecutive ones kept in one hemisphere.
@@ -43,6 +44,8 @@ from kinrig.io.atomic import write_bytes_atomic
 #: From MuJoCo's (and kinrig's viewer's) z-up to glTF's y-up: −90° about x, (x, y, z) → (x, z, −y).
 Z_UP_TO_Y_UP = axis_rotation("x", -np.pi / 2).round(15)
 MAX_INFLUENCES = 4
+#: With JOINTS_1/WEIGHTS_1: the most influences a vertex keeps.
+MAX_INFLUENCES_TWO_SETS = 8
 SKIN_COLOUR = [0.75, 0.62, 0.5, 1.0]  # the MJCF's skin rgba
 
 _FLOAT, _UBYTE, _USHORT, _UINT = 5126, 5121, 5123, 5125
@@ -71,6 +74,12 @@ def continuous(quats: FloatArray) -> FloatArray:
     out = quats.copy()
     out[1:] *= flips[:, None]
     return out
+
+
+def influence_width(rig: Rig) -> int:
+    """Influences a vertex keeps in the file: 4 (JOINTS_0), or 8 (also JOINTS_1) when some vertex has more than 4."""
+    most = 0 if rig.weights is None else int(np.bincount(rig.weights.vertex).max(initial=0))
+    return MAX_INFLUENCES if most <= MAX_INFLUENCES else MAX_INFLUENCES_TWO_SETS
 
 
 def influences(rig: Rig, width: int = MAX_INFLUENCES) -> tuple[IntArray, FloatArray]:
@@ -169,15 +178,17 @@ def gltf_document(
     normals = vertex_normals(rig.vertices, rig.faces) @ g.T
     length = np.linalg.norm(normals, axis=1, keepdims=True)
     normals = np.where(length > 0, normals / np.where(length > 0, length, 1.0), [0.0, 1.0, 0.0]).astype(np.float32)
-    joints, weights = influences(rig)
+    joints, weights = influences(rig, influence_width(rig))
     joint_type = np.uint8 if n <= 256 else np.uint16
     index_type = np.uint16 if len(positions) < 65535 else np.uint32
     attributes = {
         "POSITION": buffer.add(positions, target=_ARRAY_BUFFER, bounds=True),
         "NORMAL": buffer.add(normals, target=_ARRAY_BUFFER),
-        "JOINTS_0": buffer.add(joints.astype(joint_type), target=_ARRAY_BUFFER),
-        "WEIGHTS_0": buffer.add(weights.astype(np.float32), target=_ARRAY_BUFFER),
     }
+    for k in range(joints.shape[1] // MAX_INFLUENCES):
+        slots = slice(MAX_INFLUENCES * k, MAX_INFLUENCES * (k + 1))
+        attributes[f"JOINTS_{k}"] = buffer.add(joints[:, slots].astype(joint_type), target=_ARRAY_BUFFER)
+        attributes[f"WEIGHTS_{k}"] = buffer.add(weights[:, slots].astype(np.float32), target=_ARRAY_BUFFER)
     indices = buffer.add(rig.faces.astype(index_type).ravel(), target=_ELEMENT_ARRAY_BUFFER)
 
     # skeleton: rest (or posed) local transforms; the root carries G
