@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from kinrig.core.errors import InputError, KinrigError
 from kinrig.io.model import write_model
 from kinrig.io.paths import default_bundle
 from kinrig.io.rigs import load_rig
@@ -31,8 +32,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    rig = load_rig(args.config or default_bundle())
-    write_model(rig, args.output, mesh=not args.no_mesh)
+    source = args.config or default_bundle()
+    rig = load_rig(source)
+    try:
+        write_model(rig, args.output, mesh=not args.no_mesh)
+    except InputError:
+        raise
+    except KinrigError as err:  # MuJoCo refuses the model (a degenerate mesh): say which file it came from
+        raise InputError(source, str(err)) from None
     print(
         f"wrote {args.output} ({rig.num_joints} joints, {len(rig.handles)} handles, "
         f"{0 if args.no_mesh else rig.vertices.shape[0]} mesh vertices)"

@@ -64,6 +64,8 @@ WEIGHT_SUM_TOLERANCE = 1e-3
 #: A joint's global scale may differ from 1 (or from its bind scale) by this much, relative (float32 TRS).
 SCALE_TOLERANCE = 1e-4
 ROTATE_ORDER = "xyz"
+#: The largest magnitude of a number the reader accepts (larger ones would overflow the transforms' products).
+LARGEST = 1e15
 
 _GLB_MAGIC, _JSON_CHUNK, _BIN_CHUNK = b"glTF", 0x4E4F534A, 0x004E4942
 _COMPONENTS: dict[int, tuple[str, float | None]] = {
@@ -158,7 +160,7 @@ class Document:
         if kind not in types:
             raise self.fail(f"{name}: type {kind!r}, expected {' or '.join(types)}")
         component = acc.get("componentType")
-        if component not in _COMPONENTS:
+        if not isinstance(component, int) or component not in _COMPONENTS:
             raise self.fail(f"{name}: unknown componentType {component!r}")
         dtype, scale = _COMPONENTS[component]
         width = _WIDTHS[kind]
@@ -179,6 +181,8 @@ class Document:
             out = values.astype(np.float64)
             if not np.isfinite(out).all():
                 raise self.fail(f"{name}: holds NaN or infinite numbers")
+            if np.abs(out).max(initial=0.0) > LARGEST:
+                raise self.fail(f"{name}: holds a number beyond ±{LARGEST:g}")
         elif normalized and scale is not None:
             out = np.maximum(values.astype(np.float64) / scale, -1.0)
         else:
@@ -389,6 +393,8 @@ def _vector(doc: Document, value: Any, size: int, what: str) -> FloatArray:
     array = np.array(value, dtype=np.float64)
     if not np.isfinite(array).all():
         raise doc.fail(f"{what} holds NaN or infinite numbers")
+    if np.abs(array).max(initial=0.0) > LARGEST:
+        raise doc.fail(f"{what} holds a number beyond ±{LARGEST:g}")
     return array
 
 
@@ -450,6 +456,8 @@ class Pose:
 def rigid_frames(doc: Document, matrices: FloatArray, names: list[str], what: str) -> tuple[FloatArray, FloatArray]:
     """(rigid frames [R | p] (…, n, 4, 4), uniform scales (…, n)) of affine ``matrices``: R from the nearest
     rotation of the linear part, which must be a rotation times a uniform scale (within :data:`SCALE_TOLERANCE`)."""
+    if not np.isfinite(matrices).all():
+        raise doc.fail(f"{what}: the joints' transforms overflow (no finite pose)")
     linear = matrices[..., :3, :3]
     u, sigma, vt = np.linalg.svd(linear)
     if (np.linalg.det(linear) <= 0).any():
@@ -471,6 +479,11 @@ def rigid_frames(doc: Document, matrices: FloatArray, names: list[str], what: st
 
 def read_skin(path: str | Path) -> GltfSkin:
     """Read the skinned character at ``path`` (module docstring); every defect one InputError."""
+    with np.errstate(all="ignore"):  # an overflow shows as a non-finite pose, refused in one line
+        return _read_skin(path)
+
+
+def _read_skin(path: str | Path) -> GltfSkin:
     doc = read_document(path)
     nodes = read_nodes(doc)
     skinned = [
@@ -478,7 +491,9 @@ def read_skin(path: str | Path) -> GltfSkin:
     ]
     if not skinned:
         raise doc.fail("no skinned mesh (no node has both a mesh and a skin): kinrig needs a skinned character")
-    skins = sorted({doc.items("nodes")[i]["skin"] for i in skinned}, key=repr)
+    skins = sorted(
+        {repr(doc.items("nodes")[i]["skin"]): doc.items("nodes")[i]["skin"] for i in skinned}.values(), key=repr
+    )
     if len(skins) > 1:
         raise doc.fail(f"the skinned meshes use {len(skins)} skins ({skins}); kinrig reads one")
     skin = doc.item("skins", skins[0], f"nodes[{skinned[0]}].skin")
@@ -508,6 +523,8 @@ def read_skin(path: str | Path) -> GltfSkin:
     vertices, faces, weights = _mesh(doc, skinned, n)
     vertices = vertices @ world[:3, :3].T + world[:3, 3]
     rig = _rig(bind, parents, vertices, faces, weights, names)
+    if not all(np.isfinite(a).all() for a in (rig.rest_translations, rig.joint_orients_deg, rig.vertices)):
+        raise doc.fail("the node transforms and bind matrices give no finite rest pose")
     return GltfSkin(doc, nodes, list(joints), rig, bind, bind_scale)
 
 
@@ -716,6 +733,11 @@ def read_animation(skin: GltfSkin, name: str | None = None) -> tuple[str, FloatA
     default the first). Frames are the union of its channels' keyframe times; each channel is sampled there
     by its interpolation (LINEAR: lerp, slerp for rotations; STEP; CUBICSPLINE: Hermite), clamped outside
     its range. Morph-weight channels are ignored."""
+    with np.errstate(all="ignore"):  # an overflow shows as a non-finite pose, refused in one line
+        return _read_animation(skin, name)
+
+
+def _read_animation(skin: GltfSkin, name: str | None) -> tuple[str, FloatArray, Pose]:
     doc = skin.document
     names = animation_names(doc)
     if not names:
@@ -742,7 +764,7 @@ def read_animation(skin: GltfSkin, name: str | None = None) -> tuple[str, FloatA
         path = target.get("path")
         if path == "weights":
             continue
-        if path not in _PATHS:
+        if not isinstance(path, str) or path not in _PATHS:
             raise doc.fail(f"{where}.channels[{c}]: unknown target path {path!r}")
         node = target.get("node")
         if not isinstance(node, int) or isinstance(node, bool) or not 0 <= node < skin.nodes.parents.size:
