@@ -365,7 +365,10 @@ def read_nodes(doc: Document) -> NodeTree:
             raise doc.fail(f"nodes[{index}] is not an object")
         name = node.get("name")
         names.append(name if isinstance(name, str) and name else None)
-        for child in node.get("children", []):
+        children = node.get("children", [])
+        if not isinstance(children, list):
+            raise doc.fail(f"nodes[{index}].children is not an array")
+        for child in children:
             if not isinstance(child, int) or isinstance(child, bool) or not 0 <= child < count:
                 raise doc.fail(f"nodes[{index}]: child {child!r} is out of range 0..{count - 1}")
             if parents[child] >= 0 or child == index:
