@@ -47,3 +47,24 @@ def test_convert_writes_the_imported_rig_as_a_model(tmp_path: Path) -> None:
     model = mujoco.MjModel.from_xml_path(str(tmp_path / "m.xml"))
     rig = read_skin(path).rig
     assert model.njnt == 3 * rig.num_joints and model.nmocap == 5
+
+
+def test_a_gltf_has_no_limits_unless_limits_gives_them(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    path = shared("CesiumMan")
+    free, limited = tmp_path / "free.xml", tmp_path / "limited.xml"
+    assert main(["convert", str(path), "-o", str(free)]) == 0
+    assert not mujoco.MjModel.from_xml_path(str(free)).jnt_limited.any()
+    limits = tmp_path / "limits.txt"
+    limits.write_text("# joint info\n0 - x -10 10\n6 Skeleton_arm_joint_R z -30 45 stiffness 2\n")
+    assert main(["convert", str(path), "--limits", str(limits), "-o", str(limited)]) == 0
+    model = mujoco.MjModel.from_xml_path(str(limited))
+    ranges = {
+        mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j): tuple(np.degrees(model.jnt_range[j]).round(6))
+        for j in np.flatnonzero(model.jnt_limited)
+    }
+    assert ranges == {"Skeleton_torso_joint_1_x": (-10.0, 10.0), "Skeleton_arm_joint_R_z": (-30.0, 45.0)}
+    limits.write_text("6 - q 1 2\n")
+    capsys.readouterr()
+    assert main(["convert", str(path), "--limits", str(limits), "-o", str(tmp_path / "bad.xml")]) == 2
+    assert capsys.readouterr().err == f"kinrig: error: {limits}:1: limit axis 'q' is not x, y or z\n"
+    assert not (tmp_path / "bad.xml").exists()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from kinrig.commands import add_limits_argument
 from kinrig.core.errors import InputError, KinrigError
 from kinrig.io.model import write_model
 from kinrig.io.paths import default_bundle
@@ -28,12 +29,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("-o", "--output", type=Path, required=True, help="MJCF file to write")
     parser.add_argument("--no-mesh", action="store_true", help="leave the mesh out (skeleton only)")
+    add_limits_argument(parser)
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     source = args.config or default_bundle()
-    rig = load_rig(source)
+    rig = load_rig(source, args.limits)
     try:
         write_model(rig, args.output, mesh=not args.no_mesh)
     except InputError:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from kinrig.commands import add_limits_argument
 from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import InputError, KinrigError
 from kinrig.core.rig import Rig
@@ -61,6 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         required=True,
         help="OUT.glb, OUT.gltf or OUT.bvh (repeat -o for several)",
     )
+    add_limits_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -103,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
             raise KinrigError(f"-o {output}: the file must end in {', '.join(FORMATS)}")
     named = clip_character(args.clip) if args.clip is not None and args.character is None else None
     source = args.character or named or default_bundle()
-    character = load_character(source)
+    character = load_character(source, limits=args.limits)
     rig = character.rig
     turn = Z_UP_TO_Y_UP @ upright_turn(rig.vertices)[0]
     clip = read_clip(args.clip, character.model) if args.clip is not None else None

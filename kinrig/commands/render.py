@@ -7,6 +7,7 @@ import textwrap
 from dataclasses import replace
 from pathlib import Path
 
+from kinrig.commands import add_limits_argument
 from kinrig.core.errors import KinrigError
 from kinrig.ik import METHODS as IK_METHODS
 from kinrig.io.paths import default_bundle
@@ -72,6 +73,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--skeleton", action="store_true", help="draw the skeleton inside a translucent mesh")
     parser.add_argument("--mp4", type=Path, metavar="FILE", help="also encode the frames to FILE (needs ffmpeg)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_limits_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -83,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not (args.script or args.demo or args.clip):
         raise KinrigError("give --script FILE.toml, --demo or --clip CLIP")
-    character = load_character(args.character or default_bundle(), handles=args.handles)
+    character = load_character(args.character or default_bundle(), handles=args.handles, limits=args.limits)
     options = dict(
         skinning=args.skinning,
         side_by_side=args.side_by_side,

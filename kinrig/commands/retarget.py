@@ -7,6 +7,7 @@ import math
 import textwrap
 from pathlib import Path
 
+from kinrig.commands import add_limits_argument
 from kinrig.core.errors import KinrigError
 
 EPILOG = """\
@@ -76,6 +77,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "a negative value: free)",
     )
     parser.add_argument("--quiet", action="store_true", help="print only the one-line summary")
+    add_limits_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -104,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(posture) and 0 <= posture <= 1):
         raise KinrigError(f"--posture must be in [0, 1], got {posture}")
     config = args.config or default_bundle()
-    rig = load_rig(config)
+    rig = load_rig(config, args.limits)
     motion = read_bvh(args.motion)
     mapping = parse_map(args.map, rig, motion)
     frames = frame_range(args.frames, motion.num_frames)

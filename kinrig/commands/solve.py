@@ -9,6 +9,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from kinrig.commands import add_limits_argument
 from kinrig.core.errors import InputError, KinrigError
 from kinrig.core.mjcf import build_model
 from kinrig.core.pose import reset_to_rest
@@ -84,6 +85,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="stiffness 1 on every joint (the course's step) instead of the bundle's / the default rule",
     )
+    add_limits_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -205,7 +207,7 @@ def joint_ids(text: str, rig: Rig, option: str) -> list[int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    rig = load_rig(args.config or default_bundle())
+    rig = load_rig(args.config or default_bundle(), args.limits)
     pinned = joint_ids(args.pin, rig, "--pin")
     marked = set(joint_ids(args.orient, rig, "--orient")) | set(rig.orient)
     handles, targets, orientations = read_targets(args.targets, rig)

@@ -6,7 +6,7 @@ import argparse
 import textwrap
 from pathlib import Path
 
-from kinrig.commands import puppet_config_argument
+from kinrig.commands import add_limits_argument, puppet_config_argument
 from kinrig.core.errors import KinrigError
 from kinrig.ik import METHODS as IK_METHODS
 from kinrig.io.paths import default_bundle
@@ -93,6 +93,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--port", help="the puppet's serial port (default: the config's [bus] port)")
     parser.add_argument("--ui", action="store_true", help="show MuJoCo's side panels from the start (Tab toggles)")
     parser.add_argument("--quit-after", type=float, metavar="SECONDS", help=argparse.SUPPRESS)
+    add_limits_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -113,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         from kinrig.io.clip import clip_character
 
         character_path = clip_character(args.clip)  # the character the clip was made for, if it still exists
-    character = load_character(character_path or default_bundle(), handles=args.handles)
+    character = load_character(character_path or default_bundle(), handles=args.handles, limits=args.limits)
     options = ViewerOptions(
         puppet=args.puppet,
         from_puppet=args.from_puppet,

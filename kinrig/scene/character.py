@@ -110,12 +110,18 @@ def _staged(spec: mujoco.MjSpec, rig: Rig, source: Path, vertex_handles: list[in
 
 
 def load_character(
-    path: str | Path, handles: HandleChoice | list[int] | str | None = None, verbose: bool = True
+    path: str | Path,
+    handles: HandleChoice | list[int] | str | None = None,
+    verbose: bool = True,
+    limits: str | Path | None = None,
 ) -> Character:
-    """The character in ``path`` (a skin.config, its folder, or a MODEL.xml), weights included; ``handles``
-    as :func:`~kinrig.scene.handles.parse_handles` reads them (a string), parsed, or joint ids."""
+    """The character in ``path`` (a skin.config, its folder, a .glb/.gltf, or a MODEL.xml), weights included;
+    ``handles`` as :func:`~kinrig.scene.handles.parse_handles` reads them (a string), parsed, or joint ids;
+    ``limits`` a joint info file (:func:`kinrig.io.rigs.load_rig`; not for a MODEL.xml, whose limits are built in)."""
     path = Path(path)
     if path.suffix.lower() == ".xml":
+        if limits is not None:
+            raise KinrigError(f"--limits needs a skin.config or a glTF: the limits of {path.name} are built in")
         if not path.exists():
             raise KinrigError(f"{path}: model file not found")
         try:
@@ -134,7 +140,7 @@ def load_character(
     config = path / "skin.config" if path.is_dir() else path
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", BundleWarning)  # a missing weights file: we make weights below
-        rig = load_rig(config)
+        rig = load_rig(config, limits)
     choice = _choice(handles, rig)
     if choice.joints:
         rig.handles = list(choice.joints)
