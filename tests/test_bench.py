@@ -151,3 +151,18 @@ def test_compare_runs_a_section_on_an_exported_revision_and_on_this_checkout() -
         row = summary["figures"][figure]
         assert row["base"] > 0 and row["head"] > 0 and row["head_over_base"] > 0
         assert len(row["base_rounds"]) == len(row["head_rounds"]) == 1
+
+
+def test_the_gltf_section_measures_each_shared_character_and_reports_it(tmp_path: Path) -> None:
+    if not (ROOT.parent / "shared" / "data" / "characters" / "RiggedSimple").is_dir():
+        pytest.skip("the shared glTF characters are not here")
+    run = bench("gltf", "--json", "--repeat", "1", "--frames", "2", "--rounds", "1")
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout)
+    assert "RiggedSimple" in result
+    assert all(set(r) == {"import_ms", "lbs_ms", "mujoco_skin_ms"} for r in result.values())
+    doc = tmp_path / "benchmarks.md"
+    doc.write_text("# Benchmarks\n")
+    report = bench("report", "gltf", "--out", str(doc), "--load", saved(tmp_path, "gltf", result))
+    assert report.returncode == 0, report.stderr
+    assert "| RiggedSimple |" in blocks(doc.read_text())["gltf"]

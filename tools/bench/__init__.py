@@ -6,7 +6,8 @@
 
 Sections (one module each; the peer in brackets): ``ik`` (mink), ``skin`` (MuJoCo's native skin),
 ``retarget`` (mink), ``servo`` (the bare Dynamixel SDK), ``view`` (an inline viewer loop), ``weights`` (none:
-compare it with itself), ``clip`` (rendering). They run on the bundled critter and on the course's bundles
+compare it with itself), ``clip`` (rendering), ``gltf`` (importing glTF characters; their skin beside MuJoCo's).
+They run on the bundled critter and on the course's bundles
 (``$KINRIG_COURSE_DATA`` or ``../shared/data/cs520`` beside the checkout). ``--json`` prints one JSON object
 on stdout and nothing else; its keys are the benchmark's interface (docs and other tools read them).
 
@@ -52,7 +53,7 @@ from pathlib import Path
 from types import ModuleType
 
 #: the sections, in the report's order
-SECTIONS = ("ik", "skin", "retarget", "servo", "view", "weights", "clip")
+SECTIONS = ("ik", "skin", "retarget", "servo", "view", "weights", "clip", "gltf")
 #: the checkout a benchmark subprocess measures (set by ``report`` and ``compare``)
 TREE_VARIABLE = "KINRIG_BENCH_TREE"
 

@@ -70,7 +70,11 @@ def posed(model: mujoco.MjModel) -> list[mujoco.MjData]:
 
 def measure(name: str, frames: int, rounds: int, dtype: str, normals: str) -> dict[str, float]:
     """Median per-frame milliseconds: lbs, dqs and mujoco_skin (and *_other: the other normals mode)."""
-    rig, weights = rig_and_weights(name)
+    return measure_rig(*rig_and_weights(name), frames, rounds, dtype, normals)
+
+
+def measure_rig(rig: Rig, weights: SkinWeights, frames: int, rounds: int, dtype: str, normals: str) -> dict[str, float]:
+    """:func:`measure` of a rig and its weights (any rig: the ``gltf`` section's imported ones too)."""
     model = native_skin_model(rig, weights)
     native = NativeSkin(model)
     other = next(mode for mode in NORMALS if mode != normals)
