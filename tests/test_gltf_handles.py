@@ -119,3 +119,16 @@ def test_cesium_mans_handles_are_its_limbs_last_joints() -> None:
         "left_foot": "leg_joint_L_5",
         "right_foot": "leg_joint_R_5",
     }
+
+
+def test_cesium_mans_handles_follow_the_captures_hands_feet_and_head() -> None:
+    path = ROOT.parent / "shared" / "data" / "characters" / "CesiumMan" / "CesiumMan.glb"
+    walk = ROOT.parent / "shared" / "data" / "motion" / "cmu_12_01_walk.bvh"
+    if not path.exists() or not walk.exists():
+        pytest.skip("the shared character or the CMU walk is not here")
+    from kinrig.io.bvh import read_bvh
+    from kinrig.retarget.mapping import map_handles
+
+    rig, motion = load_gltf(path), read_bvh(walk)
+    mapping = map_handles(rig, motion)
+    assert [motion.names[s] for s in mapping.sources] == ["Head", "LeftHand", "RightHand", "LeftFoot", "RightFoot"]

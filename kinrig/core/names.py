@@ -64,6 +64,10 @@ FALLBACK: dict[str, str] = {
     "toe": "foot",
 }
 
+#: A joint named after a limb's part that ends its chain stands for the limb's end (``Skeleton_arm_joint_L__2_``,
+#: the arm's last joint, is a hand; ``leg_joint_R_5`` a foot; a neck's last joint the head).
+LIMB_END_OF: dict[str, str] = {"forearm": "hand", "upper_arm": "hand", "shin": "foot", "thigh": "foot", "neck": "head"}
+
 #: Parts whose joints end a limb; their parents stand for elbows and knees (limb handles).
 LIMB_ENDS = frozenset({"hand", "hand_tip", "foot", "toe", "toe_tip"})
 #: Parts of the legs (below the hips): they set the up axis and the leg length.

@@ -36,15 +36,18 @@ import numpy as np
 
 from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import InputError
-from kinrig.core.names import parse_body_name
+from kinrig.core.names import LIMB_END_OF, parse_body_name
 from kinrig.io.robot import Robot
 
 ROLES = ("head", "left_hand", "right_hand", "left_foot", "right_foot")
 #: role kind → the parts whose bodies stand for it, best first; ``True`` = only a chain end may stand
 PARTS: dict[str, tuple[tuple[str, bool], ...]] = {
-    "hand": (("hand", False), ("forearm", True), ("upper_arm", True)),
-    "foot": (("foot", False), ("toe", False), ("shin", True)),
-    "head": (("head", False), ("neck", True)),
+    kind: own + tuple((part, True) for part, end in LIMB_END_OF.items() if end == kind)
+    for kind, own in (
+        ("hand", (("hand", False),)),
+        ("foot", (("foot", False), ("toe", False))),
+        ("head", (("head", False),)),
+    )
 }
 #: |lateral offset| below which a body is on neither side (model units)
 MIDLINE = 1e-6

@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from kinrig.core.errors import InputError, KinrigError
-from kinrig.core.names import LIMB_ENDS, find_part, parse_name
+from kinrig.core.names import LIMB_END_OF, LIMB_ENDS, find_part, parse_body_name, parse_name
 from kinrig.core.rig import Rig
 from kinrig.io.bvh import Motion
 
@@ -141,6 +141,10 @@ def _by_name(rig: Rig, motion: Motion, joint: int) -> int | None:
     if not rig.names:
         return None
     part, side, _ = parse_name(rig.names[joint])
+    if part is None:  # a skin's or robot's name (``leg_joint_R_5``): its limb's end when it ends a chain
+        part, side, _ = parse_body_name(rig.names[joint])
+        if part is not None and not rig.children(joint):
+            part = LIMB_END_OF.get(part, part)
     return None if part is None else find_part(motion.names, part, side)
 
 
