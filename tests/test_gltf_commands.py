@@ -68,3 +68,31 @@ def test_a_gltf_has_no_limits_unless_limits_gives_them(tmp_path: Path, capsys: p
     assert main(["convert", str(path), "--limits", str(limits), "-o", str(tmp_path / "bad.xml")]) == 2
     assert capsys.readouterr().err == f"kinrig: error: {limits}:1: limit axis 'q' is not x, y or z\n"
     assert not (tmp_path / "bad.xml").exists()
+
+
+def test_weights_of_a_gltf_write_the_character_with_them(tmp_path: Path) -> None:
+    path = shared("RiggedSimple")
+    out = tmp_path / "reweighted.glb"
+    assert main(["weights", str(path), "--quiet", "-o", str(out)]) == 0
+    before, after = read_skin(path).rig, read_skin(out).rig
+    assert after.names == before.names and np.array_equal(after.faces, before.faces)
+    np.testing.assert_allclose(after.vertices, before.vertices, atol=1e-6 * before.size())
+    assert after.weights is not None and before.weights is not None
+    assert np.abs(after.weights.dense() - before.weights.dense()).max() > 0.1  # bone heat's, not the file's
+
+
+def test_eight_influences_go_out_and_come_back(tmp_path: Path) -> None:
+    from conftest import course_config
+
+    from kinrig.io.bundle import load_bundle
+    from kinrig.io.gltf import influences
+
+    rig = load_bundle(course_config("armadillo"))  # up to 5 influences a vertex
+    out = tmp_path / "armadillo.glb"
+    assert main(["export", str(course_config("armadillo")), "-o", str(out)]) == 0
+    back = read_skin(out).rig
+    assert back.weights is not None and int(np.bincount(back.weights.vertex).max()) == 5
+    joints, weights = influences(rig, 8)
+    expected = np.zeros((rig.vertices.shape[0], rig.num_joints))
+    np.add.at(expected, (np.arange(len(joints))[:, None], joints), weights)
+    np.testing.assert_allclose(back.weights.dense(), expected, atol=1e-6)

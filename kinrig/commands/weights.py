@@ -10,7 +10,7 @@ from pathlib import Path
 from kinrig.core.errors import BundleWarning, KinrigError
 from kinrig.io.bundle import write_weights
 from kinrig.io.paths import default_bundle
-from kinrig.io.rigs import load_rig
+from kinrig.io.rigs import is_gltf, load_rig
 from kinrig.skinning.weights import bone_heat_weights
 from kinrig.skinning.weights.heat import DEFAULT_HEAT
 
@@ -29,7 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "neighbours through the diffusion. The result is "
         "written atomically in the course's format (vertex count, joint count, 'vertex joint weight' lines); "
         "the bundle's own weights, if any, are ignored. Name the output in skin.config's "
-        "*jointWeightsFilename to use it.",
+        "*jointWeightsFilename to use it. For a glTF character, -o OUT.glb (or .gltf) writes the character "
+        "itself with these weights (as 'kinrig export' writes it).",
     )
     parser.add_argument(
         "config",
@@ -37,7 +38,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         help="skin.config or a skinned CHARACTER.glb/.gltf (default: the bundled character)",
     )
-    parser.add_argument("-o", "--output", type=Path, required=True, help="weights file to write")
+    parser.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        help="weights file to write, or OUT.glb/OUT.gltf: the character with its weights replaced",
+    )
     parser.add_argument(
         "--max-influences", type=int, default=4, metavar="K", help="joints per vertex at most (default: 4)"
     )
@@ -75,7 +82,15 @@ def run(args: argparse.Namespace) -> int:
     )
     elapsed = time.perf_counter() - start
     try:
-        write_weights(args.output, weights)
+        if is_gltf(args.output):  # the character itself, its weights replaced
+            from dataclasses import replace
+
+            from kinrig.commands.export import export_turn
+            from kinrig.io.gltf import gltf_document, write_gltf
+
+            write_gltf(args.output, *gltf_document(replace(rig, weights=weights), turn=export_turn(rig)))
+        else:
+            write_weights(args.output, weights)
     except OSError as err:
         raise KinrigError(f"{args.output}: cannot write the weights file: {err.strerror or err}") from None
     print(
