@@ -269,6 +269,9 @@ def _mutations() -> dict[str, tuple[Any, str]]:
     def bad_accessor(d: dict[str, Any], b: bytearray) -> None:
         d["accessors"][d["meshes"][0]["primitives"][0]["attributes"]["POSITION"]]["count"] = 10**7
 
+    def compressed(d: dict[str, Any], b: bytearray) -> None:
+        d["extensionsRequired"] = ["KHR_draco_mesh_compression"]
+
     def cycle(d: dict[str, Any], b: bytearray) -> None:
         d["nodes"][1].setdefault("children", []).append(0)
 
@@ -279,6 +282,7 @@ def _mutations() -> dict[str, tuple[Any, str]]:
         "NaN": (nan_position, "NaN"),
         "accessor": (bad_accessor, "do not fit"),
         "cycle": (cycle, "cycle"),
+        "extension": (compressed, "extensions kinrig does not read: KHR_draco_mesh_compression"),
     }
 
 
@@ -310,3 +314,11 @@ def test_a_missing_buffer_or_one_outside_the_folder_is_refused(uri: str, message
     with pytest.raises(InputError, match=message) as raised:
         read_skin(path)
     assert str(raised.value).startswith(f"{path}: ")
+
+
+def test_joints_named_as_the_models_own_bodies_are_renamed(tmp_path: Path) -> None:
+    document, binary = critter_files(tmp_path)
+    document["nodes"][0]["name"], document["nodes"][3]["name"] = "world", "target_0"
+    skin = read_skin(write_split(tmp_path / "names", document, bytes(binary)))
+    assert skin.rig.names is not None and skin.rig.names[0] == "world_0" and skin.rig.names[3] == "target_0_3"
+    build_model(skin.rig)  # compiles: no name clashes with the world body or the handles' targets

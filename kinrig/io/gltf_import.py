@@ -30,7 +30,9 @@ What kinrig cannot hold is refused, or reported: a joint whose node scale (its g
 or not the bind's is refused (kinrig's joints are rigid); a non-root joint whose local translation in a
 pose is not its bind translation cannot move so in kinrig — :class:`Pose.stretch` reports the largest such gap.
 
-Names: joint i is named after its node (``joint_<i>`` for a node without a name; repeats get ``_<i>``).
+Names: joint i is named after its node (``joint_<i>`` for a node without a name; repeats, and names the model
+uses itself (:data:`RESERVED_NAMES`), get ``_<i>``). A file that requires an extension not in
+:data:`READ_EXTENSIONS` (compressed geometry) is refused.
 Handles: see :func:`find_gltf_handles`. glTF has no joint limits: none are assumed.
 
 Every defect is one :class:`~kinrig.core.errors.InputError` naming the file and what is wrong.
@@ -41,6 +43,7 @@ from __future__ import annotations
 import base64
 import binascii
 import json
+import re
 import struct
 import urllib.parse
 from dataclasses import dataclass, replace
@@ -67,6 +70,9 @@ ROTATE_ORDER = "xyz"
 #: The largest magnitude of a number the reader accepts (larger ones would overflow the transforms' products).
 LARGEST = 1e15
 
+#: Required extensions the reader handles: quantized attributes are read as the accessors say; the others
+#: change only materials and textures, which kinrig does not read. Any other (Draco, meshopt) is refused.
+READ_EXTENSIONS = frozenset({"KHR_mesh_quantization", "KHR_texture_transform", "KHR_materials_unlit"})
 _GLB_MAGIC, _JSON_CHUNK, _BIN_CHUNK = b"glTF", 0x4E4F534A, 0x004E4942
 _COMPONENTS: dict[int, tuple[str, float | None]] = {
     5120: ("<i1", 127.0),
@@ -271,6 +277,12 @@ def read_document(path: str | Path) -> Document:
     version = asset.get("version") if isinstance(asset, dict) else None
     if not isinstance(version, str) or version.split(".")[0] != "2":
         raise InputError(path, f"not glTF 2.0 (asset.version {version!r})")
+    required = gltf.get("extensionsRequired", [])
+    if not isinstance(required, list) or not all(isinstance(name, str) for name in required):
+        raise InputError(path, "extensionsRequired is not an array of names")
+    unread = [name for name in required if name not in READ_EXTENSIONS]
+    if unread:
+        raise InputError(path, f"needs glTF extensions kinrig does not read: {', '.join(unread)}")
     return Document(path, gltf, binary)
 
 
@@ -531,11 +543,15 @@ def _read_skin(path: str | Path) -> GltfSkin:
     return GltfSkin(doc, nodes, list(joints), rig, bind, bind_scale)
 
 
+#: Body names the model kinrig builds uses itself: a joint named so gets ``_<i>`` (as a repeated name does).
+RESERVED_NAMES = re.compile(r"world|(?:vertex_)?target_\d+")
+
+
 def _joint_names(nodes: NodeTree, joints: list[int]) -> list[str]:
     names: list[str] = []
     for i, node in enumerate(joints):
         name = nodes.names[node] or f"joint_{i}"
-        names.append(f"{name}_{i}" if name in names else name)
+        names.append(f"{name}_{i}" if name in names or RESERVED_NAMES.fullmatch(name) else name)
     return names
 
 
