@@ -322,3 +322,61 @@ def test_joints_named_as_the_models_own_bodies_are_renamed(tmp_path: Path) -> No
     skin = read_skin(write_split(tmp_path / "names", document, bytes(binary)))
     assert skin.rig.names is not None and skin.rig.names[0] == "world_0" and skin.rig.names[3] == "target_0_3"
     build_model(skin.rig)  # compiles: no name clashes with the world body or the handles' targets
+
+
+def _ibm_accessor(document: dict[str, Any], binary: bytearray) -> np.ndarray:
+    index = document["skins"][0]["inverseBindMatrices"]
+    return accessor_bytes(document, binary, index, np.float32)
+
+
+def test_a_skeleton_under_a_scaled_turned_parent_with_two_primitives_skins_as_gltf_says(tmp_path: Path) -> None:
+    """Mixamo's layout: the skeleton under a non-joint 'Armature' node turned and scaled by 0.01, the inverse bind
+    matrices scaled to match, the mesh in two primitives; rest and every animation frame against glTF's rule."""
+    from kinrig.io.bundle import load_bundle
+    from kinrig.io.gltf import glb_bytes, gltf_document
+    from kinrig.io.paths import default_bundle
+
+    rig = load_bundle(default_bundle())
+    rng = np.random.default_rng(5)
+    times = np.arange(6) / 10.0
+    euler = np.radians(rig.rest_euler_deg) + rng.uniform(-0.6, 0.6, (6, rig.num_joints, 3))
+    travel = rig.rest_translations[rig.root] + rng.uniform(-0.2, 0.2, (6, 3))
+    document, raw_binary = gltf_document(rig, times=times, euler=euler, root=travel)
+    binary = bytearray(raw_binary)
+    n = rig.num_joints
+    armature = np.eye(4)
+    turn = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # 90° about y
+    armature[:3, :3] = 0.01 * turn
+    armature[:3, 3] = [0.3, 0.0, -0.2]
+    ibm = _ibm_accessor(document, binary).reshape(n, 4, 4).transpose(0, 2, 1).astype(np.float64)
+    scaled = (ibm @ np.linalg.inv(armature)).transpose(0, 2, 1).reshape(n, 16)
+    _ibm_accessor(document, binary)[:] = scaled.astype(np.float32)
+    top = document["scenes"][0]["nodes"]
+    document["nodes"].append(
+        {"name": "Armature", "children": [rig.root], "rotation": [0.0, 0.7071067811865476, 0.0, 0.7071067811865476]}
+    )
+    document["nodes"][-1]["scale"] = [0.01, 0.01, 0.01]
+    document["nodes"][-1]["translation"] = [0.3, 0.0, -0.2]
+    document["scenes"][0]["nodes"] = [top[0], len(document["nodes"]) - 1]
+    primitive = document["meshes"][0]["primitives"][0]
+    faces = document["accessors"][primitive["indices"]]
+    half = faces["count"] // 6 * 3
+    second = dict(faces, count=faces["count"] - half, byteOffset=half * (2 if faces["componentType"] == 5123 else 4))
+    document["accessors"][primitive["indices"]] = dict(faces, count=half)
+    document["accessors"].append(second)
+    document["meshes"][0]["primitives"].append(dict(primitive, indices=len(document["accessors"]) - 1))
+    path = tmp_path / "armature.glb"
+    path.write_bytes(glb_bytes(document, bytes(binary)))
+
+    skin = read_skin(path)
+    raw = Raw(path)
+    size = skin.rig.size()
+    assert skin.rig.vertices.shape[0] == 2 * rig.vertices.shape[0]  # each primitive's vertices
+    kinrig = KinrigSkin(skin.rig)
+    rest = rest_pose(skin)
+    assert np.abs(kinrig.positions(rest.euler_deg, rest.root) - gltf_rule(raw, None)).max() <= 1e-6 * size
+    _, _, pose = read_animation(skin)
+    assert pose.stretch < 1e-6 * size
+    for k, t in enumerate(animation_times(raw)):
+        error = np.abs(kinrig.positions(pose.euler_deg[k], pose.root[k]) - gltf_rule(raw, float(t))).max()
+        assert error <= 1e-6 * size, (k, error / size)
