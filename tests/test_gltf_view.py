@@ -45,12 +45,12 @@ def test_a_gltf_character_renders_its_imported_clip(tmp_path: Path) -> None:
     env = dict(os.environ, MUJOCO_GL="egl")
     for args in (
         ["import-clip", str(path), "-o", str(clip)],
-        ["render", str(path), "--clip", str(clip), "-o", str(frames)],
+        ["render", "--clip", str(clip), "-o", str(frames)],
     ):
         run = subprocess.run([sys.executable, "-m", "kinrig", *args], env=env, capture_output=True, text=True)
         assert run.returncode == 0, run.stderr
     shots = sorted(frames.glob("*.jpg"))
-    assert len(shots) == 30  # 1.96 s at 15 fps
+    assert len(shots) == 30  # 1.96 s at 15 fps, of the character the clip names
     first, middle = (np.asarray(Image.open(shots[k]).convert("RGB"), dtype=np.int32) for k in (0, 15))
     assert skin_pixels(first).sum() > 5000 and skin_pixels(middle).sum() > 5000
     assert (skin_pixels(first) != skin_pixels(middle)).sum() > 500  # the legs have moved

@@ -41,7 +41,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "character",
         nargs="?",
         type=Path,
-        help="skin.config (or its folder), a skinned CHARACTER.glb/.gltf or a MODEL.xml (default: bundled)",
+        help="skin.config (or its folder), a skinned CHARACTER.glb/.gltf or a MODEL.xml "
+        "(default: the clip's character, else the bundled one)",
     )
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--script", type=Path, help="animation script (TOML)")
@@ -78,14 +79,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from kinrig.io.clip import ClipRecorder, read_clip
+    from kinrig.io.clip import ClipRecorder, clip_character, read_clip
     from kinrig.render.offscreen import render_animation, render_clip
     from kinrig.scene.character import load_character
     from kinrig.scene.script import demo_script, limb_lengths, load_script
 
     if not (args.script or args.demo or args.clip):
         raise KinrigError("give --script FILE.toml, --demo or --clip CLIP")
-    character = load_character(args.character or default_bundle(), handles=args.handles, limits=args.limits)
+    named = clip_character(args.clip) if args.clip is not None and args.character is None else None
+    source = args.character or named or default_bundle()  # as view and export: the clip's character
+    character = load_character(source, handles=args.handles, limits=args.limits)
     options = dict(
         skinning=args.skinning,
         side_by_side=args.side_by_side,
