@@ -87,3 +87,21 @@ def test_export_of_an_imported_character_writes_it_back(name: str, tmp_path: Pat
     np.testing.assert_allclose(second.weights.dense(), first.weights.dense(), atol=1e-6)
     for report in validate(out, tmp_path / "back.gltf"):
         assert (report["errors"], report["warnings"]) == (0, 0), report["messages"]
+
+
+def test_a_character_lying_flat_in_gltfs_world_goes_back_as_it_lay(tmp_path: Path) -> None:
+    """RiggedSimple without its root node's z-up turn lies along z (thinnest along y): shown and exported in
+    glTF's own y-up frame all the same, not stood up by the shape rule bundles need."""
+    import json
+
+    document = json.loads(shared("RiggedSimple").read_text())
+    del document["nodes"][0]["matrix"]
+    path = tmp_path / "lying.gltf"
+    path.write_text(json.dumps(document))
+    out = tmp_path / "back.glb"
+    assert main(["export", str(path), "-o", str(out)]) == 0
+    first, second = read_skin(path).rig, read_skin(out).rig
+    extent = np.ptp(first.vertices, axis=0)
+    assert extent[1] <= extent.min()  # flat along y, as bundles are that lie down
+    np.testing.assert_allclose(second.vertices, first.vertices, atol=1e-6 * first.size())
+    np.testing.assert_allclose(second.global_transforms(), first.global_transforms(), atol=1e-6 * first.size())

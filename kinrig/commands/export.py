@@ -91,18 +91,19 @@ def read_pose(path: Path, rig: Rig) -> FloatArray:
     return values.reshape(n, 3)
 
 
-def export_turn(rig: Rig) -> FloatArray:
-    """G: the turn a character is exported with, as the viewer stands it, then to glTF's y-up (docs/formats.md)."""
+def export_turn(rig: Rig, source: str | Path) -> FloatArray:
+    """G: the turn a character is exported with, as the viewer stands it, then to glTF's y-up (docs/formats.md):
+    I for a glTF character (already y-up)."""
     from kinrig.io.gltf import Z_UP_TO_Y_UP
-    from kinrig.scene.stage import upright_turn
+    from kinrig.scene.character import character_turn
 
-    return Z_UP_TO_Y_UP @ upright_turn(rig.vertices)[0]
+    return Z_UP_TO_Y_UP @ character_turn(rig, source)[0]
 
 
 def run(args: argparse.Namespace) -> int:
     from kinrig.io.bvh_export import bvh_text
     from kinrig.io.clip import clip_character, read_clip
-    from kinrig.io.gltf import gltf_document, write_gltf
+    from kinrig.io.gltf import Z_UP_TO_Y_UP, gltf_document, write_gltf
     from kinrig.io.paths import default_bundle
     from kinrig.scene.character import load_character
 
@@ -114,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
     source = args.character or named or default_bundle()
     character = load_character(source, limits=args.limits)
     rig = character.rig
-    turn = export_turn(rig)
+    turn = Z_UP_TO_Y_UP @ character.turn
     clip = read_clip(args.clip, character.model) if args.clip is not None else None
     pose = np.radians(read_pose(args.pose, rig)) if args.pose is not None else np.radians(rig.rest_euler_deg)
     name = Path(character.source).parent.name or "kinrig"

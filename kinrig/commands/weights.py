@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
             from kinrig.commands.export import export_turn
             from kinrig.io.gltf import gltf_document, write_gltf
 
-            write_gltf(args.output, *gltf_document(replace(rig, weights=weights), turn=export_turn(rig)))
+            write_gltf(args.output, *gltf_document(replace(rig, weights=weights), turn=export_turn(rig, config)))
         else:
             write_weights(args.output, weights)
     except OSError as err:

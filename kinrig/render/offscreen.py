@@ -34,7 +34,7 @@ from kinrig.scene.character import Character
 from kinrig.scene.display import SkeletonStyle, SkinDisplay, default_camera
 from kinrig.scene.script import FPS, MAX_FRAMES, Script
 from kinrig.scene.session import Frame, Session
-from kinrig.scene.stage import show_vertex_targets, upright_turn
+from kinrig.scene.stage import show_vertex_targets
 
 WIDTH, HEIGHT = 800, 600
 FRAME_NAME = "{:03d}.jpg"
@@ -380,7 +380,7 @@ def render_clip(
     model = character.model
     session = Session(character, skinning=skinning)
     data = session.new_data()
-    up = upright_turn(character.rig.vertices)[0]
+    up = character.turn
     root = model.body_pos.copy()  # apply() moves the root body; put it back afterwards
     track = clip_track(clip, up, root[root_body(model)], character.size(), camera)
     shifts = np.zeros((frames, 3))

@@ -32,10 +32,12 @@ from kinrig.core.mjcf import build_spec
 from kinrig.core.naming import RigIndex
 from kinrig.core.pose import reset_to_rest
 from kinrig.core.rig import Rig
-from kinrig.io.rigs import load_rig
+from kinrig.io.rigs import is_gltf, load_rig
 from kinrig.scene.display import mesh_world_vertices
 from kinrig.scene.handles import HandleChoice, parse_handles
 from kinrig.scene.stage import (
+    UP_MATRIX,
+    UP_QUAT,
     add_backdrop,
     add_display_skin,
     add_vertex_targets,
@@ -61,6 +63,8 @@ class Character:
     source: Path
     vertices: FloatArray
     vertex_handles: list[int] = field(default_factory=list)
+    #: the turn Q the model is shown with (:func:`character_turn`)
+    turn: FloatArray = field(default_factory=lambda: np.eye(3))
 
     @property
     def handles(self) -> list[int]:
@@ -97,8 +101,14 @@ def rig_from_model(model: mujoco.MjModel) -> Rig:
     )
 
 
+def character_turn(rig: Rig, source: str | Path) -> tuple[FloatArray, FloatArray]:
+    """(matrix, quaternion) of the turn Q that shows the character upright: a glTF's world is y-up by the format's
+    definition (Q = +90° about x, whatever its shape); any other by :func:`~kinrig.scene.stage.upright_turn`."""
+    return (UP_MATRIX, UP_QUAT) if is_gltf(source) else upright_turn(rig.vertices)
+
+
 def _staged(spec: mujoco.MjSpec, rig: Rig, source: Path, vertex_handles: list[int]) -> Character:
-    turn, quat = upright_turn(rig.vertices)
+    turn, quat = character_turn(rig, source)
     stand_upright(spec, turn, quat)
     vertices = rig.vertices @ turn.T
     add_backdrop(spec)
@@ -106,7 +116,7 @@ def _staged(spec: mujoco.MjSpec, rig: Rig, source: Path, vertex_handles: list[in
     add_vertex_targets(spec, VERTEX_TARGET_RADIUS * rig.size(), vertices.mean(axis=0))
     centre_targets(spec)
     model = spec.compile()
-    return Character(model, rig, RigIndex.from_model(model), source, vertices, vertex_handles)
+    return Character(model, rig, RigIndex.from_model(model), source, vertices, vertex_handles, turn)
 
 
 def load_character(

@@ -44,7 +44,6 @@ from kinrig.core.errors import KinrigError
 from kinrig.scene.character import Character
 from kinrig.scene.display import SkeletonStyle, SkinDisplay, copy_camera, default_camera
 from kinrig.scene.session import Frame, Session
-from kinrig.scene.stage import upright_turn
 from kinrig.viewer.editing import Editor, read_pick
 from kinrig.viewer.hud import banner, overlay
 from kinrig.viewer.keys import KEYS
@@ -152,7 +151,7 @@ class InteractiveViewer:
             return None
         if options.from_puppet is not None:
             raise KinrigError("--clip and --from-puppet exclude each other (one source of poses)")
-        up = upright_turn(self.character.rig.vertices)[0]
+        up = self.character.turn
         return Playback(options.clip, self.model, up, self.character.size(), options.camera)
 
     # --- keys and signals (called on the viewer's thread / signal handler: only queue work) ---
