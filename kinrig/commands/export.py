@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from kinrig.commands import add_limits_argument
 from kinrig.core.arrays import FloatArray
 from kinrig.core.errors import InputError, KinrigError
 from kinrig.core.rig import Rig
@@ -30,7 +31,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=textwrap.fill(
             "Write the character as glTF 2.0 (binary .glb, or .gltf with the buffer embedded): the skinned "
-            "mesh (positions, normals, triangles, the 4 largest skinning weights per vertex), one node per rig "
+            "mesh (positions, normals, triangles, the 4 largest skinning weights per vertex, or 8 in two sets when a "
+            "vertex has more than 4), one node per rig "
             "joint with its rest local transform (joint orient x rest Euler), inverse bind matrices, and with "
             "--clip one animation (each joint's rotation and the root's translation at the clip's frames). "
             "glTF is y-up: z-up characters are turned (-90 degrees about x) as kinrig's viewer stands them. "
@@ -49,8 +51,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "character",
         nargs="?",
         type=Path,
-        help="skin.config (or its folder), a MODEL.xml, or a robot's MJCF (glTF of its rigid parts, one node per "
-        "body) (default: the clip's character, else the bundled one)",
+        help="skin.config (or its folder), a skinned CHARACTER.glb/.gltf, a MODEL.xml, or a robot's MJCF (glTF of "
+        "its rigid parts, one node per body) (default: the clip's character, else the bundled one)",
     )
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--clip", type=Path, help="clip to export as the animation (kinrig's clip CSV)")
@@ -65,6 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         required=True,
         help="OUT.glb, OUT.gltf or OUT.bvh (repeat -o for several)",
     )
+    add_limits_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -93,6 +96,15 @@ def read_pose(path: Path, rig: Rig) -> FloatArray:
     return values.reshape(n, 3)
 
 
+def export_turn(rig: Rig, source: str | Path) -> FloatArray:
+    """G: the turn a character is exported with, as the viewer stands it, then to glTF's y-up (docs/formats.md):
+    I for a glTF character (already y-up)."""
+    from kinrig.io.gltf import Z_UP_TO_Y_UP
+    from kinrig.scene.character import character_turn
+
+    return Z_UP_TO_Y_UP @ character_turn(rig, source)[0]
+
+
 def run(args: argparse.Namespace) -> int:
     from kinrig.io.bvh_export import bvh_text
     from kinrig.io.clip import clip_character, read_clip
@@ -100,7 +112,6 @@ def run(args: argparse.Namespace) -> int:
     from kinrig.io.paths import default_bundle
     from kinrig.scene.character import load_scene
     from kinrig.scene.robot import RobotScene
-    from kinrig.scene.stage import upright_turn
 
     outputs: list[Path] = args.output
     for output in outputs:
@@ -108,11 +119,11 @@ def run(args: argparse.Namespace) -> int:
             raise KinrigError(f"-o {output}: the file must end in {', '.join(FORMATS)}")
     named = clip_character(args.clip) if args.clip is not None and args.character is None else None
     source = args.character or named or default_bundle()
-    character = load_scene(source)
+    character = load_scene(source, limits=args.limits)
     if isinstance(character, RobotScene):
         return _export_robot(args, character)
     rig = character.rig
-    turn = Z_UP_TO_Y_UP @ upright_turn(rig.vertices)[0]
+    turn = Z_UP_TO_Y_UP @ character.turn
     clip = read_clip(args.clip, character.model) if args.clip is not None else None
     pose = np.radians(read_pose(args.pose, rig)) if args.pose is not None else np.radians(rig.rest_euler_deg)
     name = Path(character.source).parent.name or "kinrig"

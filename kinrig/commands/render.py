@@ -9,6 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from kinrig.commands import add_limits_argument
 from kinrig.core.errors import KinrigError
 from kinrig.ik import METHODS as IK_METHODS
 from kinrig.io.paths import default_bundle
@@ -48,8 +49,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "character",
         nargs="?",
         type=Path,
-        help="skin.config (or its folder), a MODEL.xml, or a robot's MJCF (its own geoms; --clip or --demo) "
-        "(default: bundled)",
+        help="skin.config (or its folder), a skinned CHARACTER.glb/.gltf, a MODEL.xml, or a robot's MJCF (its own "
+        "geoms; --clip or --demo) (default: the clip's character, else the bundled one)",
     )
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--script", type=Path, help="animation script (TOML)")
@@ -83,6 +84,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--skeleton", action="store_true", help="draw the skeleton inside a translucent mesh")
     parser.add_argument("--mp4", type=Path, metavar="FILE", help="also encode the frames to FILE (needs ffmpeg)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_limits_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -96,14 +98,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, output: Path, mp4: Path | None) -> int:
-    from kinrig.io.clip import ClipRecorder, read_clip
+    from kinrig.io.clip import ClipRecorder, clip_character, read_clip
     from kinrig.render.offscreen import render_animation, render_clip
     from kinrig.scene.character import load_scene
     from kinrig.scene.script import demo_script, limb_lengths, load_script
 
     if not (args.script or args.demo or args.clip):
         raise KinrigError("give --script FILE.toml, --demo or --clip CLIP")
-    character = load_scene(args.character or default_bundle(), handles=args.handles)
+    named = clip_character(args.clip) if args.clip is not None and args.character is None else None
+    source = args.character or named or default_bundle()  # as view and export: the clip's character
+    character = load_scene(source, handles=args.handles, limits=args.limits)
     if isinstance(character, RobotScene):
         return _run_robot(args, character, output, mp4)
     options = dict(

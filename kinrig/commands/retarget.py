@@ -9,6 +9,7 @@ import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from kinrig.commands import add_limits_argument
 from kinrig.core.errors import KinrigError
 
 if TYPE_CHECKING:
@@ -82,9 +83,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "inputs",
         nargs="+",
         metavar="MOTION",
-        help="BVH file(s), folders of them or glob patterns, then the rig (skin.config, or a robot's MuJoCo model "
-        "ROBOT.xml) if the last argument is "
-        "no .bvh, folder or pattern (default rig: the bundled character)",
+        help="BVH file(s), folders of them or glob patterns, then the rig (skin.config, a skinned "
+        "CHARACTER.glb/.gltf, or a robot's MuJoCo model ROBOT.xml) if the last argument is no .bvh, folder or "
+        "pattern (default rig: the bundled character)",
     )
     parser.add_argument(
         "-o",
@@ -130,6 +131,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--jobs", type=int, metavar="N", help="datasets: retarget N clips at once in processes (default: the cores)"
     )
     parser.add_argument("--force", action="store_true", help="datasets: redo clips newer than their BVH file")
+    add_limits_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -166,6 +168,8 @@ def run(args: argparse.Namespace) -> int:
     robot = config is not None and config.suffix.lower() == ".xml"
     if args.handles and not robot:
         raise KinrigError("--handles: only for a robot model (ROBOT.xml); a bundle's handles are its *IKJointIDs")
+    if robot and args.limits is not None:
+        raise KinrigError("--limits: a robot's joint ranges are in its file")
     if robot and args.root_span is not None:
         raise KinrigError("--root-span: a robot's root is held in the capture's facing (docs/robots.md)")
     options = dataset.Options(
@@ -182,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
         contacts=not args.no_contacts,
         ground=args.ground,
         max_speed=max_speed,
+        limits=args.limits,
     )
     if not (len(motions) == 1 and not dataset.is_pattern(motions[0]) and not Path(motions[0]).is_dir()) or (
         args.output.is_dir()

@@ -9,6 +9,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from kinrig.commands import add_limits_argument
 from kinrig.core.errors import InputError, KinrigError
 from kinrig.core.mjcf import build_model
 from kinrig.core.pose import reset_to_rest
@@ -18,8 +19,8 @@ from kinrig.ik import IKSolver, VertexHandle
 from kinrig.ik.handles import Handle
 from kinrig.ik.steps import METHODS
 from kinrig.io.atomic import write_text_atomic
-from kinrig.io.bundle import load_bundle
 from kinrig.io.paths import default_bundle
+from kinrig.io.rigs import load_rig
 from kinrig.io.textfile import read_text
 
 TARGETS_FORMAT = """\
@@ -62,7 +63,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(
-        "config", nargs="?", type=Path, help="skin.config or a robot's ROBOT.xml (default: the bundled character)"
+        "config",
+        nargs="?",
+        type=Path,
+        help="skin.config, a skinned CHARACTER.glb/.gltf or a robot's ROBOT.xml (default: the bundled character)",
     )
     parser.add_argument("--targets", type=Path, required=True, metavar="FILE", help="targets file (format below)")
     parser.add_argument("-o", "--output", type=Path, help="file to write (default: print to stdout)")
@@ -91,6 +95,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="stiffness 1 on every joint (the course's step) instead of the bundle's / the default rule",
     )
+    add_limits_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -232,7 +237,7 @@ def run(args: argparse.Namespace) -> int:
         from kinrig.commands.solve_robot import run_robot
 
         return run_robot(args)
-    rig = load_bundle(args.config or default_bundle())
+    rig = load_rig(args.config or default_bundle(), args.limits)
     pinned = joint_ids(args.pin, rig, "--pin")
     marked = set(joint_ids(args.orient, rig, "--orient")) | set(rig.orient)
     handles, targets, orientations = read_targets(args.targets, rig)

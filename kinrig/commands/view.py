@@ -7,7 +7,7 @@ import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from kinrig.commands import puppet_config_argument
+from kinrig.commands import add_limits_argument, puppet_config_argument
 from kinrig.core.errors import KinrigError
 from kinrig.ik import METHODS as IK_METHODS
 from kinrig.io.paths import default_bundle
@@ -50,8 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "character",
         nargs="?",
         type=Path,
-        help="skin.config (or its folder), a MODEL.xml from 'kinrig convert', or a robot's MJCF (shown with its own "
-        "geoms, posed by --clip) (default: the bundled character)",
+        help="skin.config (or its folder), a skinned CHARACTER.glb/.gltf, a MODEL.xml from 'kinrig convert', or a "
+        "robot's MJCF (shown with its own geoms, posed by --clip) (default: the bundled character)",
     )
     parser.add_argument(
         "--handles",
@@ -97,6 +97,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--port", help="the puppet's serial port (default: the config's [bus] port)")
     parser.add_argument("--ui", action="store_true", help="show MuJoCo's side panels from the start (Tab toggles)")
     parser.add_argument("--quit-after", type=float, metavar="SECONDS", help=argparse.SUPPRESS)
+    add_limits_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -118,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
         from kinrig.io.clip import clip_character
 
         character_path = clip_character(args.clip)  # the character the clip was made for, if it still exists
-    character = load_scene(character_path or default_bundle(), handles=args.handles)
+    character = load_scene(character_path or default_bundle(), handles=args.handles, limits=args.limits)
     if isinstance(character, RobotScene):
         return _view_robot(args, character)
     options = ViewerOptions(

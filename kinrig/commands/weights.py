@@ -8,8 +8,9 @@ import warnings
 from pathlib import Path
 
 from kinrig.core.errors import BundleWarning, KinrigError
-from kinrig.io.bundle import load_bundle, write_weights
+from kinrig.io.bundle import write_weights
 from kinrig.io.paths import default_bundle
+from kinrig.io.rigs import is_gltf, load_rig
 from kinrig.skinning.weights import bone_heat_weights
 from kinrig.skinning.weights.heat import DEFAULT_HEAT
 
@@ -28,10 +29,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "neighbours through the diffusion. The result is "
         "written atomically in the course's format (vertex count, joint count, 'vertex joint weight' lines); "
         "the bundle's own weights, if any, are ignored. Name the output in skin.config's "
-        "*jointWeightsFilename to use it.",
+        "*jointWeightsFilename to use it. For a glTF character, -o OUT.glb (or .gltf) writes the character "
+        "itself with these weights (as 'kinrig export' writes it).",
     )
-    parser.add_argument("config", nargs="?", type=Path, help="skin.config (default: the bundled character)")
-    parser.add_argument("-o", "--output", type=Path, required=True, help="weights file to write")
+    parser.add_argument(
+        "config",
+        nargs="?",
+        type=Path,
+        help="skin.config or a skinned CHARACTER.glb/.gltf (default: the bundled character)",
+    )
+    parser.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        help="weights file to write, or OUT.glb/OUT.gltf: the character with its weights replaced",
+    )
     parser.add_argument(
         "--max-influences", type=int, default=4, metavar="K", help="joints per vertex at most (default: 4)"
     )
@@ -62,14 +75,22 @@ def run(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         # the bundle's own weights (missing, or renormalised) do not matter here: we replace them
         warnings.simplefilter("ignore", BundleWarning)
-        rig = load_bundle(config)
+        rig = load_rig(config)
     start = time.perf_counter()
     weights = bone_heat_weights(
         rig, args.max_influences, progress=not args.quiet, heat=args.heat, visibility=not args.no_visibility
     )
     elapsed = time.perf_counter() - start
     try:
-        write_weights(args.output, weights)
+        if is_gltf(args.output):  # the character itself, its weights replaced
+            from dataclasses import replace
+
+            from kinrig.commands.export import export_turn
+            from kinrig.io.gltf import gltf_document, write_gltf
+
+            write_gltf(args.output, *gltf_document(replace(rig, weights=weights), turn=export_turn(rig, config)))
+        else:
+            write_weights(args.output, weights)
     except OSError as err:
         raise KinrigError(f"{args.output}: cannot write the weights file: {err.strerror or err}") from None
     print(

@@ -46,10 +46,10 @@ from kinrig.core.errors import InputError, KinrigError
 from kinrig.core.mjcf import build_model
 from kinrig.core.rig import Rig
 from kinrig.io.atomic import atomic_open
-from kinrig.io.bundle import load_bundle
 from kinrig.io.bvh import read_bvh
 from kinrig.io.paths import default_bundle
 from kinrig.io.progress import bar
+from kinrig.io.rigs import load_rig
 from kinrig.io.robot_rig import RobotRig, load_robot_rig
 from kinrig.retarget import Retargeted, frame_range, ik_model, retarget
 from kinrig.retarget.mapping import parse_map
@@ -80,6 +80,7 @@ class Options:
     contacts: bool = True
     ground: float | None = None
     max_speed: float | dict[str, float] | None = None  # deg/s, for the report's speed excess
+    limits: Path | None = None  # a joint info file for the rig (a glTF has none of its own)
 
     @property
     def rig_path(self) -> Path:
@@ -99,7 +100,7 @@ class Worker:
             self.robot = load_robot_rig(options.rig_path, handles, shapes=False)  # the meshes only slow IK down
             self.model = self.ik = self.robot.model
             return
-        self.rig: Rig = load_bundle(options.rig_path)
+        self.rig: Rig = load_rig(options.rig_path, options.limits)
         self.model = build_model(self.rig, mesh=False)
         self.ik = ik_model(self.rig, options.root_span)
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from kinrig.core.errors import InputError, KinrigError
-from kinrig.core.names import LIMB_ENDS, find_part, parse_name
+from kinrig.core.names import LIMB_END_OF, LIMB_ENDS, find_part, parse_body_name, parse_name
 from kinrig.core.rig import Rig
 from kinrig.io.bvh import Motion
 from kinrig.retarget.skeleton import Skeleton, skeleton_of
@@ -131,6 +131,12 @@ def map_handles(
 
 def _by_name(skeleton: Skeleton, motion: Motion, joint: int) -> int | None:
     part, side, _ = skeleton.parts[joint]
+    if (
+        part is None and skeleton.names
+    ):  # a skin's or robot's name (``leg_joint_R_5``): its limb's end when it ends a chain
+        part, side, _ = parse_body_name(skeleton.names[joint])
+        if part is not None and joint not in skeleton.parents:
+            part = LIMB_END_OF.get(part, part)
     return None if part is None else find_part(motion.names, part, side)
 
 

@@ -1,6 +1,7 @@
 """Load what the viewer and the renderer show: a compiled model, its rig and skinning weights.
 
-Input is a bundle (``skin.config`` or its folder) or a MODEL.xml written by ``kinrig convert``;
+Input is a bundle (``skin.config`` or its folder), a skinned glTF character (``.glb``/``.gltf``, read by
+:func:`kinrig.io.rigs.load_rig`: weights and handles of its own) or a MODEL.xml written by ``kinrig convert``;
 :func:`load_scene` also takes a robot's MJCF (:mod:`~kinrig.scene.robot`): the one place that tells them apart.
 
 - A bundle is built with :func:`kinrig.core.mjcf.build_spec`; joint handles (``--handles``,
@@ -32,11 +33,13 @@ from kinrig.core.mjcf import build_spec
 from kinrig.core.naming import JOINTS_TEXT, RigIndex
 from kinrig.core.pose import reset_to_rest
 from kinrig.core.rig import Rig
-from kinrig.io.bundle import load_bundle
+from kinrig.io.rigs import is_gltf, load_rig
 from kinrig.scene.display import mesh_world_vertices
 from kinrig.scene.handles import HandleChoice, parse_handles
 from kinrig.scene.robot import RobotScene, load_robot_scene
 from kinrig.scene.stage import (
+    UP_MATRIX,
+    UP_QUAT,
     add_backdrop,
     add_display_skin,
     add_vertex_targets,
@@ -62,6 +65,8 @@ class Character:
     source: Path
     vertices: FloatArray
     vertex_handles: list[int] = field(default_factory=list)
+    #: the turn Q the model is shown with (:func:`character_turn`)
+    turn: FloatArray = field(default_factory=lambda: np.eye(3))
 
     @property
     def handles(self) -> list[int]:
@@ -98,8 +103,14 @@ def rig_from_model(model: mujoco.MjModel) -> Rig:
     )
 
 
+def character_turn(rig: Rig, source: str | Path) -> tuple[FloatArray, FloatArray]:
+    """(matrix, quaternion) of the turn Q that shows the character upright: a glTF's world is y-up by the format's
+    definition (Q = +90° about x, whatever its shape); any other by :func:`~kinrig.scene.stage.upright_turn`."""
+    return (UP_MATRIX, UP_QUAT) if is_gltf(source) else upright_turn(rig.vertices)
+
+
 def _staged(spec: mujoco.MjSpec, rig: Rig, source: Path, vertex_handles: list[int]) -> Character:
-    turn, quat = upright_turn(rig.vertices)
+    turn, quat = character_turn(rig, source)
     stand_upright(spec, turn, quat)
     vertices = rig.vertices @ turn.T
     add_backdrop(spec)
@@ -107,16 +118,22 @@ def _staged(spec: mujoco.MjSpec, rig: Rig, source: Path, vertex_handles: list[in
     add_vertex_targets(spec, VERTEX_TARGET_RADIUS * rig.size(), vertices.mean(axis=0))
     centre_targets(spec)
     model = spec.compile()
-    return Character(model, rig, RigIndex.from_model(model), source, vertices, vertex_handles)
+    return Character(model, rig, RigIndex.from_model(model), source, vertices, vertex_handles, turn)
 
 
 def load_character(
-    path: str | Path, handles: HandleChoice | list[int] | str | None = None, verbose: bool = True
+    path: str | Path,
+    handles: HandleChoice | list[int] | str | None = None,
+    verbose: bool = True,
+    limits: str | Path | None = None,
 ) -> Character:
-    """The character in ``path`` (a skin.config, its folder, or a MODEL.xml), weights included; ``handles``
-    as :func:`~kinrig.scene.handles.parse_handles` reads them (a string), parsed, or joint ids."""
+    """The character in ``path`` (a skin.config, its folder, a .glb/.gltf, or a MODEL.xml), weights included;
+    ``handles`` as :func:`~kinrig.scene.handles.parse_handles` reads them (a string), parsed, or joint ids;
+    ``limits`` a joint info file (:func:`kinrig.io.rigs.load_rig`; not for a MODEL.xml, whose limits are built in)."""
     path = Path(path)
     if path.suffix.lower() == ".xml":
+        if limits is not None:
+            raise KinrigError(f"--limits needs a skin.config or a glTF: the limits of {path.name} are built in")
         if not path.exists():
             raise KinrigError(f"{path}: model file not found")
         try:
@@ -135,7 +152,7 @@ def load_character(
     config = path / "skin.config" if path.is_dir() else path
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", BundleWarning)  # a missing weights file: we make weights below
-        rig = load_bundle(config)
+        rig = load_rig(config, limits)
     choice = _choice(handles, rig)
     if choice.joints:
         rig.handles = list(choice.joints)
@@ -161,15 +178,20 @@ def is_robot_file(path: str | Path) -> bool:
 
 
 def load_scene(
-    path: str | Path, handles: HandleChoice | list[int] | str | None = None, verbose: bool = True
+    path: str | Path,
+    handles: HandleChoice | list[int] | str | None = None,
+    verbose: bool = True,
+    limits: str | Path | None = None,
 ) -> Character | RobotScene:
     """What ``view``, ``render`` and ``export`` show: a robot MJCF (:func:`is_robot_file`) as a
     :class:`~kinrig.scene.robot.RobotScene`, anything else as :func:`load_character` loads it."""
     if is_robot_file(path):
         if handles is not None:
             raise KinrigError(f"{path}: --handles is not supported on a robot model here")
+        if limits is not None:
+            raise KinrigError(f"{path}: --limits is for a skin.config or a glTF; a robot's ranges are in its file")
         return load_robot_scene(path)
-    return load_character(path, handles, verbose)
+    return load_character(path, handles, verbose, limits)
 
 
 def _choice(handles: HandleChoice | list[int] | str | None, rig: Rig) -> HandleChoice:
