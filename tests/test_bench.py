@@ -166,3 +166,33 @@ def test_the_gltf_section_measures_each_shared_character_and_reports_it(tmp_path
     report = bench("report", "gltf", "--out", str(doc), "--load", saved(tmp_path, "gltf", result))
     assert report.returncode == 0, report.stderr
     assert "| RiggedSimple |" in blocks(doc.read_text())["gltf"]
+
+
+def test_the_gmr_section_skips_without_a_checkout_and_prepares_gmrs_human_frames(tmp_path: Path) -> None:
+    run = bench("gmr", "--json", "--gmr", str(tmp_path))  # a folder without GMR in it
+    assert run.returncode == 0 and json.loads(run.stdout) == {}, run.stderr
+    walk = ROOT.parent / "shared" / "data" / "motion" / "cmu_12_01_walk.bvh"
+    if not walk.is_file():
+        pytest.skip("the shared CMU walk is not here")
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        from bench.gmr import HEIGHT_M, LAFAN_FROM_CMU, gmr_frames
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    from kinrig.io.bvh import read_bvh
+
+    motion = read_bvh(walk)
+    gmr_frames(motion, tmp_path / "frames.npz")
+    frames = np.load(tmp_path / "frames.npz")
+    names = list(frames["names"])
+    assert set(LAFAN_FROM_CMU) | {"LeftFootMod", "RightFootMod"} == set(names)
+    positions, quats = frames["positions"], frames["quats"]
+    assert positions.shape == (motion.num_frames, len(names), 3) and quats.shape == (motion.num_frames, len(names), 4)
+    assert np.allclose(np.linalg.norm(quats, axis=2), 1.0)
+    hips, foot = positions[:, names.index("Hips")], positions[:, names.index("LeftFootMod")]
+    assert (hips[:, 2] - foot[:, 2]).min() > 0.5  # z up, metres: the hips a leg above the foot
+    assert 0.4 < np.median(hips[:, 2] - foot[:, 2]) / HEIGHT_M < 0.5  # a person's hips above the ankle
+    travel = np.linalg.norm(hips[-1, :2] - hips[0, :2])
+    assert 2.0 < travel < 8.0  # the walk's metres, horizontal
