@@ -2,13 +2,14 @@
 # Debian/Ubuntu packages kinrig needs: Python with venv (Debian 12 and Ubuntu 23.04+ refuse pip installs into
 # the system Python, PEP 668, so kinrig goes into a virtual environment, and `python3 -m venv` needs
 # python3-venv), offscreen GL for rendering (always); with --test also Xvfb, xdotool and ImageMagick for the
-# viewer tests, and the Khronos glTF Validator (node; npm ci --prefix tools/gltf) for the export tests.
+# viewer tests, the Khronos glTF Validator (node; npm ci --prefix tools/gltf) and Blender (its own glTF importer,
+# with the system numpy it runs on) for the export tests.
 # Uses sudo when not root. Safe to run again.
 set -eu
 here="$(dirname "$0")"
 packages="python3 python3-venv libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 libosmesa6 ffmpeg"
 if [ "${1:-}" = "--test" ]; then
-  packages="$packages xvfb xdotool imagemagick x11-utils libglx-mesa0 libxcursor1 libxi6 libxinerama1 libxrandr2 libxxf86vm1"
+  packages="$packages xvfb xdotool imagemagick x11-utils libglx-mesa0 libxcursor1 libxi6 libxinerama1 libxrandr2 libxxf86vm1 blender python3-numpy"
   command -v node >/dev/null 2>&1 || packages="$packages nodejs npm"
 fi
 validator() {
