@@ -186,15 +186,18 @@ def test_contacts_keep_the_tracking_and_the_smoothness(walk_results: tuple[Retar
 
 
 #: measured on the shared captures with contacts (skate ratio, floating % L, penetration % L, jitter ratio): the
-#: cmu_131 dialect's clips and the pybvh fixture do not meet every goal yet (the IK leaves targets out of reach
-#: and jumps where the capture does not: their jitter is 10-60x the capture's with and without contacts)
+#: cmu_131 dialect's clips and the pybvh fixture do not meet every goal yet (docs/clips.md: their captures are ~7x
+#: smoother than the walk's, so the IK's own residual shows in the ratio; the legs and the head reach full
+#: extension, where hundreds of frames stop short of the target)
 NOT_YET = {
-    "131_01.bvh": "skate 0.18x, floating 1.8 %, penetration 17 %, jitter 15x",
-    "131_02.bvh": "skate 0.31x, floating 2.3 %, penetration 1.6 %, jitter 47x",
-    "131_03.bvh": "skate 0.32x, floating 2.3 %, penetration 3.0 %, jitter 17x",
+    # frames 370-400: the capture kneels on its left knee (root at 54 % of its standing height); the critter's foot
+    # goes 17 % of a leg through the floor
+    "131_01.bvh": "floating 1.5 %, penetration 17 % (the kneel), jitter 2.9x",
+    "131_02.bvh": "floating 2.2 %, jitter 11x",
+    "131_03.bvh": "skate 0.26x, floating 2.3 %, penetration 3.0 %, jitter 4.6x",
     # 75 frames at 30 fps; where its forearm turns 103 deg in a frame the per-frame joint-change cap drags the held
     # foot for 3 frames
-    "pybvh_example.bvh": "skate 1.8x, floating 1.0 %, jitter 12x",
+    "pybvh_example.bvh": "skate 1.9x, floating 1.1 %, jitter 12x",
 }
 SHARED = sorted(MOTION.glob("**/*.bvh")) if MOTION.exists() else []
 
@@ -207,6 +210,19 @@ def test_goals_on_every_shared_capture(critter: Rig, path: Path, request: pytest
     metrics = retarget(critter, read_bvh(path)).metrics()
     failed = {key: round(metrics[key], 4) for key, goal in GOALS.items() if not metrics[key] <= goal}
     assert not failed
+
+
+@needs_motion
+def test_a_smooth_capture_is_not_shaken_by_frames_the_ik_leaves_unfinished(critter: Rig) -> None:
+    """CMU 131_01 (another converter's dialect) is ~7x smoother than the walk (its handles' mean third difference
+    3e-4 leg lengths against 2e-3), and its legs and head reach full extension, where the IK converges slowly.
+    A frame stopped at the step cap short of its target catches up in the next: a shake. With 5 steps a frame the
+    hands, always within reach, shook at 11-13x the capture's; with enough steps every handle stays within 3x."""
+    metrics = retarget(critter, read_bvh(MOTION / "cmu_131" / "131_01.bvh")).metrics()
+    handles = [key.removeprefix("jitter.") for key in metrics if key.startswith("jitter.")]
+    ratios = {h: metrics[f"jitter.{h}"] / metrics[f"capture_jitter.{h}"] for h in handles}
+    assert ratios and max(ratios.values()) <= 3.0, ratios
+    assert metrics["skate_ratio"] <= GOALS["skate_ratio"]
 
 
 @needs_motion

@@ -30,7 +30,7 @@ from kinrig.ik import IKSolver
 
 #: defaults of the IK per frame: tolerance in character sizes, steps per frame, posture weight
 TOL_SCALE = 1e-3
-MAX_ITERS = 5
+MAX_ITERS = 20  # not 5: a frame stopped short at the cap catches up in the next, a shake (docs/clips.md)
 POSTURE = 0.1
 #: the root's Euler angles stay within this many degrees of rest in the capture's facing frame
 ROOT_SPAN_DEG = 15.0
