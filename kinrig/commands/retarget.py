@@ -21,8 +21,8 @@ name, HANDLE=- drops one. Rigs without joint names need it, e.g. the course arma
 
 method: the BVH's up axis and facing are turned onto the character's, it is scaled by the ratio of leg
 lengths (root height above the feet; BVH first frame, character rest pose), and each handle's target moves
-along its BVH joint's scaled path relative to the root, the capture's median pose placed on the
-character's rest pose. IK is solved frame by frame, warm-started, with joint limits and a posture term,
+along its BVH joint's scaled path relative to the root, the capture's median upright pose placed on
+the character's rest pose. IK is solved frame by frame, warm-started, with joint limits and a posture term,
 the pelvis held within --root-span of rest and turned with the capture's facing; no joint angle changes
 by more than 20 deg between frames except where the capture itself jumps. The root's travel becomes the
 clip's root_tx/ty/tz columns (not with --in-place).

@@ -14,14 +14,19 @@ heights (extent along up).
 **Targets.** With d_h(t) = b_h(t) − b_root(t) (BVH world positions, the handle's joint minus the root),
 e_h(t) = S·A·d_h(t), and H(t) the turn by ψ(t) about up::
 
-    target_h(t) = c_root + e_h(t) + H(t)·o_h,    o_h = (c_h − c_root) − median_t H(t)ᵀ e_h(t)
+    target_h(t) = c_root + e_h(t) + H(t)·o_h,    o_h = (c_h − c_root) − median_{t ∈ U} H(t)ᵀ e_h(t)
 
 (c the character's rest positions): the handles move along the scaled BVH paths relative to the root, and
-the capture's median pose lands on the character's rest pose, so different proportions (a critter's short
-legs, an A-pose against a T-pose) do not put targets out of reach. The offset o_h turns with the capture's
-facing. IK solves the targets with the facing taken out, H(t)ᵀ(target − c_root) + c_root, and the turn
-H(t) is then put into the root joint's rotation: the character turns as the capture does, and the posture
-term (a pull towards the rest pose) acts in the capture's facing instead of against a turn.
+the capture's median upright pose lands on the character's rest pose, so different proportions (a critter's
+short legs, an A-pose against a T-pose) do not put targets out of reach. U, the upright frames: those whose
+lean λ(t) (the angle between up and the mean of the trunk's joints, spine to head top, minus the root) is within
+``UPRIGHT_SPAN_DEG`` of the clip's smallest (all frames when no trunk joint is known by name). A capture
+that leans through most of a clip (CMU 131_02: a median lean of 24°) would otherwise put its leaning pose on
+the upright rest pose, and every upright frame's head target above the character's straight spine, out of
+reach; a walk leans within a few degrees, so U is every frame and this is the plain median. The offset o_h
+turns with the capture's facing. IK solves the targets with the facing taken out, H(t)ᵀ(target − c_root) +
+c_root, and the turn H(t) is then put into the root joint's rotation: the character turns as the capture does,
+and the posture term (a pull towards the rest pose) acts in the capture's facing instead of against a turn.
 
 **Root travel** S·A·(b_root(t) − b_root(0)), its vertical part taken from the median height instead (so
 feet in stance stay at the rest pose's height), becomes the clip's root translation.
@@ -41,6 +46,10 @@ from kinrig.core.rotations import axis_angle_matrix
 Parts = list[tuple[str | None, str | None]]
 #: parts not used for the up axis (legs are the "lower" set, the hips sit between)
 _MIDDLE_PARTS = frozenset({"hips", "thigh"})
+#: the upright frames lean at most this many degrees more than the clip's most upright frame (module docstring)
+UPRIGHT_SPAN_DEG = 10.0
+#: the trunk's parts, whose lean tells the upright frames
+_TRUNK_PARTS = frozenset({"spine", "chest", "neck", "head", "head_top"})
 
 
 def snap_axis(vector: FloatArray) -> FloatArray:
@@ -58,6 +67,18 @@ def up_axis(positions: FloatArray, parts: Parts) -> FloatArray | None:
     if not lower or not upper:
         return None
     return snap_axis(positions[upper].mean(axis=0) - positions[lower].mean(axis=0))
+
+
+def upright_frames(positions: FloatArray, parts: Parts, up: FloatArray) -> np.ndarray:
+    """(F,) bool: the frames U of (F, J, 3) ``positions`` (root joint 0) whose lean is within UPRIGHT_SPAN_DEG of
+    the smallest (module docstring); every frame when no trunk joint is named."""
+    joints = [j for j, (part, _) in enumerate(parts) if part in _TRUNK_PARTS]
+    if not joints:
+        return np.ones(len(positions), dtype=bool)
+    trunk = positions[:, joints].mean(axis=1) - positions[:, 0]
+    length = np.linalg.norm(trunk, axis=1)
+    lean = np.degrees(np.arccos(np.clip(trunk @ up / np.maximum(length, 1e-300), -1.0, 1.0)))
+    return np.asarray(lean <= lean.min() + UPRIGHT_SPAN_DEG)
 
 
 def left_vectors(positions: FloatArray, parts: Parts) -> FloatArray | None:
@@ -86,14 +107,16 @@ def frame_of(up: FloatArray, left: FloatArray) -> FloatArray:
 
 @dataclass
 class Alignment:
-    """BVH → character: ``rotation`` A (3×3), ``scale`` S, the character's ``up`` and ``forward``, and the
-    capture's facing ``heading`` ψ(t) (F,) in radians about up, relative to its mean facing."""
+    """BVH → character: ``rotation`` A (3×3), ``scale`` S, the character's ``up`` and ``forward``, the
+    capture's facing ``heading`` ψ(t) (F,) in radians about up, relative to its mean facing, and its upright
+    frames U ``upright`` (F,) bool (None: every frame)."""
 
     rotation: FloatArray
     scale: float
     up: FloatArray
     forward: FloatArray
     heading: FloatArray
+    upright: np.ndarray | None = None
 
     def turns(self) -> FloatArray:
         """(F, 3, 3): H(t), the turn by ψ(t) about the character's up (Rodrigues)."""
@@ -134,7 +157,8 @@ def align(
     heading = np.unwrap(np.arctan2(turned @ character[:, 1], turned @ character[:, 0]))
     if scale is None:
         scale = _scale(bvh_positions[0], bvh_up, bvh_parts, rest, up, pairs, root)
-    return Alignment(rotation, float(scale), up, character[:, 0], heading)
+    upright = upright_frames(bvh_positions, bvh_parts, bvh_up)
+    return Alignment(rotation, float(scale), up, character[:, 0], heading, upright)
 
 
 def _scale(
@@ -170,13 +194,14 @@ def handle_targets(
     root: int,
 ) -> FloatArray:
     """(F, k, 3) targets of the handles (rig joint ``joints[h]`` follows BVH joint ``sources[h]``) with the
-    capture's facing taken out: c_root + H(t)ᵀ e_h(t) + o_h. Turned by H(t) about c_root they are the
-    world targets of the module docstring; :func:`kinrig.retarget.solve.turn_root` puts that turn into the
-    solved poses' root."""
+    capture's facing taken out: c_root + H(t)ᵀ e_h(t) + o_h (o_h from the upright frames). Turned by H(t) about
+    c_root they are the world targets of the module docstring; :func:`kinrig.retarget.solve.turn_root` puts
+    that turn into the solved poses' root."""
     relative = bvh_positions[:, sources] - bvh_positions[:, :1]  # (F, k, 3)
     scaled = alignment.scale * relative @ alignment.rotation.T
     local = turn_points(alignment.turns(), scaled, inverse=True)  # Hᵀ e
-    offsets = rest[joints] - rest[root] - np.median(local, axis=0)
+    reference = local if alignment.upright is None or alignment.upright.all() else local[alignment.upright]
+    offsets = rest[joints] - rest[root] - np.median(reference, axis=0)
     return rest[root] + local + offsets
 
 

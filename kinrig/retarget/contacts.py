@@ -36,7 +36,7 @@ Three passes around the per-frame IK of :mod:`kinrig.retarget.solve`, each over 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
@@ -64,7 +64,7 @@ SETTLE_TOLERANCE, SETTLE_MARGIN = 1e-4, 1.2
 def smooth_facing(alignment: Alignment, fps: float, sigma_s: float = FACING_SIGMA_S) -> Alignment:
     """``alignment`` with its facing ψ(t) smoothed (module docstring, pass 1)."""
     heading = gaussian_filter1d(alignment.heading, sigma_s * fps, mode="nearest")
-    return Alignment(alignment.rotation, alignment.scale, alignment.up, alignment.forward, heading)
+    return replace(alignment, heading=heading)
 
 
 def quintic(x: FloatArray) -> FloatArray:
