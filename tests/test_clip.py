@@ -79,6 +79,7 @@ def test_a_hinge_may_be_named_by_its_own_name(model: mujoco.MjModel, tmp_path: P
         ("# c\nt,joint_99_z\n0,1\n", "joint_99_z", 2),
         ("t,joint_17_z,joint_17_z\n0,1,1\n", "appears twice", 1),
         ("t,root_tx,joint_17_z\n0,1,1\n", "root travel needs", 1),
+        ("t,root_rx,root_rz,joint_17_z\n0,1,1,1\n", "orientation needs all of root_rx, root_ry, root_rz", 1),
         ("t,joint_17_z\n0,abc\n", "'abc' is not a number", 2),
         ("t,joint_17_z\n0,nan\n", "joint_17_z must be finite", 2),
         ("t,joint_17_z\n0,1\n1,inf\n", "must be finite", 3),

@@ -20,8 +20,9 @@ from kinrig.io.robot import load_robot
 from kinrig.io.robot_rig import RobotRig, load_robot_rig
 from kinrig.retarget import Retargeted, place
 from kinrig.retarget.align import turn_points
-from kinrig.retarget.robot import RobotTargets, clip_dofs, retarget_robot, robot_targets
+from kinrig.retarget.robot import RobotTargets, clip_dofs, free_root_address, retarget_robot, robot_targets
 from kinrig.retarget.solve import JUMP_DEG, MAX_CHANGE_DEG, capture_turns
+from kinrig.scene.robot import load_robot_scene
 
 ROBOTS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "robots"
 OP3 = ROBOTS / "op3" / "op3.xml"
@@ -313,3 +314,31 @@ def test_after_the_captures_calibration_pose_the_robot_settles_at_once(
     _, _, result = solved
     assert result.quality.capture_jumps == 1
     assert result.quality.capped == 0
+
+
+def test_the_clip_turns_the_root_as_the_solved_poses_do(
+    solved: tuple[str, RobotRig, Retargeted], tmp_path: Path
+) -> None:
+    """The clip carries the free root's orientation (``root_rx/ry/rz``): read back and posed as render, view and
+    export pose it, every frame's root quaternion and every body's position are the solved pose's."""
+    name, rig, result = solved
+    path = tmp_path / "walk.csv"
+    result.clip(rig.model, MAPPINGS[name][0]).write(path)
+    scene = load_robot_scene(MAPPINGS[name][0])
+    clip = read_clip(path, scene.model)
+    assert clip.root_euler is not None
+    poses = scene.poses(clip)
+    address = free_root_address(rig.model)
+    solved_quats = result.qpos[:, address + 3 : address + 7]
+    dots = np.abs(np.sum(poses[:, address + 3 : address + 7] * solved_quats, axis=1))
+    assert np.degrees(2 * np.arccos(np.minimum(dots, 1.0))).max() < 1e-5  # the 1e-6° of the written angles
+    heading = np.degrees(np.ptp(result.alignment.heading))
+    assert heading > 5.0, f"{name}: the walk turns by {heading:.1f}° only"  # the root does turn
+    mine, theirs = mujoco.MjData(scene.model), mujoco.MjData(rig.model)
+    for k in range(0, clip.num_frames, 25):
+        mine.qpos[:] = poses[k]
+        theirs.qpos[:] = result.qpos[k]
+        mujoco.mj_kinematics(scene.model, mine)
+        mujoco.mj_kinematics(rig.model, theirs)
+        nbody = rig.robot.model.nbody
+        np.testing.assert_allclose(mine.xpos[:nbody], theirs.xpos[:nbody], atol=1e-6 * scene.size())

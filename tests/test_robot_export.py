@@ -12,12 +12,16 @@ from typing import Any
 import mujoco
 import numpy as np
 import pytest
+from test_bvh import WALK
 from test_export import accessor, load_gltf, quat_matrix, validate
 
 from kinrig.cli import main
+from kinrig.io.bvh import read_bvh
 from kinrig.io.clip import Clip, clip_from_poses
 from kinrig.io.gltf import Z_UP_TO_Y_UP
 from kinrig.io.gltf_robot import geom_mesh, primitive_mesh
+from kinrig.io.robot_rig import load_robot_rig
+from kinrig.retarget.robot import retarget_robot
 from kinrig.scene.robot import RobotScene, demo_clip, drawn_geoms, load_robot_scene
 
 ROBOTS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "robots"
@@ -251,3 +255,31 @@ def test_blender_imports_the_robot_and_plays_its_animation(tmp_path: Path) -> No
     for b, name in enumerate(bodies, 1):
         np.testing.assert_allclose(at[first, name], data.xpos[b], atol=1e-5 * scene.size())
     assert np.linalg.norm(at[last, bodies[0]] - at[first, bodies[0]]) > 0.1 * scene.size()
+
+
+@needs_robots
+@pytest.mark.skipif(not WALK.exists(), reason="the shared CMU walk is not present")
+def test_the_exported_walk_turns_the_root_as_the_retarget_solved_it(tmp_path: Path) -> None:
+    """The CMU walk retargeted onto OP3, then exported: the root node's rotation at each key is MuJoCo's
+    ``xquat`` of the root in the solved pose (the heading the capture turns by), within 1e-6."""
+    rig = load_robot_rig(PATHS["op3"], shapes=False)
+    result = retarget_robot(rig, read_bvh(WALK), fps=15.0)
+    clip_path, glb = tmp_path / "walk.csv", tmp_path / "walk.glb"
+    result.clip(rig.model, PATHS["op3"]).write(clip_path)
+    assert main(["export", str(PATHS["op3"]), "--clip", str(clip_path), "-o", str(glb)]) == 0
+    for report in validate(glb):
+        assert report["errors"] == 0 and report["warnings"] == 0, report["messages"]
+    gltf, blob = load_gltf(glb)
+    root = rig.robot.root_body
+    (channel,) = [c for c in gltf.animations[0].channels if c.target.node == root and c.target.path == "rotation"]
+    keys = accessor(gltf, blob, gltf.animations[0].samplers[channel.sampler].output)  # (T, 4) x, y, z, w
+    data = mujoco.MjData(rig.model)
+    assert len(keys) == len(result.qpos)
+    for key, qpos in zip(keys, result.qpos, strict=True):
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(rig.model, data)
+        expected = data.xquat[root][[1, 2, 3, 0]]
+        sign = 1.0 if np.dot(key, expected) >= 0 else -1.0
+        np.testing.assert_allclose(sign * key, expected, atol=1e-6)
+    turned = np.degrees(np.ptp(result.alignment.heading))
+    assert turned > 5.0  # the walk's heading does change: the posture's orientation would not pass

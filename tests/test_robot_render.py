@@ -3,6 +3,7 @@ posed by a clip of its own joints; the staging (floor, light, fallback geoms) an
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 from pathlib import Path
@@ -13,6 +14,7 @@ import pytest
 from PIL import Image
 
 from kinrig.cli import main
+from kinrig.core.rotations import quat_multiply
 from kinrig.io.clip import Clip, clip_from_poses, read_clip
 from kinrig.render.offscreen import Offscreen, render_robot_clip
 from kinrig.scene.character import is_robot_file, load_scene
@@ -191,3 +193,26 @@ def test_a_broken_robot_file_is_one_line_and_nothing_is_written(
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and str(path) in err[0], err
         assert not out.exists()
+
+
+def test_render_turns_the_free_root_as_the_clip_says(tmp_path: Path) -> None:
+    """A clip whose ``root_rx/ry/rz`` turn OP3 by 90° about up: the frame shows the turned robot, and nothing
+    where only the unturned one would be."""
+    scene = load_robot_scene(PATHS["op3"])
+    address = scene.free_address
+    assert address is not None
+    quarter = np.array([math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)])
+    turned = quat_multiply(quarter, scene.robot.posture[address + 3 : address + 7])
+    clip = clip_from_poses(scene.model, [0.0], scene.robot.posture[None], dofs=[], fps=15.0, root_quats=turned[None])
+    clip.write(tmp_path / "turn.csv")
+    assert "root_rz" in (tmp_path / "turn.csv").read_text()
+    argv = ["render", str(PATHS["op3"]), "--clip", str(tmp_path / "turn.csv"), "-o", str(tmp_path / "f")]
+    assert main([*argv, "--no-progress"]) == 0
+    frame = np.asarray(Image.open(tmp_path / "f" / "000.jpg"), dtype=np.int16)
+    changed = np.abs(frame - empty_frame(scene, tmp_path / "empty")).max(axis=2) > THRESHOLD
+    (pose,) = scene.poses(read_clip(tmp_path / "turn.csv", scene.model))
+    shown, unturned = robot_pixels(scene, pose), robot_pixels(scene, scene.robot.posture)
+    assert changed[shown].mean() > 0.6
+    only_unturned = unturned & ~shown
+    assert only_unturned.sum() > 0.01 * only_unturned.size  # the turn changes the silhouette
+    assert changed[only_unturned].mean() < 0.1

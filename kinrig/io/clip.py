@@ -13,9 +13,13 @@ Columns: ``t`` first (seconds, strictly increasing), then any DOFs of the model,
 ``joint_<i>_<axis>`` (rig joint i's Euler angle about that axis) or a hinge's own name, in **degrees**,
 the same angle as the model's qpos (the rest pose is the bundle's rest Euler angles, not zero). DOFs without a
 column stay at rest. Optional ``root_tx, root_ty, root_tz``: the root joint's translation (model units, the
-bundle's own frame: it replaces the root's rest translation), for clips that move the whole character. Between
-rows poses are interpolated linearly (Euler angles and translation). ``kinrig puppet --play`` reads the same
-files.
+bundle's own frame: it replaces the root's rest translation), for clips that move the whole character.
+Optional ``root_rx, root_ry, root_rz`` (a robot's clip): the orientation of a **free root joint** in the world, as
+Euler angles in degrees in rotate order xyz, R = R_z(rz) · R_y(ry) · R_x(rx) (x acts first;
+:func:`~kinrig.core.rotations.euler_matrix`), written continuous from row to row (unwrapped, so rz may pass
+±180°); a model without a free root ignores them, a clip without them keeps the posture's orientation. A
+bundle's root turns through its own ``joint_0_*`` columns. Between rows poses are interpolated linearly (Euler
+angles and translation). ``kinrig puppet --play`` reads the same files.
 
 The ``character`` line names the bundle the clip was made for: ``critter`` for the bundled character, any other
 by the path it was given by (relative: to the folder the command ran in); :func:`clip_character` finds it again
@@ -40,13 +44,16 @@ from kinrig.core.arrays import FloatArray, IntArray
 from kinrig.core.errors import InputError, KinrigError
 from kinrig.core.naming import RigIndex, dof_hinge, dof_name
 from kinrig.core.pose import rest_qpos
-from kinrig.core.rotations import AXES
+from kinrig.core.rotations import AXES, euler_angles, euler_to_quat, quat_to_matrix
 from kinrig.io.atomic import write_text_atomic
 from kinrig.io.paths import character_name, named_character
 from kinrig.io.textfile import is_number, read_text
 
 FORMAT_LINE = "kinrig clip 1"
 ROOT_COLUMNS = ("root_tx", "root_ty", "root_tz")
+#: A free root's orientation, Euler degrees in :data:`ROOT_ORDER` (module docstring).
+ROOT_ROTATION_COLUMNS = ("root_rx", "root_ry", "root_rz")
+ROOT_ORDER = "xyz"
 #: Angles may leave a joint's range by this much (degrees): the rounding of a written clip (1e-6°).
 LIMIT_SLACK_DEG = 1e-5
 _ANGLE_DIGITS = 6  # decimals of the degrees written: 1e-6° moves a 1 m limb's tip by 2e-8 m
@@ -58,7 +65,8 @@ class Clip:
     """A clip bound to one model: ``qpos[k]`` is the whole qpos at ``times[k]`` (DOFs without a column at rest).
 
     ``dofs`` are the column names the clip drives and ``addresses`` their qpos addresses; ``root`` (T, 3) is
-    the root joint's translation in the bundle's frame, or None; ``metadata`` the free comment lines.
+    the root joint's translation in the bundle's frame, or None; ``root_euler`` (T, 3) a free root's orientation
+    (radians, :data:`ROOT_ORDER`, continuous over time), or None; ``metadata`` the free comment lines.
     """
 
     times: FloatArray  # (T,) seconds, strictly increasing
@@ -69,6 +77,7 @@ class Clip:
     character: str | None = None
     fps: float | None = None
     metadata: tuple[str, ...] = field(default=())
+    root_euler: FloatArray | None = None  # (T, 3) radians
 
     @property
     def num_frames(self) -> int:
@@ -85,6 +94,14 @@ class Clip:
     def root_at(self, t: float) -> FloatArray | None:
         """The root translation at time ``t`` (None if the clip has no root columns)."""
         return None if self.root is None else _interpolate(self.times, self.root, np.array([t]))[0]
+
+    def root_euler_at(self, t: float) -> FloatArray | None:
+        """The free root's Euler angles (radians) at time ``t`` (None if the clip has no rotation columns)."""
+        return None if self.root_euler is None else _interpolate(self.times, self.root_euler, np.array([t]))[0]
+
+    def root_quats(self) -> FloatArray | None:
+        """(T, 4) the free root's orientation (w, x, y, z) at each frame, None without rotation columns."""
+        return None if self.root_euler is None else euler_to_quat(self.root_euler, ROOT_ORDER)
 
     def apply(
         self, data: mujoco.MjData, k: int, model: mujoco.MjModel | None = None, up: FloatArray | None = None
@@ -116,7 +133,9 @@ class Clip:
         if count == self.num_frames and np.abs(times - self.times).max() <= 2e-6:
             return replace(self, times=times, fps=float(fps))  # on that grid already (up to the 1e-6 s rounding)
         root = None if self.root is None else _interpolate(self.times, self.root, times)
-        return replace(self, times=times, qpos=_interpolate(self.times, self.qpos, times), root=root, fps=float(fps))
+        euler = None if self.root_euler is None else _interpolate(self.times, self.root_euler, times)
+        qpos = _interpolate(self.times, self.qpos, times)
+        return replace(self, times=times, qpos=qpos, root=root, root_euler=euler, fps=float(fps))
 
     def degrees(self) -> FloatArray:
         """(T, D) the DOF columns in degrees, as written."""
@@ -130,13 +149,21 @@ class Clip:
         if self.fps is not None:
             lines.append(f"# fps: {self.fps:g}")
         lines += [f"# {line}" if line else "#" for line in self.metadata]
-        columns = ["t", *(ROOT_COLUMNS if self.root is not None else ()), *self.dofs]
+        columns = [
+            "t",
+            *(ROOT_COLUMNS if self.root is not None else ()),
+            *(ROOT_ROTATION_COLUMNS if self.root_euler is not None else ()),
+            *self.dofs,
+        ]
         lines.append(",".join(columns))
         values = [self.times[:, None]]
         formats = ["%.6f"]
         if self.root is not None:
             values.append(self.root)
             formats += ["%.9g"] * 3
+        if self.root_euler is not None:
+            values.append(np.degrees(self.root_euler))
+            formats += [f"%.{_ANGLE_DIGITS}f"] * 3
         values.append(self.degrees())
         formats += [f"%.{_ANGLE_DIGITS}f"] * len(self.dofs)
         table = np.hstack(values)
@@ -182,10 +209,12 @@ def clip_from_poses(
     character: str | Path | None = None,
     fps: float | None = None,
     metadata: Sequence[str] = (),
+    root_quats: FloatArray | None = None,
 ) -> Clip:
     """A clip of whole qpos rows (T, nq) at ``times``; ``dofs`` the columns to write (default every rig DOF);
     ``character`` the bundle's path as the user gave it (the header names it by
-    :func:`~kinrig.io.paths.character_name`)."""
+    :func:`~kinrig.io.paths.character_name`); ``root_quats`` (T, 4) a free root's orientation (w, x, y, z), kept
+    as continuous Euler angles (:func:`root_euler_angles`)."""
     times = np.asarray(times, dtype=np.float64)
     qpos = np.array(qpos, dtype=np.float64, ndmin=2)
     if times.ndim != 1 or times.size == 0 or qpos.shape != (times.size, model.nq):
@@ -202,6 +231,7 @@ def clip_from_poses(
         addresses = np.array([model.jnt_qposadr[dof_hinge(model, d, index)] for d in names], dtype=np.int64)
     if root is not None:
         root = np.array(root, dtype=np.float64).reshape(times.size, 3)
+    euler = None if root_quats is None else root_euler_angles(np.reshape(root_quats, (times.size, 4)))
     return Clip(
         times,
         qpos,
@@ -211,7 +241,31 @@ def clip_from_poses(
         None if character is None else character_name(character),
         fps,
         _checked_metadata(metadata),
+        euler,
     )
+
+
+def root_euler_angles(quats: FloatArray) -> FloatArray:
+    """(T, 3) Euler angles (radians, :data:`ROOT_ORDER`) of the orientations ``quats`` (T, 4), continuous over
+    time: each angle unwrapped (no step of more than π between rows), and where the middle angle passes ±90°
+    the other solution (α + π, π − β, γ + π) taken when it is the nearer to the previous row, so that linear
+    interpolation between rows turns the short way."""
+    angles = euler_angles(quat_to_matrix(np.asarray(quats, dtype=np.float64)), ROOT_ORDER)
+    middle = AXES.index(ROOT_ORDER[1])
+    for k in range(1, len(angles)):
+        previous = angles[k - 1]
+        other = angles[k] + np.pi
+        other[middle] = np.pi - angles[k][middle]
+        candidates = [angles[k], other]
+        steps = [np.abs(_wrap(c - previous)).sum() for c in candidates]
+        chosen = candidates[int(np.argmin(steps))]
+        angles[k] = previous + _wrap(chosen - previous)
+    return angles
+
+
+def _wrap(angles: FloatArray) -> FloatArray:
+    """Angles wrapped into [−π, π)."""
+    return np.asarray((angles + np.pi) % (2 * np.pi) - np.pi)
 
 
 class ClipRecorder:
@@ -289,11 +343,15 @@ def read_clip(path: str | Path, model: mujoco.MjModel) -> Clip:
         if name in seen:
             raise InputError(path, f"column {name!r} appears twice", header_line)
         seen.add(name)
-    root_given = [c for c in ROOT_COLUMNS if c in seen]
-    if root_given and len(root_given) != 3:
-        raise InputError(path, f"root travel needs all of {', '.join(ROOT_COLUMNS)}", header_line)
-    root_cols = [names.index(c) for c in ROOT_COLUMNS] if root_given else []
-    dof_cols = [i for i, n in enumerate(names) if i > 0 and n not in ROOT_COLUMNS]
+    root_cols: list[int] = []
+    euler_cols: list[int] = []
+    for group, what in ((ROOT_COLUMNS, "root travel"), (ROOT_ROTATION_COLUMNS, "the root's orientation")):
+        given = [c for c in group if c in seen]
+        if given and len(given) != 3:
+            raise InputError(path, f"{what} needs all of {', '.join(group)}", header_line)
+        if given:
+            (root_cols if group is ROOT_COLUMNS else euler_cols).extend(names.index(c) for c in group)
+    dof_cols = [i for i, n in enumerate(names) if i > 0 and n not in (*ROOT_COLUMNS, *ROOT_ROTATION_COLUMNS)]
     dofs = [names[i] for i in dof_cols]
     index = _index_or_none(model)
     try:
@@ -333,7 +391,8 @@ def read_clip(path: str | Path, model: mujoco.MjModel) -> Clip:
     qpos = np.tile(rest_qpos(model), (len(rows), 1))
     qpos[:, addresses] = np.radians(table[:, dof_cols])
     root = table[:, root_cols].copy() if root_cols else None
-    return Clip(table[:, 0].copy(), qpos, tuple(dofs), addresses, root, character, fps, tuple(metadata))
+    euler = np.radians(table[:, euler_cols]) if euler_cols else None
+    return Clip(table[:, 0].copy(), qpos, tuple(dofs), addresses, root, character, fps, tuple(metadata), euler)
 
 
 def clip_character(path: str | Path) -> Path | None:

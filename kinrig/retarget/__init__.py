@@ -94,6 +94,7 @@ class Retargeted:
     origin: FloatArray  # the character's root at rest
     dofs: list[str] | None = None  # the clip's columns (None: every rig DOF)
     artifacts: Artifacts | None = None  # feet, limits, speeds, jitter (kinrig.retarget.artifacts)
+    root_quats: FloatArray | None = None  # (T, 4) a robot's free root orientation, for the clip (w, x, y, z)
 
     def metrics(self) -> dict[str, float]:
         """The artifact report as one flat ``{name: float}`` (names: :mod:`kinrig.retarget.artifacts`)."""
@@ -128,6 +129,7 @@ class Retargeted:
             character=character,
             fps=self.fps,
             metadata=header,
+            root_quats=self.root_quats,
         )
 
 

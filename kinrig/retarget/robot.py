@@ -206,6 +206,9 @@ def retarget_robot(
     result = placed.result(motion, frames, model, qpos, errors, converged, capped, in_place, clip_dofs(rig.robot))
     if result.root is not None:
         result.root -= drop
+    if rig.robot.root_joint is not None:  # the heading is in the free root's quaternion: the clip carries it
+        address = free_root_address(model)
+        result.root_quats = qpos[:, address + 3 : address + 7].copy()
     for limb in placed.limbs:  # the hands and feet placed from their limbs' roots
         result.mapping[limb.handle] += (
             f" (from {skeleton.names[limb.shoulder]} <- {motion.names[limb.source_shoulder]}, "

@@ -19,9 +19,10 @@ at them from the front at azimuth :data:`ROBOT_AZIMUTH`, framing the box of thei
 
 Clips (:mod:`kinrig.io.clip`) name the robot's hinges by their own names. A pose of a clip is the robot's
 posture (:attr:`~kinrig.io.robot.Robot.posture`) with the clip's DOFs written in; root columns
-(``root_tx, root_ty, root_tz``) are the free root joint's position (world frame, model units; ignored for a fixed
-base); its orientation stays the posture's. :func:`demo_clip` is the robot's demo motion (``render --demo``):
-every hinge a sinusoid inside its range,
+(``root_tx, root_ty, root_tz``) are the free root joint's position (world frame, model units) and
+``root_rx, root_ry, root_rz`` its orientation (:mod:`kinrig.io.clip`: Euler degrees, R = R_z R_y R_x), both
+ignored for a fixed base; without the rotation columns the orientation stays the posture's.
+:func:`demo_clip` is the robot's demo motion (``render --demo``): every hinge a sinusoid inside its range,
 
     q_j(t) = c_j + A_j sin(2π t / P + 2π j / n),   A_j = min(A, 0.45 (hi_j − lo_j)),
     c_j = clamp(p_j, lo_j + A_j, hi_j − A_j),
@@ -40,7 +41,8 @@ import numpy as np
 
 from kinrig.core.arrays import FloatArray, IntArray
 from kinrig.core.mjcf import OFFSCREEN_SIZE
-from kinrig.io.clip import Clip, clip_from_poses
+from kinrig.core.rotations import euler_to_quat
+from kinrig.io.clip import ROOT_ORDER, Clip, clip_from_poses
 from kinrig.io.robot import Robot, compile_robot, describe
 from kinrig.scene.display import default_camera
 from kinrig.scene.stage import add_backdrop
@@ -115,17 +117,24 @@ class RobotScene:
         qpos = np.tile(self.robot.posture, (clip.num_frames, 1))
         qpos[:, clip.addresses] = clip.qpos[:, clip.addresses]
         address = self.free_address
-        if clip.root is not None and address is not None:
-            qpos[:, address : address + 3] = clip.root
+        if address is not None:
+            if clip.root is not None:
+                qpos[:, address : address + 3] = clip.root
+            quats = clip.root_quats()
+            if quats is not None:
+                qpos[:, address + 3 : address + 7] = quats
         return qpos
 
     def pose_at(self, clip: Clip, t: float) -> FloatArray:
         """(nq,) the qpos at clip time ``t``, interpolated between frames (clamped to the clip)."""
         qpos = np.array(self.robot.posture)
         qpos[clip.addresses] = clip.at(t)[clip.addresses]
-        root, address = clip.root_at(t), self.free_address
-        if root is not None and address is not None:
-            qpos[address : address + 3] = root
+        root, euler, address = clip.root_at(t), clip.root_euler_at(t), self.free_address
+        if address is not None:
+            if root is not None:
+                qpos[address : address + 3] = root
+            if euler is not None:
+                qpos[address + 3 : address + 7] = euler_to_quat(euler, ROOT_ORDER)
         return qpos
 
 
