@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 from PIL import Image
+from test_bvh import WALK
 
 from kinrig.cli import main
 from kinrig.core.rotations import quat_multiply
@@ -216,3 +217,34 @@ def test_render_turns_the_free_root_as_the_clip_says(tmp_path: Path) -> None:
     only_unturned = unturned & ~shown
     assert only_unturned.sum() > 0.01 * only_unturned.size  # the turn changes the silhouette
     assert changed[only_unturned].mean() < 0.1
+
+
+def figure_pixels(frame: np.ndarray) -> np.ndarray:
+    """(height, width) bool: the stick figure's blue (:class:`kinrig.render.offscreen.StickFigure`)."""
+    frame = frame.astype(np.int16)
+    return (frame[..., 2] > 150) & (frame[..., 2] - frame[..., 0] > 80)
+
+
+@pytest.mark.skipif(not WALK.exists(), reason="the shared CMU walk is not present")
+def test_render_draws_the_capture_beside_a_retargeted_robot(tmp_path: Path) -> None:
+    """``render ROBOT.xml --clip WALK.csv --side-by-side-source WALK.bvh``: the capture's skeleton stands to the
+    robot's right on screen in every frame, both in frame, and moves with the capture."""
+    clip = tmp_path / "walk.csv"
+    op3 = str(PATHS["op3"])
+    assert main(["retarget", str(WALK), op3, "-o", str(clip), "--frames", "0:240", "--quiet"]) == 0
+    argv = ["render", op3, "--clip", str(clip), "--no-progress", "--side-by-side-source", str(WALK)]
+    assert main([*argv, "-o", str(tmp_path / "f")]) == 0
+    frames = [np.asarray(Image.open(path)) for path in sorted((tmp_path / "f").glob("*.jpg"))]
+    assert len(frames) == 30
+    figures = []
+    for frame in frames:
+        figure = figure_pixels(frame)
+        assert figure.mean() > 0.002
+        rows, cols = np.flatnonzero(figure.any(axis=1)), np.flatnonzero(figure.any(axis=0))
+        assert rows[0] > 5 and rows[-1] < frame.shape[0] - 6 and cols[-1] < frame.shape[1] - 6
+        assert cols[0] > frame.shape[1] / 2  # right of the centre: the robot is left of it
+        figures.append(figure)
+    assert (figures[0] ^ figures[-1]).sum() > 0.2 * figures[0].sum()  # the capture moves
+    plain = tmp_path / "plain"
+    assert main(["render", op3, "--clip", str(clip), "--no-progress", "-o", str(plain)]) == 0
+    assert figure_pixels(np.asarray(Image.open(plain / "000.jpg"))).mean() < 1e-4  # the robot has no such blue

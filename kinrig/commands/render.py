@@ -18,6 +18,10 @@ from kinrig.scene.session import Frame
 from kinrig.skinning import METHODS as SKINNING_METHODS
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from kinrig.core.arrays import FloatArray, IntArray
+    from kinrig.io.clip import Clip
     from kinrig.render.offscreen import RenderSummary
 
 
@@ -63,7 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--side-by-side-source",
         type=Path,
         metavar="MOTION.bvh",
-        help="with --clip from 'kinrig retarget': draw that BVH's skeleton beside the character, same frame",
+        help="with --clip from 'kinrig retarget': draw that BVH's skeleton beside the character (or robot), same frame",
     )
     parser.add_argument(
         "--camera",
@@ -121,11 +125,7 @@ def _run(args: argparse.Namespace, output: Path, mp4: Path | None) -> int:
         clip = read_clip(args.clip, character.model)
         beside = None
         if args.side_by_side_source:
-            from kinrig.io.bvh import read_bvh
-            from kinrig.retarget import SourceSkeleton
-
-            source = SourceSkeleton.from_clip(clip, read_bvh(args.side_by_side_source))
-            beside = (source.at, source.parents)
+            beside = _source(clip, args.side_by_side_source)
         summary = render_clip(character, clip, output, beside=beside, camera=args.camera, **options)
         print(
             f"wrote {summary.frames} frames {summary.size[0]}x{summary.size[1]} of {args.clip} to "
@@ -173,21 +173,35 @@ def _run_robot(args: argparse.Namespace, scene: RobotScene, output: Path, mp4: P
     for flag, given in (("--side-by-side", args.side_by_side), ("--skeleton", args.skeleton)):
         if given:
             raise KinrigError(f"{flag} needs a skinned character; {scene.source} is a robot")
-    if args.side_by_side_source:
-        raise KinrigError(f"--side-by-side-source needs a skinned character; {scene.source} is a robot")
+    if args.side_by_side_source and args.demo:
+        raise KinrigError("--side-by-side-source goes with --clip CLIP (a clip written by 'kinrig retarget')")
+    beside = None
     if args.demo:
         clip = demo_clip(scene)
         if args.clip:
             clip.write(args.clip)
     else:
         clip = read_clip(args.clip, scene.model)
-    summary = render_robot_clip(scene, clip, output, mp4=mp4, camera=args.camera, show_progress=not args.no_progress)
+        if args.side_by_side_source:
+            beside = _source(clip, args.side_by_side_source)
+    summary = render_robot_clip(
+        scene, clip, output, mp4=mp4, camera=args.camera, show_progress=not args.no_progress, beside=beside
+    )
     what = "the robot's demo" if args.demo else str(args.clip)
     print(
         f"wrote {summary.frames} frames {summary.size[0]}x{summary.size[1]} of {what} on {scene.source} to "
         f"{_written(args, summary)} in {summary.seconds:.1f} s"
     )
     return 0
+
+
+def _source(clip: Clip, bvh: Path) -> tuple[Callable[[float], FloatArray], IntArray]:
+    """(positions at clip time t, parents) of the capture ``clip`` was retargeted from (``--side-by-side-source``)."""
+    from kinrig.io.bvh import read_bvh
+    from kinrig.retarget import SourceSkeleton
+
+    source = SourceSkeleton.from_clip(clip, read_bvh(bvh))
+    return source.at, source.parents
 
 
 def _written(args: argparse.Namespace, summary: RenderSummary) -> str:

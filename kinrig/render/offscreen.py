@@ -283,24 +283,28 @@ def render_animation(
 
 class StickFigure:
     """Bones (capsules) and joints (spheres) of a skeleton given by positions over time, drawn beside a
-    character: turned upright like it and moved right by 1.2 times its width."""
+    character: turned upright like it and moved along ``side`` (a unit vector, world frame; default +x, a
+    character's right) by 1.2 times the width of ``points`` across it, w = Σ_i |e_i side_i| (e: the extent of
+    ``points``, the character at rest: a mesh's vertices, a robot's box corners)."""
 
     RGBA = np.array([0.15, 0.45, 0.9, 1.0], dtype=np.float32)
 
     def __init__(
         self,
         beside: tuple[Callable[[float], FloatArray], IntArray],
-        character: Character,
+        points: FloatArray,
         clip: Clip,
         up: FloatArray,
+        side: FloatArray | None = None,
     ) -> None:
         self.at, self.parents = beside
         self.up = up
-        extent = character.vertices.max(axis=0) - character.vertices.min(axis=0)
-        self.shift = np.array([1.2 * extent[0], 0.0, 0.0])
+        extent = points.max(axis=0) - points.min(axis=0)
+        direction = np.array([1.0, 0.0, 0.0]) if side is None else np.asarray(side, dtype=np.float64)
+        self.shift = 1.2 * float(np.abs(extent) @ np.abs(direction)) * direction
         self.radius = 0.012 * float(np.linalg.norm(extent))
         self.times = clip.times
-        self.vertices = character.vertices
+        self.vertices = points
 
     def points(self, t: float) -> FloatArray:
         return np.asarray(self.at(t) @ self.up.T + self.shift)
@@ -388,7 +392,7 @@ def render_clip(
     if track is not None:
         shifts = np.array([track.offset(float(t)) for t in frames_clip.times])
     renderer = FrameRenderer(character, side_by_side, skeleton, backend)
-    figure = None if beside is None else StickFigure(beside, character, frames_clip, up)
+    figure = None if beside is None else StickFigure(beside, character.vertices, frames_clip, up)
     if figure is not None:
         renderer.camera = default_camera(model, figure.fit_points(shifts), WIDTH / HEIGHT)
     lookat = renderer.camera.lookat.copy()
@@ -427,9 +431,12 @@ def render_robot_clip(
     show_progress: bool = True,
     backend: str | None = None,
     camera: str | None = None,
+    beside: tuple[Callable[[float], FloatArray], IntArray] | None = None,
 ) -> RenderSummary:
     """Render ``clip`` on a robot (:mod:`~kinrig.scene.robot`: its own geoms and meshes, no skin) resampled to
-    15 fps into ``directory``, as :func:`render_clip` renders a character; ``camera`` as there."""
+    15 fps into ``directory``, as :func:`render_clip` renders a character; ``camera`` and ``beside`` as there
+    (positions in the world frame; the figure stands to the robot's right on screen, along the camera's right
+    (sin a, −cos a, 0), a the camera's azimuth, and the camera frames both)."""
     frames_clip = clip.resample(FPS)
     frames = frames_clip.num_frames
     if frames > MAX_FRAMES:
@@ -446,6 +453,15 @@ def render_robot_clip(
     poses = scene.poses(frames_clip)
     view = scene.camera(WIDTH / HEIGHT)
     track = clip_track(clip, np.eye(3), scene.root_position(), scene.size(), camera)
+    figure = None
+    if beside is not None:
+        azimuth = np.radians(view.azimuth)
+        right = np.array([np.sin(azimuth), -np.cos(azimuth), 0.0])
+        figure = StickFigure(beside, scene.corners(), frames_clip, np.eye(3), right)
+        shifts = np.zeros((frames, 3))
+        if track is not None:
+            shifts = np.array([track.offset(float(t)) for t in frames_clip.times])
+        view = default_camera(model, figure.fit_points(shifts), WIDTH / HEIGHT, view.azimuth)
     lookat = view.lookat.copy()
     offscreen = Offscreen(model, WIDTH, HEIGHT, backend)
     offscreen.option = mujoco.MjvOption()  # MuJoCo's default geom groups (the robot's own), no sites
@@ -458,7 +474,8 @@ def render_robot_clip(
                 view.lookat[:] = lookat + track.offset(float(frames_clip.times[number]))
             data.qpos[:] = poses[number]
             mujoco.mj_kinematics(model, data)
-            offscreen.draw(data, view, viewport)
+            extra = None if figure is None else figure.drawer(float(frames_clip.times[number]))
+            offscreen.draw(data, view, viewport, extra=extra)
             save_image(offscreen.read(), directory / FRAME_NAME.format(number))
     finally:
         offscreen.close()
