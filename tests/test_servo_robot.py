@@ -15,12 +15,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import ROOT
+from test_bvh import WALK
 
 from kinrig.cli import main
 from kinrig.io.clip import read_clip
 from kinrig.io.robot import compile_robot, load_robot
 from kinrig.servo import EmulatedBus, load_puppet_config
 from kinrig.servo import models as m
+from kinrig.servo.config import PuppetConfig
 from kinrig.servo.worker import dof_addresses
 
 ROBOTS = ROOT.parent / "shared" / "data" / "robots"
@@ -210,6 +212,25 @@ def _op3_clip(path: Path, joints: list[str]) -> None:
     path.write_text("t," + ",".join(joints) + "\n" + "\n".join(rows) + "\n")
 
 
+def _goals_within_limits_and_speeds(
+    config: PuppetConfig, log: list[tuple[float, int, int, str]]
+) -> dict[int, list[int]]:
+    """Each servo's Goal Positions in the order the bus received them, checked: every one applied, inside the
+    servo's limits, and no faster than its max_speed from one cycle to the next."""
+    dt = 1.0 / config.bus.rate_hz
+    last: dict[int, int] = {}
+    goals: dict[int, list[int]] = {i: [] for i in config.ids}
+    for _, servo_id, tick, outcome in log:
+        servo = config.servo(servo_id)
+        low, high = servo.tick_limits
+        assert low <= tick <= high and outcome == "applied"
+        if servo_id in last:
+            assert abs(tick - last[servo_id]) <= servo.step_ticks(dt), (servo_id, last[servo_id], tick)
+        last[servo_id] = tick
+        goals[servo_id].append(tick)
+    return goals
+
+
 def test_a_clip_on_20_servos_plays_within_their_limits_and_speeds(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -230,18 +251,8 @@ def test_a_clip_on_20_servos_plays_within_their_limits_and_speeds(
         delays = {bus.emulator.value(i, m.RETURN_DELAY_TIME) for i in config.ids}
     assert done.returncode == 0, done.stderr
     assert "fitted" in done.stdout and "mirroring 20 servos" in done.stdout and "faults: none" in done.stdout
-    # every Goal Position the bus received: inside the limits, no faster than max_speed from one cycle to the next
+    goals = _goals_within_limits_and_speeds(config, log)
     dt = 1.0 / config.bus.rate_hz
-    last: dict[int, int] = {}
-    goals: dict[int, list[int]] = {i: [] for i in config.ids}
-    for _, servo_id, tick, outcome in log:
-        servo = config.servo(servo_id)
-        low, high = servo.tick_limits
-        assert low <= tick <= high and outcome == "applied"
-        if servo_id in last:
-            assert abs(tick - last[servo_id]) <= servo.step_ticks(dt), (servo_id, last[servo_id], tick)
-        last[servo_id] = tick
-        goals[servo_id].append(tick)
     # the servos followed the clip (its extremes reached; head_pan's cut at its limit) and end where it ends
     model = compile_robot(OP3)
     index, rest = dof_addresses(model, [s.dof for s in config.servos])
@@ -254,3 +265,36 @@ def test_a_clip_on_20_servos_plays_within_their_limits_and_speeds(
         assert abs(present[servo.id] - wanted[-1]) <= 1.5, (servo.label, present[servo.id], wanted[-1])
     assert max(goals[1]) == 4095  # head_pan was held at its limit, not sent past it
     assert delays == {0}  # the config's return_delay_us reached every servo (the factory value is 250: 500 µs)
+
+
+@pytest.mark.skipif(not WALK.exists(), reason="the shared CMU walk is not present")
+def test_the_retargeted_cmu_walk_plays_on_20_servos_within_their_limits_and_speeds(tmp_path: Path) -> None:
+    """``kinrig retarget`` of the CMU walk onto OP3 (2 s of it), then ``puppet init`` → the config's emulated
+    bus (what ``servo-sim --config`` serves) → ``puppet --play --fit``, through the real SDK on a pty: every goal
+    inside the limits and speeds, the servos follow the walk's joints and end where it ends."""
+    walk = tmp_path / "walk.csv"
+    assert main(["retarget", str(WALK), str(OP3), "-o", str(walk), "--frames", "120:360", "--quiet"]) == 0
+    _, output = _init(tmp_path, OP3)
+    config = load_puppet_config(output)
+    command = [sys.executable, "-m", "kinrig", "puppet", str(output), "--play", str(walk), "--fit"]
+    with EmulatedBus.for_config(config) as bus:
+        done = subprocess.run([*command, "--port", bus.port], capture_output=True, text=True, timeout=120, env=ENV)
+        log = list(bus.emulator.goal_log)
+        present = {i: bus.emulator.present(i) for i in config.ids}
+    assert done.returncode == 0, done.stderr
+    assert "mirroring 20 servos" in done.stdout and "faults: none" in done.stdout
+    goals = _goals_within_limits_and_speeds(config, log)
+    model = compile_robot(OP3)
+    index, rest = dof_addresses(model, [s.dof for s in config.servos])
+    clip = read_clip(walk, model)
+    moving = 0
+    for k, servo in enumerate(config.servos):
+        wanted = [servo.tick(float(a)) for a in clip.qpos[:, index[k]] - rest[k]]
+        slack = 3 * servo.step_ticks(1.0 / config.bus.rate_hz)
+        low, high = min(goals[servo.id]), max(goals[servo.id])
+        assert low <= min(wanted) + slack and high >= max(wanted) - slack  # the walk's extremes reached
+        start = servo.zero_offset  # the emulated servos start at rest, then turn to the walk's first pose
+        assert low >= min(*wanted, start) - slack and high <= max(*wanted, start) + slack  # and nothing beyond
+        assert abs(present[servo.id] - wanted[-1]) <= 1.5, (servo.label, present[servo.id], wanted[-1])
+        moving += max(wanted) - min(wanted) > 20  # more than 1.8°
+    assert moving >= 12  # the legs and arms walk
