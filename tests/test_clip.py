@@ -15,8 +15,18 @@ from kinrig.core.errors import InputError, KinrigError
 from kinrig.core.mjcf import build_model
 from kinrig.core.naming import RigIndex
 from kinrig.core.pose import rest_qpos
+from kinrig.core.rotations import euler_to_quat
 from kinrig.io.bundle import load_bundle, write_bundle
-from kinrig.io.clip import ClipRecorder, clip_character, clip_from_poses, read_clip, rig_dofs, root_body
+from kinrig.io.clip import (
+    ROOT_ORDER,
+    ClipRecorder,
+    clip_character,
+    clip_from_poses,
+    read_clip,
+    rig_dofs,
+    root_body,
+    root_euler_angles,
+)
 from kinrig.io.paths import default_bundle
 
 HARDWARE = REPO_ROOT / "hardware"
@@ -298,3 +308,13 @@ def test_a_clip_names_another_bundle_by_the_path_given(
         assert clip_character(old) == found
     Path("critter").write_text("")  # a file of that name is not the bundled character
     assert clip_from_poses(model, [0.0], random_poses(model, 1), character="critter").character == "./critter"
+
+
+def test_a_free_roots_orientation_is_written_continuous() -> None:
+    """``root_rx/ry/rz`` of a root that spins twice about up while rocking: the Euler angles (xyz) are the
+    rotations given, and no row steps by more than the motion does, also where the heading passes ±180°."""
+    t = np.linspace(0.0, 4 * np.pi, 200)
+    given = np.stack([0.3 * np.sin(t), 0.2 * np.cos(t), t], axis=1)
+    angles = root_euler_angles(euler_to_quat(given, ROOT_ORDER))
+    np.testing.assert_allclose(angles, given, atol=1e-12)
+    assert np.abs(np.diff(angles, axis=0)).max() < 0.07
