@@ -290,10 +290,21 @@ def test_the_feet_stand_where_they_do_at_rest(solved: tuple[str, RobotRig, Retar
 
 @pytest.mark.parametrize("name", sorted(MAPPINGS))
 def test_a_robot_loaded_without_meshes_keeps_its_kinematics_and_masses(name: str) -> None:
-    """``load_robot_rig(shapes=False)``: no mesh geom or mesh left, every body where it was at the posture and
-    as heavy as before, the same index."""
+    """``load_robot_rig(shapes=False)``: no visual mesh geom left, every collision geom kept (meshes too: the
+    feet stand on them), every body where it was at the posture and as heavy as before, the same index."""
     full, bare = (load_robot_rig(MAPPINGS[name][0], shapes=shapes) for shapes in (True, False))
-    assert bare.model.nmesh == 0 and mujoco.mjtGeom.mjGEOM_MESH not in bare.model.geom_type.tolist()
+
+    def collision(model: mujoco.MjModel) -> list[tuple[int, str]]:
+        hits = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+        return [(int(model.geom_type[g]), model.body(model.geom_bodyid[g]).name) for g in np.flatnonzero(hits)]
+
+    mesh = mujoco.mjtGeom.mjGEOM_MESH
+    visual = (bare.model.geom_contype == 0) & (bare.model.geom_conaffinity == 0)
+    assert mesh not in bare.model.geom_type[visual].tolist()
+    assert collision(bare.model) == collision(full.model)
+    assert bare.model.nmesh == len(
+        {int(bare.model.geom_dataid[g]) for g in np.flatnonzero(bare.model.geom_type == mesh)}
+    )
     assert bare.index.names == full.index.names and bare.index.handles == full.index.handles
     assert (bare.model.nq, bare.model.nv, bare.model.nbody) == (full.model.nq, full.model.nv, full.model.nbody)
     np.testing.assert_allclose(bare.model.body_mass, full.model.body_mass, rtol=1e-12)

@@ -50,10 +50,11 @@ foot and toe joints.
 report (printed, and written into the clip's header): frames; per handle, the median and largest distance
 between handle and target as a percentage of the character's size (bounding-box diagonal), also over the
 frames whose target is within reach; frames that did not converge; the largest joint change per frame.
-Artifacts, in leg lengths L (root height above the feet at rest): per foot the contact frames, skate (its
-speed there, beside the capture's), floating (its lowest skinned point above the ground there), penetration
-(below it, any frame); joint range excess; the largest joint speed and its excess over --max-speed or the
---puppet config's servo speeds; jitter (mean third difference of each handle's path against the capture's).
+Artifacts, in leg lengths L (root height above the feet at rest; a robot's hip height): per foot the contact
+frames, skate (its speed there, beside the capture's), floating (its lowest skinned point, a robot's lowest
+foot geom point, above the ground there), penetration (below it, any frame); joint range excess; the largest
+joint speed and its excess over --max-speed or the --puppet config's servo speeds; jitter (mean third
+difference of each handle's path against the capture's); a robot's self-penetration (its collision geoms).
 --report FILE.json writes the same as {"clip", "frames", "fps", "metrics": {...}} (docs/clips.md)."""
 
 
@@ -149,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
         max_speed = {servo.dof: servo.max_speed for servo in load_puppet_config(args.puppet).servos}
     config = args.config or default_bundle()
     if config.suffix.lower() == ".xml":
-        result, model = _onto_robot(args, config, posture)
+        result, model = _onto_robot(args, config, posture, max_speed)
     else:
         if args.handles:
             raise KinrigError("--handles: only for a robot model (ROBOT.xml); a bundle's handles are its *IKJointIDs")
@@ -209,7 +210,9 @@ def write_report(path: Path, clip: Path, frames: int, fps: float, metrics: dict[
     write_text_atomic(path, text + "\n")
 
 
-def _onto_robot(args: argparse.Namespace, path: Path, posture: float) -> tuple[Retargeted, mujoco.MjModel]:
+def _onto_robot(
+    args: argparse.Namespace, path: Path, posture: float, max_speed: float | dict[str, float] | None
+) -> tuple[Retargeted, mujoco.MjModel]:
     """``kinrig retarget MOTION.bvh ROBOT.xml``: the robot loaded for IK, the capture retargeted onto it."""
     from kinrig.io.bvh import read_bvh
     from kinrig.io.robot_rig import load_robot_rig
@@ -233,5 +236,7 @@ def _onto_robot(args: argparse.Namespace, path: Path, posture: float) -> tuple[R
         frames=frame_range(args.frames, motion.num_frames),
         in_place=args.in_place,
         posture=posture,
+        ground=args.ground,
+        max_speed=max_speed,
     )
     return result, rig.model

@@ -13,9 +13,12 @@ adds, in memory only (the robot contract of :mod:`kinrig.core.index`):
   posture (:mod:`kinrig.io.robot`: ``home``, ``stand``…; a ``rest`` keyframe of the file is replaced by it), the
   pose the IK's posture term pulls towards and the solver starts from.
 
-With ``shapes=False`` (retargeting: kinematics only) the file's mesh geoms and meshes are left out of the model
-(MuJoCo keeps every mesh's vertices and faces in the model: on ToddlerBot 300,000 vertices, most of the model's
-memory and of the time to make its data), each body that loses its geoms keeping the mass and inertia it had.
+With ``shapes=False`` (retargeting: kinematics and the artifact report) the file's visual mesh geoms
+(``contype`` = ``conaffinity`` = 0) and their meshes are left out of the model (MuJoCo keeps every mesh's
+vertices and faces in the model: on ToddlerBot 300,000 vertices, most of the model's memory and of the time to
+make its data), each body that loses geoms keeping the mass and inertia it had. Collision meshes stay (coarse
+as a rule: OP3's 25 have 3,192 vertices together): the feet stand on them and self-penetration is found with
+them (:mod:`kinrig.retarget.artifacts`).
 
 It then compiles the model and indexes it (:meth:`kinrig.core.index.KinematicIndex.from_model`), so
 ``IKSolver(rig.model)`` solves for the handles with ``data.mocap_pos`` of the targets as default targets.
@@ -110,11 +113,11 @@ def load_robot_rig(path: str | Path, handles: list[str] | None = None, *, shapes
 
 
 def _drop_meshes(spec: mujoco.MjSpec, plain: mujoco.MjModel) -> None:
-    """Delete the mesh geoms and the meshes of ``spec``; a body that loses a geom keeps the compiled ``plain``
-    model's mass and inertia (explicitly), so the model compiles and weighs as before."""
+    """Delete the visual mesh geoms of ``spec`` and the meshes no geom uses then; a body that loses a geom keeps
+    the compiled ``plain`` model's mass and inertia (explicitly), so the model compiles and weighs as before."""
     bodies = spec.bodies  # in body id order, as compiled
     for b, body in enumerate(bodies):
-        meshes = [g for g in body.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH]
+        meshes = [g for g in body.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH and not (g.contype or g.conaffinity)]
         if not meshes:
             continue
         for geom in meshes:
@@ -124,8 +127,10 @@ def _drop_meshes(spec: mujoco.MjSpec, plain: mujoco.MjModel) -> None:
         body.ipos = plain.body_ipos[b].tolist()
         body.iquat = plain.body_iquat[b].tolist()
         body.inertia = plain.body_inertia[b].tolist()
+    used = {g.meshname for g in spec.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH}
     for mesh in list(spec.meshes):
-        spec.delete(mesh)
+        if mesh.name not in used:
+            spec.delete(mesh)
 
 
 def _kinrig_names(model: mujoco.MjModel) -> str | None:

@@ -174,7 +174,10 @@ def speed_limits(model: mujoco.MjModel, max_speed: float | dict[str, float] | No
         return None
     limits = np.full(model.nq, np.inf)
     if isinstance(max_speed, dict):
-        index = RigIndex.from_model(model)
+        try:
+            index: RigIndex | None = RigIndex.from_model(model)
+        except ValueError:  # a robot's model: its hinges by their own names only
+            index = None
         for dof, speed in max_speed.items():
             try:
                 hinge = dof_hinge(model, dof, index)
@@ -194,6 +197,16 @@ def rig_ranges(rig: Rig, qpos_address: IntArray, nq: int) -> tuple[FloatArray, F
         for axis, limit in axes.items():
             lower[qpos_address[joint, AXES.index(axis)]] = limit.lower
             upper[qpos_address[joint, AXES.index(axis)]] = limit.upper
+    return lower, upper
+
+
+def model_ranges(model: mujoco.MjModel) -> tuple[FloatArray, FloatArray]:
+    """(lower, upper) (nq,) degrees: the ranges of ``model``'s limited hinges at their qpos addresses, ±inf
+    elsewhere (a robot's own joint ranges, as its file has them)."""
+    lower, upper = np.full(model.nq, -np.inf), np.full(model.nq, np.inf)
+    hinges = np.flatnonzero((model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE) & (model.jnt_limited != 0))
+    lower[model.jnt_qposadr[hinges]] = np.degrees(model.jnt_range[hinges, 0])
+    upper[model.jnt_qposadr[hinges]] = np.degrees(model.jnt_range[hinges, 1])
     return lower, upper
 
 

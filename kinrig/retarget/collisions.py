@@ -1,10 +1,13 @@
 """Self-penetration: MuJoCo's own collision detection over a model's collision geoms.
 
-``mj_collision`` after ``mj_kinematics`` finds the contacts of a pose; of those, the ones between geoms of two
-bodies that are neither the same body nor parent and child count (MuJoCo leaves out parent–child pairs by
-default too, unless its ``filterparent`` flag is off), a contact's depth being −dist. The CS520 rigs' geoms are
-visual only (``contype`` = ``conaffinity`` = 0), so on them there is nothing to measure; robot MJCFs have
-collision geoms.
+``mj_collision`` after ``mj_kinematics`` finds the contacts of a pose the model itself would make: its geoms'
+``contype``/``conaffinity`` bits, its ``<exclude>`` and ``<pair>`` elements and its flags decide, as in a
+simulation. Of those, a contact counts when its two bodies move apart from each other and from the world: with
+w(b) the body a body is welded to (``body_weldid``: itself, or the nearest ancestor with a joint), neither w is
+the world (a floor, the static scenery), the two w differ, and neither is the w of the other's parent (parent
+and child: MuJoCo leaves those out by default too, unless its ``filterparent`` flag is off). A contact's depth
+is −dist. The CS520 rigs' geoms are visual only (``contype`` = ``conaffinity`` = 0), so on them there is
+nothing to measure; robot MJCFs have collision geoms.
 """
 
 from __future__ import annotations
@@ -29,34 +32,45 @@ def has_collision_geoms(model: mujoco.MjModel) -> bool:
     return bool(((model.geom_contype != 0) | (model.geom_conaffinity != 0)).any())
 
 
-def self_penetration(model: mujoco.MjModel, data: mujoco.MjData) -> SelfContact | None:
-    """The deepest contact of ``data``'s pose between bodies that are not parent and child (module docstring),
-    None if there is none; runs ``mj_kinematics`` and ``mj_collision`` on ``data``."""
+def apart_bodies(model: mujoco.MjModel) -> np.ndarray:
+    """(nbody, nbody) bool: whether a contact between two bodies counts (module docstring)."""
+    weld = model.body_weldid
+    parent = weld[model.body_parentid[weld]]  # the weld body of each body's weld body's parent
+    one, two = weld[:, None], weld[None, :]
+    return np.asarray((one != 0) & (two != 0) & (one != two) & (parent[:, None] != two) & (parent[None, :] != one))
+
+
+def self_penetration(model: mujoco.MjModel, data: mujoco.MjData, apart: np.ndarray | None = None) -> SelfContact | None:
+    """The deepest contact of ``data``'s pose between bodies that move apart (module docstring), None if there
+    is none; runs ``mj_kinematics`` and ``mj_collision`` on ``data``; ``apart``: :func:`apart_bodies` of the
+    model (made when not given)."""
     mujoco.mj_kinematics(model, data)
     mujoco.mj_collision(model, data)
     if not data.ncon:
         return None
     contacts = data.contact
-    bodies = model.geom_bodyid[contacts.geom]  # (ncon, 2)
-    first, second = bodies[:, 0], bodies[:, 1]
-    parent = model.body_parentid
-    apart = (first != second) & (parent[first] != second) & (parent[second] != first)
-    depth = np.where(apart, -contacts.dist, -np.inf)
-    deepest = int(np.argmax(depth))
-    if not apart.any() or depth[deepest] <= 0:
+    depth = -contacts.dist
+    if depth.max() <= 0:
         return None
-    return SelfContact(float(depth[deepest]), (int(first[deepest]), int(second[deepest])))
+    bodies = model.geom_bodyid[contacts.geom]  # (ncon, 2)
+    table = apart_bodies(model) if apart is None else apart
+    depth[~table[bodies[:, 0], bodies[:, 1]]] = -np.inf
+    deepest = int(np.argmax(depth))
+    if depth[deepest] <= 0:
+        return None
+    return SelfContact(float(depth[deepest]), (int(bodies[deepest, 0]), int(bodies[deepest, 1])))
 
 
 def clip_self_penetration(model: mujoco.MjModel, qpos: FloatArray) -> tuple[SelfContact | None, int, int]:
     """(the deepest self-contact over the poses ``qpos`` (T, nq), the frame it is in, how many frames have
     one); (None, 0, 0) if none."""
     data = mujoco.MjData(model)
+    apart = apart_bodies(model)
     worst: SelfContact | None = None
     frame = count = 0
     for k, row in enumerate(qpos):
         data.qpos[:] = row
-        found = self_penetration(model, data)
+        found = self_penetration(model, data, apart)
         count += found is not None
         if found is not None and (worst is None or found.depth > worst.depth):
             worst, frame = found, k

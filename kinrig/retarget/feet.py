@@ -14,8 +14,9 @@ to the lowest of its foot joints. The **ground** is the lowest point of the feet
 
 A robot's foot (an MJCF without a skin) stands on its geoms instead: :func:`foot_geoms` (the collision geoms of
 the foot's bodies and those below, else all of theirs), :func:`geom_frames` and :func:`geoms_lowest` (each shape's
-lowest point in closed form, a mesh's by its vertices). ``retarget`` on robot models is to use them; the CS520
-rigs' geoms are bones for display.
+lowest point in closed form, a mesh's by its vertices), carried by each geom's nearest index joint at a fixed
+offset (:class:`GeomShape`; the bodies between have no joint); :meth:`Stance.of_robot` makes a robot's feet so.
+The CS520 rigs' geoms are bones for display.
 
 Poses come as the IK model's qpos (T, nq) (each joint's Euler angles in radians at :attr:`RigIndex.qpos`),
 the root's translation (T, 3) replacing the model's; their world frames by MuJoCo (:func:`world_frames`).
@@ -29,9 +30,10 @@ import mujoco
 import numpy as np
 
 from kinrig.core.arrays import FloatArray
+from kinrig.core.index import KinematicIndex
 from kinrig.core.names import parse_name
 from kinrig.core.naming import RigIndex
-from kinrig.core.pose import rest_frames
+from kinrig.core.pose import rest_frames, rest_qpos
 from kinrig.core.rig import Rig
 from kinrig.io.bvh import Motion
 from kinrig.retarget import metrics
@@ -42,7 +44,7 @@ FOOT_PARTS = ("foot", "toe", "toe_tip")
 
 
 def world_frames(
-    model: mujoco.MjModel, index: RigIndex, qpos: FloatArray, root: FloatArray | None = None
+    model: mujoco.MjModel, index: KinematicIndex, qpos: FloatArray, root: FloatArray | None = None
 ) -> tuple[FloatArray, FloatArray]:
     """(R (T, n, 3, 3), p (T, n, 3)): every rig joint's world rotation and position in the poses ``qpos``
     (T, nq) of ``model`` (MuJoCo's forward kinematics, ``mj_kinematics``, frame by frame: for a few dozen
@@ -80,6 +82,7 @@ class Foot:
     influences: list[int]
     chain: list[int]  # the leg from the joint below the root down to ``joint``
     rest_lowest: float = 0.0  # the lowest point's height at rest (set by :func:`find_feet`)
+    shape: GeomShape | None = None  # a robot's foot: its geoms (then no skin vertices)
     _features: FloatArray | None = None  # (4m, V) [w_vm · v_v, w_vm], made once
 
     def lowest(
@@ -94,6 +97,12 @@ class Foot:
         (``rotations`` (T, n, 3, 3), ``positions`` (T, n, 3) from :func:`world_frames`; with ``columns``
         {joint: column}, only some joints' frames, in those columns)."""
         at = (lambda joints: joints) if columns is None else (lambda joints: [columns[j] for j in joints])
+        if self.shape is not None:
+            shape = self.shape
+            carriers = at(shape.carriers)
+            frames_r = rotations[:, carriers] @ shape.rotations  # (T, g, 3, 3)
+            frames_p = positions[:, carriers] + np.einsum("tgij,gj->tgi", rotations[:, carriers], shape.offsets)
+            return geoms_lowest(shape.model, shape.geoms, frames_r, frames_p, up)
         if not len(self.vertices):
             return np.asarray((positions[:, at(self.joints)] @ up).min(axis=1))
         m = self.influences
@@ -113,6 +122,36 @@ class Foot:
 
 
 @dataclass
+class GeomShape:
+    """A robot foot's geoms ``geoms`` of ``model`` (:func:`foot_geoms`), each carried by index joint
+    ``carriers[g]`` (its body's nearest ancestor-or-self in the index) at the fixed offset R_g = R_c ``rotations[g]``,
+    p_g = p_c + R_c ``offsets[g]``."""
+
+    model: mujoco.MjModel
+    geoms: list[int]
+    carriers: list[int]
+    rotations: FloatArray  # (g, 3, 3)
+    offsets: FloatArray  # (g, 3)
+
+    @staticmethod
+    def of(model: mujoco.MjModel, index: KinematicIndex, data: mujoco.MjData, bodies: list[int]) -> GeomShape:
+        """The foot geoms of ``bodies`` and those below, their offsets read in ``data``'s pose (kinematics run)."""
+        geoms = foot_geoms(model, bodies)
+        joint_of = {int(b): i for i, b in enumerate(index.body.tolist())}
+        carriers = []
+        for geom in geoms:
+            body = int(model.geom_bodyid[geom])
+            while body not in joint_of and body > 0:
+                body = int(model.body_parentid[body])
+            carriers.append(joint_of[body])
+        frames = data.xmat[index.body[carriers]].reshape(-1, 3, 3)
+        origins = data.xpos[index.body[carriers]]
+        rotations = frames.transpose(0, 2, 1) @ data.geom_xmat[geoms].reshape(-1, 3, 3)
+        offsets = np.einsum("gji,gj->gi", frames, data.geom_xpos[geoms] - origins)
+        return GeomShape(model, geoms, carriers, rotations, offsets)
+
+
+@dataclass
 class RestFrames:
     """The rig's rest world rotations (n, 3, 3) and positions (n, 3)."""
 
@@ -120,7 +159,7 @@ class RestFrames:
     positions: FloatArray
 
     @staticmethod
-    def of(model: mujoco.MjModel, index: RigIndex) -> RestFrames:
+    def of(model: mujoco.MjModel, index: KinematicIndex) -> RestFrames:
         return RestFrames(*rest_frames(model, index))
 
 
@@ -255,6 +294,71 @@ class Stance:
         at_rest = rest_ground(feet, rest.positions, up)
         floor = at_rest if ground is None else float(ground)
         return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest, at_rest)
+
+
+def robot_stance(
+    model: mujoco.MjModel,
+    index: KinematicIndex,
+    leg_top: int,
+    motion: Motion,
+    joints: list[int],
+    sources: list[int],
+    labels: list[str],
+    capture: FloatArray,
+    up: FloatArray,
+    fps: float,
+    ground: float | None = None,
+) -> Stance:
+    """The :class:`Stance` of a robot (``model`` with its collision geoms, ``index`` its
+    :class:`~kinrig.core.index.KinematicIndex`, at its ``rest`` keyframe, the posture): the handles ``joints``
+    (index joints) following BVH ``sources`` whose capture joint is a foot, standing on their geoms
+    (:class:`GeomShape`); the leg length L the height of body ``leg_top`` (the hip, as the retarget's scale
+    takes it) above the feet at rest; the rest as :meth:`Stance.of`."""
+    rest = RestFrames.of(model, index)
+    data = mujoco.MjData(model)
+    data.qpos[:] = rest_qpos(model)
+    mujoco.mj_kinematics(model, data)
+    feet = []
+    for h, (joint, source) in enumerate(zip(joints, sources, strict=True)):
+        if parse_name(motion.names[source])[0] not in FOOT_PARTS:
+            continue
+        below = [j for j in range(index.num_joints) if _below(index.parents, j, joint)]
+        chain = [joint]
+        while index.parents[chain[0]] >= 0 and index.parents[index.parents[chain[0]]] >= 0:
+            chain.insert(0, int(index.parents[chain[0]]))
+        shape = GeomShape.of(model, index, data, [int(index.body[joint])])
+        foot = Foot(
+            labels[h],
+            h,
+            joint,
+            below,
+            source,
+            bvh_descendants(motion, source),
+            np.zeros((0, 3)),
+            np.zeros((0, 0)),
+            [],
+            chain,
+            shape=shape if shape.geoms else None,
+        )
+        foot.rest_lowest = float(foot.lowest(up, rest.rotations[None], rest.positions[None], rest)[0])
+        feet.append(foot)
+    feet_rest = rest.positions[[foot.joint for foot in feet]] if feet else rest.positions
+    leg = metrics.leg_length(data.xpos[leg_top], feet_rest, up)
+    if not leg > 0:
+        leg = float(np.linalg.norm(rest.positions.max(axis=0) - rest.positions.min(axis=0))) or 1.0
+    planted, capture_ground = capture_contacts(capture, feet, up, leg, fps)
+    at_rest = rest_ground(feet, rest.positions, up)
+    floor = at_rest if ground is None else float(ground)
+    return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest, at_rest)
+
+
+def _below(parents: np.ndarray, joint: int, top: int) -> bool:
+    """Whether ``joint`` is ``top`` or below it (``parents`` the index joints' parents)."""
+    while joint >= 0:
+        if joint == top:
+            return True
+        joint = int(parents[joint])
+    return False
 
 
 def foot_geoms(model: mujoco.MjModel, bodies: list[int]) -> list[int]:

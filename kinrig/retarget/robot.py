@@ -53,8 +53,10 @@ from kinrig.io.bvh import Motion
 from kinrig.io.robot import Robot
 from kinrig.io.robot_handles import Found, Missing, find_handles
 from kinrig.io.robot_rig import RobotRig
-from kinrig.retarget import Placed, Retargeted, place
+from kinrig.retarget import Placed, Retargeted, dof_names, place
 from kinrig.retarget.align import root_path
+from kinrig.retarget.artifacts import Artifacts, measure, model_ranges, speed_limits
+from kinrig.retarget.feet import robot_stance, world_frames
 from kinrig.retarget.skeleton import Part, Skeleton, limb_top
 from kinrig.retarget.solve import MAX_CHANGE_DEG, MAX_ITERS, POSTURE, TOL_SCALE, capture_jumps, solve_frames
 
@@ -166,11 +168,15 @@ def retarget_robot(
     tol_scale: float = TOL_SCALE,
     max_iters: int = MAX_ITERS,
     max_change_deg: float | None = MAX_CHANGE_DEG,
+    ground: float | None = None,
+    max_speed: float | dict[str, float] | None = None,
 ) -> Retargeted:
     """Retarget ``motion`` onto the robot ``rig`` (module docstring). ``mapping`` and ``handles`` name the
     skeleton's points, the model's body ids (:func:`~kinrig.retarget.mapping.parse_map` on
     :attr:`RobotTargets.skeleton` reads body names); the result's clip names the robot's own joints and says
-    which roles had no body."""
+    which roles had no body. Its artifact report (:func:`robot_artifacts`) measures the feet against the ground
+    at height ``ground`` along up (default: the feet's lowest point at the posture) and the joint speeds
+    against ``max_speed`` (deg/s, one for every hinge or by hinge name)."""
     targets = RobotTargets(rig.robot, robot_skeleton(rig.robot, rig.found, rig.model), rig.found, rig.missing)
     skeleton = targets.skeleton
     index, model = rig.index, rig.model
@@ -200,12 +206,18 @@ def retarget_robot(
         settle_jumps=True,  # the capture's calibration pose, then the walk: settle at once (OP3 starts in a T-pose)
     )
     drop = foot_drop(placed) * placed.alignment.up
-    travel = None if in_place else root_path(placed.positions, placed.alignment) - drop
+    travel = root_path(placed.positions, placed.alignment) - drop
+    travelled = qpos
     if rig.robot.root_joint is not None:
-        _place_root(model, qpos, placed.turns, travel)
+        _place_root(model, qpos, placed.turns, None if in_place else travel)
+        if in_place:  # measured as it travelled
+            address = free_root_address(model)
+            travelled = qpos.copy()
+            travelled[:, address : address + 3] += travel
     result = placed.result(motion, frames, model, qpos, errors, converged, capped, in_place, clip_dofs(rig.robot))
     if result.root is not None:
         result.root -= drop
+    result.artifacts = robot_artifacts(rig, placed, motion, joints, travelled, ground, max_speed)
     for limb in placed.limbs:  # the hands and feet placed from their limbs' roots
         result.mapping[limb.handle] += (
             f" (from {skeleton.names[limb.shoulder]} <- {motion.names[limb.source_shoulder]}, "
@@ -219,6 +231,45 @@ def retarget_robot(
     ]
     result.mapping += targets.missing_lines()
     return result
+
+
+def robot_artifacts(
+    rig: RobotRig,
+    placed: Placed,
+    motion: Motion,
+    joints: list[int],
+    qpos: FloatArray,
+    ground: float | None = None,
+    max_speed: float | dict[str, float] | None = None,
+) -> Artifacts:
+    """The artifact report (:mod:`kinrig.retarget.artifacts`, as on a rig) of the robot's poses ``qpos`` (T, nq)
+    on ``rig.model``, root travel included, the handles ``joints`` (index joints) of ``placed`` (from ``motion``):
+    the feet on their
+    collision geoms (:func:`kinrig.retarget.feet.robot_stance`), the ground their lowest point at the posture
+    unless ``ground`` is given, the file's joint ranges (:func:`~kinrig.retarget.artifacts.model_ranges`),
+    self-penetration between the model's collision geoms, speed limits ``max_speed`` as for a rig."""
+    model, index, skeleton, alignment = rig.model, rig.index, placed.skeleton, placed.alignment
+    handle_map = placed.handles
+    labels = [skeleton.label(j) for j in handle_map.joints]
+    capture = alignment.scale * placed.positions @ alignment.rotation.T
+    top = skeleton.root if skeleton.leg_top is None else skeleton.leg_top
+    sources = handle_map.sources
+    stance = robot_stance(model, index, top, motion, joints, sources, labels, capture, alignment.up, placed.fps, ground)
+    frames_r, frames_p = world_frames(model, index, qpos)
+    return measure(
+        model,
+        qpos,
+        frames_r,
+        frames_p,
+        stance,
+        joints,
+        handle_map.sources,
+        labels,
+        placed.fps,
+        dof_names(model),
+        model_ranges(model),
+        speed_limits(model, max_speed),
+    )
 
 
 def held_still(rig: RobotRig, bodies: list[int], pinned: list[int], size: float) -> list[int]:
