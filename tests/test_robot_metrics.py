@@ -55,7 +55,7 @@ def test_every_robot_retarget_has_the_report(solved: tuple[str, RobotRig, Retarg
         assert math.isfinite(metrics[key]), key
     assert metrics["limit_excess_deg"] == 0.0
     assert metrics["self_penetration_frames"] >= 0
-    assert 0.5 < metrics["skate_ratio"] < 5 and metrics["capture_skate_mean"] > 0
+    assert 0 < metrics["skate_ratio"] < 5 and metrics["capture_skate_mean"] > 0
     # the leg length is the hip's height above the feet at the posture (the scale's), not the root's
     assert 0.1 < metrics["leg_length"] < 1.0
 
@@ -189,3 +189,31 @@ def test_cli_prints_writes_and_reports_a_robots_metrics(tmp_path: Path, capsys: 
     metrics = json.loads(report.read_text())["metrics"]
     assert metrics["contact_frames.l_ank_roll_link (15)"] > 0 and metrics["speed_excess_deg_s"] > 0
     assert metrics["self_penetration_leg"] is not None
+
+
+#: the issue's goals on the CMU walk (skate ratio, floating and penetration in legs, jitter ratio)
+GOALS = {"skate_ratio": 0.25, "float_leg": 0.01, "penetration_leg": 0.005, "jitter_ratio": 1.2}
+
+
+def test_contacts_plant_a_robots_feet(walk: Motion) -> None:
+    """With contacts (the default) the feet of OP3 and ToddlerBot slide far less than without, and float less;
+    ``contacts=False`` is the retarget without them (the capture's facing not smoothed, no feet held)."""
+    for path in (MAPPINGS["op3"][0], MAPPINGS["toddlerbot"][0]):
+        rig = load_robot_rig(path, shapes=False)
+        off, on = (retarget_robot(rig, walk, contacts=flag).metrics() for flag in (False, True))
+        assert off["skate_ratio"] > 1.0 and on["skate_ratio"] < 0.25 * off["skate_ratio"], path.name
+        assert on["float_leg"] < off["float_leg"], path.name
+        assert on["limit_excess_deg"] == 0.0
+
+
+def test_the_goals_on_the_walk(solved: tuple[str, RobotRig, Retargeted]) -> None:
+    """The goals of the walk (issue #26) with contacts on. gym_humanoid meets them but for penetration (2 % of a
+    leg); OP3 and ToddlerBot slide and float within them, but their soles go into the ground (13-19 % of a leg,
+    toe or heel first: a foot handle is a point, and nothing levels a robot's sole yet — the rigs' settle pass
+    turns Euler-angle joints) and their jitter is 1.24x and 1.37x the capture's."""
+    name, _, result = solved
+    metrics = result.metrics()
+    missed = {key: round(metrics[key], 4) for key, goal in GOALS.items() if not metrics[key] <= goal}
+    if missed:
+        pytest.xfail(f"{name}: {missed} over the goals {GOALS}")
+    assert metrics["limit_excess_deg"] == 0.0

@@ -31,7 +31,8 @@ BODY,... overrides, --map BODY=BVHJOINT sets or drops one), scaled by leg length
 feet), the hands and feet following the capture's from the shoulders and hips by limb length, turned to its
 rest facing, posed from its own keyframe, its joint ranges held, its root held square to the walk and then
 moved and turned with the capture's; the clip's columns are the robot's own joint names and root_tx/ty/tz its
-free root's position. A limb it lacks is left out and said so (docs/robots.md).
+free root's position. A limb it lacks is left out and said so (docs/robots.md). Contacts as below, the root
+lowered with the held feet; a robot's feet stand on their collision geoms.
 
 method: the BVH's up axis and facing are turned onto the character's, it is scaled by the ratio of leg
 lengths (root height above the feet; BVH first frame, character rest pose), and each handle's target moves
@@ -236,6 +237,7 @@ def _onto_robot(
         frames=frame_range(args.frames, motion.num_frames),
         in_place=args.in_place,
         posture=posture,
+        contacts=not args.no_contacts,
         ground=args.ground,
         max_speed=max_speed,
     )

@@ -234,7 +234,7 @@ def retarget(
     travel = rest[root] + root_path(placed.positions, alignment)
     targets, plan = placed.targets, None
     if contacts:
-        targets, travel, plan = plant(rig, stance, targets, travel, placed.turns, rest, placed.fps)
+        targets, travel, plan = plant(rig.root, stance, targets, travel, placed.turns, rest, placed.fps)
     qpos, errors, converged, capped = solve_frames(
         model,
         handle_map.joints,

@@ -119,7 +119,7 @@ class Plan:
 
 
 def plant(
-    rig: Rig,
+    root: int,
     stance: Stance,
     targets: FloatArray,
     travel: FloatArray,
@@ -129,10 +129,11 @@ def plant(
 ) -> tuple[FloatArray, FloatArray, Plan]:
     """(targets, travel, plan): the IK targets (T, k, 3) (facing taken out, as
     :func:`kinrig.retarget.align.handle_targets` makes them) with the feet held and the root's travel (T, 3)
-    lowered (module docstring, pass 2); ``rest`` the rig's rest joint positions."""
+    lowered (module docstring, pass 2); ``rest`` the rest joint positions (the feet's joints index them),
+    ``root`` the root joint among them (a rig's, a robot's free root)."""
     feet, planted, up, ground = stance.feet, stance.planted, stance.up, stance.ground
     travel = travel + (ground - stance.rest_ground) * up  # the character stands on the given ground
-    centre = rest[rig.root]
+    centre = rest[root]
     joints = [foot.handle for foot in feet]
     world = travel[:, None] + turn_points(turns, targets[:, joints] - centre)  # (T, f, 3)
     holds = []

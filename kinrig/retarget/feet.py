@@ -312,19 +312,23 @@ def robot_stance(
     """The :class:`Stance` of a robot (``model`` with its collision geoms, ``index`` its
     :class:`~kinrig.core.index.KinematicIndex`, at its ``rest`` keyframe, the posture): the handles ``joints``
     (index joints) following BVH ``sources`` whose capture joint is a foot, standing on their geoms
-    (:class:`GeomShape`); the leg length L the height of body ``leg_top`` (the hip, as the retarget's scale
-    takes it) above the feet at rest; the rest as :meth:`Stance.of`."""
+    (:class:`GeomShape`), their legs (:attr:`Foot.chain`) from the joint below the feet's nearest common ancestor;
+    the leg length L the height of body ``leg_top`` (the hip, as the retarget's scale takes it) above the feet at
+    rest; the rest as :meth:`Stance.of`."""
     rest = RestFrames.of(model, index)
     data = mujoco.MjData(model)
     data.qpos[:] = rest_qpos(model)
     mujoco.mj_kinematics(model, data)
     feet = []
+    foot_joints = [j for j, s in zip(joints, sources, strict=True) if parse_name(motion.names[s])[0] in FOOT_PARTS]
+    lines = [{a for a in range(index.num_joints) if _below(index.parents, j, a) and a != j} for j in foot_joints]
+    common = set.intersection(*lines) if len(lines) > 1 else {int(np.flatnonzero(index.parents < 0)[0])}
     for h, (joint, source) in enumerate(zip(joints, sources, strict=True)):
         if parse_name(motion.names[source])[0] not in FOOT_PARTS:
             continue
         below = [j for j in range(index.num_joints) if _below(index.parents, j, joint)]
-        chain = [joint]
-        while index.parents[chain[0]] >= 0 and index.parents[index.parents[chain[0]]] >= 0:
+        chain = [joint]  # up to the hip: the joint below the feet's nearest common ancestor (else below the root)
+        while index.parents[chain[0]] >= 0 and int(index.parents[chain[0]]) not in common:
             chain.insert(0, int(index.parents[chain[0]]))
         shape = GeomShape.of(model, index, data, [int(index.body[joint])])
         foot = Foot(

@@ -36,6 +36,19 @@ part about the median height, :func:`kinrig.retarget.align.root_path`), lowered 
 do at rest (:func:`foot_drop`); none with ``in_place``. Holding the root keeps the trunk square to the walk (IK
 would otherwise reach a stride by swinging the whole body, as on a rig: docs/clips.md); the legs and arms do the
 rest.
+
+**Contacts** (``contacts=True``, the default, on a free root): the rigs' first two passes
+(:mod:`kinrig.retarget.contacts`): the capture's facing smoothed, and before IK each foot's target held where
+the capture's contact began, on the ground, blended in and out, the root's travel lowered where a held foot is
+out of the leg's reach (the leg from the joint below the feet's nearest common ancestor). The solve then holds
+the root at the posture as before, so the lowered travel bends the knees. The third pass (levelling the feet by
+their joints' Euler angles) is a rig's only: a robot's sole is not levelled.
+
+**Report** (:func:`robot_artifacts`): the artifact metrics of :mod:`kinrig.retarget.artifacts` by the rigs' own
+:func:`~kinrig.retarget.artifacts.measure`, on the poses with the root's travel (also with ``in_place``): the feet
+stand on their collision geoms (:func:`kinrig.retarget.feet.robot_stance`), L is the hip's height above the feet
+at the posture, the ground the feet's lowest point at the posture (or ``ground``), the limits the file's ranges,
+self-penetration MuJoCo's contacts between the collision geoms (:mod:`kinrig.retarget.collisions`).
 """
 
 from __future__ import annotations
@@ -56,7 +69,8 @@ from kinrig.io.robot_rig import RobotRig
 from kinrig.retarget import Placed, Retargeted, dof_names, place
 from kinrig.retarget.align import root_path
 from kinrig.retarget.artifacts import Artifacts, measure, model_ranges, speed_limits
-from kinrig.retarget.feet import robot_stance, world_frames
+from kinrig.retarget.contacts import plant
+from kinrig.retarget.feet import Stance, robot_stance, world_frames
 from kinrig.retarget.skeleton import Part, Skeleton, limb_top
 from kinrig.retarget.solve import MAX_CHANGE_DEG, MAX_ITERS, POSTURE, TOL_SCALE, capture_jumps, solve_frames
 
@@ -168,6 +182,7 @@ def retarget_robot(
     tol_scale: float = TOL_SCALE,
     max_iters: int = MAX_ITERS,
     max_change_deg: float | None = MAX_CHANGE_DEG,
+    contacts: bool = True,
     ground: float | None = None,
     max_speed: float | dict[str, float] | None = None,
 ) -> Retargeted:
@@ -184,7 +199,16 @@ def retarget_robot(
     wanted = list(skeleton.handles if handles is None else handles)
     still = held_still(rig, wanted, pinned, skeleton.size)
     placed = place(
-        skeleton, motion, mapping, [b for b in wanted if b not in still], limb_weight, scale, fps, frames, limbs=True
+        skeleton,
+        motion,
+        mapping,
+        [b for b in wanted if b not in still],
+        limb_weight,
+        scale,
+        fps,
+        frames,
+        limbs=True,
+        smooth=contacts,
     )
     joints = []
     for body in placed.handles.joints:
@@ -192,11 +216,19 @@ def retarget_robot(
         if name not in index.names:
             raise KinrigError(f"--map: body {name!r} carries no joint and is no handle: map a body that moves")
         joints.append(index.names.index(name))
+    stance = _stance(rig, placed, motion, joints, ground)
+    drop = foot_drop(placed) * placed.alignment.up
+    centre = skeleton.rest[skeleton.root]
+    travel = centre + root_path(placed.positions, placed.alignment) - drop
+    goals = placed.targets
+    if contacts and rig.robot.root_joint is not None:
+        rest = stance.rest.positions
+        goals, travel, _ = plant(index.root, stance, goals, travel, placed.turns, rest, placed.fps)
     qpos, errors, converged, capped = solve_frames(
         model,
         joints,
         placed.handles.weights,
-        placed.targets,
+        goals,
         posture=posture,
         tol=tol_scale * skeleton.size,
         max_iters=max_iters,
@@ -205,19 +237,18 @@ def retarget_robot(
         pinned=pinned,
         settle_jumps=True,  # the capture's calibration pose, then the walk: settle at once (OP3 starts in a T-pose)
     )
-    drop = foot_drop(placed) * placed.alignment.up
-    travel = root_path(placed.positions, placed.alignment) - drop
     travelled = qpos
     if rig.robot.root_joint is not None:
-        _place_root(model, qpos, placed.turns, None if in_place else travel)
+        _place_root(model, qpos, placed.turns, None if in_place else travel - centre)
         if in_place:  # measured as it travelled
             address = free_root_address(model)
             travelled = qpos.copy()
-            travelled[:, address : address + 3] += travel
-    result = placed.result(motion, frames, model, qpos, errors, converged, capped, in_place, clip_dofs(rig.robot))
-    if result.root is not None:
-        result.root -= drop
-    result.artifacts = robot_artifacts(rig, placed, motion, joints, travelled, ground, max_speed)
+            travelled[:, address : address + 3] += travel - centre
+    dofs = clip_dofs(rig.robot)
+    result = placed.result(
+        motion, frames, model, qpos, errors, converged, capped, in_place, dofs, targets=goals, travel=travel
+    )
+    result.artifacts = robot_artifacts(rig, placed, stance, joints, travelled, max_speed)
     for limb in placed.limbs:  # the hands and feet placed from their limbs' roots
         result.mapping[limb.handle] += (
             f" (from {skeleton.names[limb.shoulder]} <- {motion.names[limb.source_shoulder]}, "
@@ -233,28 +264,33 @@ def retarget_robot(
     return result
 
 
+def _stance(rig: RobotRig, placed: Placed, motion: Motion, joints: list[int], ground: float | None) -> Stance:
+    """The robot's feet, the capture's contacts and the ground (:func:`kinrig.retarget.feet.robot_stance`)."""
+    skeleton, alignment = placed.skeleton, placed.alignment
+    labels = [skeleton.label(j) for j in placed.handles.joints]
+    capture = alignment.scale * placed.positions @ alignment.rotation.T
+    top = skeleton.root if skeleton.leg_top is None else skeleton.leg_top
+    sources = placed.handles.sources
+    return robot_stance(
+        rig.model, rig.index, top, motion, joints, sources, labels, capture, alignment.up, placed.fps, ground
+    )
+
+
 def robot_artifacts(
     rig: RobotRig,
     placed: Placed,
-    motion: Motion,
+    stance: Stance,
     joints: list[int],
     qpos: FloatArray,
-    ground: float | None = None,
     max_speed: float | dict[str, float] | None = None,
 ) -> Artifacts:
     """The artifact report (:mod:`kinrig.retarget.artifacts`, as on a rig) of the robot's poses ``qpos`` (T, nq)
-    on ``rig.model``, root travel included, the handles ``joints`` (index joints) of ``placed`` (from ``motion``):
-    the feet on their
-    collision geoms (:func:`kinrig.retarget.feet.robot_stance`), the ground their lowest point at the posture
-    unless ``ground`` is given, the file's joint ranges (:func:`~kinrig.retarget.artifacts.model_ranges`),
-    self-penetration between the model's collision geoms, speed limits ``max_speed`` as for a rig."""
-    model, index, skeleton, alignment = rig.model, rig.index, placed.skeleton, placed.alignment
-    handle_map = placed.handles
-    labels = [skeleton.label(j) for j in handle_map.joints]
-    capture = alignment.scale * placed.positions @ alignment.rotation.T
-    top = skeleton.root if skeleton.leg_top is None else skeleton.leg_top
-    sources = handle_map.sources
-    stance = robot_stance(model, index, top, motion, joints, sources, labels, capture, alignment.up, placed.fps, ground)
+    on ``rig.model``, root travel included, the handles ``joints`` (index joints) of ``placed``: the feet of
+    ``stance`` on their collision geoms (:func:`kinrig.retarget.feet.robot_stance`), the file's joint ranges
+    (:func:`~kinrig.retarget.artifacts.model_ranges`), self-penetration between the model's collision geoms,
+    speed limits ``max_speed`` as for a rig."""
+    model, index, skeleton = rig.model, rig.index, placed.skeleton
+    labels = [skeleton.label(j) for j in placed.handles.joints]
     frames_r, frames_p = world_frames(model, index, qpos)
     return measure(
         model,
@@ -263,7 +299,7 @@ def robot_artifacts(
         frames_p,
         stance,
         joints,
-        handle_map.sources,
+        placed.handles.sources,
         labels,
         placed.fps,
         dof_names(model),

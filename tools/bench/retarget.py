@@ -11,9 +11,9 @@ machine slows both sides' best alike.
 
 ``--json`` prints ``{"critter": {"frames_per_s", "mink_frames_per_s", "speedup_vs_mink", "ik_frames_per_s",
 "ik_speedup_vs_mink"}, "armadillo": {…}, "op3": {…}, "toddlerbot": {…}}``: the last two time kinrig's per-frame
-IK loop alone on the same targets, like for like with mink's loop; ``"quality"`` (bundles): ``{"skate_ratio",
-"float_leg", "penetration_leg", "limit_excess_deg", "jitter_ratio"}`` of kinrig's result (contacts on:
-:mod:`kinrig.retarget.artifacts`; goals ≤ 0.25, ≤ 0.01, ≤ 0.005, 0, ≤ 1.2).
+IK loop alone on the same targets, like for like with mink's loop; ``"quality"``: ``{"skate_ratio",
+"float_leg", "penetration_leg", "limit_excess_deg", "jitter_ratio"}`` of kinrig's result
+(:mod:`kinrig.retarget.artifacts`; bundles with contacts on; goals ≤ 0.25, ≤ 0.01, ≤ 0.005, 0, ≤ 1.2).
 
 Robots (``--robots``, default op3 and toddlerbot from ``../shared/data/robots``, skipped when absent): the whole
 :func:`kinrig.retarget.robot.retarget_robot` on the robot loaded for IK once (loading is not timed), its IK
@@ -152,6 +152,8 @@ def measure_robot(name: str, path: Path, motion: Any, args: argparse.Namespace) 
     skeleton = robot_skeleton(rig.robot, rig.found, rig.model)
     tol = TOL_SCALE * skeleton.size
     entry: dict[str, Any] = {"frames_per_s": round(frames / whole.best, 1)}
+    metrics = result.metrics()
+    entry["quality"] = {key: round(metrics[key], 5) for key in QUALITY}
     size = skeleton.size
     rows = [(name, "kinrig", frames / whole.best, np.median(result.errors) / size, result.errors.max() / size)]
     targets = ik_targets(result)
