@@ -63,15 +63,27 @@ def self_penetration(model: mujoco.MjModel, data: mujoco.MjData, apart: np.ndarr
 
 def clip_self_penetration(model: mujoco.MjModel, qpos: FloatArray) -> tuple[SelfContact | None, int, int]:
     """(the deepest self-contact over the poses ``qpos`` (T, nq), the frame it is in, how many frames have
-    one); (None, 0, 0) if none."""
+    one); (None, 0, 0) if none. The frames' contacts are gathered first and judged at once (the same rule as
+    :func:`self_penetration`)."""
     data = mujoco.MjData(model)
-    apart = apart_bodies(model)
-    worst: SelfContact | None = None
-    frame = count = 0
+    frames, dists, geoms = [], [], []
     for k, row in enumerate(qpos):
         data.qpos[:] = row
-        found = self_penetration(model, data, apart)
-        count += found is not None
-        if found is not None and (worst is None or found.depth > worst.depth):
-            worst, frame = found, k
-    return worst, frame, count
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        if data.ncon:
+            contacts = data.contact
+            frames.append(np.full(data.ncon, k))
+            dists.append(contacts.dist.copy())
+            geoms.append(contacts.geom.copy())
+    if not frames:
+        return None, 0, 0
+    frame, depth = np.concatenate(frames), -np.concatenate(dists)
+    bodies = model.geom_bodyid[np.concatenate(geoms)]
+    counted = apart_bodies(model)[bodies[:, 0], bodies[:, 1]] & (depth > 0)
+    if not counted.any():
+        return None, 0, 0
+    depth = np.where(counted, depth, -np.inf)
+    deepest = int(np.argmax(depth))
+    worst = SelfContact(float(depth[deepest]), (int(bodies[deepest, 0]), int(bodies[deepest, 1])))
+    return worst, int(frame[deepest]), int(np.unique(frame[counted]).size)
