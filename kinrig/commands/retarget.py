@@ -31,7 +31,8 @@ BODY,... overrides, --map BODY=BVHJOINT sets or drops one), scaled by leg length
 feet), the hands and feet following the capture's from the shoulders and hips by limb length, turned to its
 rest facing, posed from its own keyframe, its joint ranges held, its root held square to the walk and then
 moved and turned with the capture's; the clip's columns are the robot's own joint names and root_tx/ty/tz its
-free root's position. A limb it lacks is left out and said so (docs/robots.md).
+free root's position. A limb it lacks is left out and said so (docs/robots.md). Contacts as below, the root
+lowered with the held feet; a robot's feet stand on their collision geoms.
 
 method: the BVH's up axis and facing are turned onto the character's, it is scaled by the ratio of leg
 lengths (root height above the feet; BVH first frame, character rest pose), and each handle's target moves
@@ -50,10 +51,11 @@ foot and toe joints.
 report (printed, and written into the clip's header): frames; per handle, the median and largest distance
 between handle and target as a percentage of the character's size (bounding-box diagonal), also over the
 frames whose target is within reach; frames that did not converge; the largest joint change per frame.
-Artifacts, in leg lengths L (root height above the feet at rest): per foot the contact frames, skate (its
-speed there, beside the capture's), floating (its lowest skinned point above the ground there), penetration
-(below it, any frame); joint range excess; the largest joint speed and its excess over --max-speed or the
---puppet config's servo speeds; jitter (mean third difference of each handle's path against the capture's).
+Artifacts, in leg lengths L (root height above the feet at rest; a robot's hip height): per foot the contact
+frames, skate (its speed there, beside the capture's), floating (its lowest skinned point, a robot's lowest
+foot geom point, above the ground there), penetration (below it, any frame); joint range excess; the largest
+joint speed and its excess over --max-speed or the --puppet config's servo speeds; jitter (mean third
+difference of each handle's path against the capture's); a robot's self-penetration (its collision geoms).
 --report FILE.json writes the same as {"clip", "frames", "fps", "metrics": {...}} (docs/clips.md).
 
 datasets: several BVH files, a folder (every .bvh below it) or a glob pattern write OUTDIR/<name>.csv each

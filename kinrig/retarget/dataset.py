@@ -120,6 +120,9 @@ class Worker:
                 frames=frame_range(o.frames, motion.num_frames),
                 in_place=o.in_place,
                 posture=o.posture,
+                contacts=o.contacts,
+                ground=o.ground,
+                max_speed=o.max_speed,
             )
         return retarget(
             self.rig,
