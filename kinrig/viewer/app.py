@@ -20,8 +20,9 @@ Servo puppet (:mod:`kinrig.servo`). ``--puppet``: every solved pose is also hand
 :class:`~kinrig.servo.PuppetReader` is the input instead of the targets: the worker poses the character from
 the newest reading (no IK) and skins it, and the targets are drawn where the handles are.
 
-Exit: closing the window, Ctrl-C or SIGTERM end the loop; we stop the threads, close the viewer, wait until
-it reports it stopped and then half a second more, for its thread to let go of GLX (docs/viewer.md).
+Exit: closing the window, Ctrl-C or SIGTERM end the loop; we stop the threads and close the viewer
+(:class:`~kinrig.viewer.passive.Window`: its drawing thread joined, then half a second more for it to let go
+of GLX; docs/viewer.md).
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from kinrig.scene.session import Frame, Session
 from kinrig.viewer.editing import Editor, read_pick
 from kinrig.viewer.hud import banner, overlay
 from kinrig.viewer.keys import KEYS
-from kinrig.viewer.passive import PassiveViewer
+from kinrig.viewer.passive import PassiveViewer, Window
 from kinrig.viewer.rates import RateMeter
 from kinrig.viewer.recording import Playback, Recorder, Snapshots
 from kinrig.viewer.state import view_state, write_state
@@ -180,18 +181,17 @@ class InteractiveViewer:
 
     # --- the loop ---
     def run(self) -> int:
-        import mujoco.viewer
-
         require_display()
         handlers = self._install_signals()
         self.editor.show_vertex_targets()
-        viewer: PassiveViewer = mujoco.viewer.launch_passive(
+        window = Window(
             self.model,
             self.data,
             key_callback=self.on_key,
             show_left_ui=self.options.show_ui,
             show_right_ui=self.options.show_ui,
         )
+        viewer = window.viewer
         overlay_writer = OverlayWriter(viewer, lambda: overlay(self))
         status = 0
         started = time.monotonic()
@@ -229,11 +229,7 @@ class InteractiveViewer:
                     bus.stop()  # the mirror turns torque off
             self.recorder.stop()
             self.snapshots.close()
-            viewer.close()
-            deadline = time.monotonic() + 5.0
-            while viewer.is_running() and time.monotonic() < deadline:
-                time.sleep(0.05)
-            time.sleep(0.5)  # let the viewer's thread let go of GLX before the process exits
+            window.close()  # its thread joined: exiting while it draws crashes
             for name, handler in handlers.items():
                 signal.signal(getattr(signal, name), handler)
         if self.interrupted:

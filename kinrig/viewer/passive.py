@@ -9,8 +9,10 @@ its copy, and is where a mouse drag lands on a mocap body (what kinrig relies on
 
 from __future__ import annotations
 
+import threading
+import time
 from contextlib import AbstractContextManager
-from typing import Protocol
+from typing import Any, Protocol
 
 import mujoco
 
@@ -55,3 +57,27 @@ class PassiveViewer(Protocol):
 
     def set_texts(self, texts: list[OverlayText]) -> None:
         """Replace the overlay's texts (waits for a drawn frame)."""
+
+
+class Window:
+    """MuJoCo's passive viewer opened on ``model``/``data`` (``launch_passive``'s keyword arguments), with the
+    threads it started: closing joins them, so the process never exits while the viewer's thread still draws
+    (a heavy frame takes a second under llvmpipe, and exiting mid-frame crashes the process)."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, **options: Any) -> None:
+        import mujoco.viewer
+
+        before = set(threading.enumerate())
+        self.viewer: PassiveViewer = mujoco.viewer.launch_passive(model, data, **options)
+        self.drawing = set(threading.enumerate()) - before  # the viewer's own (daemon) thread
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Close the window, wait up to ``timeout`` seconds for its thread to finish its frame and stop, then
+        half a second more for it to let go of GLX."""
+        self.viewer.close()
+        deadline = time.monotonic() + timeout
+        while self.viewer.is_running() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        for thread in self.drawing:
+            thread.join(max(deadline - time.monotonic(), 0.0))
+        time.sleep(0.5)

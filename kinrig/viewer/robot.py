@@ -9,9 +9,8 @@ by default when the clip moves the free root) the free camera's lookat follows t
 the same (:mod:`~kinrig.viewer.keys`): Pause, Keypad −/+ for the clip, Insert (or SIGUSR1) writes the state
 file (the robot, qpos, clip frame, camera, frames shown); MuJoCo's own keys still work.
 
-Exit: closing the window, Ctrl-C or SIGTERM; the viewer is closed, its thread joined (a heavy robot's frame can
-take a second under llvmpipe; a process that exits while it draws crashes) and given half a second more to let go
-of GLX, as :mod:`~kinrig.viewer.app` does.
+Exit: closing the window, Ctrl-C or SIGTERM; the viewer is closed as :mod:`~kinrig.viewer.app` closes it
+(:class:`~kinrig.viewer.passive.Window`).
 """
 
 from __future__ import annotations
@@ -19,7 +18,6 @@ from __future__ import annotations
 import queue
 import signal
 import sys
-import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -36,7 +34,7 @@ from kinrig.scene.playback import ClipPlayer
 from kinrig.scene.robot import RobotScene
 from kinrig.viewer.app import IDLE_PERIOD, require_display
 from kinrig.viewer.keys import KEYS
-from kinrig.viewer.passive import PassiveViewer
+from kinrig.viewer.passive import PassiveViewer, Window
 from kinrig.viewer.state import write_state
 
 
@@ -84,8 +82,6 @@ class RobotViewer:
             self.interrupted = self.interrupted or signum == signal.SIGINT
 
     def run(self) -> int:
-        import mujoco.viewer
-
         require_display()
         handlers: dict[str, Any] = {}
         if self.handle_signals:
@@ -94,11 +90,10 @@ class RobotViewer:
                     continue
                 if hasattr(signal, name):
                     handlers[name] = signal.signal(getattr(signal, name), self.on_signal)
-        before = set(threading.enumerate())
-        viewer: PassiveViewer = mujoco.viewer.launch_passive(
+        window = Window(
             self.model, self.data, key_callback=self.on_key, show_left_ui=self.show_ui, show_right_ui=self.show_ui
         )
-        drawing = set(threading.enumerate()) - before  # the viewer's own (daemon) thread
+        viewer = window.viewer
         started = time.monotonic()
         try:
             with viewer.lock():
@@ -114,13 +109,7 @@ class RobotViewer:
         except KeyboardInterrupt:
             self.interrupted = True
         finally:
-            viewer.close()
-            deadline = time.monotonic() + 5.0
-            while viewer.is_running() and time.monotonic() < deadline:
-                time.sleep(0.05)
-            for thread in drawing:  # a heavy robot's frame takes a while under llvmpipe: let it finish drawing
-                thread.join(max(deadline - time.monotonic(), 0.0))
-            time.sleep(0.5)  # let the viewer's thread let go of GLX before the process exits
+            window.close()
             for name, handler in handlers.items():
                 signal.signal(getattr(signal, name), handler)
         if self.interrupted:
