@@ -39,8 +39,8 @@ from kinrig.retarget.align import (
     turn_points,
 )
 from kinrig.retarget.artifacts import Artifacts, measure, rig_ranges, speed_limits
-from kinrig.retarget.contacts import plant, settle, smooth_facing
-from kinrig.retarget.feet import Stance, world_frames
+from kinrig.retarget.contacts import plant, settled_paths, smooth_facing
+from kinrig.retarget.feet import Stance
 from kinrig.retarget.mapping import HandleMap, map_handles
 from kinrig.retarget.skeleton import Skeleton
 from kinrig.retarget.solve import (
@@ -282,19 +282,15 @@ def retarget(
         jumps=capture_jumps(placed.source_turns),
         turn=RootTurn(rig, model, placed.turns),
     )
-    frames_r, frames_p = world_frames(model, index, qpos, travel)
-    if plan is not None:
-        qpos[:, index.qpos] = settle(rig, plan, stance, qpos[:, index.qpos], frames_r, frames_p)
+    paths = settled_paths(rig, model, index, qpos, travel, stance, plan, handle_map.joints)
     result = placed.result(
         motion, frames, model, qpos, errors, converged, capped, in_place, targets=targets, travel=travel
     )
     result.artifacts = measure(
         model,
         qpos,
-        frames_r,
-        frames_p,
+        paths,
         stance,
-        handle_map.joints,
         handle_map.sources,
         names,
         placed.fps,

@@ -42,7 +42,8 @@ from kinrig.core.rig import Rig
 from kinrig.core.rotations import AXES
 from kinrig.retarget import metrics
 from kinrig.retarget.collisions import clip_self_penetration, has_collision_geoms
-from kinrig.retarget.feet import Stance
+from kinrig.retarget.feet import FeetPaths, Stance
+from kinrig.retarget.solve import FOLLOW_FRAMES
 
 NAN = float("nan")
 
@@ -200,10 +201,8 @@ def rig_ranges(rig: Rig, qpos_address: IntArray, nq: int) -> tuple[FloatArray, F
 def measure(
     model: mujoco.MjModel,
     qpos: FloatArray,
-    rotations: FloatArray,
-    positions: FloatArray,
+    paths: FeetPaths,
     stance: Stance,
-    handles: list[int],
     sources: list[int],
     labels: list[str],
     fps: float,
@@ -212,19 +211,19 @@ def measure(
     speed_limits: FloatArray | None = None,
     skip: list[int] | None = None,
 ) -> Artifacts:
-    """The report of poses ``qpos`` (T, nq) whose joints' world frames are ``rotations``, ``positions``
-    (:func:`kinrig.retarget.feet.world_frames`), with the feet, the capture and its contacts of ``stance``;
+    """The report of poses ``qpos`` (T, nq) whose feet and handles move along ``paths``
+    (:func:`kinrig.retarget.contacts.settled_paths`), with the feet, the capture and its contacts of ``stance``;
     ``ranges`` (lower, upper) (nq,) degrees per qpos address, the rig's own joint ranges (±inf: none; not the IK
     model's, which holds the root near rest); ``speed_limits`` (nq,) deg/s per qpos address (inf: none);
     ``skip`` qpos addresses left out of the speeds (the root's angles)."""
     feet, planted, capture, up = stance.feet, stance.planted, stance.capture, stance.up
-    ground, leg, rest = stance.ground, stance.leg, stance.rest
+    ground, leg = stance.ground, stance.leg
     reports = []
     speeds_ret, speeds_cap, heights_ret, contacts = [], [], [], []
-    for foot, mask in zip(feet, planted, strict=True):
-        speed = metrics.horizontal_speed(positions[:, foot.joint], up, fps)
+    for f, (foot, mask) in enumerate(zip(feet, planted, strict=True)):
+        speed = metrics.horizontal_speed(paths.feet[f], up, fps)
         theirs = metrics.horizontal_speed(capture[:, foot.source], up, fps)
-        lowest = foot.lowest(up, rotations, positions, rest)
+        lowest = paths.lowest[f]
         depth, frame = metrics.penetration(lowest, ground, leg)
         reports.append(
             FootReport(
@@ -251,24 +250,42 @@ def measure(
         mean = largest = capture_mean = float_mean = ratio = NAN
     hinges = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
     address = model.jnt_qposadr[hinges]
-    angles = np.degrees(qpos[:, address])
     lower, upper = ranges[0][address], ranges[1][address]
-    excess, frame, dof = metrics.limit_excess(angles, lower, upper)
-    limit_where = f"{dof_names[address[dof]]}, frame {frame}" if excess > 0 else "none"
     moving = np.array([a not in set(skip or []) for a in address.tolist()])
-    speeds = metrics.joint_speeds(angles[:, moving], fps)
     moved = address[moving]
-    if speeds.size:
-        top = np.unravel_index(int(np.argmax(speeds)), speeds.shape)
-        max_speed, speed_where = float(speeds[top]), f"{dof_names[moved[top[1]]]}, frame {int(top[0]) + 1}"
+    limits = None if speed_limits is None else speed_limits[moved]
+    # the largest (first of equals) over frames in pieces of FOLLOW_FRAMES: (value, frame, dof) of each figure
+    excess, frame, dof = -np.inf, 0, 0
+    top: tuple[float, int, int] = (-np.inf, 0, 0)
+    over: tuple[float, int, int] = (-np.inf, 0, 0)
+    frames = len(qpos)
+    for start in range(0, frames, FOLLOW_FRAMES):
+        angles = np.degrees(qpos[max(start - 1, 0) : start + FOLLOW_FRAMES, address])  # from the previous frame
+        first = 1 if start else 0  # the frames of this piece in ``angles``
+        found, at, where = metrics.limit_excess(angles[first:], lower, upper)
+        if found > excess:
+            excess, frame, dof = found, start + at, where
+        speeds = metrics.joint_speeds(angles[:, moving], fps)  # row r: the pair ending at frame start − first + r + 1
+        if speeds.size:
+            row, column = np.unravel_index(int(np.argmax(speeds)), speeds.shape)
+            if speeds[row, column] > top[0]:
+                top = (float(speeds[row, column]), start - first + int(row) + 1, int(column))
+            if limits is not None:
+                found, at, where = metrics.speed_excess(speeds, limits)
+                if found > over[0]:
+                    over = (found, start - first + at, where)
+    limit_where = f"{dof_names[address[dof]]}, frame {frame}" if excess > 0 else "none"
+    if top[0] > -np.inf:
+        max_speed, speed_where = top[0], f"{dof_names[moved[top[2]]]}, frame {top[1]}"
     else:
         max_speed, speed_where = 0.0, "none"
     speed_excess, excess_where = NAN, ""
-    if speed_limits is not None:
-        over, over_frame, over_dof = metrics.speed_excess(speeds, speed_limits[moved])
-        speed_excess = over
-        excess_where = f"{dof_names[moved[over_dof]]}, frame {over_frame}" if over > 0 else "none"
-    jitter = metrics.jitter(positions[:, handles], leg)
+    if limits is not None:
+        if over[0] == -np.inf:  # no speeds (one frame, or no moving DOF)
+            over = metrics.speed_excess(np.zeros((0, len(moved))), limits)
+        speed_excess = over[0]
+        excess_where = f"{dof_names[moved[over[2]]]}, frame {over[1]}" if over[0] > 0 else "none"
+    jitter = metrics.jitter(paths.handles, leg)
     capture_jitter = metrics.jitter(capture[:, sources], leg)
     depth_self, frames_self = NAN, NAN
     if has_collision_geoms(model):

@@ -36,16 +36,19 @@ Three passes around the per-frame IK of :mod:`kinrig.retarget.solve`, each over 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
 from kinrig.core.arrays import FloatArray
+from kinrig.core.naming import RigIndex
 from kinrig.core.rig import Rig
 from kinrig.core.rotations import euler_angles, euler_matrix
 from kinrig.retarget.align import Alignment, turn_points
-from kinrig.retarget.feet import Foot, Stance
+from kinrig.retarget.feet import FeetPaths, Foot, Stance, world_frames
 
 #: σ of the Gaussian on the capture's facing (seconds)
 FACING_SIGMA_S = 0.02
@@ -162,34 +165,140 @@ def plant(
     return out, travel, Plan(feet, holds, drop, fps)
 
 
-def settle(
-    rig: Rig, plan: Plan, stance: Stance, euler: FloatArray, rotations: FloatArray, positions: FloatArray
-) -> FloatArray:
-    """A copy of ``euler`` (T, n, 3) radians with the feet levelled (module docstring, pass 3); ``rotations``,
-    ``positions`` the poses' world frames (:func:`kinrig.retarget.feet.world_frames`), updated in place."""
-    out = euler.copy()
+#: frames of world frames at a time in :func:`settled_paths` (a clip this long or shorter: one piece)
+CHUNK_FRAMES = 16384
+
+
+def settled_paths(
+    rig: Rig,
+    model: mujoco.MjModel,
+    index: RigIndex,
+    qpos: FloatArray,
+    travel: FloatArray,
+    stance: Stance,
+    plan: Plan | None,
+    handles: list[int],
+    chunk: int = CHUNK_FRAMES,
+) -> FeetPaths:
+    """Settle the feet of poses ``qpos`` (T, nq) in place (module docstring, pass 3; ``plan`` None: not) and
+    return the paths the artifact report reads (:class:`~kinrig.retarget.feet.FeetPaths`), the settled feet's
+    included; ``travel`` (T, 3) the root's translation, ``handles`` the handles' rig joints. The world frames
+    (:func:`~kinrig.retarget.feet.world_frames`) are made only for the joints read (the handles, the feet's
+    joints, their parents and the skin's influences) and ``chunk`` frames at a time, twice for a longer clip
+    (the levelling weights need every frame's lowest point first): a long clip never holds them whole."""
+    feet = stance.feet
+    joints = sorted({*handles, *(j for foot in feet for j in _foot_joints(rig, foot))})
+    columns = {j: c for c, j in enumerate(joints)}
+    frames = len(qpos)
+    pieces = [(start, min(start + chunk, frames)) for start in range(0, frames, chunk)]
+    whole = world_frames(model, index, qpos, travel, joints) if len(pieces) == 1 else None
+
+    def frames_of(start: int, stop: int) -> tuple[FloatArray, FloatArray]:
+        return whole if whole is not None else world_frames(model, index, qpos[start:stop], travel[start:stop], joints)
+
+    def poses_of(start: int, stop: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        return (qpos[start:stop][:, index.qpos], *frames_of(start, stop))
+
+    weights = [] if plan is None else level_weights(rig, plan, stance, poses_of, pieces, columns)
+    handle_paths = np.empty((len(handles), frames, 3)).transpose(1, 0, 2)  # each path contiguous, as indexed
+    paths = FeetPaths(np.empty((len(feet), frames, 3)), np.empty((len(feet), frames)), handle_paths)
+    for start, stop in pieces:
+        rotations, positions = frames_of(start, stop)
+        if plan is not None:
+            euler = qpos[start:stop][:, index.qpos]
+            part = [weight[start:stop] for weight in weights]
+            qpos[start:stop, index.qpos] = level(rig, feet, part, stance, euler, rotations, positions, columns)
+        for f, foot in enumerate(feet):
+            paths.feet[f, start:stop] = positions[:, columns[foot.joint]]
+            paths.lowest[f, start:stop] = foot.lowest(stance.up, rotations, positions, stance.rest, columns)
+        paths.handles[start:stop] = positions[:, [columns[j] for j in handles]]
+    return paths
+
+
+def _foot_joints(rig: Rig, foot: Foot) -> list[int]:
+    """The joints whose world frames levelling ``foot`` reads: its joints, their parents, the skin's influences."""
+    return sorted({*foot.joints, *foot.influences, *(int(rig.parents[j]) for j in foot.joints)})
+
+
+def level_weights(
+    rig: Rig,
+    plan: Plan,
+    stance: Stance,
+    poses_of: Callable[[int, int], tuple[FloatArray, FloatArray, FloatArray]],
+    pieces: list[tuple[int, int]],
+    columns: dict[int, int] | None = None,
+) -> list[FloatArray]:
+    """(T,) each foot's levelling weight (module docstring, pass 3): its blend weight, raised where levelling
+    by it would put the foot's lowest point below the ground. ``poses_of(start, stop)``: (Euler angles
+    (t, n, 3), world rotations, positions) of those frames (with ``columns`` {joint: column} only some joints'
+    frames, in those columns), taken in the (start, stop) ``pieces``. Each foot's weight is found on the
+    poses as solved (not on another foot's levelled ones)."""
+    lows = [np.empty(len(held.weight)) for held in plan.holds]
+    lefts: list[list[FloatArray]] = [[] for _ in plan.feet]
+    for start, stop in pieces:
+        euler, rotations, positions = poses_of(start, stop)
+        for f, (foot, held) in enumerate(zip(plan.feet, plan.holds, strict=True)):
+            weight = held.weight[start:stop]
+            low = _levelled(rig, foot, rotations, positions, euler, weight, stance, columns=columns)[1]
+            lows[f][start:stop] = low
+            sunk = np.flatnonzero(low < stance.ground - SETTLE_TOLERANCE * stance.leg)
+            if sunk.size:  # the lowest points with the foot levelled all the way there (the secant step's end)
+                full = weight.copy()
+                full[sunk] = 1.0
+                lefts[f].append(_levelled(rig, foot, rotations, positions, euler, full, stance, sunk, columns)[1])
     span = max(1, round(BLEND_S * plan.fps))
-    for foot, held in zip(plan.feet, plan.holds, strict=True):
+    out = []
+    for f, held in enumerate(plan.holds):
         weight = held.weight.copy()
-        low = _levelled(rig, foot, rotations, positions, out, weight, stance)[1]
+        low = lows[f]
         below = low < stance.ground - SETTLE_TOLERANCE * stance.leg
         if below.any():  # the share of levelling that lifts the foot out of the ground: one secant step
             frames = np.flatnonzero(below)
             full = weight.copy()
             full[frames] = 1.0
             depth = stance.ground - low[frames]  # > 0
-            left = stance.ground - _levelled(rig, foot, rotations, positions, out, full, stance, frames)[1]
+            left = stance.ground - np.concatenate(lefts[f])
             share = np.where(left < depth, depth / np.maximum(depth - left, 1e-12), 1.0)  # d(λ) ≈ linear in λ
             needed = np.zeros(len(weight))
             needed[frames] = weight[frames] + (1.0 - weight[frames]) * np.minimum(SETTLE_MARGIN * share, 1.0)
             needed = gaussian_filter1d(maximum_filter1d(needed, 2 * span + 1, mode="nearest"), span / 2.0)
             weight = np.maximum(weight, np.minimum(needed, 1.0))
+        out.append(weight)
+    return out
+
+
+def level(
+    rig: Rig,
+    feet: list[Foot],
+    weights: list[FloatArray],
+    stance: Stance,
+    euler: FloatArray,
+    rotations: FloatArray,
+    positions: FloatArray,
+    columns: dict[int, int] | None = None,
+) -> FloatArray:
+    """A copy of ``euler`` (T, n, 3) radians with each foot levelled by its weight (T,) (module docstring,
+    pass 3); ``rotations``, ``positions`` the poses' world frames (:func:`kinrig.retarget.feet.world_frames`;
+    with ``columns`` {joint: column} only some joints', in those columns), updated in place."""
+    out = euler.copy()
+    at = (lambda joint: joint) if columns is None else columns.__getitem__
+    for foot, weight in zip(feet, weights, strict=True):
         moved = np.flatnonzero(weight > 0)  # the other frames stay exactly as solved
-        angles, _, world_r, world_p = _levelled(rig, foot, rotations, positions, out, weight, stance, moved)
+        angles, _, world_r, world_p = _levelled(rig, foot, rotations, positions, out, weight, stance, moved, columns)
         for joint, value in angles.items():
             out[moved, joint] = value
-            rotations[moved, joint], positions[moved, joint] = world_r[joint], world_p[joint]
+            rotations[moved, at(joint)], positions[moved, at(joint)] = world_r[joint], world_p[joint]
     return out
+
+
+def settle(
+    rig: Rig, plan: Plan, stance: Stance, euler: FloatArray, rotations: FloatArray, positions: FloatArray
+) -> FloatArray:
+    """A copy of ``euler`` (T, n, 3) radians with the feet levelled (module docstring, pass 3); ``rotations``,
+    ``positions`` every joint's world frames in those poses (:func:`kinrig.retarget.feet.world_frames`), updated
+    in place (:func:`level` with :func:`level_weights` over all frames at once)."""
+    weights = level_weights(rig, plan, stance, lambda start, stop: (euler, rotations, positions), [(0, len(euler))])
+    return level(rig, plan.feet, weights, stance, euler, rotations, positions)
 
 
 def _levelled(
@@ -201,15 +310,17 @@ def _levelled(
     weight: FloatArray,
     stance: Stance,
     frames: np.ndarray | None = None,
+    columns: dict[int, int] | None = None,
 ) -> tuple[dict[int, FloatArray], FloatArray, dict[int, FloatArray], dict[int, FloatArray]]:
     """({joint: Euler angles (T', 3)}, the foot's lowest point (T',), {joint: world rotation}, {joint: world
     position}) with the foot's joints levelled by ``weight`` (T,) in ``frames`` (default all); ``rotations``,
     ``positions`` the poses' world frames (only the foot's joints, their parent and the skin's influences are
-    read)."""
+    read; with ``columns`` {joint: column}, in those columns)."""
     chosen = slice(None) if frames is None else frames
-    needed = sorted({*foot.joints, *foot.influences, *(int(rig.parents[j]) for j in foot.joints)})
-    world_r = {j: rotations[chosen, j] for j in needed}
-    world_p = {j: positions[chosen, j] for j in needed}
+    needed = _foot_joints(rig, foot)
+    at = (lambda joint: joint) if columns is None else columns.__getitem__
+    world_r = {j: rotations[chosen, at(j)] for j in needed}
+    world_p = {j: positions[chosen, at(j)] for j in needed}
     share = weight[chosen]
     up = stance.up
     angles = {}
@@ -228,10 +339,10 @@ def _levelled(
         order = rig.rotate_orders[joint]
         angles[joint] = _within_limits(rig, joint, euler_angles(local, order), euler[chosen, joint])
         world_r[joint] = world_r[parent] @ orient @ euler_matrix(angles[joint], order)
-    columns = {j: c for c, j in enumerate(needed)}
+    stacked = {j: c for c, j in enumerate(needed)}
     stacked_r = np.stack([world_r[j] for j in needed], axis=1)
     stacked_p = np.stack([world_p[j] for j in needed], axis=1)
-    return angles, foot.lowest(up, stacked_r, stacked_p, stance.rest, columns), world_r, world_p
+    return angles, foot.lowest(up, stacked_r, stacked_p, stance.rest, stacked), world_r, world_p
 
 
 def turns_about(axes: FloatArray, angles: FloatArray) -> FloatArray:

@@ -42,25 +42,41 @@ FOOT_PARTS = ("foot", "toe", "toe_tip")
 
 
 def world_frames(
-    model: mujoco.MjModel, index: RigIndex, qpos: FloatArray, root: FloatArray | None = None
+    model: mujoco.MjModel,
+    index: RigIndex,
+    qpos: FloatArray,
+    root: FloatArray | None = None,
+    joints: list[int] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """(R (T, n, 3, 3), p (T, n, 3)): every rig joint's world rotation and position in the poses ``qpos``
     (T, nq) of ``model`` (MuJoCo's forward kinematics, ``mj_kinematics``, frame by frame: for a few dozen
     bodies faster than the same products over all frames in numpy); ``root`` (T, 3) the root's translation
-    (default the model's: the translation moves every joint alike)."""
+    (default the model's: the translation moves every joint alike). With ``joints``, only those joints' frames,
+    in that order (n = len(joints))."""
     data = mujoco.MjData(model)
     frames = len(qpos)
-    rotations = np.empty((frames, index.num_joints, 9))
-    positions = np.empty((frames, index.num_joints, 3))
+    bodies = index.body if joints is None else index.body[joints]
+    rotations = np.empty((frames, len(bodies), 9))
+    positions = np.empty((frames, len(bodies), 3))
     for k in range(frames):
         data.qpos[:] = qpos[k]
         mujoco.mj_kinematics(model, data)
-        rotations[k] = data.xmat[index.body]
-        positions[k] = data.xpos[index.body]
+        rotations[k] = data.xmat[bodies]
+        positions[k] = data.xpos[bodies]
     if root is not None:  # the root body is a child of the world, at body_pos
         base = index.body[int(np.flatnonzero(index.parents < 0)[0])]
         positions += (np.asarray(root) - model.body_pos[base])[:, None]
     return rotations.reshape(frames, -1, 3, 3), positions
+
+
+@dataclass
+class FeetPaths:
+    """What the artifact report reads of the poses' world frames: each foot joint's path ``feet`` (f, T, 3),
+    each foot's lowest point ``lowest`` (f, T) (:meth:`Foot.lowest`), the handles' paths ``handles`` (T, k, 3)."""
+
+    feet: FloatArray
+    lowest: FloatArray
+    handles: FloatArray
 
 
 @dataclass
