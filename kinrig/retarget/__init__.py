@@ -250,7 +250,6 @@ def retarget(
         model = ik_model(rig, root_span)
     handle_map, alignment = placed.handles, placed.alignment
     rest, root = skeleton.rest, skeleton.root
-    capture = alignment.scale * placed.positions @ alignment.rotation.T
     names = [rig.joint_name(j) for j in handle_map.joints]
     index = RigIndex.from_model(model)
     stance = Stance.of(
@@ -261,7 +260,9 @@ def retarget(
         handle_map.joints,
         handle_map.sources,
         names,
-        capture,
+        placed.positions,
+        alignment.scale,
+        alignment.rotation,
         alignment.up,
         placed.fps,
         ground,
@@ -270,6 +271,7 @@ def retarget(
     targets, plan = placed.targets, None
     if contacts:
         targets, travel, plan = plant(rig, stance, targets, travel, placed.turns, rest, placed.fps)
+        placed = replace(placed, targets=targets)  # (the unplanted targets are not needed again)
     qpos, errors, converged, capped = solve_frames(
         model,
         handle_map.joints,
@@ -283,10 +285,7 @@ def retarget(
         turn=RootTurn(rig, model, placed.turns),
     )
     paths = settled_paths(rig, model, index, qpos, travel, stance, plan, handle_map.joints)
-    result = placed.result(
-        motion, frames, model, qpos, errors, converged, capped, in_place, targets=targets, travel=travel
-    )
-    result.artifacts = measure(
+    artifacts = measure(
         model,
         qpos,
         paths,
@@ -299,6 +298,9 @@ def retarget(
         speed_limits(model, max_speed),
         skip=index.qpos[root].tolist(),
     )
+    del paths, stance, plan  # before the result's arrays are made (a long clip's peak memory)
+    result = placed.result(motion, frames, model, qpos, errors, converged, capped, in_place, travel=travel)
+    result.artifacts = artifacts
     return result
 
 

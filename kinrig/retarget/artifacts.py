@@ -216,13 +216,13 @@ def measure(
     ``ranges`` (lower, upper) (nq,) degrees per qpos address, the rig's own joint ranges (±inf: none; not the IK
     model's, which holds the root near rest); ``speed_limits`` (nq,) deg/s per qpos address (inf: none);
     ``skip`` qpos addresses left out of the speeds (the root's angles)."""
-    feet, planted, capture, up = stance.feet, stance.planted, stance.capture, stance.up
+    feet, planted, up = stance.feet, stance.planted, stance.up
     ground, leg = stance.ground, stance.leg
     reports = []
     speeds_ret, speeds_cap, heights_ret, contacts = [], [], [], []
     for f, (foot, mask) in enumerate(zip(feet, planted, strict=True)):
         speed = metrics.horizontal_speed(paths.feet[f], up, fps)
-        theirs = metrics.horizontal_speed(capture[:, foot.source], up, fps)
+        theirs = metrics.horizontal_speed(stance.path(foot.source), up, fps)
         lowest = paths.lowest[f]
         depth, frame = metrics.penetration(lowest, ground, leg)
         reports.append(
@@ -286,7 +286,7 @@ def measure(
         speed_excess = over[0]
         excess_where = f"{dof_names[moved[over[2]]]}, frame {over[1]}" if over[0] > 0 else "none"
     jitter = metrics.jitter(paths.handles, leg)
-    capture_jitter = metrics.jitter(capture[:, sources], leg)
+    capture_jitter = metrics.jitter(stance.path(sources), leg)
     depth_self, frames_self = NAN, NAN
     if has_collision_geoms(model):
         worst, _, count = clip_self_penetration(model, qpos)

@@ -165,8 +165,9 @@ def plant(
     return out, travel, Plan(feet, holds, drop, fps)
 
 
-#: frames of world frames at a time in :func:`settled_paths` (a clip this long or shorter: one piece)
-CHUNK_FRAMES = 16384
+#: :func:`settled_paths` takes a clip up to WHOLE_FRAMES long in one piece (its world frames made once), a
+#: longer one in pieces of CHUNK_FRAMES
+WHOLE_FRAMES, CHUNK_FRAMES = 16384, 4096
 
 
 def settled_paths(
@@ -190,6 +191,7 @@ def settled_paths(
     joints = sorted({*handles, *(j for foot in feet for j in _foot_joints(rig, foot))})
     columns = {j: c for c, j in enumerate(joints)}
     frames = len(qpos)
+    chunk = frames if frames <= WHOLE_FRAMES else chunk
     pieces = [(start, min(start + chunk, frames)) for start in range(0, frames, chunk)]
     whole = world_frames(model, index, qpos, travel, joints) if len(pieces) == 1 else None
 

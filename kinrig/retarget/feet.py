@@ -35,6 +35,7 @@ from kinrig.core.pose import rest_frames
 from kinrig.core.rig import Rig
 from kinrig.io.bvh import Motion
 from kinrig.retarget import metrics
+from kinrig.retarget.solve import FOLLOW_FRAMES
 from kinrig.skinning.lbs import BLOCK_WORK
 
 #: BVH parts that make a handle a foot
@@ -211,19 +212,26 @@ def rest_ground(feet: list[Foot], rest: FloatArray, up: FloatArray) -> float:
 
 
 def capture_contacts(
-    capture: FloatArray, feet: list[Foot], up: FloatArray, leg: float, fps: float
+    capture: FloatArray,
+    feet: list[Foot],
+    up: FloatArray,
+    leg: float,
+    fps: float,
+    columns: dict[int, int] | None = None,
 ) -> tuple[np.ndarray, float]:
     """(planted (f, T), g_c): the capture's contacts of each foot (:func:`kinrig.retarget.metrics.contact_frames`)
-    and its ground, from its joints ``capture`` (T, J, 3) scaled and turned into the character's frame."""
+    and its ground, from its joints ``capture`` (T, J, 3) scaled and turned into the character's frame (with
+    ``columns`` {BVH joint: column}, only some joints, in those columns)."""
+    at = (lambda joint: joint) if columns is None else columns.__getitem__
     heights = (
-        np.stack([(capture[:, foot.sources] @ up).min(axis=1) for foot in feet])
+        np.stack([(capture[:, [at(j) for j in foot.sources]] @ up).min(axis=1) for foot in feet])
         if feet
         else np.zeros((0, len(capture)))
     )
     ground = float(heights.min()) if feet else 0.0
     planted = np.zeros(heights.shape, dtype=bool)
     for f, foot in enumerate(feet):
-        speed = metrics.horizontal_speed(capture[:, foot.source], up, fps)
+        speed = metrics.horizontal_speed(capture[:, at(foot.source)], up, fps)
         planted[f] = metrics.contact_frames(heights[f] - ground, speed, leg, fps)
     return planted, ground
 
@@ -231,8 +239,9 @@ def capture_contacts(
 @dataclass
 class Stance:
     """The feet of one retarget: the rig's ``feet``, the capture's joints ``capture`` (T, J, 3) scaled and turned
-    into the character's frame, its contacts ``planted`` (f, T) and ground ``capture_ground``, the character's
-    ``ground`` (and ``rest_ground``, the feet's lowest point at rest), leg length ``leg``
+    into the character's frame (with ``capture_columns`` {BVH joint: column}, only those joints: :meth:`path`),
+    its contacts ``planted`` (f, T) and ground ``capture_ground``, the character's ``ground`` (and
+    ``rest_ground``, the feet's lowest point at rest), leg length ``leg``
     (:func:`kinrig.retarget.metrics.leg_length`) and ``up``."""
 
     feet: list[Foot]
@@ -244,6 +253,12 @@ class Stance:
     up: FloatArray
     rest: RestFrames
     rest_ground: float = 0.0  # the feet's lowest point at rest
+    capture_columns: dict[int, int] | None = None  # None: ``capture`` has every BVH joint, in order
+
+    def path(self, joints: int | list[int]) -> FloatArray:
+        """The capture's path of BVH joint ``joints`` (T, 3), or of each of a list (T, len, 3)."""
+        at = (lambda joint: joint) if self.capture_columns is None else self.capture_columns.__getitem__
+        return self.capture[:, at(joints) if isinstance(joints, int) else [at(j) for j in joints]]
 
     @staticmethod
     def of(
@@ -254,23 +269,35 @@ class Stance:
         joints: list[int],
         sources: list[int],
         labels: list[str],
-        capture: FloatArray,
+        positions: FloatArray,
+        scale: float,
+        rotation: FloatArray,
         up: FloatArray,
         fps: float,
         ground: float | None = None,
     ) -> Stance:
         """The stance of handles ``joints`` following BVH ``sources`` (``model``: the rig's, ``index`` its
-        :class:`~kinrig.core.naming.RigIndex`); ``capture`` as for the class."""
+        :class:`~kinrig.core.naming.RigIndex`); the capture's joints ``positions`` (T, J, 3) in the BVH's frame
+        and units, S·A·b in the character's (``scale`` S, ``rotation`` A): kept only for the joints the
+        contacts and the report read (the handles' sources and the capture's feet), made
+        :data:`~kinrig.retarget.solve.FOLLOW_FRAMES` frames at a time."""
         rest = RestFrames.of(model, index)
         feet = find_feet(rig, motion, joints, sources, labels, up, rest)
+        kept = sorted({*sources, *(j for foot in feet for j in foot.sources)})
+        columns = {j: c for c, j in enumerate(kept)}
+        capture = np.empty((len(positions), len(kept), 3))
+        for start in range(0, len(positions), FOLLOW_FRAMES):  # (each frame's product as over the whole clip)
+            capture[start : start + FOLLOW_FRAMES] = (scale * positions[start : start + FOLLOW_FRAMES] @ rotation.T)[
+                :, kept
+            ]
         feet_rest = rest.positions[[foot.joint for foot in feet]] if feet else rest.positions
         leg = metrics.leg_length(rest.positions[rig.root], feet_rest, up)
         if not leg > 0:
             leg = rig.size(rest.positions)  # a rig whose "feet" are not below its root: its size instead
-        planted, capture_ground = capture_contacts(capture, feet, up, leg, fps)
+        planted, capture_ground = capture_contacts(capture, feet, up, leg, fps, columns)
         at_rest = rest_ground(feet, rest.positions, up)
         floor = at_rest if ground is None else float(ground)
-        return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest, at_rest)
+        return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest, at_rest, columns)
 
 
 def foot_geoms(model: mujoco.MjModel, bodies: list[int]) -> list[int]:
