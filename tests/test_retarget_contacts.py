@@ -87,7 +87,7 @@ def tilted_foot(critter: Rig, frames: int, pitch_deg: float) -> tuple[Stance, np
     left = Foot("foot_L", 0, foot, joints, 0, [0], np.zeros((0, 3)), np.zeros((0, 0)), [], chain)
     stance = Stance(
         [left],
-        np.zeros((frames, 1, 3)),
+        np.zeros((1, frames)),
         np.ones((1, frames), bool),
         0.0,
         0.0,

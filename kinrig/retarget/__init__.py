@@ -290,7 +290,6 @@ def retarget(
         qpos,
         paths,
         stance,
-        handle_map.sources,
         names,
         placed.fps,
         dof_names(model),

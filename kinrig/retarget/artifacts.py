@@ -203,7 +203,6 @@ def measure(
     qpos: FloatArray,
     paths: FeetPaths,
     stance: Stance,
-    sources: list[int],
     labels: list[str],
     fps: float,
     dof_names: list[str],
@@ -222,7 +221,7 @@ def measure(
     speeds_ret, speeds_cap, heights_ret, contacts = [], [], [], []
     for f, (foot, mask) in enumerate(zip(feet, planted, strict=True)):
         speed = metrics.horizontal_speed(paths.feet[f], up, fps)
-        theirs = metrics.horizontal_speed(stance.path(foot.source), up, fps)
+        theirs = stance.capture_speed[f]
         lowest = paths.lowest[f]
         depth, frame = metrics.penetration(lowest, ground, leg)
         reports.append(
@@ -286,7 +285,7 @@ def measure(
         speed_excess = over[0]
         excess_where = f"{dof_names[moved[over[2]]]}, frame {over[1]}" if over[0] > 0 else "none"
     jitter = metrics.jitter(paths.handles, leg)
-    capture_jitter = metrics.jitter(stance.path(sources), leg)
+    capture_jitter = stance.capture_jitter
     depth_self, frames_self = NAN, NAN
     if has_collision_geoms(model):
         worst, _, count = clip_self_penetration(model, qpos)

@@ -23,7 +23,7 @@ the root's translation (T, 3) replacing the model's; their world frames by MuJoC
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -218,10 +218,11 @@ def capture_contacts(
     leg: float,
     fps: float,
     columns: dict[int, int] | None = None,
-) -> tuple[np.ndarray, float]:
-    """(planted (f, T), g_c): the capture's contacts of each foot (:func:`kinrig.retarget.metrics.contact_frames`)
-    and its ground, from its joints ``capture`` (T, J, 3) scaled and turned into the character's frame (with
-    ``columns`` {BVH joint: column}, only some joints, in those columns)."""
+) -> tuple[np.ndarray, float, FloatArray]:
+    """(planted (f, T), g_c, v (f, T)): the capture's contacts of each foot
+    (:func:`kinrig.retarget.metrics.contact_frames`), its ground and its foot joints' horizontal speeds, from its
+    joints ``capture`` (T, J, 3) scaled and turned into the character's frame (with ``columns`` {BVH joint:
+    column}, only some joints, in those columns)."""
     at = (lambda joint: joint) if columns is None else columns.__getitem__
     heights = (
         np.stack([(capture[:, [at(j) for j in foot.sources]] @ up).min(axis=1) for foot in feet])
@@ -230,22 +231,23 @@ def capture_contacts(
     )
     ground = float(heights.min()) if feet else 0.0
     planted = np.zeros(heights.shape, dtype=bool)
+    speeds = np.zeros(heights.shape)
     for f, foot in enumerate(feet):
-        speed = metrics.horizontal_speed(capture[:, at(foot.source)], up, fps)
-        planted[f] = metrics.contact_frames(heights[f] - ground, speed, leg, fps)
-    return planted, ground
+        speeds[f] = metrics.horizontal_speed(capture[:, at(foot.source)], up, fps)
+        planted[f] = metrics.contact_frames(heights[f] - ground, speeds[f], leg, fps)
+    return planted, ground, speeds
 
 
 @dataclass
 class Stance:
-    """The feet of one retarget: the rig's ``feet``, the capture's joints ``capture`` (T, J, 3) scaled and turned
-    into the character's frame (with ``capture_columns`` {BVH joint: column}, only those joints: :meth:`path`),
-    its contacts ``planted`` (f, T) and ground ``capture_ground``, the character's ``ground`` (and
-    ``rest_ground``, the feet's lowest point at rest), leg length ``leg``
-    (:func:`kinrig.retarget.metrics.leg_length`) and ``up``."""
+    """The feet of one retarget: the rig's ``feet``, what the report needs of the capture (scaled and turned into
+    the character's frame): its foot joints' horizontal speeds ``capture_speed`` (f, T), its contacts ``planted``
+    (f, T) and ground ``capture_ground`` and the jitter of the joints the handles follow ``capture_jitter`` (k,)
+    (:func:`kinrig.retarget.metrics.jitter`); the character's ``ground`` (and ``rest_ground``, the feet's lowest
+    point at rest), leg length ``leg`` (:func:`kinrig.retarget.metrics.leg_length`) and ``up``."""
 
     feet: list[Foot]
-    capture: FloatArray
+    capture_speed: FloatArray
     planted: np.ndarray
     capture_ground: float
     ground: float
@@ -253,12 +255,7 @@ class Stance:
     up: FloatArray
     rest: RestFrames
     rest_ground: float = 0.0  # the feet's lowest point at rest
-    capture_columns: dict[int, int] | None = None  # None: ``capture`` has every BVH joint, in order
-
-    def path(self, joints: int | list[int]) -> FloatArray:
-        """The capture's path of BVH joint ``joints`` (T, 3), or of each of a list (T, len, 3)."""
-        at = (lambda joint: joint) if self.capture_columns is None else self.capture_columns.__getitem__
-        return self.capture[:, at(joints) if isinstance(joints, int) else [at(j) for j in joints]]
+    capture_jitter: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @staticmethod
     def of(
@@ -278,9 +275,9 @@ class Stance:
     ) -> Stance:
         """The stance of handles ``joints`` following BVH ``sources`` (``model``: the rig's, ``index`` its
         :class:`~kinrig.core.naming.RigIndex`); the capture's joints ``positions`` (T, J, 3) in the BVH's frame
-        and units, S·A·b in the character's (``scale`` S, ``rotation`` A): kept only for the joints the
-        contacts and the report read (the handles' sources and the capture's feet), made
-        :data:`~kinrig.retarget.solve.FOLLOW_FRAMES` frames at a time."""
+        and units, S·A·b in the character's (``scale`` S, ``rotation`` A), made only for the joints read (the
+        handles' sources and the capture's feet), :data:`~kinrig.retarget.solve.FOLLOW_FRAMES` frames at a
+        time, and not kept."""
         rest = RestFrames.of(model, index)
         feet = find_feet(rig, motion, joints, sources, labels, up, rest)
         kept = sorted({*sources, *(j for foot in feet for j in foot.sources)})
@@ -294,10 +291,11 @@ class Stance:
         leg = metrics.leg_length(rest.positions[rig.root], feet_rest, up)
         if not leg > 0:
             leg = rig.size(rest.positions)  # a rig whose "feet" are not below its root: its size instead
-        planted, capture_ground = capture_contacts(capture, feet, up, leg, fps, columns)
+        planted, capture_ground, speeds = capture_contacts(capture, feet, up, leg, fps, columns)
+        jitter = metrics.jitter(capture[:, [columns[j] for j in sources]], leg)
         at_rest = rest_ground(feet, rest.positions, up)
         floor = at_rest if ground is None else float(ground)
-        return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest, at_rest, columns)
+        return Stance(feet, speeds, planted, capture_ground, floor, leg, up, rest, at_rest, jitter)
 
 
 def foot_geoms(model: mujoco.MjModel, bodies: list[int]) -> list[int]:
