@@ -51,7 +51,7 @@ ROOT_COLUMNS = ("root_tx", "root_ty", "root_tz")
 LIMIT_SLACK_DEG = 1e-5
 _ANGLE_DIGITS = 6  # decimals of the degrees written: 1e-6° moves a 1 m limb's tip by 2e-8 m
 _RESERVED = ("character", "fps")
-WRITE_ROWS = 4096  # rows formatted at a time by Clip.write
+WRITE_ROWS = 1024  # rows formatted at a time by Clip.write
 
 
 @dataclass(frozen=True, eq=False)
