@@ -20,7 +20,7 @@ from kinrig.io.bundle import load_bundle
 from kinrig.io.bvh import Motion, read_bvh
 from kinrig.io.clip import read_clip
 from kinrig.io.paths import default_bundle
-from kinrig.retarget import Retargeted, ik_model, retarget
+from kinrig.retarget import Retargeted, contacts, ik_model, retarget
 from kinrig.retarget.contacts import BLEND_S, Hold, Plan, hold, quintic, settle
 from kinrig.retarget.feet import Foot, RestFrames, Stance, find_feet, world_frames
 
@@ -183,6 +183,26 @@ def test_contacts_keep_the_tracking_and_the_smoothness(walk_results: tuple[Retar
     assert after.quality.median.max() <= 2 * before.quality.median.max() + 1e-4
     assert after.quality.max_change_smooth_deg <= before.quality.max_change_smooth_deg + 1.0
     assert after.quality.not_converged <= before.quality.not_converged
+
+
+@needs_motion
+def test_a_long_clip_settles_and_is_measured_in_pieces_as_at_once(
+    walk_results: tuple[Retargeted, Retargeted], critter: Rig, walk: Motion, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The walk's settle pass and report with the world frames made 100 frames at a time (as on a long clip,
+    which never holds them whole): the same poses and figures as at once, to rounding."""
+    whole = walk_results[1]
+    monkeypatch.setattr(contacts, "WHOLE_FRAMES", 0)
+    monkeypatch.setattr(contacts, "CHUNK_FRAMES", 100)
+    pieces = retarget(critter, walk)
+    np.testing.assert_allclose(pieces.qpos, whole.qpos, rtol=0, atol=1e-12)
+    assert len(whole.qpos) > 5 * contacts.CHUNK_FRAMES  # (in pieces indeed)
+    expected = whole.metrics()
+    assert set(pieces.metrics()) == set(expected)
+    for key, value in pieces.metrics().items():
+        assert value == pytest.approx(expected[key], rel=1e-9, abs=1e-12, nan_ok=True), key
+    assert pieces.artifacts is not None and whole.artifacts is not None
+    assert pieces.artifacts.lines() == whole.artifacts.lines()
 
 
 #: measured on the shared captures with contacts (skate ratio, floating % L, penetration % L, jitter ratio): the

@@ -1,6 +1,7 @@
 """Contact-aware retargeting: the feet stay where the capture plants them, on the ground.
 
-Three passes around the per-frame IK of :mod:`kinrig.retarget.solve`, each over all frames at once (numpy):
+Three passes around the per-frame IK of :mod:`kinrig.retarget.solve`, each over all frames at once (numpy; the
+third, and the world frames it and the report read, in pieces on a long clip: :func:`settled_paths`):
 
 1. **Facing.** The capture's facing ψ(t) (left − right of a pair of its joints, every frame) carries the
    capture's sway and marker noise; it is smoothed by a centred Gaussian of σ = :data:`FACING_SIGMA_S` seconds
@@ -179,19 +180,20 @@ def settled_paths(
     stance: Stance,
     plan: Plan | None,
     handles: list[int],
-    chunk: int = CHUNK_FRAMES,
 ) -> FeetPaths:
     """Settle the feet of poses ``qpos`` (T, nq) in place (module docstring, pass 3; ``plan`` None: not) and
     return the paths the artifact report reads (:class:`~kinrig.retarget.feet.FeetPaths`), the settled feet's
     included; ``travel`` (T, 3) the root's translation, ``handles`` the handles' rig joints. The world frames
     (:func:`~kinrig.retarget.feet.world_frames`) are made only for the joints read (the handles, the feet's
-    joints, their parents and the skin's influences) and ``chunk`` frames at a time, twice for a longer clip
-    (the levelling weights need every frame's lowest point first): a long clip never holds them whole."""
+    joints, their parents and the skin's influences), at once for a clip up to :data:`WHOLE_FRAMES` long, else
+    :data:`CHUNK_FRAMES` frames at a time and twice (the levelling weights need every frame's lowest point
+    first): a long clip never holds them whole. The pieces change the result only by rounding (the products'
+    blocks differ)."""
     feet = stance.feet
     joints = sorted({*handles, *(j for foot in feet for j in _foot_joints(rig, foot))})
     columns = {j: c for c, j in enumerate(joints)}
     frames = len(qpos)
-    chunk = frames if frames <= WHOLE_FRAMES else chunk
+    chunk = frames if frames <= WHOLE_FRAMES else CHUNK_FRAMES
     pieces = [(start, min(start + chunk, frames)) for start in range(0, frames, chunk)]
     whole = world_frames(model, index, qpos, travel, joints) if len(pieces) == 1 else None
 
