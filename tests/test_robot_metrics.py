@@ -25,7 +25,7 @@ from kinrig.io.robot_rig import RobotRig, load_robot_rig
 from kinrig.retarget import Retargeted, dof_names
 from kinrig.retarget.artifacts import measure, model_ranges
 from kinrig.retarget.collisions import self_penetration
-from kinrig.retarget.feet import Stance, geom_frames, geoms_lowest, robot_stance, world_frames
+from kinrig.retarget.feet import FeetPaths, Stance, geom_frames, geoms_lowest, robot_stance, world_frames
 from kinrig.retarget.robot import retarget_robot
 
 pytestmark = pytest.mark.skipif(not (GYM.exists() and WALK.exists()), reason="shared robots or motion not present")
@@ -122,14 +122,16 @@ def test_a_joint_driven_past_the_files_range_is_the_limit_excess(solved: tuple[s
     rotations, positions = world_frames(model, rig.index, qpos)
     stance = stance_of(rig, result)
     joints = [rig.index.names.index(rig.robot.body_names[b]) for b in result.handles.joints]
+    paths = FeetPaths(
+        np.stack([positions[:, foot.joint] for foot in stance.feet]),
+        np.stack([foot.lowest(stance.up, rotations, positions, stance.rest) for foot in stance.feet]),
+        positions[:, joints],
+    )
     report = measure(
         model,
         qpos,
-        rotations,
-        positions,
+        paths,
         stance,
-        joints,
-        result.handles.sources,
         [f.label for f in stance.feet] + ["h"] * (len(joints) - len(stance.feet)),
         result.fps,
         dof_names(model),

@@ -39,8 +39,8 @@ from kinrig.retarget.align import (
     turn_points,
 )
 from kinrig.retarget.artifacts import Artifacts, measure, rig_ranges, speed_limits
-from kinrig.retarget.contacts import plant, settle, smooth_facing
-from kinrig.retarget.feet import Stance, world_frames
+from kinrig.retarget.contacts import plant, settled_paths, smooth_facing
+from kinrig.retarget.feet import Stance
 from kinrig.retarget.mapping import HandleMap, map_handles
 from kinrig.retarget.skeleton import Skeleton
 from kinrig.retarget.solve import (
@@ -252,7 +252,6 @@ def retarget(
         model = ik_model(rig, root_span)
     handle_map, alignment = placed.handles, placed.alignment
     rest, root = skeleton.rest, skeleton.root
-    capture = alignment.scale * placed.positions @ alignment.rotation.T
     names = [rig.joint_name(j) for j in handle_map.joints]
     index = RigIndex.from_model(model)
     stance = Stance.of(
@@ -263,7 +262,9 @@ def retarget(
         handle_map.joints,
         handle_map.sources,
         names,
-        capture,
+        placed.positions,
+        alignment.scale,
+        alignment.rotation,
         alignment.up,
         placed.fps,
         ground,
@@ -272,6 +273,7 @@ def retarget(
     targets, plan = placed.targets, None
     if contacts:
         targets, travel, plan = plant(rig.root, stance, targets, travel, placed.turns, rest, placed.fps)
+        placed = replace(placed, targets=targets)  # (the unplanted targets are not needed again)
     qpos, errors, converged, capped = solve_frames(
         model,
         handle_map.joints,
@@ -284,20 +286,12 @@ def retarget(
         jumps=capture_jumps(placed.source_turns),
         turn=RootTurn(rig, model, placed.turns),
     )
-    frames_r, frames_p = world_frames(model, index, qpos, travel)
-    if plan is not None:
-        qpos[:, index.qpos] = settle(rig, plan, stance, qpos[:, index.qpos], frames_r, frames_p)
-    result = placed.result(
-        motion, frames, model, qpos, errors, converged, capped, in_place, targets=targets, travel=travel
-    )
-    result.artifacts = measure(
+    paths = settled_paths(rig, model, index, qpos, travel, stance, plan, handle_map.joints)
+    artifacts = measure(
         model,
         qpos,
-        frames_r,
-        frames_p,
+        paths,
         stance,
-        handle_map.joints,
-        handle_map.sources,
         names,
         placed.fps,
         dof_names(model),
@@ -305,6 +299,9 @@ def retarget(
         speed_limits(model, max_speed),
         skip=index.qpos[root].tolist(),
     )
+    del paths, stance, plan  # before the result's arrays are made (a long clip's peak memory)
+    result = placed.result(motion, frames, model, qpos, errors, converged, capped, in_place, travel=travel)
+    result.artifacts = artifacts
     return result
 
 

@@ -24,7 +24,7 @@ the root's translation (T, 3) replacing the model's; their world frames by MuJoC
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -37,6 +37,7 @@ from kinrig.core.pose import rest_frames, rest_qpos
 from kinrig.core.rig import Rig
 from kinrig.io.bvh import Motion
 from kinrig.retarget import metrics
+from kinrig.retarget.solve import FOLLOW_FRAMES
 from kinrig.skinning.lbs import BLOCK_WORK
 
 #: BVH parts that make a handle a foot
@@ -44,25 +45,41 @@ FOOT_PARTS = ("foot", "toe", "toe_tip")
 
 
 def world_frames(
-    model: mujoco.MjModel, index: KinematicIndex, qpos: FloatArray, root: FloatArray | None = None
+    model: mujoco.MjModel,
+    index: KinematicIndex,
+    qpos: FloatArray,
+    root: FloatArray | None = None,
+    joints: list[int] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """(R (T, n, 3, 3), p (T, n, 3)): every rig joint's world rotation and position in the poses ``qpos``
     (T, nq) of ``model`` (MuJoCo's forward kinematics, ``mj_kinematics``, frame by frame: for a few dozen
     bodies faster than the same products over all frames in numpy); ``root`` (T, 3) the root's translation
-    (default the model's: the translation moves every joint alike)."""
+    (default the model's: the translation moves every joint alike). With ``joints``, only those joints' frames,
+    in that order (n = len(joints))."""
     data = mujoco.MjData(model)
     frames = len(qpos)
-    rotations = np.empty((frames, index.num_joints, 9))
-    positions = np.empty((frames, index.num_joints, 3))
+    bodies = index.body if joints is None else index.body[joints]
+    rotations = np.empty((frames, len(bodies), 9))
+    positions = np.empty((frames, len(bodies), 3))
     for k in range(frames):
         data.qpos[:] = qpos[k]
         mujoco.mj_kinematics(model, data)
-        rotations[k] = data.xmat[index.body]
-        positions[k] = data.xpos[index.body]
+        rotations[k] = data.xmat[bodies]
+        positions[k] = data.xpos[bodies]
     if root is not None:  # the root body is a child of the world, at body_pos
         base = index.body[int(np.flatnonzero(index.parents < 0)[0])]
         positions += (np.asarray(root) - model.body_pos[base])[:, None]
     return rotations.reshape(frames, -1, 3, 3), positions
+
+
+@dataclass
+class FeetPaths:
+    """What the artifact report reads of the poses' world frames: each foot joint's path ``feet`` (f, T, 3),
+    each foot's lowest point ``lowest`` (f, T) (:meth:`Foot.lowest`), the handles' paths ``handles`` (T, k, 3)."""
+
+    feet: FloatArray
+    lowest: FloatArray
+    handles: FloatArray
 
 
 @dataclass
@@ -234,32 +251,42 @@ def rest_ground(feet: list[Foot], rest: FloatArray, up: FloatArray) -> float:
 
 
 def capture_contacts(
-    capture: FloatArray, feet: list[Foot], up: FloatArray, leg: float, fps: float
-) -> tuple[np.ndarray, float]:
-    """(planted (f, T), g_c): the capture's contacts of each foot (:func:`kinrig.retarget.metrics.contact_frames`)
-    and its ground, from its joints ``capture`` (T, J, 3) scaled and turned into the character's frame."""
+    capture: FloatArray,
+    feet: list[Foot],
+    up: FloatArray,
+    leg: float,
+    fps: float,
+    columns: dict[int, int] | None = None,
+) -> tuple[np.ndarray, float, FloatArray]:
+    """(planted (f, T), g_c, v (f, T)): the capture's contacts of each foot
+    (:func:`kinrig.retarget.metrics.contact_frames`), its ground and its foot joints' horizontal speeds, from its
+    joints ``capture`` (T, J, 3) scaled and turned into the character's frame (with ``columns`` {BVH joint:
+    column}, only some joints, in those columns)."""
+    at = (lambda joint: joint) if columns is None else columns.__getitem__
     heights = (
-        np.stack([(capture[:, foot.sources] @ up).min(axis=1) for foot in feet])
+        np.stack([(capture[:, [at(j) for j in foot.sources]] @ up).min(axis=1) for foot in feet])
         if feet
         else np.zeros((0, len(capture)))
     )
     ground = float(heights.min()) if feet else 0.0
     planted = np.zeros(heights.shape, dtype=bool)
+    speeds = np.zeros(heights.shape)
     for f, foot in enumerate(feet):
-        speed = metrics.horizontal_speed(capture[:, foot.source], up, fps)
-        planted[f] = metrics.contact_frames(heights[f] - ground, speed, leg, fps)
-    return planted, ground
+        speeds[f] = metrics.horizontal_speed(capture[:, at(foot.source)], up, fps)
+        planted[f] = metrics.contact_frames(heights[f] - ground, speeds[f], leg, fps)
+    return planted, ground, speeds
 
 
 @dataclass
 class Stance:
-    """The feet of one retarget: the rig's ``feet``, the capture's joints ``capture`` (T, J, 3) scaled and turned
-    into the character's frame, its contacts ``planted`` (f, T) and ground ``capture_ground``, the character's
-    ``ground`` (and ``rest_ground``, the feet's lowest point at rest), leg length ``leg``
-    (:func:`kinrig.retarget.metrics.leg_length`) and ``up``."""
+    """The feet of one retarget: the rig's ``feet``, what the report needs of the capture (scaled and turned into
+    the character's frame): its foot joints' horizontal speeds ``capture_speed`` (f, T), its contacts ``planted``
+    (f, T) and ground ``capture_ground`` and the jitter of the joints the handles follow ``capture_jitter`` (k,)
+    (:func:`kinrig.retarget.metrics.jitter`); the character's ``ground`` (and ``rest_ground``, the feet's lowest
+    point at rest), leg length ``leg`` (:func:`kinrig.retarget.metrics.leg_length`) and ``up``."""
 
     feet: list[Foot]
-    capture: FloatArray
+    capture_speed: FloatArray
     planted: np.ndarray
     capture_ground: float
     ground: float
@@ -267,6 +294,7 @@ class Stance:
     up: FloatArray
     rest: RestFrames
     rest_ground: float = 0.0  # the feet's lowest point at rest
+    capture_jitter: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @staticmethod
     def of(
@@ -277,23 +305,36 @@ class Stance:
         joints: list[int],
         sources: list[int],
         labels: list[str],
-        capture: FloatArray,
+        positions: FloatArray,
+        scale: float,
+        rotation: FloatArray,
         up: FloatArray,
         fps: float,
         ground: float | None = None,
     ) -> Stance:
         """The stance of handles ``joints`` following BVH ``sources`` (``model``: the rig's, ``index`` its
-        :class:`~kinrig.core.naming.RigIndex`); ``capture`` as for the class."""
+        :class:`~kinrig.core.naming.RigIndex`); the capture's joints ``positions`` (T, J, 3) in the BVH's frame
+        and units, S·A·b in the character's (``scale`` S, ``rotation`` A), made only for the joints read (the
+        handles' sources and the capture's feet), :data:`~kinrig.retarget.solve.FOLLOW_FRAMES` frames at a
+        time, and not kept."""
         rest = RestFrames.of(model, index)
         feet = find_feet(rig, motion, joints, sources, labels, up, rest)
+        kept = sorted({*sources, *(j for foot in feet for j in foot.sources)})
+        columns = {j: c for c, j in enumerate(kept)}
+        capture = np.empty((len(positions), len(kept), 3))
+        for start in range(0, len(positions), FOLLOW_FRAMES):  # (each frame's product as over the whole clip)
+            capture[start : start + FOLLOW_FRAMES] = (scale * positions[start : start + FOLLOW_FRAMES] @ rotation.T)[
+                :, kept
+            ]
         feet_rest = rest.positions[[foot.joint for foot in feet]] if feet else rest.positions
         leg = metrics.leg_length(rest.positions[rig.root], feet_rest, up)
         if not leg > 0:
             leg = rig.size(rest.positions)  # a rig whose "feet" are not below its root: its size instead
-        planted, capture_ground = capture_contacts(capture, feet, up, leg, fps)
+        planted, capture_ground, speeds = capture_contacts(capture, feet, up, leg, fps, columns)
+        jitter = metrics.jitter(capture[:, [columns[j] for j in sources]], leg)
         at_rest = rest_ground(feet, rest.positions, up)
         floor = at_rest if ground is None else float(ground)
-        return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest, at_rest)
+        return Stance(feet, speeds, planted, capture_ground, floor, leg, up, rest, at_rest, jitter)
 
 
 def robot_stance(
@@ -350,10 +391,11 @@ def robot_stance(
     leg = metrics.leg_length(data.xpos[leg_top], feet_rest, up)
     if not leg > 0:
         leg = float(np.linalg.norm(rest.positions.max(axis=0) - rest.positions.min(axis=0))) or 1.0
-    planted, capture_ground = capture_contacts(capture, feet, up, leg, fps)
+    planted, capture_ground, speeds = capture_contacts(capture, feet, up, leg, fps)
+    jitter = metrics.jitter(capture[:, sources], leg)
     at_rest = rest_ground(feet, rest.positions, up)
     floor = at_rest if ground is None else float(ground)
-    return Stance(feet, capture, planted, capture_ground, floor, leg, up, rest, at_rest)
+    return Stance(feet, speeds, planted, capture_ground, floor, leg, up, rest, at_rest, jitter)
 
 
 def _below(parents: np.ndarray, joint: int, top: int) -> bool:

@@ -70,7 +70,7 @@ from kinrig.retarget import Placed, Retargeted, dof_names, place
 from kinrig.retarget.align import root_path
 from kinrig.retarget.artifacts import Artifacts, measure, model_ranges, speed_limits
 from kinrig.retarget.contacts import plant
-from kinrig.retarget.feet import Stance, robot_stance, world_frames
+from kinrig.retarget.feet import FeetPaths, Stance, robot_stance, world_frames
 from kinrig.retarget.skeleton import Part, Skeleton, limb_top
 from kinrig.retarget.solve import MAX_CHANGE_DEG, MAX_ITERS, POSTURE, TOL_SCALE, capture_jumps, solve_frames
 
@@ -294,15 +294,19 @@ def robot_artifacts(
     speed limits ``max_speed`` as for a rig."""
     model, index, skeleton = rig.model, rig.index, placed.skeleton
     labels = [skeleton.label(j) for j in placed.handles.joints]
-    frames_r, frames_p = world_frames(model, index, qpos)
+    rotations, positions = world_frames(model, index, qpos)
+    paths = FeetPaths(
+        np.stack([positions[:, foot.joint] for foot in stance.feet]) if stance.feet else np.zeros((0, len(qpos), 3)),
+        np.stack([foot.lowest(stance.up, rotations, positions, stance.rest) for foot in stance.feet])
+        if stance.feet
+        else np.zeros((0, len(qpos))),
+        positions[:, joints],
+    )
     return measure(
         model,
         qpos,
-        frames_r,
-        frames_p,
+        paths,
         stance,
-        joints,
-        placed.handles.sources,
         labels,
         placed.fps,
         dof_names(model),
