@@ -1,5 +1,6 @@
-"""Retargeting: the CMU walk (524 frames at 120 fps) onto the critter and the course armadillo, kinrig's
-``retarget`` against mink solving the same per-frame targets, in the same run.
+"""Retargeting: the CMU walk (524 frames at 120 fps) onto the critter, the course armadillo and the shared glTF
+CesiumMan (its handles found by name, as ``kinrig retarget`` finds them), kinrig's ``retarget`` against mink
+solving the same per-frame targets, in the same run.
 
 kinrig: the whole :func:`kinrig.retarget.retarget` (BVH forward kinematics of every frame, mapping,
 alignment, IK of every frame warm-started, the quality report), fastest of ``--repeat`` runs; frames per
@@ -11,12 +12,12 @@ machine slows both sides' best alike.
 
 ``--json`` prints ``{"critter": {"frames_per_s", "mink_frames_per_s", "speedup_vs_mink", "ik_frames_per_s",
 "ik_speedup_vs_mink", "dataset": {"clips", "jobs", "frames_per_s", "frames_per_s_one_job"}}, "armadillo": {…},
-"op3": {…}, "toddlerbot": {…}}``: the IK figures time kinrig's per-frame IK loop alone on the same targets, like
-for like with mink's loop; ``"quality"`` (bundles): ``{"skate_ratio", "float_leg", "penetration_leg",
-"limit_excess_deg", "jitter_ratio"}`` of kinrig's result (contacts on: :mod:`kinrig.retarget.artifacts`; goals
-≤ 0.25, ≤ 0.01, ≤ 0.005, 0, ≤ 1.2); ``dataset`` (:func:`dataset`; the critter only: the armadillo's ``--map``
-names the CMU walk's joints, which the other captures' dialects name otherwise) every shared capture at
-``--jobs`` workers and at one.
+"CesiumMan": {…}, "op3": {…}, "toddlerbot": {…}}``: the IK figures time kinrig's per-frame IK loop alone on the
+same targets, like for like with mink's loop; ``"quality"`` (characters): ``{"skate_ratio", "float_leg",
+"penetration_leg", "limit_excess_deg", "jitter_ratio"}`` of kinrig's result (contacts on:
+:mod:`kinrig.retarget.artifacts`; goals ≤ 0.25, ≤ 0.01, ≤ 0.005, 0, ≤ 1.2); ``dataset`` (:func:`dataset`; the
+critter only: the armadillo's ``--map`` names the CMU walk's joints, which the other captures' dialects name
+otherwise) every shared capture at ``--jobs`` workers and at one.
 
 Robots (``--robots``, default op3 and toddlerbot from ``../shared/data/robots``, skipped when absent): the whole
 :func:`kinrig.retarget.robot.retarget_robot` on the robot loaded for IK once (loading is not timed), its IK
@@ -40,7 +41,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from bench import characters
+from bench import characters, gltf
 from bench.figures import Table, cell, pick, ratio
 from bench.peers import MinkPeer
 from bench.timing import repeat
@@ -49,6 +50,7 @@ from kinrig.core.pose import rest_qpos
 from kinrig.core.rig import Rig
 from kinrig.io.bvh import read_bvh
 from kinrig.io.paths import default_bundle, find_course_data
+from kinrig.io.rigs import load_rig
 from kinrig.io.robot_rig import RobotRig, load_robot_rig
 from kinrig.retarget import Retargeted, ik_model, retarget
 from kinrig.retarget.mapping import parse_map
@@ -66,10 +68,14 @@ ROBOTS = "op3,toddlerbot"
 
 
 def cast() -> list[tuple[str, Rig, str | None]]:
-    """(name, rig, mapping): the critter with its named joints, the armadillo (when here) with ARMADILLO_MAP."""
+    """(name, rig, mapping): the critter with its named joints, the armadillo (when here) with ARMADILLO_MAP,
+    CesiumMan (when here) with the handles found on it."""
     out: list[tuple[str, Rig, str | None]] = [("critter", characters.rig("critter"), None)]
     if characters.course_has("armadillo"):
         out.append(("armadillo", characters.rig("armadillo"), ARMADILLO_MAP))
+    cesium = gltf.FOLDER / gltf.CHARACTERS["CesiumMan"]
+    if cesium.exists():
+        out.append(("CesiumMan", load_rig(cesium), None))
     return out
 
 
