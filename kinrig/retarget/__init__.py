@@ -29,11 +29,13 @@ from kinrig.core.rig import JointLimit, Rig
 from kinrig.io.bvh import Motion
 from kinrig.io.clip import Clip, clip_from_poses
 from kinrig.retarget.align import (
+    ARM_LEGS,
     Alignment,
     Limb,
     align,
     find_limbs,
     handle_targets,
+    leg_length,
     limb_targets,
     root_path,
     turn_points,
@@ -70,6 +72,10 @@ __all__ = [
     "retarget",
     "sample_positions",
 ]
+
+#: a character's hands are placed from its shoulders (:func:`place` ``limbs``) where its arms have a person's
+#: proportions (:mod:`kinrig.retarget.align`); the feet keep the median rule
+HANDS = ("hand",)
 
 
 @dataclass
@@ -245,7 +251,20 @@ def retarget(
     ``ground`` along up (default: the feet's lowest point at rest); ``max_speed``: the joint speed limit in
     deg/s, one for every DOF or by DOF name, for the report's speed excess."""
     skeleton = Skeleton.from_rig(rig)
-    placed = place(skeleton, motion, mapping, handles, limb_weight, scale, fps, frames, smooth=contacts)
+    placed = place(
+        skeleton,
+        motion,
+        mapping,
+        handles,
+        limb_weight,
+        scale,
+        fps,
+        frames,
+        limbs=True,
+        smooth=contacts,
+        limb_kinds=HANDS,
+        arm_legs=ARM_LEGS,
+    )
     if model is None:
         model = ik_model(rig, root_span)
     handle_map, alignment = placed.handles, placed.alignment
@@ -398,12 +417,15 @@ def place(
     frames: slice = slice(None),
     limbs: bool = False,
     smooth: bool = False,
+    limb_kinds: tuple[str, ...] = ("hand", "foot"),
+    arm_legs: float | None = None,
 ) -> Placed:
     """Map the handles, resample the capture to ``fps``, align and scale it onto ``skeleton`` and make the
     handles' targets (the steps before IK, the same for every kind of character). With ``limbs`` the hands
     and feet follow the capture's from the character's shoulders and hips, scaled by limb length
-    (:func:`~kinrig.retarget.align.limb_targets`). With ``smooth`` the capture's facing is smoothed first
-    (:func:`~kinrig.retarget.contacts.smooth_facing`)."""
+    (:func:`~kinrig.retarget.align.limb_targets`): those of ``limb_kinds``, and with ``arm_legs`` only a limb
+    whose reach at rest is at most that many leg lengths (the others keep the median rule). With ``smooth``
+    the capture's facing is smoothed first (:func:`~kinrig.retarget.contacts.smooth_facing`)."""
     handle_map = map_handles(skeleton, motion, mapping, limb_weight, handles)
     out_fps = motion.fps if fps is None else float(fps)
     if not (math.isfinite(out_fps) and out_fps > 0):
@@ -421,7 +443,10 @@ def place(
     if smooth:
         alignment = smooth_facing(alignment, out_fps)
     targets = handle_targets(positions, handle_map.sources, alignment, rest, handle_map.joints, root)
-    found = find_limbs(skeleton, motion, handle_map, bvh_parts, positions[0]) if limbs else []
+    found = find_limbs(skeleton, motion, handle_map, bvh_parts, positions[0], limb_kinds) if limbs else []
+    if arm_legs is not None:  # only limbs of a person's proportions
+        leg = leg_length(rest, alignment.up, pairs, bvh_parts, leg_top)
+        found = [limb for limb in found if limb.reach <= arm_legs * leg]
     for limb in found:
         targets[:, limb.handle] = limb_targets(positions, limb, alignment, rest)
     return Placed(

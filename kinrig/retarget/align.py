@@ -40,6 +40,14 @@ LIMB_REACH·|c_h − c_s|: a straight limb is a singular pose, where a target ju
 a frame flip the elbow or the hip back and forth (ToddlerBot's elbow did, ±5° a frame; the humanoid's hips and
 abdomen, up to the 20° cap), so the targets stay just inside the reach.
 
+**Characters' hands** are placed from their shoulders too where the arm has a person's proportions: its
+root-to-end distance at rest at most ARM_LEGS = 0.8 leg lengths (a person's is 0.5-0.65; CesiumMan's 0.63).
+The median rule puts the capture's median hand (arms hanging in a walk) on the rest pose's hand, so a
+character in a T-pose walked with its hands near shoulder height; from the shoulder the arm hangs in the
+capture's direction instead. A character of other proportions (the critter: 1.06, long arms on short legs)
+keeps the median rule: the capture's arm directions there ask for hands out of reach of its IK. The feet keep
+the median rule on every character (the planted feet, :mod:`kinrig.retarget.contacts`).
+
 **Root travel** S·A·(b_root(t) − b_root(0)), its vertical part taken from the median height instead (so
 feet in stance stay at the rest pose's height), becomes the clip's root translation.
 """
@@ -64,6 +72,8 @@ if TYPE_CHECKING:
 Parts = list[tuple[str | None, str | None]]
 #: limbs from their roots: the targets stay within this share of the root-to-end distance at rest
 LIMB_REACH = 0.95
+#: a character's hand is placed from its shoulder where its arm's reach at rest is at most this many leg lengths
+ARM_LEGS = 0.8
 #: parts not used for the up axis (legs are the "lower" set, the hips sit between)
 _MIDDLE_PARTS = frozenset({"hips", "thigh"})
 
@@ -173,9 +183,9 @@ def _scale(
     root: int,
 ) -> float:
     """Leg length ratio (root height over the mapped feet), else the mapped joints' height ratio."""
-    feet = [(r, b) for r, b in pairs if bvh_parts[b][0] in ("foot", "toe", "toe_tip")]
+    feet = _feet(pairs, bvh_parts)
     if feet:
-        rig_leg = float((rest[root] - rest[[r for r, _ in feet]].mean(axis=0)) @ up)
+        rig_leg = leg_length(rest, up, pairs, bvh_parts, root)
         bvh_leg = float((first[0] - first[[b for _, b in feet]].mean(axis=0)) @ bvh_up)
         if rig_leg > 0 and bvh_leg > 0:
             return rig_leg / bvh_leg
@@ -185,6 +195,16 @@ def _scale(
     if rig_span <= 0 or bvh_span <= 0:
         raise KinrigError("cannot work out the scale from the mapped joints: give --scale")
     return float(rig_span / bvh_span)
+
+
+def _feet(pairs: list[tuple[int, int]], bvh_parts: Parts) -> list[tuple[int, int]]:
+    return [(r, b) for r, b in pairs if bvh_parts[b][0] in ("foot", "toe", "toe_tip")]
+
+
+def leg_length(rest: FloatArray, up: FloatArray, pairs: list[tuple[int, int]], bvh_parts: Parts, root: int) -> float:
+    """The character's leg length: ``root``'s height above the mapped feet at rest (0 without mapped feet)."""
+    feet = _feet(pairs, bvh_parts)
+    return float((rest[root] - rest[[r for r, _ in feet]].mean(axis=0)) @ up) if feet else 0.0
 
 
 def handle_targets(
