@@ -350,6 +350,20 @@ def remove_stale_frames(directory: Path, frames: int) -> None:
             stale.unlink()
 
 
+def _course_frames(clip: Clip, mp4: str | Path | None) -> Clip:
+    """``clip`` at the course's frame rate, checked against its frame limit (and ffmpeg there for ``mp4``)."""
+    frames_clip = clip.resample(FPS)
+    frames = frames_clip.num_frames
+    if frames > MAX_FRAMES:
+        raise KinrigError(
+            f"the clip has {frames} frames at {FPS} fps ({clip.duration:.1f} s); the course's format allows "
+            f"{MAX_FRAMES} ({MAX_FRAMES / FPS:.0f} s)"
+        )
+    if mp4 is not None and shutil.which("ffmpeg") is None:
+        raise KinrigError("--mp4 needs ffmpeg on PATH (Debian: apt-get install ffmpeg)")
+    return frames_clip
+
+
 def render_clip(
     character: Character,
     clip: Clip,
@@ -371,15 +385,8 @@ def render_clip(
     capture a clip was retargeted from) drawn to the character's right, same frame, same camera.
     ``camera``: ``"track"`` follows the root's travel, ``"fixed"`` does not, None chooses
     (:mod:`~kinrig.scene.camera`)."""
-    frames_clip = clip.resample(FPS)
+    frames_clip = _course_frames(clip, mp4)
     frames = frames_clip.num_frames
-    if frames > MAX_FRAMES:
-        raise KinrigError(
-            f"the clip has {frames} frames at {FPS} fps ({clip.duration:.1f} s); the course's format allows "
-            f"{MAX_FRAMES} ({MAX_FRAMES / FPS:.0f} s)"
-        )
-    if mp4 is not None and shutil.which("ffmpeg") is None:
-        raise KinrigError("--mp4 needs ffmpeg on PATH (Debian: apt-get install ffmpeg)")
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     model = character.model
@@ -437,15 +444,8 @@ def render_robot_clip(
     15 fps into ``directory``, as :func:`render_clip` renders a character; ``camera`` and ``beside`` as there
     (positions in the world frame; the figure stands to the robot's right on screen, along the camera's right
     (sin a, −cos a, 0), a the camera's azimuth, and the camera frames both)."""
-    frames_clip = clip.resample(FPS)
+    frames_clip = _course_frames(clip, mp4)
     frames = frames_clip.num_frames
-    if frames > MAX_FRAMES:
-        raise KinrigError(
-            f"the clip has {frames} frames at {FPS} fps ({clip.duration:.1f} s); the course's format allows "
-            f"{MAX_FRAMES} ({MAX_FRAMES / FPS:.0f} s)"
-        )
-    if mp4 is not None and shutil.which("ffmpeg") is None:
-        raise KinrigError("--mp4 needs ffmpeg on PATH (Debian: apt-get install ffmpeg)")
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     model = scene.model

@@ -37,7 +37,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 import mujoco
 import numpy as np
@@ -108,38 +108,23 @@ class Worker:
         """The capture at ``path`` retargeted with the options (KinrigError on bad input)."""
         o = self.options
         motion = read_bvh(path)
-        if self.robot is not None:
-            rig = self.robot
-            return retarget_robot(
-                rig,
-                motion,
-                mapping=parse_map(o.map, robot_skeleton(rig.robot, rig.found, rig.model), motion),
-                limb_weight=o.limb_weight,
-                scale=o.scale,
-                fps=o.fps,
-                frames=frame_range(o.frames, motion.num_frames),
-                in_place=o.in_place,
-                posture=o.posture,
-                contacts=o.contacts,
-                ground=o.ground,
-                max_speed=o.max_speed,
-            )
-        return retarget(
-            self.rig,
-            motion,
-            mapping=parse_map(o.map, self.rig, motion),
+        common: dict[str, Any] = dict(  # what rigs and robots take alike
             limb_weight=o.limb_weight,
             scale=o.scale,
             fps=o.fps,
             frames=frame_range(o.frames, motion.num_frames),
             in_place=o.in_place,
             posture=o.posture,
-            root_span=o.root_span,
-            model=self.ik,
             contacts=o.contacts,
             ground=o.ground,
             max_speed=o.max_speed,
         )
+        if self.robot is not None:
+            rig = self.robot
+            skeleton = robot_skeleton(rig.robot, rig.found, rig.model)
+            return retarget_robot(rig, motion, mapping=parse_map(o.map, skeleton, motion), **common)
+        mapping = parse_map(o.map, self.rig, motion)
+        return retarget(self.rig, motion, mapping=mapping, root_span=o.root_span, model=self.ik, **common)
 
     def write(self, result: Retargeted, output: Path) -> None:
         """Write ``result`` as a clip at ``output``, atomically."""

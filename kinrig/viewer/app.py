@@ -28,14 +28,12 @@ of GLX; docs/viewer.md).
 from __future__ import annotations
 
 import os
-import queue
 import signal
 import sys
 import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -47,7 +45,7 @@ from kinrig.scene.display import SkeletonStyle, SkinDisplay, copy_camera, defaul
 from kinrig.scene.session import Frame, Session
 from kinrig.viewer.editing import Editor, read_pick
 from kinrig.viewer.hud import banner, overlay
-from kinrig.viewer.keys import KEYS
+from kinrig.viewer.keys import Inbox
 from kinrig.viewer.passive import PassiveViewer, Window
 from kinrig.viewer.rates import RateMeter
 from kinrig.viewer.recording import Playback, Recorder, Snapshots
@@ -99,10 +97,11 @@ def view(character: Character, options: ViewerOptions | None = None) -> int:
     return InteractiveViewer(character, options or ViewerOptions()).run()
 
 
-class InteractiveViewer:
+class InteractiveViewer(Inbox):
     """The display loop of ``kinrig view`` (module docstring)."""
 
     def __init__(self, character: Character, options: ViewerOptions) -> None:
+        super().__init__()
         self.character = character
         self.options = options
         self.model = character.model
@@ -123,14 +122,11 @@ class InteractiveViewer:
         )
         with_root = player is not None and player.clip.root is not None
         self.recorder = Recorder(character, self.data, self.snapshots, options.output_dir, with_root)
-        self.keys: queue.SimpleQueue[str] = queue.SimpleQueue()
         self.display_rate = RateMeter()
         self.mesh_rate = RateMeter()
         self.frame: Frame | None = None  # the pose shown
         self.shown_serial = 0
         self.frames_shown = 0
-        self.stop_requested = False
-        self.interrupted = False
 
     def _servo(self, options: ViewerOptions) -> tuple[Mirror | None, PuppetReader | None]:
         """The puppet's Mirror (``--puppet``) or PuppetReader (``--from-puppet``), bound, not started."""
@@ -156,17 +152,6 @@ class InteractiveViewer:
         return Playback(options.clip, self.model, up, self.character.size(), options.camera)
 
     # --- keys and signals (called on the viewer's thread / signal handler: only queue work) ---
-    def on_key(self, keycode: int) -> None:
-        if keycode in KEYS:
-            self.keys.put(KEYS[keycode][1])
-
-    def on_signal(self, signum: int, _frame: FrameType | None) -> None:
-        if signum == getattr(signal, "SIGUSR1", None):
-            self.keys.put("state")
-        else:
-            self.stop_requested = True
-            self.interrupted = self.interrupted or signum == signal.SIGINT
-
     def _install_signals(self) -> dict[str, Any]:
         handlers: dict[str, Any] = {}
         if not self.options.handle_signals:

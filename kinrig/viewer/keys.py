@@ -6,6 +6,10 @@ label and its details) and for the on-screen help (:func:`screen_help`: the labe
 
 from __future__ import annotations
 
+import queue
+import signal
+from types import FrameType
+
 #: GLFW key code → (key name, action).
 KEYS: dict[int, tuple[str, str]] = {
     297: ("F8", "skinning"),
@@ -82,3 +86,25 @@ def screen_help() -> list[tuple[str, str]]:
 def help_key() -> str:
     """The name of the key that hides and shows the on-screen help."""
     return next(name for name, action in KEYS.values() if action == "help")
+
+
+class Inbox:
+    """What MuJoCo's viewer thread (keys) and the signal handlers hand to a viewer's display loop: each key of
+    :data:`KEYS` queued as its action, SIGUSR1 as ``"state"``; any other signal asks the loop to stop
+    (``interrupted`` when it was Ctrl-C). Both callbacks only queue work: the loop does it."""
+
+    def __init__(self) -> None:
+        self.keys: queue.SimpleQueue[str] = queue.SimpleQueue()
+        self.stop_requested = False
+        self.interrupted = False
+
+    def on_key(self, keycode: int) -> None:
+        if keycode in KEYS:
+            self.keys.put(KEYS[keycode][1])
+
+    def on_signal(self, signum: int, _frame: FrameType | None) -> None:
+        if signum == getattr(signal, "SIGUSR1", None):
+            self.keys.put("state")
+        else:
+            self.stop_requested = True
+            self.interrupted = self.interrupted or signum == signal.SIGINT

@@ -15,13 +15,11 @@ Exit: closing the window, Ctrl-C or SIGTERM; the viewer is closed as :mod:`~kinr
 
 from __future__ import annotations
 
-import queue
 import signal
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import mujoco
@@ -33,12 +31,12 @@ from kinrig.scene.display import copy_camera
 from kinrig.scene.playback import ClipPlayer
 from kinrig.scene.robot import RobotScene
 from kinrig.viewer.app import IDLE_PERIOD, require_display
-from kinrig.viewer.keys import KEYS
+from kinrig.viewer.keys import Inbox
 from kinrig.viewer.passive import PassiveViewer, Window
 from kinrig.viewer.state import write_state
 
 
-class RobotViewer:
+class RobotViewer(Inbox):
     """The display loop of ``kinrig view ROBOT.xml`` (module docstring)."""
 
     def __init__(
@@ -53,6 +51,7 @@ class RobotViewer:
         show_ui: bool = False,
         handle_signals: bool = True,
     ) -> None:
+        super().__init__()
         self.scene = scene
         self.model = scene.model
         self.data = scene.new_data()
@@ -65,21 +64,7 @@ class RobotViewer:
         self.quit_after = quit_after
         self.show_ui = show_ui
         self.handle_signals = handle_signals
-        self.keys: queue.SimpleQueue[str] = queue.SimpleQueue()
         self.frames_shown = 0
-        self.stop_requested = False
-        self.interrupted = False
-
-    def on_key(self, keycode: int) -> None:
-        if keycode in KEYS:
-            self.keys.put(KEYS[keycode][1])
-
-    def on_signal(self, signum: int, _frame: FrameType | None) -> None:
-        if signum == getattr(signal, "SIGUSR1", None):
-            self.keys.put("state")
-        else:
-            self.stop_requested = True
-            self.interrupted = self.interrupted or signum == signal.SIGINT
 
     def run(self) -> int:
         require_display()
