@@ -95,6 +95,27 @@ def mujoco_message(err: BaseException) -> str:
     return "; ".join(lines) or type(err).__name__
 
 
+def bodies_in_id_order(spec: mujoco.MjSpec) -> list[mujoco.MjsBody]:
+    """The bodies of ``spec`` in the compiled model's body id order (the world first, then depth first, children
+    in file order). ``MjSpec.bodies`` is that order in MuJoCo 4 but breadth first in MuJoCo 3.3."""
+    order: list[mujoco.MjsBody] = []
+    stack = [spec.worldbody]
+    while stack:
+        body = stack.pop()
+        order.append(body)
+        stack.extend(reversed(list(body.bodies)))
+    return order
+
+
+def delete_element(spec: mujoco.MjSpec, element: object) -> None:
+    """Remove ``element`` (a geom, mesh, joint, keyframe …) from ``spec``: ``MjSpec.delete`` where MuJoCo has it
+    (MuJoCo 4), else the element's own ``delete`` (MuJoCo 3.3, which has no ``MjSpec.delete``)."""
+    if hasattr(spec, "delete"):
+        spec.delete(element)
+    else:
+        element.delete()  # type: ignore[attr-defined]
+
+
 def read_spec(
     path: str | Path, edit: Callable[[mujoco.MjSpec], None] | None = None
 ) -> tuple[mujoco.MjSpec, mujoco.MjModel]:

@@ -44,7 +44,7 @@ import numpy as np
 from kinrig.core.errors import InputError
 from kinrig.core.index import PREFIX, ROBOT_HANDLES_TEXT, KinematicIndex, robot_target_name, site_name
 from kinrig.core.naming import JOINTS_TEXT, REST_KEY
-from kinrig.io.robot import Robot, describe, mujoco_message, read_spec
+from kinrig.io.robot import Robot, bodies_in_id_order, delete_element, describe, mujoco_message, read_spec
 from kinrig.io.robot_handles import Found, Missing, find_handles
 
 #: the sites' and targets' radii as fractions of the robot's size (its bodies' bounding-box diagonal)
@@ -86,7 +86,7 @@ def load_robot_rig(path: str | Path, handles: list[str] | None = None, *, shapes
     joints = sorted({int(b) for b in plain.jnt_bodyid} | set(handle_bodies))
     posed = robot.posed()
     size = _size(posed)
-    bodies = spec.bodies  # in body id order (the world first), as compiled
+    bodies = bodies_in_id_order(spec)
     for i, b in enumerate(joints):
         bodies[b].add_site(name=site_name(i), size=[SITE_RADIUS * size, 0, 0], group=SITE_GROUP)
     for k, b in enumerate(handle_bodies):
@@ -101,9 +101,14 @@ def load_robot_rig(path: str | Path, handles: list[str] | None = None, *, shapes
             rgba=[1, 0.15, 0.1, 0.9],
         )
     spec.add_text(name=ROBOT_HANDLES_TEXT, data=" ".join(str(joints.index(b)) for b in handle_bodies))
-    for key in spec.keys:
+    targets = [posed.xpos[b].tolist() for b in handle_bodies]
+    for key in list(spec.keys):
         if key.name == REST_KEY:
-            spec.delete(key)
+            delete_element(spec, key)
+        elif len(key.mpos):  # the file's keyframe gives its own mocap bodies: ours go on after them (MuJoCo 3.3
+            key.mpos = [*key.mpos, *(x for point in targets for x in point)]  # refuses a short one)
+            if len(key.mquat):
+                key.mquat = [*key.mquat, *([1.0, 0.0, 0.0, 0.0] * len(targets))]
     spec.add_key(name=REST_KEY, qpos=robot.posture.tolist())
     try:
         model = spec.compile()
@@ -115,13 +120,13 @@ def load_robot_rig(path: str | Path, handles: list[str] | None = None, *, shapes
 def _drop_meshes(spec: mujoco.MjSpec, plain: mujoco.MjModel) -> None:
     """Delete the visual mesh geoms of ``spec`` and the meshes no geom uses then; a body that loses a geom keeps
     the compiled ``plain`` model's mass and inertia (explicitly), so the model compiles and weighs as before."""
-    bodies = spec.bodies  # in body id order, as compiled
+    bodies = bodies_in_id_order(spec)
     for b, body in enumerate(bodies):
         meshes = [g for g in body.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH and not (g.contype or g.conaffinity)]
         if not meshes:
             continue
         for geom in meshes:
-            spec.delete(geom)
+            delete_element(spec, geom)
         body.explicitinertial = True
         body.mass = float(plain.body_mass[b])
         body.ipos = plain.body_ipos[b].tolist()
@@ -130,7 +135,7 @@ def _drop_meshes(spec: mujoco.MjSpec, plain: mujoco.MjModel) -> None:
     used = {g.meshname for g in spec.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH}
     for mesh in list(spec.meshes):
         if mesh.name not in used:
-            spec.delete(mesh)
+            delete_element(spec, mesh)
 
 
 def _kinrig_names(model: mujoco.MjModel) -> str | None:

@@ -51,6 +51,7 @@ from kinrig.core.rig import Rig
 from kinrig.io.bvh import read_bvh
 from kinrig.io.paths import default_bundle, find_course_data
 from kinrig.io.rigs import load_rig
+from kinrig.io.robot import delete_element
 from kinrig.io.robot_rig import RobotRig, load_robot_rig
 from kinrig.retarget import Retargeted, ik_model, retarget
 from kinrig.retarget.mapping import parse_map
@@ -135,13 +136,13 @@ def fixed_base(rig: RobotRig, bodies: list[int]) -> tuple[mujoco.MjModel, np.nda
     root = spec.body(robot.body_names[robot.root_body])
     for joint in list(root.joints):
         if joint.type == mujoco.mjtJoint.mjJNT_FREE:
-            spec.delete(joint)
+            delete_element(spec, joint)
     root.pos = posed.xpos[robot.root_body].tolist()
     root.quat = posed.xquat[robot.root_body].tolist()
     for k, body in enumerate(bodies):
         spec.body(robot.body_names[body]).add_site(name=f"bench_handle_{k}")
     for key in list(spec.keys):  # their qpos has the free joint's 7 numbers
-        spec.delete(key)
+        delete_element(spec, key)
     model = spec.compile()
     sites = np.array(
         [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"bench_handle_{k}") for k in range(len(bodies))]
