@@ -26,6 +26,7 @@ node, so the bind pose is consistent (every jointMatrix is I at rest).
 from __future__ import annotations
 
 import base64
+import builtins
 import json
 import struct
 from pathlib import Path
@@ -140,6 +141,14 @@ class _Buffer:
 
     def bytes(self) -> bytes:
         return b"".join(self.parts)
+
+    def finish(self, document: dict[str, Any]) -> builtins.bytes:
+        """Put the buffer, its views and accessors into ``document``; the buffer's bytes (the BIN chunk)."""
+        binary = self.bytes()
+        document["buffers"] = [{"byteLength": len(binary)}]
+        document["bufferViews"] = self.views
+        document["accessors"] = self.accessors
+        return binary
 
 
 def _number(value: Any) -> float | int:
@@ -259,11 +268,7 @@ def gltf_document(
         channels.append({"sampler": len(samplers) - 1, "target": {"node": rig.root, "path": "translation"}})
         document["animations"] = [{"name": name, "samplers": samplers, "channels": channels}]
 
-    binary = buffer.bytes()
-    document["buffers"] = [{"byteLength": len(binary)}]
-    document["bufferViews"] = buffer.views
-    document["accessors"] = buffer.accessors
-    return document, binary
+    return document, buffer.finish(document)
 
 
 def glb_bytes(document: dict[str, Any], binary: bytes) -> bytes:

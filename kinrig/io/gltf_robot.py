@@ -284,8 +284,4 @@ def robot_gltf_document(
         if channels:
             document["animations"] = [{"name": name, "samplers": samplers, "channels": channels}]
 
-    binary = buffer.bytes()
-    document["buffers"] = [{"byteLength": len(binary)}]
-    document["bufferViews"] = buffer.views
-    document["accessors"] = buffer.accessors
-    return document, binary
+    return document, buffer.finish(document)
